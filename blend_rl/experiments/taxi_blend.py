@@ -1,0 +1,232 @@
+"""``experiment=taxi_blend``: sub-policies on each sub-reward, then the composite task under every shaping mode.
+
+Read top to bottom:
+
+1. build the exact Taxi model and check the sub-reward split sums to the reward;
+2. get the sub-policies: load them from ``shaping.subpolicies`` or train them (plus a zero-reward learner whose
+   soft values are the entropy bonus alone, for ``value_corrected``);
+3. train one composite learner per learning mode, all at once, with the same seed; every ``eval_every`` steps the
+   greedy policy of each is evaluated *exactly* (expected undiscounted return over the start distribution under the
+   time limit) on the full reward; zero-shot modes are evaluated once;
+4. write ``metrics.json``, ``curves.csv``, the Q-tables and TensorBoard scalars into the run folder.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm.auto import tqdm
+
+from blend_rl.curves import summarize
+from blend_rl.envs.taxi import SubRewards, build_taxi_model
+from blend_rl.logging import Logger
+from blend_rl.shaping.potentials import (
+    LEARNING_MODES,
+    ZERO_SHOT_MODES,
+    check_modes,
+    composite_specs,
+    plain_spec,
+    potential,
+    soft_value,
+    stack_specs,
+    zero_shot_q,
+)
+from blend_rl.tabular.algos import make_tabular_algo
+from blend_rl.tabular.evaluation import greedy, optimal_return, policy_return
+from blend_rl.tabular.soft_vi import soft_value_iteration
+from blend_rl.tabular.store import SubPolicies, load_subpolicies, save_composite
+
+log = logging.getLogger(__name__)
+
+
+def make_model(env_cfg, device="cpu"):
+    """The exact model for ``cfg.env`` (tabular envs only)."""
+    if env_cfg.kind != "taxi":
+        raise ValueError(f"env.kind={env_cfg.kind!r} has no tabular model; tabular experiments take env.kind=taxi")
+    return build_taxi_model(env_cfg.rainy_probability, env_cfg.wall_penalty, env_cfg.time_limit, device=device)
+
+
+@dataclass
+class BlendResult:
+    """What :func:`blend` learned for each seed: eval points, a curve per (seed, mode), tables."""
+
+    x: np.ndarray  # evaluation points (env steps per learner, or iterations)
+    curves: dict  # (seed, mode) -> returns at x
+    subpolicies: dict  # seed -> SubPolicies (absent when no mode needs them)
+    q: dict  # (seed, learning mode) -> final (S, A) table
+    rates: list  # (x, samples per second) during composite training
+
+
+def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, loaded: SubPolicies | None = None,
+          bar=None, on_eval=None) -> BlendResult:
+    """Train sub-policies (unless ``loaded``) and composite learners for every seed and mode, all at once.
+
+    Each seed has its own random stream, shared by all its learners; a seed's results do not depend on which other
+    seeds or modes are in the batch, so a benchmark batching ten seeds reproduces ten single runs exactly.
+    ``on_eval(x, returns)`` receives each evaluation, returns ``(n_seeds, n_learning_modes)``.
+    """
+    seeds = [int(s) for s in seeds]
+    full = model.reward()
+    learning = [m for m in modes if m in LEARNING_MODES]
+    S, A, T = model.n_states, model.n_actions, len(model.term_names)
+    subs: dict = {}
+    if any(m != "none" for m in modes):
+        if loaded is not None:
+            subs = {seed: loaded for seed in seeds}
+        else:
+            if bar is not None:
+                bar.set_postfix_str("sub-policies")
+            w = torch.tensor(split.weight_matrix(model.term_names), dtype=torch.float64)
+            w = torch.cat([w, torch.zeros(1, T, dtype=torch.float64)])  # + the zero reward (entropy bonus alone)
+            n = w.shape[0]
+            spec = plain_spec(w.repeat(len(seeds), 1), S, A, algo.gamma)
+            row_seeds = np.repeat(seeds, n)
+            progress = (lambda k: bar.update(k * spec.n_learners)) if bar is not None and algo.x_unit == "steps" \
+                else None
+            q = algo.subpolicies(spec, row_seeds, progress=progress).double().reshape(len(seeds), n, S, A)
+            env_info = {"config": OmegaConf.to_container(cfg.env, resolve=True), "signature": model.signature()}
+            for i, seed in enumerate(seeds):
+                subs[seed] = SubPolicies(names=split.names, q=q[i, :-1], zero_q=q[i, -1], alpha=algo.alpha,
+                                         gamma=algo.gamma, algo=algo.name, steps=algo.subpolicy_budget, env=env_info)
+    curves, tables, rates, xs, ys = {}, {}, [], [], []
+    if learning:
+        ones = torch.ones(T, dtype=torch.float64)
+        dummy = torch.zeros(1, S, A, dtype=torch.float64)
+        parts = [composite_specs(learning, ones, subs[s].q if subs else dummy, subs[s].zero_q if subs else None,
+                                 algo.alpha, algo.gamma) for s in seeds]
+        spec, q0 = stack_specs([p[0] for p in parts]), torch.cat([p[1] for p in parts])
+        t0 = time.perf_counter()
+
+        def evaluate(x: int, q: torch.Tensor) -> None:
+            ret = policy_return(model, full, greedy(q.to(model.prob.device))).cpu().numpy()
+            xs.append(x)
+            ys.append(ret.reshape(len(seeds), len(learning)))
+            if x > 0:
+                rates.append((x, x * spec.n_learners / (time.perf_counter() - t0)))
+            if on_eval is not None:
+                on_eval(x, ys[-1])
+
+        if bar is not None:
+            bar.set_postfix_str("composite: " + ",".join(learning))
+        scale = spec.n_learners if algo.x_unit == "steps" else 1
+        q_final = algo.composite(spec, q0, np.repeat(seeds, len(learning)), evaluate,
+                                 progress=(lambda k: bar.update(k * scale)) if bar is not None else None)
+        q_final = q_final.reshape(len(seeds), len(learning), S, A)
+        for i, seed in enumerate(seeds):
+            for j, mode in enumerate(learning):
+                curves[seed, mode] = np.array([y[i, j] for y in ys])
+                tables[seed, mode] = q_final[i, j]
+    x = np.asarray(xs if xs else [0, algo.composite_budget])
+    for mode in (m for m in modes if m in ZERO_SHOT_MODES):
+        for seed in seeds:
+            ret = policy_return(model, full, greedy(zero_shot_q(mode, subs[seed].q))[None]).item()
+            curves[seed, mode] = np.full(len(x), ret)
+    return BlendResult(x=x, curves=curves, subpolicies=subs, q=tables, rates=rates)
+
+
+def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
+    """Run the experiment described by ``cfg`` into ``run_dir``; returns the ``metrics.json`` content."""
+    run_dir = Path(run_dir)
+    modes = check_modes(cfg.shaping.modes)
+    model = make_model(cfg.env, cfg.device)
+    split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
+    algo = make_tabular_algo(cfg.algo, model)
+    full = model.reward()
+    optimal = optimal_return(model, full)
+    seed = int(cfg.seed)
+    loaded = None
+    if cfg.shaping.subpolicies is not None and any(m != "none" for m in modes):
+        loaded = load_subpolicies(cfg.shaping.subpolicies, names=split.names, signature=model.signature(),
+                                  alpha=algo.alpha, gamma=algo.gamma)
+    logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
+    learning = [m for m in modes if m in LEARNING_MODES]
+    total = algo.composite_budget * (len(learning) if algo.x_unit == "steps" else min(len(learning), 1))
+    if loaded is None and algo.x_unit == "steps" and any(m != "none" for m in modes):
+        total += algo.subpolicy_budget * (len(split.names) + 1)
+    bar = tqdm(total=total, unit=algo.x_unit[:-1], disable=not cfg.progress, desc="taxi_blend", dynamic_ncols=True)
+    t_start = time.perf_counter()
+
+    def log_eval(x, returns):
+        for mode, r in zip(learning, returns[0]):
+            logger.scalar(f"eval/return/{mode}", r, x)
+            logger.scalar(f"eval/return_frac/{mode}", r / abs(optimal), x)
+
+    result = blend(cfg, model, split, algo, [seed], modes, loaded=loaded, bar=bar, on_eval=log_eval)
+    bar.close()
+    elapsed = time.perf_counter() - t_start
+    rate_tag = "time/steps_per_s" if algo.x_unit == "steps" else "time/iterations_per_s"
+    for x, rate in result.rates:
+        logger.scalar(rate_tag, rate, x)
+
+    subs = result.subpolicies.get(seed)
+    sub_info = None
+    if subs is not None:
+        subs.save(run_dir)
+        returns = {}
+        for i, name in enumerate(subs.names):
+            act = greedy(subs.q[i])[None]
+            own = policy_return(model, split.reward(model, name), act).item()
+            returns[name] = {"own_reward": own, "full_reward": policy_return(model, full, act).item()}
+            logger.scalar(f"train/sub/{name}/return", own, subs.steps)
+            logger.scalar(f"train/sub/{name}/full_return", returns[name]["full_reward"], subs.steps)
+        sub_info = {"source": "trained" if loaded is None else str(cfg.shaping.subpolicies), "algo": subs.algo,
+                    "steps": subs.steps, "names": subs.names, "returns": returns}
+    if learning:
+        save_composite(run_dir, learning, torch.stack([result.q[seed, m] for m in learning]))
+    for mode in (m for m in modes if m in ZERO_SHOT_MODES):
+        logger.scalar(f"eval/return/{mode}", result.curves[seed, mode][0], 0)
+
+    soft_opt, _ = soft_value_iteration(model, full, algo.alpha, algo.gamma, tol=1e-9)
+    v_star = soft_value(soft_opt, algo.alpha)
+    metrics_modes = {}
+    for mode in modes:
+        entry = summarize(result.x, result.curves[seed, mode], optimal)
+        if mode in ("value", "value_corrected"):
+            phi = potential(mode, subs.q, algo.alpha, subs.zero_q)
+            # How far the potential is from the composite's own soft value: 0 would make learning trivial.
+            entry["potential_gap"] = float(((phi - v_star).abs() * model.start).sum())
+            logger.scalar(f"shaping/potential_gap/{mode}", entry["potential_gap"], 0)
+        metrics_modes[mode] = entry
+    metrics = {
+        "algo": algo.name,
+        "env": cfg.env.name,
+        "seed": seed,
+        "x_unit": algo.x_unit,
+        "optimal_return": optimal,
+        "budget": algo.composite_budget,
+        "subpolicies": sub_info,
+        "elapsed_s": elapsed,
+        "modes": metrics_modes,
+    }
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    with open(run_dir / "curves.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["mode", algo.x_unit[:-1], "return"])
+        for mode in modes:
+            w.writerows([mode, int(x), float(y)] for x, y in zip(result.x, result.curves[seed, mode]))
+    hp_metrics = {f"hparams/{m}/{k}": v for m, e in metrics_modes.items() for k, v in e.items()
+                  if isinstance(v, (int, float))}
+    logger.hparams(cfg, hp_metrics)
+    logger.close()
+    return metrics
+
+
+def summary_table(metrics: dict) -> str:
+    """A short fixed-width table of ``metrics["modes"]`` for the terminal."""
+    unit = metrics.get("x_unit", "steps")
+    lines = [f"{metrics['algo']} on {metrics['env']} (seed {metrics['seed']}), optimal return "
+             f"{metrics['optimal_return']:.3f}; x = {unit}",
+             f"{'mode':<16}{'to 99%':>10}{'to 95%':>10}{'AUC':>11}{'final':>10}"]
+    fmt = lambda v: "never" if v is None else str(v)  # noqa: E731
+    for mode, e in metrics["modes"].items():
+        lines.append(f"{mode:<16}{fmt(e['steps_to_99pct']):>10}{fmt(e['steps_to_95pct']):>10}"
+                     f"{e['auc']:>11.2f}{e['final_return']:>10.3f}")
+    return "\n".join(lines)

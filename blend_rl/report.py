@@ -1,0 +1,856 @@
+"""Aggregate Taxi blending runs into a markdown report with learning-curve and policy-map plots.
+
+``python -m blend_rl.report <multirun folder> [--out DIR] [--passenger R] [--destination B]``
+
+Every folder below ``<multirun folder>`` that holds a ``metrics.json`` (written by ``experiment=taxi_blend``) is one
+run; runs are grouped by ``(algo, env)``. Per group the report gives, for every mode, steps to 99 % / 95 % of the
+optimal return, AUC and final return (mean and IQM with 95 % percentile-bootstrap CIs over seeds), the paired ratio
+of each mode's steps-to-threshold to ``none``'s, the best blending mode, learning curves
+(``curves_<algo>_<env>.png``) and greedy-policy maps of the first seed (``policy_map_<algo>_<env>.png``).
+
+Statistics:
+
+* IQM is the interquartile mean, ``scipy.stats.trim_mean(x, 0.25)``: with fewer than 4 seeds it trims nothing and
+  equals the mean.
+* CIs are 95 % percentile bootstraps (``scipy.stats.bootstrap``, 10 000 resamples, fixed seed) over seeds; with a
+  handful of seeds they are too narrow, and with fewer than 2 seeds none is given.
+* A threshold never reached within the run's ``budget`` (``null`` in ``metrics.json``) is *censored* at the budget:
+  it counts as ``budget`` in means and ratios and every number it enters is marked as a bound (``≥``), never
+  dropped. The IQM stays exact while the censored seeds are all among the trimmed top quarter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import pickle
+import re
+import sys
+import warnings
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from blend_rl.curves import threshold
+from blend_rl.run import BlendError
+
+MODE_ORDER = ("none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "gpi")
+ZERO_SHOT = ("q_sum", "gpi")
+BLEND_MODES = ("value", "value_corrected", "log_policy")
+THRESHOLDS = (("steps_to_99pct", 0.99, "99 %"), ("steps_to_95pct", 0.95, "95 %"))
+CONFIDENCE = 0.95
+N_RESAMPLES = 10_000
+IQM_TRIM = 0.25
+BOOT_SEED = 0
+ZOOM_BELOW, ZOOM_ABOVE = 250.0, 10.0  # zoomed curve panel: y in [optimal - 250, optimal + 10]
+LOCATIONS = {"R": 0, "G": 1, "Y": 2, "B": 3}
+LOCATION_CELLS = ((0, 0), (0, 4), (4, 0), (4, 3))
+IN_TAXI = 4
+# Config keys that may differ between the seeds of one group without making them different experiments.
+_IGNORED_CONFIG_KEYS = ("seed", "progress", "threads", "device", "logger.")
+
+
+class NoRunsError(BlendError):
+    """The folder holds no readable ``metrics.json``."""
+
+
+# --------------------------------------------------------------------------------------------------------------
+# statistics
+# --------------------------------------------------------------------------------------------------------------
+
+
+def iqm(x) -> float:
+    """Interquartile mean: the mean of the middle 50 % (``scipy.stats.trim_mean(x, 0.25)``)."""
+    x = np.asarray(x, dtype=float)
+    return float(stats.trim_mean(x, IQM_TRIM)) if len(x) else math.nan
+
+
+def _mean_stat(x, axis=-1):
+    return np.mean(x, axis=axis)
+
+
+def _iqm_stat(x, axis=-1):
+    return stats.trim_mean(x, IQM_TRIM, axis=axis)
+
+
+def _ratio_stat(a, b, axis=-1):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.mean(a, axis=axis) / np.mean(b, axis=axis)
+
+
+def bootstrap_ci(samples, statistic=_mean_stat, *, paired: bool = False, confidence: float = CONFIDENCE,
+                 n_resamples: int = N_RESAMPLES, seed: int = BOOT_SEED, axis: int = -1) -> tuple:
+    """95 % percentile-bootstrap CI of ``statistic`` (``statistic(*samples, axis=...)``) over the samples' ``axis``.
+
+    ``samples`` is one array or a tuple of arrays (``paired=True`` resamples them together, e.g. per-seed pairs).
+    Returns ``(low, high)``: NaNs with fewer than 2 samples, and the statistic itself twice when every sample is
+    constant (the bootstrap distribution is a point).
+    """
+    if isinstance(samples, np.ndarray) or not isinstance(samples, (tuple, list)) or np.ndim(samples[0]) == 0:
+        samples = (samples,)
+    samples = tuple(np.asarray(s, dtype=float) for s in samples)
+    n = samples[0].shape[axis]
+    if n < 2:
+        shape = np.delete(samples[0].shape, axis % samples[0].ndim) if samples[0].ndim > 1 else ()
+        nan = np.full(shape, math.nan) if len(shape) else math.nan
+        return nan, nan
+    if all(np.all(np.ptp(s, axis=axis) == 0) for s in samples):
+        value = statistic(*samples, axis=axis)
+        return value, value
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = stats.bootstrap(samples, statistic, paired=paired, vectorized=True, axis=axis,
+                              confidence_level=confidence, n_resamples=n_resamples, method="percentile",
+                              rng=np.random.default_rng(seed))
+    lo, hi = res.confidence_interval
+    if np.ndim(lo) == 0:
+        return float(lo), float(hi)
+    return np.asarray(lo), np.asarray(hi)
+
+
+def summarize_values(values, budgets=None) -> dict:
+    """Mean and IQM with bootstrap CIs of per-seed ``values``; ``None`` entries are censored at ``budgets``.
+
+    Returns ``{"n", "n_reached", "values", "mean", "mean_ci", "iqm", "iqm_ci", "mean_bound", "iqm_bound"}``;
+    ``*_bound`` is True when the number is only a lower bound because censored seeds enter it.
+    """
+    values = list(values)
+    budgets = [None] * len(values) if budgets is None else list(budgets)
+    n = len(values)
+    reached = [v is not None for v in values]
+    x = np.array([float(v) if v is not None else float(b) if b is not None else math.nan
+                  for v, b in zip(values, budgets)], dtype=float)
+    n_cens = n - sum(reached)
+    out = {"n": n, "n_reached": int(sum(reached)), "values": values,
+           "mean": float(x.mean()) if n else math.nan, "iqm": iqm(x) if n else math.nan,
+           "mean_bound": n_cens > 0, "iqm_bound": n_cens > int(IQM_TRIM * n)}
+    out["mean_ci"] = bootstrap_ci(x, _mean_stat) if n else (math.nan, math.nan)
+    out["iqm_ci"] = bootstrap_ci(x, _iqm_stat) if n else (math.nan, math.nan)
+    return out
+
+
+def paired_ratio(num, den, num_budgets, den_budgets) -> dict:
+    """Ratio of means ``mean(num) / mean(den)`` over paired seeds, with a paired bootstrap CI.
+
+    ``None`` entries are censored at their budget. With censored numerators the ratio is a lower bound
+    (``kind="lower"``), with censored denominators an upper bound (``"upper"``), with both it is ``"unknown"``.
+    ``verdict`` is what can honestly be concluded: ``faster`` / ``slower`` / ``no clear difference`` /
+    ``inconclusive`` / ``no CI``. ``per_seed`` counts the seeds where the mode reached the threshold strictly
+    earlier (``faster``, including seeds where only the mode reached it), later (``slower``), at the same point
+    (``tie``), or where neither reached it (``unknown``).
+    """
+    a = np.array([b if v is None else v for v, b in zip(num, num_budgets)], dtype=float)
+    b = np.array([bb if v is None else v for v, bb in zip(den, den_budgets)], dtype=float)
+    c_num = sum(v is None for v in num)
+    c_den = sum(v is None for v in den)
+    n = len(a)
+    ratio = float(_ratio_stat(a, b)) if n else math.nan
+    lo, hi = bootstrap_ci((a, b), _ratio_stat, paired=True)
+    kind = {(False, False): "exact", (True, False): "lower", (False, True): "upper"}.get((c_num > 0, c_den > 0),
+                                                                                       "unknown")
+    has_ci = n >= 2 and np.isfinite(lo) and np.isfinite(hi)
+    excludes = bool(lo > 1 or hi < 1) if has_ci else None
+    if c_num == n and c_den == n:
+        verdict = "no information (neither reached it in any seed)"
+    elif not has_ci:
+        verdict = "no CI (< 2 seeds)"
+    elif kind == "exact":
+        verdict = "slower" if lo > 1 else "faster" if hi < 1 else "no clear difference"
+    elif kind == "lower":
+        verdict = "slower" if lo > 1 else "inconclusive (censored)"
+    elif kind == "upper":
+        verdict = "faster" if hi < 1 else "inconclusive (censored)"
+    else:
+        verdict = "inconclusive (both censored)"
+    faster = slower = ties = unknown = 0
+    for v, w in zip(num, den):
+        if v is None and w is None:
+            unknown += 1
+        elif v is not None and (w is None or v < w):
+            faster += 1
+        elif w is not None and (v is None or v > w):
+            slower += 1
+        else:
+            ties += 1
+    return {"ratio": ratio, "ci": (lo, hi), "n": n, "censored_num": c_num, "censored_den": c_den, "kind": kind,
+            "excludes_one": excludes, "verdict": verdict,
+            "per_seed": {"faster": faster, "slower": slower, "tie": ties, "unknown": unknown}}
+
+
+# --------------------------------------------------------------------------------------------------------------
+# reading runs
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _read_curves(path: Path) -> dict:
+    curves: dict[str, tuple[list, list]] = {}
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        if len(header) != 3 or header[0] != "mode" or header[2] != "return":
+            raise ValueError(f"unexpected header {header}")
+        for mode, x, y in reader:
+            xs, ys = curves.setdefault(mode, ([], []))
+            xs.append(float(x))
+            ys.append(float(y))
+    return {m: (np.asarray(x), np.asarray(y)) for m, (x, y) in curves.items()}
+
+
+def _flat(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _read_config(run_dir: Path):
+    path = run_dir / ".hydra" / "config.yaml"
+    if not path.is_file():
+        return None
+    import yaml
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        return _flat(OmegaConf.to_container(OmegaConf.load(path), resolve=False))
+    except (OSError, ValueError, OmegaConfBaseException, yaml.YAMLError):  # costs only the config comparison
+        return None
+
+
+_REQUIRED = ("algo", "env", "seed", "optimal_return", "budget", "modes")
+
+
+def _collect(root) -> tuple[list[dict], list[str]]:
+    root = Path(root)
+    runs, skipped = [], []
+    for path in sorted(root.rglob("metrics.json")):
+        run_dir = path.parent
+        try:
+            metrics = json.loads(path.read_text())
+            missing = [k for k in _REQUIRED if k not in metrics]
+            if missing:
+                raise ValueError(f"missing keys {missing}")
+        except (OSError, ValueError) as exc:
+            skipped.append(f"{run_dir}: unreadable metrics.json ({exc})")
+            continue
+        curves, curve_problem = {}, None
+        if (run_dir / "curves.csv").is_file():
+            try:
+                curves = _read_curves(run_dir / "curves.csv")
+            except (OSError, ValueError) as exc:
+                curve_problem = f"unreadable curves.csv ({exc})"
+        else:
+            curve_problem = "no curves.csv"
+        if curve_problem:
+            skipped.append(f"{run_dir}: {curve_problem}; its curves are left out of the plot")
+        runs.append({
+            "run_dir": run_dir,
+            "algo": str(metrics["algo"]),
+            "env": str(metrics["env"]),
+            "seed": int(metrics["seed"]),
+            "x_unit": metrics.get("x_unit", "steps"),
+            "optimal_return": float(metrics["optimal_return"]),
+            "budget": int(metrics["budget"]),
+            "modes": metrics["modes"],
+            "subpolicies": metrics.get("subpolicies"),
+            "metrics": metrics,
+            "curves": curves,
+            "config": _read_config(run_dir),
+        })
+    runs.sort(key=lambda r: (r["algo"], r["env"], r["seed"], str(r["run_dir"])))
+    return runs, skipped
+
+
+def collect_runs(root) -> list[dict]:
+    """Every run below ``root``: one dict per folder holding a ``metrics.json``, sorted by (algo, env, seed).
+
+    Keys: ``run_dir`` (Path), ``algo``, ``env``, ``seed``, ``x_unit``, ``optimal_return``, ``budget``, ``modes``
+    (``metrics.json``'s per-mode entries), ``subpolicies``, ``metrics`` (the whole file), ``curves``
+    (``{mode: (x, returns)}`` from ``curves.csv``, empty if absent) and ``config`` (the flattened
+    ``.hydra/config.yaml`` or None). Unreadable ``metrics.json`` files are skipped with a warning on stderr.
+    """
+    runs, skipped = _collect(root)
+    for line in skipped:
+        print(f"warning: {line}", file=sys.stderr)
+    return runs
+
+
+# --------------------------------------------------------------------------------------------------------------
+# aggregation
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _ordered_modes(modes) -> list[str]:
+    modes = set(modes)
+    return [m for m in MODE_ORDER if m in modes] + sorted(modes - set(MODE_ORDER))
+
+
+def _curve_stack(runs, mode):
+    """``(x, Y)`` with one row of ``Y`` per run having the mode; interpolated onto a common grid if needed."""
+    pairs = [r["curves"][mode] for r in runs if mode in r["curves"]]
+    if not pairs:
+        return None, None, False
+    x0 = pairs[0][0]
+    if all(len(x) == len(x0) and np.array_equal(x, x0) for x, _ in pairs):
+        return x0, np.stack([y for _, y in pairs]), False
+    x_max = min(x[-1] for x, _ in pairs)
+    grid = np.unique(np.concatenate([x[x <= x_max] for x, _ in pairs]))
+    return grid, np.stack([np.interp(grid, x, y) for x, y in pairs]), True
+
+
+def _group(runs: list[dict]) -> dict:
+    first = runs[0]
+    notes = []
+    seeds = [r["seed"] for r in runs]
+    if len(set(seeds)) < len(seeds):
+        dup = sorted({s for s in seeds if seeds.count(s) > 1})
+        notes.append(f"seed(s) {dup} appear in more than one run folder; every folder counts as one sample.")
+    budgets = sorted({r["budget"] for r in runs})
+    if len(budgets) > 1:
+        notes.append(f"runs have different budgets {budgets}; never-reached values are censored at each run's own "
+                     f"budget.")
+    optima = sorted({round(r["optimal_return"], 9) for r in runs})
+    if len(optima) > 1:
+        notes.append(f"runs disagree on the optimal return {optima}; the first run's is used.")
+    configs = [r["config"] for r in runs if r["config"] is not None]
+    if len(configs) > 1:
+        keys = sorted(set().union(*configs))
+        differ = [k for k in keys if not k.startswith(_IGNORED_CONFIG_KEYS) and not k.startswith("hydra")
+                  and len({json.dumps(c.get(k), sort_keys=True, default=str) for c in configs}) > 1]
+        if differ:
+            notes.append("runs of this group differ in config key(s) " + ", ".join(f"`{k}`" for k in differ)
+                         + " besides the seed: they are pooled as if they were seeds of one experiment.")
+    modes = _ordered_modes(m for r in runs for m in r["modes"])
+    absent = {m: sum(m not in r["modes"] for r in runs) for m in modes}
+    for m, k in absent.items():
+        if k:
+            notes.append(f"mode `{m}` is missing from {k} of {len(runs)} runs; its statistics use the others.")
+
+    per_mode = {}
+    for mode in modes:
+        rs = [r for r in runs if mode in r["modes"]]
+        entry = {"n": len(rs)}
+        for key, _, _ in THRESHOLDS:
+            entry[key] = summarize_values([r["modes"][mode].get(key) for r in rs], [r["budget"] for r in rs])
+        entry["auc"] = summarize_values([r["modes"][mode]["auc"] for r in rs])
+        entry["final_return"] = summarize_values([r["modes"][mode]["final_return"] for r in rs])
+        gaps = [r["modes"][mode]["potential_gap"] for r in rs if "potential_gap" in r["modes"][mode]]
+        if gaps:
+            entry["potential_gap"] = float(np.mean(gaps))
+        per_mode[mode] = entry
+
+    ratios = {}
+    if "none" in modes:
+        for key, _, _ in THRESHOLDS:
+            ratios[key] = {}
+            for mode in modes:
+                if mode == "none":
+                    continue
+                rs = [r for r in runs if mode in r["modes"] and "none" in r["modes"]]
+                if not rs:
+                    continue
+                ratios[key][mode] = paired_ratio([r["modes"][mode].get(key) for r in rs],
+                                                 [r["modes"]["none"].get(key) for r in rs],
+                                                 [r["budget"] for r in rs], [r["budget"] for r in rs])
+
+    curves, regridded = {}, False
+    for mode in modes:
+        x, Y, interp = _curve_stack(runs, mode)
+        if x is None:
+            continue
+        regridded |= interp
+        lo, hi = bootstrap_ci(Y, _mean_stat, axis=0)
+        curves[mode] = {"x": x, "runs": Y, "mean": Y.mean(0), "lo": np.asarray(lo), "hi": np.asarray(hi)}
+    if regridded:
+        notes.append("the runs' evaluation grids differ: curves were linearly interpolated onto a common grid up "
+                     "to the shortest run.")
+    identical = bool(curves) and all(len(c["runs"]) > 1 and np.all(np.ptp(c["runs"], axis=0) == 0)
+                                     for c in curves.values())
+    if identical:
+        notes.append(f"all {len(runs)} runs give identical curves: the seed changes nothing for `{first['algo']}` "
+                     f"here (deterministic), so the CIs collapse to a point and the seeds are not independent "
+                     f"samples.")
+
+    # Best blending mode: lowest (censored) mean steps to 99 %, ties broken by more seeds reaching it, then AUC.
+    cands = [m for m in BLEND_MODES if m in per_mode]
+    best = None
+    if cands:
+        reached = [m for m in cands if per_mode[m]["steps_to_99pct"]["n_reached"] > 0]
+        if reached:
+            best = min(reached, key=lambda m: (per_mode[m]["steps_to_99pct"]["mean"],
+                                               -per_mode[m]["steps_to_99pct"]["n_reached"],
+                                               -per_mode[m]["auc"]["mean"]))
+            best_by = "steps_to_99pct"
+        else:
+            best = max(cands, key=lambda m: per_mode[m]["auc"]["mean"])
+            best_by = "auc"
+    return {
+        "algo": first["algo"], "env": first["env"], "x_unit": first["x_unit"], "n_runs": len(runs),
+        "seeds": seeds, "n_seeds": len(set(seeds)), "optimal_return": first["optimal_return"],
+        "budgets": budgets, "modes": modes, "stats": per_mode, "ratios": ratios, "curves": curves,
+        "best_blend": best, "best_by": best_by if best else None, "notes": notes, "runs": runs,
+        "first_run": min(runs, key=lambda r: (not (r["run_dir"] / "subpolicies.pt").is_file(), r["seed"],
+                                              str(r["run_dir"]))),
+        "subpolicies": first["subpolicies"],
+    }
+
+
+def aggregate(runs: list[dict]) -> list[dict]:
+    """Group ``runs`` (from :func:`collect_runs`) by ``(algo, env)`` and compute every statistic of the report.
+
+    Returns one dict per group, sorted by (algo, env), with keys ``algo``, ``env``, ``x_unit``, ``n_runs``,
+    ``seeds``, ``n_seeds``, ``optimal_return``, ``budgets``, ``modes`` (ordered), ``stats``
+    (``{mode: {"steps_to_99pct", "steps_to_95pct", "auc", "final_return": summary}}``, summaries as in
+    :func:`summarize_values`), ``ratios`` (``{"steps_to_99pct"|"steps_to_95pct": {mode: paired_ratio}}`` against
+    ``none``), ``curves`` (``{mode: {"x", "runs", "mean", "lo", "hi"}}``), ``best_blend`` and ``best_by``
+    (``"steps_to_99pct"``, or ``"auc"`` when no blending mode reached 99 %), ``notes`` (oddities found),
+    ``runs`` and ``first_run`` (the lowest-seed run holding sub-policies, used for the policy map).
+    """
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in runs:
+        groups.setdefault((r["algo"], r["env"]), []).append(r)
+    return [_group(groups[k]) for k in sorted(groups)]
+
+
+# --------------------------------------------------------------------------------------------------------------
+# plots
+# --------------------------------------------------------------------------------------------------------------
+
+_COLORS = {"none": "tab:gray", "value": "tab:blue", "value_corrected": "tab:orange", "log_policy": "tab:green",
+           "q_init": "tab:red", "q_sum": "tab:purple", "gpi": "tab:brown"}
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", name)
+
+
+def plot_curves(group: dict, path) -> Path:
+    """Mean return per mode vs x with a 95 % bootstrap band: full range (symlog) and zoom near the optimum."""
+    from matplotlib.figure import Figure
+
+    path = Path(path)
+    opt = group["optimal_return"]
+    thr = threshold(opt, 0.99)
+    fig = Figure(figsize=(12, 5.0), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, zoom in zip(axes, (False, True)):
+        drawn = {}
+        for mode, c in group["curves"].items():
+            same = next((m for m, (x, y) in drawn.items()
+                         if np.array_equal(x, c["x"]) and np.allclose(y, c["mean"], rtol=0, atol=1e-9)), None)
+            drawn[mode] = (c["x"], c["mean"])
+            style = (0, (4, 3)) if same else ":" if mode in ZERO_SHOT else "-"
+            color = _COLORS.get(mode)
+            ax.plot(c["x"], c["mean"], ls=style, color=color, lw=1.8, label=f"{mode} (= {same})" if same else mode)
+            if np.all(np.isfinite(c["lo"])):
+                ax.fill_between(c["x"], c["lo"], c["hi"], color=color, alpha=0.2, lw=0)
+        ax.axhline(opt, color="k", ls="--", lw=1, label=f"optimal ({opt:.2f})")
+        ax.axhline(thr, color="0.45", ls="--", lw=1, label=f"99 % threshold ({thr:.2f})")
+        ax.set_xlabel(group["x_unit"])
+        ax.grid(alpha=0.3)
+        if zoom:
+            ax.set_ylim(opt - ZOOM_BELOW, opt + ZOOM_ABOVE)
+            ax.set_title(f"zoom: y clipped to [optimal − {ZOOM_BELOW:.0f}, optimal + {ZOOM_ABOVE:.0f}]")
+        else:
+            ax.set_yscale("symlog", linthresh=10)
+            top = max(max(float(np.max(c["hi"] if np.all(np.isfinite(c["hi"])) else c["mean"]))
+                          for c in group["curves"].values()), opt)
+            ax.set_ylim(top=top + 0.5 * abs(top) + 10)
+            ax.set_title("full range (symlog y, linear in [−10, 10])")
+            ax.set_ylabel("expected return (greedy policy)")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 9), fontsize=9)
+    fig.suptitle(f"{group['algo']} on {group['env']}: mean over {group['n_runs']} run(s), "
+                 f"95 % bootstrap band")
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _map_walls():
+    """``{(row, col, action)}`` moves blocked by the Taxi-v4 map (interior walls and the grid's edge)."""
+    from gymnasium.envs.toy_text.taxi import MAP
+
+    blocked = set()
+    for r in range(5):
+        line = MAP[r + 1]
+        for c in range(5):
+            if r == 4:
+                blocked.add((r, c, 0))
+            if r == 0:
+                blocked.add((r, c, 1))
+            if c == 4 or line[2 * c + 2] == "|":
+                blocked.add((r, c, 2))
+            if c == 0 or line[2 * c] == "|":
+                blocked.add((r, c, 3))
+    return blocked
+
+
+@lru_cache(maxsize=1)
+def _illegal_table():
+    """``(S, A)`` bool: pick-up/drop-off that Taxi-v4 punishes as illegal (from the exact model)."""
+    from blend_rl.envs.taxi import build_taxi_model
+
+    model = build_taxi_model(1.0)
+    return (model.terms["illegal"][:, :, 0] != 0).numpy()
+
+
+def _policy_tables(run: dict):
+    """``[(label, (S, A) Q-table, return or None)]``: sub-policies, their Q-sum and the blended composite."""
+    import torch
+
+    from blend_rl.tabular.store import COMPOSITE_FILE, SUBPOLICY_FILE, load_composite
+
+    run_dir = run["run_dir"]
+    tables, missing = [], []
+    sub_ret = (run.get("subpolicies") or {}).get("returns", {})
+    modes = run["modes"]
+    if (run_dir / SUBPOLICY_FILE).is_file():
+        data = torch.load(run_dir / SUBPOLICY_FILE, map_location="cpu", weights_only=True)
+        q = data["q"].double()
+        for name, qi in zip(data["names"], q):
+            tables.append((f"sub-policy '{name}'", qi.numpy(), sub_ret.get(name, {}).get("full_reward")))
+        tables.append(("Q-sum of sub-policies (q_sum)", q.sum(0).numpy(), modes.get("q_sum", {}).get("final_return")))
+    else:
+        missing.append(f"no {SUBPOLICY_FILE}")
+    if (run_dir / COMPOSITE_FILE).is_file():
+        comp = load_composite(run_dir)
+        for mode in ("value", "value_corrected"):
+            if mode in comp:
+                tables.append((f"blended ({mode})", comp[mode].double().numpy(),
+                               modes.get(mode, {}).get("final_return")))
+                break
+        else:
+            missing.append("no value / value_corrected composite")
+    else:
+        missing.append(f"no {COMPOSITE_FILE}")
+    return tables, missing
+
+
+def plot_policy_map(run: dict, path, passenger: str = "R", destination: str = "B") -> tuple[Path | None, list]:
+    """Greedy action per taxi cell for one passenger location (``R``/``G``/``Y``/``B``/``taxi``) and destination.
+
+    One panel per sub-policy, the Q-sum and the blended policy; red arrows drive into a wall, orange letters are
+    illegal pick-ups/drop-offs. Returns ``(path or None if there is nothing to draw, problems)``.
+    """
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    from blend_rl.envs.taxi import encode_state
+
+    pas = IN_TAXI if passenger == "taxi" else LOCATIONS[passenger]
+    dest = LOCATIONS[destination]
+    tables, missing = _policy_tables(run)
+    if not tables:
+        return None, missing
+    blocked = _map_walls()
+    illegal = _illegal_table()
+    from gymnasium.envs.toy_text.taxi import MAP
+
+    n = len(tables)
+    fig = Figure(figsize=(3.1 * n + 0.4, 4.4), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, n))
+    arrow = {0: (0, 1), 1: (0, -1), 2: (1, 0), 3: (-1, 0)}  # (dx, dy) in data coords, y grows downwards
+    loc_colors = ("#e41a1c", "#4daf4a", "#d4b000", "#377eb8")
+    for ax, (label, q, ret) in zip(axes, tables):
+        ax.set_xlim(-0.05, 5.05)
+        ax.set_ylim(5.05, -0.05)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        for i, ((r, c), name) in enumerate(zip(LOCATION_CELLS, LOCATIONS)):
+            ax.add_patch(Rectangle((c, r), 1, 1, color=loc_colors[i], alpha=0.18, lw=0))
+            ax.text(c + 0.06, r + 0.08, name, fontsize=8, color=loc_colors[i], va="top", ha="left",
+                    fontweight="bold")
+        if pas != IN_TAXI:
+            r, c = LOCATION_CELLS[pas]
+            ax.add_patch(Rectangle((c + 0.04, r + 0.04), 0.92, 0.92, fill=False, ec="magenta", lw=2, ls="--"))
+        r, c = LOCATION_CELLS[dest]
+        ax.add_patch(Rectangle((c + 0.08, r + 0.08), 0.84, 0.84, fill=False, ec="green", lw=2))
+        for k in range(1, 5):
+            ax.plot([k, k], [0, 5], color="0.85", lw=0.6)
+            ax.plot([0, 5], [k, k], color="0.85", lw=0.6)
+        ax.add_patch(Rectangle((0, 0), 5, 5, fill=False, ec="k", lw=3))
+        for r in range(5):
+            for c in range(4):
+                if MAP[r + 1][2 * c + 2] == "|":
+                    ax.plot([c + 1, c + 1], [r, r + 1], color="k", lw=3, solid_capstyle="butt")
+        n_wall = n_illegal = 0
+        for r in range(5):
+            for c in range(5):
+                s = encode_state(r, c, pas, dest)
+                a = int(np.argmax(q[s]))
+                if a in arrow:
+                    bad = (r, c, a) in blocked
+                    n_wall += bad
+                    dx, dy = arrow[a]
+                    color = "red" if bad else "k"
+                    ax.annotate("", xy=(c + 0.5 + 0.3 * dx, r + 0.5 + 0.3 * dy),
+                                xytext=(c + 0.5 - 0.3 * dx, r + 0.5 - 0.3 * dy),
+                                arrowprops={"arrowstyle": "-|>", "color": color, "lw": 2.2 if bad else 1.5})
+                else:
+                    bad = bool(illegal[s, a])
+                    n_illegal += bad
+                    ax.text(c + 0.5, r + 0.5, "P" if a == 4 else "D", ha="center", va="center", fontsize=13,
+                            fontweight="bold", color="darkorange" if bad else "k")
+        title = label if ret is None else f"{label}\nreturn {ret:.1f}"
+        ax.set_title(f"{title}\n{n_wall} into a wall, {n_illegal} illegal P/D", fontsize=9)
+    where = "in the taxi" if pas == IN_TAXI else f"at {passenger}"
+    fig.suptitle(f"{run['algo']} on {run['env']}, seed {run['seed']}: greedy action per taxi cell", fontsize=11)
+    fig.supxlabel(f"passenger {where} (dashed magenta), destination {destination} (green); P/D = pick-up/drop-off; "
+                  f"red = drives into a wall, orange = illegal pick-up/drop-off", fontsize=9)
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    return path, missing
+
+
+# --------------------------------------------------------------------------------------------------------------
+# markdown
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _num(v) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    v = float(v)
+    if abs(v) >= 1000:
+        return f"{v:,.0f}"
+    if abs(v) >= 100:
+        return f"{v:.1f}"
+    return f"{v:.3f}" if v != int(v) else f"{int(v)}"
+
+
+def _ci(ci) -> str:
+    lo, hi = ci
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return ""
+    return f" [{_num(lo)}, {_num(hi)}]"
+
+
+def _stat(s: dict, which: str) -> str:
+    bound = "≥" if s[f"{which}_bound"] else ""
+    return f"{bound}{_num(s[which])}{_ci(s[f'{which}_ci'])}"
+
+
+def _per_seed(values) -> str:
+    return ", ".join("never" if v is None else _num(v) for v in values)
+
+
+RATIO_TEXT = ("Ratio of means, mean(mode) / mean(none) over the seeds both ran, with a paired 95 % bootstrap CI "
+              "over seeds; < 1 means fewer steps than learning from scratch. Never-reached seeds are censored at "
+              "the budget: `≥` marks a lower bound (the mode was censored), `≤` an upper bound (`none` was "
+              "censored), `?` both (the true ratio can be either side); `–` when neither ever reached it. The "
+              "per-seed counts compare each seed's own pair and need no censoring assumption.")
+
+
+def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_note: str) -> list[str]:
+    unit = g["x_unit"]
+    opt = g["optimal_return"]
+    budget = "/".join(f"{b:,}" for b in g["budgets"])
+    lines = [f"## `{g['algo']}` on `{g['env']}`", ""]
+    seeds = ", ".join(str(s) for s in sorted(set(g["seeds"])))
+    lines.append(f"- seeds: **{g['n_seeds']}** ({seeds})" + (f" in {g['n_runs']} runs" if g["n_runs"] != g["n_seeds"]
+                                                          else ""))
+    lines.append(f"- optimal return: **{opt:.3f}**; 99 % threshold {threshold(opt, 0.99):.3f}, 95 % threshold "
+                 f"{threshold(opt, 0.95):.3f}")
+    lines.append(f"- budget: {budget} {unit} per composite learner (x axis: {unit})")
+    sub = g["subpolicies"]
+    if sub:
+        lines.append(f"- sub-policies ({', '.join(sub.get('names', []))}): {sub.get('source')}, "
+                     f"{sub.get('algo')}, {sub.get('steps'):,} {unit} each (not counted in the x axis)")
+    st = g["stats"]
+    if g["best_blend"]:
+        b = g["best_blend"]
+        s99 = st[b]["steps_to_99pct"]
+        if g["best_by"] == "steps_to_99pct":
+            text = (f"- **best blending mode: `{b}`** (lowest mean steps to 99 % among "
+                    f"{', '.join(f'`{m}`' for m in BLEND_MODES if m in st)}: {_stat(s99, 'mean')} {unit}, "
+                    f"reached in {s99['n_reached']}/{s99['n']} seeds)")
+            r = g["ratios"].get("steps_to_99pct", {}).get(b)
+            if r:
+                text += f"; vs `none`: ratio {_ratio_text(r)}, {r['verdict']}"
+        else:
+            text = (f"- **best blending mode: `{b}`** by mean AUC ({_num(st[b]['auc']['mean'])}); no blending mode "
+                    f"reached 99 % within the budget in any seed")
+        lines.append(text)
+    else:
+        lines.append("- no blending mode (value, value_corrected, log_policy) in these runs")
+    for note in g["notes"]:
+        lines.append(f"- note: {note}")
+    lines.append("")
+
+    lines += [f"### Per-mode results ({unit})", "",
+              ("| mode | 99 % reached | 99 % mean [CI] | 99 % IQM [CI] | 95 % reached | 95 % mean [CI] | "
+               "95 % IQM [CI] | AUC mean [CI] | AUC IQM [CI] | final return mean [CI] | final IQM |"),
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for mode in g["modes"]:
+        e = st[mode]
+        s99, s95 = e["steps_to_99pct"], e["steps_to_95pct"]
+        label = f"`{mode}`" + (" (zero-shot)" if mode in ZERO_SHOT else "")
+        lines.append(f"| {label} | {s99['n_reached']}/{s99['n']} | {_stat(s99, 'mean')} | {_stat(s99, 'iqm')} | "
+                     f"{s95['n_reached']}/{s95['n']} | {_stat(s95, 'mean')} | {_stat(s95, 'iqm')} | "
+                     f"{_stat(e['auc'], 'mean')} | {_stat(e['auc'], 'iqm')} | "
+                     f"{_stat(e['final_return'], 'mean')} | {_num(e['final_return']['iqm'])} |")
+    order = ", ".join(str(r["seed"]) for r in g["runs"])
+    lines += ["", f"Per-seed steps to threshold (run order: seeds {order}; `never` = not reached within the budget):",
+              "", "| mode | to 99 % | to 95 % |", "|---|---|---|"]
+    for mode in g["modes"]:
+        e = st[mode]
+        lines.append(f"| `{mode}` | {_per_seed(e['steps_to_99pct']['values'])} | "
+                     f"{_per_seed(e['steps_to_95pct']['values'])} |")
+    gaps = {m: st[m]["potential_gap"] for m in g["modes"] if "potential_gap" in st[m]}
+    if gaps:
+        lines += ["", "Potential gap (mean over seeds of E_start |Φ − V*|): "
+                  + ", ".join(f"`{m}` {v:.3f}" for m, v in gaps.items())]
+    lines.append("")
+
+    lines += ["### Ratio of steps-to-threshold to `none` (paired per seed)", ""]
+    if not any(g["ratios"].values()):
+        lines += ["No run of this group has both `none` and another mode: no paired ratios.", ""]
+    else:
+        lines += [RATIO_TEXT, "",
+                  ("| mode | threshold | ratio [95 % CI] | CI excludes 1? | censored seeds (mode / none) | "
+                   "per seed: faster / slower / tie / neither reached | verdict |"),
+                  "|---|---|---|---|---|---|---|"]
+        for key, _, label in THRESHOLDS:
+            for mode, r in g["ratios"].get(key, {}).items():
+                none_info = r["censored_num"] == r["n"] and r["censored_den"] == r["n"]
+                ex = "n/a" if r["excludes_one"] is None or none_info else ("yes" if r["excludes_one"] else "no")
+                ps = r["per_seed"]
+                name = f"`{mode}`" + (" (zero-shot)" if mode in ZERO_SHOT else "")
+                lines.append(f"| {name} | {label} | {'–' if none_info else _ratio_text(r)} | {ex} | "
+                             f"{r['censored_num']} / {r['censored_den']} of {r['n']} | {ps['faster']} / "
+                             f"{ps['slower']} / {ps['tie']} / {ps['unknown']} | {r['verdict']} |")
+        lines.append("")
+
+    lines += ["### Figures", ""]
+    if curve_png:
+        lines += [f"![learning curves]({curve_png})", "",
+                  (f"*Learning curves ({curve_png}): mean exact return of each mode's greedy policy over "
+                  f"{g['n_runs']} run(s), shaded 95 % bootstrap CI across seeds; dashed black: optimal return, "
+                  f"dashed grey: 99 % threshold; dotted: zero-shot modes; coloured dashes: a mode whose mean curve "
+                  f"equals an earlier one's (named in the legend). Left: full range on a symlog y axis "
+                  f"(linear within ±10), since early returns near −20 000 would squash everything else. Right: y "
+                  f"clipped to [optimal − {ZOOM_BELOW:.0f}, optimal + {ZOOM_ABOVE:.0f}], curves below it leave "
+                  f"the panel.*"), ""]
+    else:
+        lines += ["No curves.csv in these runs: no learning-curve plot.", ""]
+    if map_png:
+        lines += [f"![policy map]({map_png})", "", f"*Policy map ({map_png}): {map_note}*", ""]
+    else:
+        lines += [f"No policy map: {map_note}", ""]
+    return lines
+
+
+def _ratio_text(r: dict) -> str:
+    mark = {"exact": "", "lower": "≥", "upper": "≤", "unknown": "?"}[r["kind"]]
+    return f"{mark}{_num(r['ratio'])}{_ci(r['ci'])}"
+
+
+def _header(root: Path, runs: list, groups: list, skipped: list) -> list[str]:
+    lines = ["# Taxi blending report", "",
+             f"Source: `{root}`: {len(runs)} run(s) in {len(groups)} (algo, env) group(s).", "",
+             ("How to read it: steps to 99 % / 95 % are the first evaluation point where the greedy policy's exact "
+             "expected return reaches that fraction of the optimal return (`blend_rl.curves.threshold`). "
+             "IQM = interquartile mean (`scipy.stats.trim_mean(x, 0.25)`; with fewer than 4 seeds it trims nothing "
+             "and equals the mean). [CI] = 95 % percentile bootstrap over seeds (`scipy.stats.bootstrap`, "
+             f"{N_RESAMPLES:,} resamples); with few seeds these intervals are optimistic, with one seed none is "
+             "given. **Censoring:** a threshold never reached within the budget counts as the budget and the "
+             "statistic is then a lower bound, marked `≥` (its CI too is a CI of the bound); `reached` counts the "
+             "seeds that actually reached it. The IQM loses its `≥` when all censored seeds fall in the trimmed "
+             "top quarter. Zero-shot modes (q_sum, gpi) do not learn: their curves are flat and their steps are "
+             "0 or never."), ""]
+    if skipped:
+        lines += ["Problems while reading runs:", ""] + [f"- {s}" for s in skipped] + [""]
+    return lines
+
+
+def write_report(root, out=None, *, passenger: str = "R", destination: str = "B") -> Path:
+    """Write ``report.md`` and the PNGs for the runs below ``root`` into ``out`` (default ``root``).
+
+    ``passenger`` (``R``/``G``/``Y``/``B``/``taxi``) and ``destination`` (``R``/``G``/``Y``/``B``) fix the state
+    slice drawn in the policy maps. Returns the path of ``report.md``.
+
+    Raises:
+        NoRunsError: no readable ``metrics.json`` below ``root``.
+        ValueError: an invalid passenger / destination.
+    """
+    if passenger not in (*LOCATIONS, "taxi"):
+        raise BlendError(f"passenger must be one of {[*LOCATIONS, 'taxi']}, got {passenger!r}")
+    if destination not in LOCATIONS:
+        raise BlendError(f"destination must be one of {list(LOCATIONS)}, got {destination!r}")
+    if passenger == destination:
+        raise BlendError(f"passenger and destination are both {passenger}: Taxi never visits such states (the "
+                         f"episode ends on delivery); pick a different destination")
+    root = Path(root)
+    if not root.is_dir():
+        raise NoRunsError(f"{root} is not a folder")
+    runs, skipped = _collect(root)
+    if not runs:
+        extra = f" ({len(skipped)} unreadable: {'; '.join(skipped)})" if skipped else ""
+        raise NoRunsError(f"no metrics.json found anywhere below {root}{extra}. Produce runs with e.g. "
+                          f"`python train.py -m seed=0,1,2 hydra.sweep.dir={root}`.")
+    out = Path(out) if out is not None else root
+    out.mkdir(parents=True, exist_ok=True)
+    groups = aggregate(runs)
+    lines = _header(root, runs, groups, skipped)
+    for g in groups:
+        stem = f"{_safe(g['algo'])}_{_safe(g['env'])}"
+        curve_png = None
+        if g["curves"]:
+            curve_png = plot_curves(g, out / f"curves_{stem}.png").name
+        first = g["first_run"]
+        where = "in the taxi" if passenger == "taxi" else f"waiting at {passenger}"
+        try:
+            map_path, missing = plot_policy_map(first, out / f"policy_map_{stem}.png", passenger, destination)
+        except (OSError, RuntimeError, ValueError, KeyError, pickle.UnpicklingError) as exc:  # unreadable tables
+            map_path, missing = None, [f"could not read the Q-tables ({type(exc).__name__}: {exc})"]
+        if map_path is not None:
+            map_note = (f"greedy action in each taxi cell of seed {first['seed']} (`{first['run_dir']}`), passenger "
+                        f"{where}, destination {destination}; arrows are moves, P/D pick-up/drop-off; red arrows "
+                        f"drive into a wall (no move, wall penalty), orange letters are illegal pick-ups/drop-offs. "
+                        f"Panels: each sub-policy, the naive Q-sum (argmax of Σ Q_i, i.e. the average's argmax), "
+                        f"the blended composite; titles give each policy's exact return on the full reward.")
+            if missing:
+                map_note += " Missing: " + "; ".join(missing) + "."
+            map_png = map_path.name
+        else:
+            map_note, map_png = "; ".join(missing) + f" in `{first['run_dir']}`.", None
+        lines += _group_markdown(g, curve_png, map_png, map_note)
+    path = out / "report.md"
+    path.write_text("\n".join(lines).rstrip() + "\n")
+    return path
+
+
+def main(argv=None) -> int:
+    """Command line: ``python -m blend_rl.report ROOT [--out DIR] [--passenger P] [--destination D]``.
+
+    Prints the markdown to stdout. Returns (and exits with) 0 on success, 2 on an input error such as a folder
+    without any ``metrics.json``.
+    """
+    parser = argparse.ArgumentParser(prog="python -m blend_rl.report", description=__doc__.split("\n\n")[0])
+    parser.add_argument("root", help="multirun folder (searched recursively for metrics.json)")
+    parser.add_argument("--out", default=None, help="output folder for report.md and PNGs (default: ROOT)")
+    parser.add_argument("--passenger", default="R", choices=[*LOCATIONS, "taxi"],
+                        help="passenger location in the policy maps (default R; 'taxi' = already picked up)")
+    parser.add_argument("--destination", default="B", choices=list(LOCATIONS),
+                        help="destination in the policy maps (default B)")
+    args = parser.parse_args(argv)
+    try:
+        path = write_report(args.root, args.out, passenger=args.passenger, destination=args.destination)
+    except BlendError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(path.read_text())
+    print(f"report written to {path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

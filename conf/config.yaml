@@ -1,0 +1,27 @@
+# blend_rl root config. Every run: python train.py [experiment=NAME] [group=option] [key=value ...]
+defaults:
+  - base_config              # structured schema (blend_rl/config.py): typed keys, unknown keys rejected
+  - _self_                   # values below, then the groups and the experiment override them
+  - env: taxi                # environment and its reward split into sub-rewards (conf/env/)
+  - algo: tabular_soft_q     # learner for sub-policies and composite (conf/algo/)
+  - shaping: all             # composition modes to learn/compare (conf/shaping/)
+  - logger: tensorboard      # where scalars go (conf/logger/)
+  - experiment: taxi_blend   # what to run (conf/experiment/); sets the groups above to a tested combination
+
+experiment_name: taxi_blend  # which experiment runner blend_rl.run dispatches to (set by the experiment file)
+seed: 0                      # master seed: same seed + same config = identical curves
+device: cpu                  # torch device for model-based tensors (cpu or cuda); tabular Q-learning is numpy
+threads: 1                   # torch intra-op threads; keep 1 in sweeps (OpenMP collapses when jobs share cores)
+progress: true               # show a tqdm progress bar on stderr
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}                 # one folder per run
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}                # one folder per sweep ...
+    subdir: ${hydra.job.num}_${hydra.job.override_dirname}       # ... and a subfolder per job
+  job:
+    chdir: false             # runs keep the launch directory as cwd; outputs go to the run folder explicitly
+    config:
+      override_dirname:
+        exclude_keys: [hydra.launcher.n_jobs]

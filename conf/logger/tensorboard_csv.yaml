@@ -1,0 +1,7 @@
+# TensorBoard event files plus a flat scalars.csv (tag,step,value) for scripts.
+defaults:
+  - /schema/logger@_here_: logger
+  - _self_
+
+backends: [tensorboard, csv] # scalar sinks: tensorboard (event files) and/or csv (scalars.csv)
+flush_secs: 10               # seconds between TensorBoard flushes

@@ -1,0 +1,7 @@
+# Potential-based shaping r + gamma*Phi(s') - Phi(s), Phi = sum_i V_i (thesis Eq. 4.5).
+defaults:
+  - /schema/shaping@_here_: shaping
+  - _self_
+
+modes: [value]               # composition mode(s) to run; see blend_rl/shaping/potentials.py
+subpolicies: null            # run folder to load sub-policies from (its subpolicies.pt); null = train them here
