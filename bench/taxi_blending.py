@@ -30,7 +30,7 @@ sys.path.insert(0, str(REPO))
 from blend_rl.config import register_configs  # noqa: E402
 from blend_rl.curves import steps_to, threshold  # noqa: E402
 from blend_rl.envs.taxi import SubRewards  # noqa: E402
-from blend_rl.experiments.taxi_blend import blend, make_model  # noqa: E402
+from blend_rl.experiments.taxi_blend import blend, make_model, write_run  # noqa: E402
 from blend_rl.report import iqm, paired_ratio  # noqa: E402
 from blend_rl.shaping.potentials import MODES  # noqa: E402
 from blend_rl.tabular.algos import make_tabular_algo  # noqa: E402
@@ -45,13 +45,31 @@ def config(overrides):
         return compose(config_name="config", overrides=overrides)
 
 
-def measure(cfg, seeds, fraction):
+def exact_subpolicies(cfg):
+    """Sub-policies solved exactly by soft value iteration, to separate sub-policy quality from the blending."""
+    vi = config(["env=" + cfg.env.name, "algo=soft_vi", "progress=false"])
+    model = make_model(vi.env)
+    split = SubRewards(OmegaConf.to_container(vi.env.subrewards), model)
+    res = blend(vi, model, split, make_tabular_algo(vi.algo, model), [0], ["value"])
+    return res.subpolicies[0]
+
+
+def measure(cfg, seeds, fraction, loaded=None, out: Path | None = None):
+    """Steps to the threshold per mode and seed; with ``out``, also one run folder per seed for the report."""
     model = make_model(cfg.env)
     split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
     algo = make_tabular_algo(cfg.algo, model)
     t0 = time.perf_counter()
-    res = blend(cfg, model, split, algo, seeds, list(MODES))
+    res = blend(cfg, model, split, algo, seeds, list(MODES), loaded=loaded)
     elapsed = time.perf_counter() - t0
+    if out is not None:
+        for seed in seeds:
+            run_dir = out / f"{algo.name}_{cfg.env.name}" / f"seed{seed}"
+            (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
+            seed_cfg = cfg.copy()
+            seed_cfg.seed = seed
+            OmegaConf.save(seed_cfg, run_dir / ".hydra" / "config.yaml")
+            write_run(run_dir, seed_cfg, model, split, algo, res, seed, list(MODES), "trained", elapsed)
     target = threshold(optimal_return(model, model.reward()), fraction)
     steps = {m: [steps_to(res.x, res.curves[s, m], target) for s in seeds] for m in MODES}
     return steps, algo.composite_budget, algo.subpolicy_budget, elapsed
@@ -88,6 +106,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--quick", action="store_true", help="small budgets, to check the script runs")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="also write one run folder per seed here (then: python -m blend_rl.report OUT)")
     args = ap.parse_args(argv)
     seeds = list(range(args.seeds))
     quick = ["algo.steps=20000", "algo.subpolicy_steps=50000"] if args.quick else []
@@ -95,7 +115,7 @@ def main(argv=None):
     for name, exp, fraction, target_ratio in (("deterministic Taxi", "taxi_blend", 0.99, 1 / 2),
                                               ("Taxi, 10 % noise", "taxi_blend_noisy", 0.95, 1 / 3)):
         cfg = config([f"experiment={exp}", "progress=false"] + quick)
-        steps, budget, sub_budget, el = measure(cfg, seeds, fraction)
+        steps, budget, sub_budget, el = measure(cfg, seeds, fraction, out=args.out)
         ratios = table(f"tabular soft Q-learning, {name} ({len(seeds)} seeds, sub-policies {sub_budget} steps "
                        f"each, not counted; {el:.0f} s)", steps, budget, fraction, "env steps")
         mode, r = best(ratios)
@@ -103,9 +123,16 @@ def main(argv=None):
         claims.append(f"{name}: best blending mode {mode} needs {r['ratio']:.2f}x the steps of none "
                       f"(CI [{r['ci'][0]:.2f}, {r['ci'][1]:.2f}], {r['kind']}); claim <= {target_ratio:.2f} with CI "
                       f"excluding 1: {'MET' if ok else 'NOT MET'}")
+        # The same composite learners on *exact* sub-policies: how much of the result is sub-policy quality?
+        steps_x, _, _, el = measure(cfg, seeds, fraction, loaded=exact_subpolicies(cfg))
+        ratios_x = table(f"same, sub-policies exact (soft VI) instead of learned ({el:.0f} s)", steps_x, budget,
+                         fraction, "env steps")
+        mode, r = best(ratios_x)
+        claims.append(f"{name}, exact sub-policies: best blending mode {mode} needs {r['ratio']:.2f}x the steps of "
+                      f"none (CI [{r['ci'][0]:.2f}, {r['ci'][1]:.2f}], {r['kind']})")
         vi = config([f"experiment={exp}", "algo=soft_vi", "progress=false"] if exp == "taxi_blend" else
                     ["env=taxi_noisy", "algo=soft_vi", "progress=false"])
-        vsteps, vbudget, _, _ = measure(vi, [0], 0.99)
+        vsteps, vbudget, _, _ = measure(vi, [0], 0.99, out=args.out)
         table(f"soft value iteration, {name} (exact, seed-independent)", vsteps, vbudget, 0.99, "iterations")
         vbest = min((vsteps[m][0] if vsteps[m][0] is not None else 10**9, m) for m in BLENDING)
         claims.append(f"{name}: soft VI best blending mode {vbest[1]} reaches 99 % in "

@@ -134,14 +134,11 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
 
 def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     """Run the experiment described by ``cfg`` into ``run_dir``; returns the ``metrics.json`` content."""
-    run_dir = Path(run_dir)
     modes = check_modes(cfg.shaping.modes)
     model = make_model(cfg.env, cfg.device)
     split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
     algo = make_tabular_algo(cfg.algo, model)
-    full = model.reward()
-    optimal = optimal_return(model, full)
-    seed = int(cfg.seed)
+    optimal = optimal_return(model, model.reward())
     loaded = None
     if cfg.shaping.subpolicies is not None and any(m != "none" for m in modes):
         loaded = load_subpolicies(cfg.shaping.subpolicies, names=split.names, signature=model.signature(),
@@ -159,9 +156,31 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
             logger.scalar(f"eval/return/{mode}", r, x)
             logger.scalar(f"eval/return_frac/{mode}", r / abs(optimal), x)
 
-    result = blend(cfg, model, split, algo, [seed], modes, loaded=loaded, bar=bar, on_eval=log_eval)
+    result = blend(cfg, model, split, algo, [int(cfg.seed)], modes, loaded=loaded, bar=bar, on_eval=log_eval)
     bar.close()
-    elapsed = time.perf_counter() - t_start
+    source = "trained" if loaded is None else str(cfg.shaping.subpolicies)
+    return write_run(run_dir, cfg, model, split, algo, result, int(cfg.seed), modes, source,
+                     time.perf_counter() - t_start, logger)
+
+
+def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, modes, source: str,
+              elapsed: float, logger: Logger | None = None) -> dict:
+    """Write one seed of ``result`` as a run folder (metrics.json, curves.csv, tables, scalars); returns metrics.
+
+    ``logger`` already holds the live evaluation scalars of a Hydra run; without one (a benchmark writing many seeds
+    after the fact) a fresh logger gets the curves too.
+    """
+    run_dir = Path(run_dir)
+    full = model.reward()
+    optimal = optimal_return(model, full)
+    learning = [m for m in modes if m in LEARNING_MODES]
+    live = logger is not None
+    logger = logger if live else Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
+    if not live:
+        for mode in learning:
+            for x, r in zip(result.x, result.curves[seed, mode]):
+                logger.scalar(f"eval/return/{mode}", r, int(x))
+                logger.scalar(f"eval/return_frac/{mode}", r / abs(optimal), int(x))
     rate_tag = "time/steps_per_s" if algo.x_unit == "steps" else "time/iterations_per_s"
     for x, rate in result.rates:
         logger.scalar(rate_tag, rate, x)
@@ -177,8 +196,8 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
             returns[name] = {"own_reward": own, "full_reward": policy_return(model, full, act).item()}
             logger.scalar(f"train/sub/{name}/return", own, subs.steps)
             logger.scalar(f"train/sub/{name}/full_return", returns[name]["full_reward"], subs.steps)
-        sub_info = {"source": "trained" if loaded is None else str(cfg.shaping.subpolicies), "algo": subs.algo,
-                    "steps": subs.steps, "names": subs.names, "returns": returns}
+        sub_info = {"source": source, "algo": subs.algo, "steps": subs.steps, "names": subs.names,
+                    "returns": returns}
     if learning:
         save_composite(run_dir, learning, torch.stack([result.q[seed, m] for m in learning]))
     for mode in (m for m in modes if m in ZERO_SHOT_MODES):
