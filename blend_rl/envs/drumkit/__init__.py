@@ -1,0 +1,52 @@
+"""Simulated robot drumming: WAM arm + drum kit (MuJoCo), scores, hit detection and the ``blend_rl/DrumKit-v0`` env.
+
+Importing this package registers ``blend_rl/DrumKit-v0`` with gymnasium (the env module itself, and with it
+MuJoCo, is only imported by ``gym.make`` or on first access of a re-exported name)::
+
+    import gymnasium as gym
+    import blend_rl.envs.drumkit  # noqa: F401  (registration)
+    env = gym.make("blend_rl/DrumKit-v0", dof=4, score=[[0.0, "snare", 100], [0.5, "tom", 90]])
+
+or, without the import, ``gym.make("blend_rl.envs.drumkit:blend_rl/DrumKit-v0")``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import gymnasium as gym
+
+ENV_ID = "blend_rl/DrumKit-v0"
+
+if ENV_ID not in gym.registry:
+    # No max_episode_steps: the env truncates itself at score end + tail (score lengths vary).
+    gym.register(id=ENV_ID, entry_point="blend_rl.envs.drumkit.env:DrumKitEnv")
+
+_EXPORTS = {
+    "DrumKitEnv": "env",
+    "DrumKitConfig": "env",
+    "REWARD_TERMS": "env",
+    "DEFAULT_REWARD_WEIGHTS": "env",
+    "Hit": "hits",
+    "HitDetector": "hits",
+    "read_hits_csv": "hits",
+    "write_hits_csv": "hits",
+    "speed_to_velocity": "hits",
+    "velocity_to_speed": "hits",
+}
+
+__all__ = ["ENV_ID", *_EXPORTS]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -1,0 +1,247 @@
+"""``ValueShaping``: the blending method as a TorchRL ``Transform``, for neural sub-policies.
+
+Given frozen sub-policies with soft values ``V_i`` and log-policies ``log pi_i``, the transform rewrites the reward:
+
+* ``value``:           ``r + gamma (1 - terminated) Phi(s') - Phi(s)``,  ``Phi = sum_i V_i``;
+* ``value_corrected``: the same with ``Phi = sum_i V_i - (n - 1) V_0``, ``V_0`` the soft value of the zero reward
+  (each ``V_i`` carries its own entropy bonus; ``n - 1`` copies too many are removed);
+* ``log_policy``:      ``sum_i alpha_i log pi_i(a|s)`` in place of ``r`` (thesis Eq. 4.4).
+
+``Phi`` is 0 at terminal states and bootstrapped through time-limit truncation (only ``terminated`` masks it).
+
+It works in two places, with the same numbers:
+
+* in the env (``TransformedEnv(env, ValueShaping(...))``, collector side): ``_step`` shapes every transition;
+* on replay-buffer samples (``buffer.append_transform(ValueShaping(...))``): the raw reward is stored and shaped
+  on sample, so the potential can change without refilling the buffer.
+
+The raw reward is kept under ``raw_reward_key`` and the potential terms under ``("shaping", ...)`` so that they can
+be logged separately. Sub-policy networks are held outside the module tree: they are never trainable parameters
+and never end up in the composite's ``state_dict`` or checkpoints.
+
+Soft values come from :class:`SoftValue` objects: :class:`DiscreteSoftQValue` (soft Q-learning:
+``V = alpha logsumexp(Q / alpha)``) and :class:`SACSoftValue` (SAC: ``V(s) = E_{a~pi}[min_k Q_k(s, a) - alpha
+log pi(a|s)]`` from ``K`` action samples drawn with *fixed* noise, so that ``Phi`` is a deterministic function of
+the state, as potential-based shaping requires).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Protocol, Sequence
+
+import torch
+from tensordict import TensorDictBase
+from torch import Tensor
+from torchrl.data import Composite, Unbounded
+from torchrl.envs.transforms import Transform
+
+SHAPING_MODES = ("value", "value_corrected", "log_policy")
+
+
+class SoftValue(Protocol):
+    """A frozen MaxEnt sub-policy seen through its soft value and its log-policy."""
+
+    alpha: float
+
+    def value(self, obs: Tensor) -> Tensor:
+        """``V(s)``, shape ``obs.shape[:-1]``."""
+
+    def log_prob(self, obs: Tensor, action: Tensor) -> Tensor:
+        """``log pi(a|s)``, shape ``obs.shape[:-1]``."""
+
+
+class DiscreteSoftQValue:
+    """Soft values of a discrete soft-Q network ``q_fn(obs) -> (..., A)``.
+
+    Actions may be indices (``(...,)`` or ``(..., 1)``) or one-hot (``(..., A)``, TorchRL's default for discrete
+    specs).
+    """
+
+    def __init__(self, q_fn: Callable[[Tensor], Tensor], alpha: float):
+        self.q_fn, self.alpha = q_fn, float(alpha)
+
+    def value(self, obs):
+        return self.alpha * torch.logsumexp(self.q_fn(obs) / self.alpha, dim=-1)
+
+    def log_prob(self, obs, action):
+        logp = torch.log_softmax(self.q_fn(obs) / self.alpha, dim=-1)  # never log(softmax): it underflows
+        if action.shape == logp.shape:  # one-hot
+            return (logp * action.to(logp.dtype)).sum(-1)
+        index = action.long()
+        if index.shape != logp.shape[:-1]:
+            index = index.reshape(logp.shape[:-1])
+        return logp.gather(-1, index[..., None])[..., 0]
+
+
+def _fixed_noise_actions(dist, eps: Tensor) -> tuple[Tensor, Tensor]:
+    """Actions ``(K, ..., d)`` and their log-probabilities ``(K, ...)`` from base noise ``eps`` ``(K, d)``.
+
+    Supports a (tanh-)transformed Normal, as TorchRL's ``TanhNormal``, and a plain (Independent) Normal. The noise is
+    the same for every state, which makes the Monte-Carlo value a deterministic function of the state.
+    """
+    base = getattr(dist, "base_dist", dist)
+    transforms = getattr(dist, "transforms", [])
+    mean, std = base.mean, base.stddev
+    shape = (eps.shape[0],) + (1,) * (mean.dim() - 1) + (eps.shape[-1],)
+    x = mean.unsqueeze(0) + std.unsqueeze(0) * eps.reshape(shape)
+    logp = base.log_prob(x)
+    y = x
+    for t in transforms:
+        y_next = t(y)
+        ladj = t.log_abs_det_jacobian(y, y_next)
+        logp = logp - (ladj.sum(-1) if ladj.dim() == logp.dim() + 1 else ladj)
+        y = y_next
+    return y, logp
+
+
+class SACSoftValue:
+    """Soft values of a SAC sub-policy.
+
+    Args:
+        dist_fn: ``obs -> torch.distributions.Distribution`` over actions (the actor).
+        q_fn: ``(obs, action) -> (...,)`` the critic (the minimum over the twin critics).
+        alpha: the sub-policy's (fixed) temperature.
+        n_samples: ``K``, the number of action samples in ``V(s) = mean_j [Q(s, a_j) - alpha log pi(a_j|s)]``.
+        action_dim: action dimension (for the fixed noise).
+        seed: seed of the fixed base noise.
+    """
+
+    def __init__(self, dist_fn, q_fn, alpha: float, n_samples: int, action_dim: int, seed: int = 0):
+        if n_samples < 1:
+            raise ValueError(f"SACSoftValue needs n_samples >= 1 (got {n_samples})")
+        self.dist_fn, self.q_fn, self.alpha = dist_fn, q_fn, float(alpha)
+        g = torch.Generator().manual_seed(seed)
+        self.eps = torch.randn(n_samples, action_dim, generator=g)
+
+    def value(self, obs):
+        dist = self.dist_fn(obs)
+        actions, logp = _fixed_noise_actions(dist, self.eps.to(obs.device, obs.dtype))
+        K = actions.shape[0]
+        obs_k = obs.unsqueeze(0).expand(K, *obs.shape)
+        q = self.q_fn(obs_k, actions)
+        return (q - self.alpha * logp).mean(0)
+
+    def log_prob(self, obs, action):
+        dist = self.dist_fn(obs)
+        if hasattr(dist, "transforms") and dist.transforms:
+            # log-prob of a squashed action: invert the squashing (clamped away from +-1 for stability)
+            x = action.clamp(-1 + 1e-6, 1 - 1e-6)
+            for t in reversed(dist.transforms):
+                x = t.inv(x)
+            y, logp = x, dist.base_dist.log_prob(x)
+            for t in dist.transforms:
+                y_next = t(y)
+                ladj = t.log_abs_det_jacobian(y, y_next)
+                logp = logp - (ladj.sum(-1) if ladj.dim() == logp.dim() + 1 else ladj)
+                y = y_next
+            return logp
+        return dist.log_prob(action)
+
+
+class ValueShaping(Transform):
+    """Potential-based reward shaping from frozen MaxEnt sub-policies (see the module docstring).
+
+    Args:
+        subpolicies: the sub-policies' :class:`SoftValue` objects.
+        gamma: discount of the composite learner (must match it for the shaping to be potential-based).
+        mode: one of :data:`SHAPING_MODES`.
+        zero_value: soft value of the zero reward (:class:`SoftValue`), required by ``value_corrected``.
+        observation_key, action_key, reward_key, terminated_key: TensorDict keys.
+        raw_reward_key: where the unshaped reward is kept.
+    """
+
+    def __init__(self, subpolicies: Sequence[SoftValue], *, gamma: float, mode: str = "value",
+                 zero_value: SoftValue | None = None, observation_key="observation", action_key="action",
+                 reward_key="reward", terminated_key="terminated", raw_reward_key="reward_raw"):
+        if mode not in SHAPING_MODES:
+            raise ValueError(f"unknown ValueShaping mode {mode!r}; valid modes are {list(SHAPING_MODES)}")
+        if not subpolicies:
+            raise ValueError("ValueShaping needs at least one sub-policy")
+        if mode == "value_corrected" and zero_value is None:
+            raise ValueError("mode value_corrected needs zero_value: the soft value of the zero reward (a sub-policy "
+                             "trained with all reward weights 0 on the same env)")
+        super().__init__(in_keys=[reward_key], out_keys=[reward_key])
+        # A tuple, not a ModuleList: the frozen networks must stay out of parameters() and state_dict().
+        self._subpolicies = tuple(subpolicies)
+        self._zero_value = zero_value
+        self.gamma, self.mode = float(gamma), mode
+        self.observation_key, self.action_key = observation_key, action_key
+        self.reward_key, self.terminated_key, self.raw_reward_key = reward_key, terminated_key, raw_reward_key
+
+    # ---------------------------------------------------------------- the numbers
+    @torch.no_grad()
+    def potential(self, obs: Tensor) -> Tensor:
+        """``Phi(s)`` for a batch of observations (``value`` / ``value_corrected``)."""
+        phi = sum(p.value(obs) for p in self._subpolicies)
+        if self.mode == "value_corrected":
+            phi = phi - (len(self._subpolicies) - 1) * self._zero_value.value(obs)
+        return phi
+
+    @torch.no_grad()
+    def shape(self, obs, action, next_obs, reward, terminated) -> tuple[Tensor, dict]:
+        """Shaped reward (shaped like ``reward``) and the diagnostic terms."""
+        if self.mode == "log_policy":
+            bonus = sum(p.alpha * p.log_prob(obs, action) for p in self._subpolicies)
+            bonus = bonus.reshape(reward.shape).to(reward.dtype)
+            return bonus, {"log_policy": bonus}
+        phi = self.potential(obs).reshape(reward.shape).to(reward.dtype)
+        phi_next = self.potential(next_obs).reshape(reward.shape).to(reward.dtype)
+        not_done = (~terminated.bool()).reshape(reward.shape).to(reward.dtype)
+        term = self.gamma * not_done * phi_next - phi
+        return reward + term, {"phi": phi, "phi_next": phi_next, "term": term}
+
+    # ---------------------------------------------------------------- in the env (collector side)
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        reward = next_tensordict.get(self.reward_key)
+        shaped, extras = self.shape(tensordict.get(self.observation_key), tensordict.get(self.action_key),
+                                    next_tensordict.get(self.observation_key), reward,
+                                    next_tensordict.get(self.terminated_key))
+        next_tensordict.set(self.raw_reward_key, reward)
+        next_tensordict.set(self.reward_key, shaped)
+        for name, value in extras.items():
+            next_tensordict.set(("shaping", name), value)
+        return next_tensordict
+
+    def _reset(self, tensordict, tensordict_reset):
+        # The keys a step writes are observation-spec entries: a reset must hold them too (as zeros), or TorchRL
+        # cannot stack the first step of a rollout with the next ones.
+        shape = tensordict_reset.batch_size + self.parent.full_reward_spec[self.reward_key].shape[
+            len(tensordict_reset.batch_size):]
+        zeros = torch.zeros(shape, dtype=torch.float32, device=tensordict_reset.device)
+        tensordict_reset.set(self.raw_reward_key, zeros)
+        for name in self._extra_names():
+            tensordict_reset.set(("shaping", name), zeros.clone())
+        return tensordict_reset
+
+    def _extra_names(self) -> tuple[str, ...]:
+        return ("log_policy",) if self.mode == "log_policy" else ("phi", "phi_next", "term")
+
+    # ---------------------------------------------------------------- on replay-buffer samples
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Shape a batch of stored transitions (``obs``, ``action``, ``("next", ...)``) in place.
+
+        The stored reward is taken as raw (copied to ``("next", raw_reward_key)`` once, so that applying the
+        transform twice to the same sample does not shape twice).
+        """
+        nxt = tensordict.get("next")
+        raw = nxt.get(self.raw_reward_key, None)
+        if raw is None:
+            raw = nxt.get(self.reward_key)
+            nxt.set(self.raw_reward_key, raw)
+        shaped, extras = self.shape(tensordict.get(self.observation_key), tensordict.get(self.action_key),
+                                    nxt.get(self.observation_key), raw, nxt.get(self.terminated_key))
+        nxt.set(self.reward_key, shaped)
+        for name, value in extras.items():
+            nxt.set(("shaping", name), value)
+        return tensordict
+
+    # ---------------------------------------------------------------- specs
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        reward_spec = self.parent.full_reward_spec[self.reward_key] if self.parent is not None else None
+        shape = reward_spec.shape if reward_spec is not None else observation_spec.shape + (1,)
+        device = observation_spec.device
+        observation_spec[self.raw_reward_key] = Unbounded(shape=shape, dtype=torch.float32, device=device)
+        observation_spec["shaping"] = Composite(
+            {n: Unbounded(shape=shape, dtype=torch.float32, device=device) for n in self._extra_names()},
+            shape=observation_spec.shape, device=device)
+        return observation_spec
