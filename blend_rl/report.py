@@ -516,7 +516,7 @@ def _policy_tables(run: dict):
         q = data["q"].double()
         for name, qi in zip(data["names"], q):
             tables.append((f"sub-policy '{name}'", qi.numpy(), sub_ret.get(name, {}).get("full_reward")))
-        tables.append(("Q-sum of sub-policies (q_sum)", q.sum(0).numpy(), modes.get("q_sum", {}).get("final_return")))
+        tables.append(("naive Q-average (q_sum)", q.sum(0).numpy(), modes.get("q_sum", {}).get("final_return")))
     else:
         missing.append(f"no {SUBPOLICY_FILE}")
     if (run_dir / COMPOSITE_FILE).is_file():

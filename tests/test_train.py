@@ -97,3 +97,17 @@ def test_multirun_sweeps_seeds(launcher, tmp_path):
     seen = {(json.loads((r / "metrics.json").read_text())["seed"], *json.loads((r / "metrics.json").read_text())
              ["modes"]) for r in runs}
     assert seen == {(0, "none"), (1, "none"), (0, "value"), (1, "value")}
+
+
+def test_multirun_with_submitit_local(tmp_path):
+    """The Slurm launcher's local twin (same submitit code path, processes on this machine)."""
+    train("-m", "seed=0,1", "shaping=none", *TINY, "progress=false", "hydra/launcher=submitit_local",
+          "hydra.launcher.timeout_min=10", f"hydra.sweep.dir={tmp_path}")
+    assert len(list(tmp_path.glob("*/metrics.json"))) == 2
+
+
+def test_slurm_launcher_config_composes():
+    out = subprocess.run([sys.executable, "train.py", "hydra/launcher=slurm", "--cfg", "hydra",
+                          "-p", "hydra.launcher"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "SlurmLauncher" in out.stdout and "timeout_min: 240" in out.stdout
