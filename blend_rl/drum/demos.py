@@ -1,0 +1,974 @@
+"""Scripted drumming teacher: simulated single-stroke demonstrations for fitting the stroke ProMPs.
+
+The thesis (Chapter 6) fits 3 ProMPs per drum pad from a few human demonstrations each. Here a scripted
+teacher plays those demonstrations on the simulated Barrett WAM of :mod:`blend_rl.envs.drumkit.wam`:
+single strokes on every pad in three styles (soft, medium, loud), with human-like noise.
+
+One stroke
+----------
+Via-points are solved with :func:`~blend_rl.envs.drumkit.kinematics.tip_ik` (tip-centre targets over the
+pad's striking-surface centre ``c``; ``R`` is the tip radius, so a tip centre at ``c_z + R`` touches)::
+
+    q_rest  tip  rest_height above the surface   (start and end of the window)
+    q_lift  tip  style.lift above the surface    (top of the upswing)
+    q_dip   tip  dip below the contact height    (bottom of the commanded downstroke)
+
+The joint-space reference is three quintic (minimum-jerk-like) segments: rest -> lift (zero velocity at
+both ends), lift -> dip (ending with the joint velocity of a downward tip speed ``style.impact_speed``:
+a stroke that is still accelerating when it meets the pad, not one that brakes onto it) and dip -> rest
+(starting with ``-rebound_coef`` times that velocity: the commanded stick "bounces" back like a drummer's
+rebound). The reference turns at only ``dip`` (3 mm) below the contact height, so the commanded tip is
+under the surface for a few ms only and the stick hits once instead of chattering on the pad.
+
+The reference is tracked by the model's position servos, the set-point updated every 1 ms physics step,
+with gravity and velocity feed-forward through it (``ctrl = q_ref + kv/kp qdot_ref + qfrc_bias/kp``, the
+way a position-controlled arm is given a feed-forward term). Without feed-forward the arm sags under
+gravity and lags by ~kv/kp (40-70 ms per joint), which bends the tip path so much that soft strokes miss
+the pad. The simulated joint positions and velocities are what is recorded, never the reference.
+
+Timing calibration
+------------------
+The servos still lag the reference (the simulated contact comes 1 ms (soft) to 4.5 ms (loud) after the
+reference tip reaches the pad; ``settings["servo_lag_s"]``), so the tip does not touch the pad when the
+reference does. The whole
+reference is timed by its bottom time ``t_b = onset + delta``. ``delta`` is calibrated first per pad and
+style on the noise-free stroke, then refined per demonstration (its noise changes the lag a little): each
+iteration simulates the stroke, measures the first tip-pad contact time (from ``data.contact``, refined to
+sub-millisecond precision by interpolating the tip-pad signed distance between the last free and the first
+touching step) and shifts ``delta`` by the error. The system is time-invariant up to the 1 ms step, so this
+converges in 1-3 iterations to within ``calib_tol_s`` (0.25 ms).
+
+Recording
+---------
+Joint positions and velocities are recorded at every physics step and resampled (linear interpolation
+between 1 ms samples) at the control rate (100 Hz) on the window ``[t_c - pre_s, t_c + post_s]`` around the
+*simulated* contact time ``t_c``: a demonstration's onset (time 0 of :attr:`Demonstrations.times`) is the
+moment its stick actually touched the pad. ``contact_errors`` keeps ``t_c`` minus the score onset (the
+teacher's timing error, including the deliberate jitter stored as ``timing_jitter``); ``impact_speeds``
+is the tip speed (norm of the stick-tip site velocity) in the first touching step, before contact forces
+act. The stick rebounds off the pad, so joint velocities (mostly J4, J6) jump at the onset sample.
+
+A stroke is rejected and re-drawn when the tip does not hit the intended pad, touches anything else, hits
+more than once, or misses the calibrated onset by more than ``max_contact_error_s``.
+
+Noise (seeded :class:`numpy.random.Generator`, one independent stream per pad and style)
+----------------------------------------------------------------------------------------------
+* onset timing jitter (normal, ``onset_jitter_s`` std, clipped at 2 std) and segment-duration jitter
+  (``tempo_jitter`` relative std),
+* lift height (uniform +-``lift_noise``, i.e. +-10 %),
+* posture: offsets of the joints the IK does not move (J3, J5, J7 of the 7-DoF arm; J3 of the 4-DoF
+  arm) and of the IK seed of the active joints, which moves the solution along the redundant null space,
+* strike point (normal xy offset, ``strike_xy_std``).
+
+Files
+-----
+:meth:`Demonstrations.save` writes one compressed ``.npz`` (arrays ``<pad>/<style>/<field>``, ``times`` and
+a ``meta`` JSON string) plus a human-readable JSON sidecar (same name, ``.json``) with the settings and
+summary statistics; :func:`load_demonstrations` reads and validates it. Regenerate the shipped data with::
+
+    python -m blend_rl.drum.demos --out data/drum/demos.npz
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from blend_rl.envs.drumkit import wam
+from blend_rl.envs.drumkit.kinematics import tip_ik, tip_position
+
+__all__ = [
+    "DEFAULT_STYLES",
+    "DemoDataError",
+    "Demonstrations",
+    "REGENERATE_HINT",
+    "ScriptedTeacher",
+    "StrokePlan",
+    "StrokeResult",
+    "StrokeStyle",
+    "TeacherConfig",
+    "generate_demonstrations",
+    "load_demonstrations",
+    "main",
+]
+
+_FORMAT = "blend_rl.drum.Demonstrations"
+_FORMAT_VERSION = 1
+FIELDS_3D = ("positions", "velocities")
+FIELDS_1D = ("impact_speeds", "contact_errors", "timing_jitter")
+REGENERATE_HINT = "regenerate with `python -m blend_rl.drum.demos --out data/drum/demos.npz`"
+
+
+class DemoDataError(ValueError):
+    """Demonstration data that cannot be used (bad shapes, NaN, too few demos, missing pads/styles)."""
+
+
+# ------------------------------------------------------------------------------------------------------------
+# Configuration
+# ------------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StrokeStyle:
+    """One stroke style.
+
+    Attributes:
+        name: style name (``soft``, ``medium``, ``loud``).
+        lift: height of the tip's lowest point above the pad surface at the top of the upswing [m].
+        down_s: duration of the commanded downstroke, top of the upswing to the bottom [s].
+        impact_speed: commanded downward tip speed at the bottom of the downstroke [m/s] (the measured
+            impact speed differs: the servos lag and may saturate).
+    """
+
+    name: str
+    lift: float
+    down_s: float
+    impact_speed: float
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name or "/" in self.name:
+            raise ValueError(f"style name must be a non-empty string without '/', got {self.name!r}")
+        for attr in ("lift", "down_s", "impact_speed"):
+            value = float(getattr(self, attr))
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"style {self.name!r}: {attr} must be > 0, got {value!r}")
+            object.__setattr__(self, attr, value)
+
+
+#: Soft strokes: low lift, slow; loud strokes: high lift, fast.
+DEFAULT_STYLES: tuple[StrokeStyle, ...] = (
+    StrokeStyle("soft", lift=0.06, down_s=0.17, impact_speed=0.5),
+    StrokeStyle("medium", lift=0.10, down_s=0.14, impact_speed=1.1),
+    StrokeStyle("loud", lift=0.15, down_s=0.12, impact_speed=2.0),
+)
+
+
+@dataclass(frozen=True)
+class TeacherConfig:
+    """Settings of the scripted teacher (times in s, lengths in m, angles in rad).
+
+    Attributes:
+        pre_s, post_s: recorded window ``[onset - pre_s, onset + post_s]``.
+        control_dt: recording period (control rate); ``pre_s`` and ``post_s`` must be multiples of it.
+        upswing_s: the upswing starts this long before the bottom of the downstroke.
+        rest_height: tip height above the surface at rest (window start and end).
+        dip: how far below the contact height the reference turns around.
+        rebound_s: duration of the rebound segment back to rest.
+        rebound_coef: commanded rebound speed as a fraction of the commanded impact speed.
+        settle_s: simulated time at rest before the window starts.
+        onset_jitter_s: std of the deliberate onset timing error (clipped at 2 std).
+        tempo_jitter: relative std of the upswing and downstroke durations.
+        lift_noise: lift height is scaled by a uniform factor in ``[1 - lift_noise, 1 + lift_noise]``.
+        posture_std: std of the offsets of the non-IK joints (and half of it for the IK seed).
+        strike_xy_std: std of the strike point's horizontal offset from the pad centre.
+        calib_iters: timing-calibration iterations per pad/style and per demonstration.
+        calib_tol_s: stop iterating when the contact is this close to the intended onset.
+        max_contact_error_s: reject a stroke whose contact misses the intended onset by more.
+        max_redraws: give up (raise) after this many rejected strokes for one pad and style.
+    """
+
+    pre_s: float = 0.35
+    post_s: float = 0.15
+    control_dt: float = 0.01
+    upswing_s: float = 0.32
+    rest_height: float = 0.03
+    dip: float = 0.003
+    rebound_s: float = 0.12
+    rebound_coef: float = 0.5
+    settle_s: float = 0.1
+    onset_jitter_s: float = 0.0015
+    tempo_jitter: float = 0.03
+    lift_noise: float = 0.10
+    posture_std: float = 0.03
+    strike_xy_std: float = 0.004
+    calib_iters: int = 4
+    calib_tol_s: float = 2.5e-4
+    max_contact_error_s: float = 1e-3
+    max_redraws: int = 20
+
+    def __post_init__(self) -> None:
+        for attr in ("pre_s", "post_s", "control_dt", "upswing_s", "rebound_s", "calib_tol_s"):
+            value = float(getattr(self, attr))
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"TeacherConfig.{attr} must be > 0, got {value!r}")
+        for attr in ("rest_height", "dip", "rebound_coef", "settle_s", "onset_jitter_s", "tempo_jitter",
+                     "lift_noise", "posture_std", "strike_xy_std", "max_contact_error_s"):  # fmt: skip
+            value = float(getattr(self, attr))
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"TeacherConfig.{attr} must be >= 0, got {value!r}")
+        for attr in ("pre_s", "post_s"):
+            steps = float(getattr(self, attr)) / self.control_dt
+            if abs(steps - round(steps)) > 1e-6:
+                raise ValueError(
+                    f"TeacherConfig.{attr}={getattr(self, attr)!r} must be a multiple of control_dt={self.control_dt!r}"
+                )
+        if self.control_dt < wam.TIMESTEP:
+            raise ValueError(f"control_dt must be >= the physics step {wam.TIMESTEP} s, got {self.control_dt!r}")
+        if self.lift_noise >= 1:
+            raise ValueError(f"lift_noise must be < 1 (a relative +- range), got {self.lift_noise!r}")
+
+    @property
+    def times(self) -> np.ndarray:
+        """Recording times relative to the onset: ``-pre_s, -pre_s + dt, ..., post_s``."""
+        n = int(round((self.pre_s + self.post_s) / self.control_dt)) + 1
+        return np.round(-self.pre_s + self.control_dt * np.arange(n), 12)
+
+
+# ------------------------------------------------------------------------------------------------------------
+# The data container
+# ------------------------------------------------------------------------------------------------------------
+
+
+def _nested(value: Any, name: str) -> dict[str, dict[str, np.ndarray]]:
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for pad, per in value.items():
+        if not isinstance(per, Mapping):
+            raise DemoDataError(f"Demonstrations: '{name}' of pad {pad!r} must map style -> array, got {type(per)}")
+        out[pad] = {}
+        for style, a in per.items():
+            try:
+                out[pad][style] = np.asarray(a, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise DemoDataError(
+                    f"Demonstrations: array '{pad}/{style}/{name}' is not numeric ({exc}); {REGENERATE_HINT}"
+                ) from exc
+    return out
+
+
+@dataclass
+class Demonstrations:
+    """Stroke demonstrations: ``field[pad][style]`` arrays for every pad and style.
+
+    Attributes:
+        positions: ``pad -> style -> (N, T, dof)`` simulated joint positions [rad].
+        velocities: ``pad -> style -> (N, T, dof)`` simulated joint velocities [rad/s].
+        impact_speeds: ``pad -> style -> (N,)`` tip speed at the first contact [m/s].
+        contact_errors: ``pad -> style -> (N,)`` simulated contact time minus the score onset [s].
+        timing_jitter: ``pad -> style -> (N,)`` the deliberate part of that error (the teacher aimed at it).
+        times: ``(T,)`` sample times relative to the onset (= the simulated contact) [s].
+        pre_s, post_s: the window ``[onset - pre_s, onset + post_s]``; ``times`` spans it.
+        dof: arm degrees of freedom (4 or 7).
+        settings: generation settings (kit, styles, teacher config, seed, ...) for the record.
+    """
+
+    positions: dict[str, dict[str, np.ndarray]]
+    velocities: dict[str, dict[str, np.ndarray]]
+    impact_speeds: dict[str, dict[str, np.ndarray]]
+    contact_errors: dict[str, dict[str, np.ndarray]]
+    timing_jitter: dict[str, dict[str, np.ndarray]]
+    times: np.ndarray
+    pre_s: float = 0.35
+    post_s: float = 0.15
+    dof: int = 7
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.times = np.asarray(self.times, dtype=np.float64)
+        self.pre_s = float(self.pre_s)
+        self.post_s = float(self.post_s)
+        self.dof = int(self.dof)
+        for name in FIELDS_3D + FIELDS_1D:
+            value = getattr(self, name)
+            if not isinstance(value, Mapping):
+                raise DemoDataError(f"Demonstrations.{name} must map pad -> style -> array, got {type(value)}")
+            setattr(self, name, _nested(value, name))
+        self.validate()
+
+    # ---- structure -----------------------------------------------------------------------------------------
+
+    @property
+    def pads(self) -> tuple[str, ...]:
+        """Pad names (order of generation = kit order)."""
+        return tuple(self.positions)
+
+    @property
+    def styles(self) -> tuple[str, ...]:
+        """Style names of the first pad (every pad has the same styles; see :meth:`validate`)."""
+        return tuple(next(iter(self.positions.values())))
+
+    @property
+    def n_steps(self) -> int:
+        """Samples per demonstration, ``len(times)``."""
+        return int(self.times.shape[0])
+
+    def n_demos(self, pad: str, style: str) -> int:
+        """Number of demonstrations of ``style`` on ``pad``."""
+        return int(self.positions[pad][style].shape[0])
+
+    def phases(self) -> np.ndarray:
+        """Stroke phase of every sample, ``(times + pre_s) / (pre_s + post_s)`` in [0, 1]."""
+        return (self.times + self.pre_s) / (self.pre_s + self.post_s)
+
+    def select(self, pads: Sequence[str] | None = None, styles: Sequence[str] | None = None) -> Demonstrations:
+        """A copy restricted to ``pads`` / ``styles`` (in the given order); clear error if one is missing."""
+        pads = list(self.pads if pads is None else pads)
+        styles = list(self.styles if styles is None else styles)
+        self.require(pads, styles)
+        out = {
+            name: {p: {s: getattr(self, name)[p][s] for s in styles} for p in pads} for name in FIELDS_3D + FIELDS_1D
+        }
+        return Demonstrations(**out, times=self.times, pre_s=self.pre_s, post_s=self.post_s, dof=self.dof,
+                              settings=dict(self.settings))  # fmt: skip
+
+    def require(self, pads: Sequence[str] = (), styles: Sequence[str] = (), source: str = "demonstrations") -> None:
+        """Raise :class:`DemoDataError` naming what is missing if any of ``pads`` / ``styles`` is absent."""
+        missing_pads = [p for p in pads if p not in self.positions]
+        if missing_pads:
+            raise DemoDataError(
+                f"{source}: no demonstrations for pad(s) {missing_pads} (it has {list(self.pads)}); "
+                f"{REGENERATE_HINT} for a kit with those pads"
+            )
+        missing_styles = [s for s in styles if s not in self.styles]
+        if missing_styles:
+            raise DemoDataError(
+                f"{source}: no demonstrations for style(s) {missing_styles} (it has {list(self.styles)}); "
+                f"{REGENERATE_HINT}"
+            )
+
+    # ---- validation ----------------------------------------------------------------------------------------
+
+    def validate(self, source: str = "Demonstrations") -> None:
+        """Check shapes, finiteness, >= 2 demos per style and identical pads/styles in every field.
+
+        Raises :class:`DemoDataError` whose message names ``source``, the offending array and the fix.
+        """
+        fix = REGENERATE_HINT
+        if self.dof not in (4, 7):
+            raise DemoDataError(f"{source}: dof must be 4 or 7, got {self.dof}; {fix}")
+        t = self.times
+        if t.ndim != 1 or t.shape[0] < 2 or not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0):
+            raise DemoDataError(
+                f"{source}: array 'times' must be a strictly increasing finite 1-D array with >= 2 entries, "
+                f"got shape {t.shape}; {fix}"
+            )
+        if abs(t[0] + self.pre_s) > 1e-6 or abs(t[-1] - self.post_s) > 1e-6:
+            raise DemoDataError(
+                f"{source}: array 'times' spans [{t[0]:.4f}, {t[-1]:.4f}] s but the window is "
+                f"[{-self.pre_s:.4f}, {self.post_s:.4f}] s (pre_s, post_s); {fix}"
+            )
+        if not self.positions:
+            raise DemoDataError(f"{source}: contains no pads; {fix}")
+        pads = list(self.positions)
+        styles = list(next(iter(self.positions.values())))
+        if not styles:
+            raise DemoDataError(f"{source}: pad {pads[0]!r} has no styles; {fix}")
+        for name in FIELDS_3D + FIELDS_1D:
+            value = getattr(self, name)
+            if list(value) != pads:
+                raise DemoDataError(
+                    f"{source}: '{name}' has pads {list(value)} but 'positions' has {pads}: missing pad(s) "
+                    f"{sorted(set(pads) ^ set(value))}; {fix}"
+                )
+            for pad in pads:
+                if list(value[pad]) != styles:
+                    raise DemoDataError(
+                        f"{source}: '{name}' of pad {pad!r} has styles {list(value[pad])}, expected {styles} "
+                        f"(every pad needs every style); {fix}"
+                    )
+        n_t = t.shape[0]
+        for pad in pads:
+            for style in styles:
+                key = f"{pad}/{style}"
+                pos = self.positions[pad][style]
+                n = pos.shape[0] if pos.ndim >= 1 else 0
+                if pos.ndim != 3 or pos.shape[1:] != (n_t, self.dof):
+                    raise DemoDataError(
+                        f"{source}: array '{key}/positions' has shape {pos.shape}, expected (N, {n_t}, {self.dof}) "
+                        f"(demos, len(times), dof); {fix}"
+                    )
+                if n < 2:
+                    raise DemoDataError(
+                        f"{source}: array '{key}/positions' has {n} demonstration(s); a ProMP needs at least 2 "
+                        f"per style; {fix} --per-style 10"
+                    )
+                vel = self.velocities[pad][style]
+                if vel.shape != pos.shape:
+                    raise DemoDataError(
+                        f"{source}: array '{key}/velocities' has shape {vel.shape}, expected {pos.shape} "
+                        f"(same as positions); {fix}"
+                    )
+                for name in FIELDS_1D:
+                    arr = getattr(self, name)[pad][style]
+                    if arr.shape != (n,):
+                        raise DemoDataError(
+                            f"{source}: array '{key}/{name}' has shape {arr.shape}, expected ({n},) (one value per "
+                            f"demonstration); {fix}"
+                        )
+                for name in FIELDS_3D + FIELDS_1D:
+                    arr = getattr(self, name)[pad][style]
+                    bad = ~np.isfinite(arr)
+                    if bad.any():
+                        demo = int(np.argwhere(bad)[0][0])
+                        raise DemoDataError(
+                            f"{source}: array '{key}/{name}' contains {int(bad.sum())} NaN/inf value(s) (first in "
+                            f"demonstration {demo}); {fix}"
+                        )
+
+    # ---- summaries -----------------------------------------------------------------------------------------
+
+    def summary(self) -> dict[str, Any]:
+        """Per pad and style: number of demos, impact speed and contact-time error statistics."""
+        out: dict[str, Any] = {}
+        for pad in self.pads:
+            out[pad] = {}
+            for style in self.styles:
+                v = self.impact_speeds[pad][style]
+                e = self.contact_errors[pad][style]
+                r = e - self.timing_jitter[pad][style]
+                out[pad][style] = {
+                    "n": int(v.shape[0]),
+                    "impact_speed_mean": float(v.mean()),
+                    "impact_speed_std": float(v.std()),
+                    "contact_error_abs_max_ms": float(np.abs(e).max() * 1e3),
+                    "contact_error_rms_ms": float(np.sqrt(np.mean(e**2)) * 1e3),
+                    "calibration_residual_abs_max_ms": float(np.abs(r).max() * 1e3),
+                }
+        return out
+
+    # ---- persistence ---------------------------------------------------------------------------------------
+
+    def _meta(self) -> dict[str, Any]:
+        return {
+            "format": _FORMAT,
+            "version": _FORMAT_VERSION,
+            "pads": list(self.pads),
+            "styles": list(self.styles),
+            "dof": self.dof,
+            "pre_s": self.pre_s,
+            "post_s": self.post_s,
+            "settings": self.settings,
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> tuple[Path, Path]:
+        """Write ``path`` (compressed ``.npz``) and its JSON sidecar ``path.with_suffix('.json')``.
+
+        Returns both paths. Positions and velocities are stored as float32 (half the size; generated data is
+        already rounded to float32, so fits from a loaded file equal fits from the in-memory data).
+        """
+        path = Path(path)
+        if path.suffix != ".npz":
+            raise ValueError(f"demonstrations are saved as .npz, got {path}")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays: dict[str, np.ndarray] = {"times": self.times}
+        for name in FIELDS_3D + FIELDS_1D:
+            for pad, per in getattr(self, name).items():
+                for style, arr in per.items():
+                    dtype = np.float32 if name in FIELDS_3D else np.float64
+                    arrays[f"{pad}/{style}/{name}"] = np.asarray(arr, dtype=dtype)
+        meta = self._meta()
+        arrays["meta"] = np.array(json.dumps(meta))
+        np.savez_compressed(path, **arrays)
+        sidecar = path.with_suffix(".json")
+        sidecar.write_text(json.dumps({**meta, "file": path.name, "summary": self.summary()}, indent=2) + "\n")
+        return path, sidecar
+
+
+def load_demonstrations(
+    path: str | os.PathLike[str], pads: Sequence[str] | None = None, styles: Sequence[str] | None = None
+) -> Demonstrations:
+    """Read a file written by :meth:`Demonstrations.save` and validate it.
+
+    ``pads`` / ``styles``, if given, must all be present (e.g. the pads of the kit being played). Raises
+    ``FileNotFoundError`` for a missing file and :class:`DemoDataError` for unusable content; both messages
+    name the file, the offending array and how to regenerate the data.
+    """
+    path = Path(path)
+    src = str(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"demonstration file {src} does not exist; {REGENERATE_HINT}")
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except Exception as exc:  # zipfile.BadZipFile, ValueError, OSError: all mean "not our file"
+        raise DemoDataError(f"{src}: not a readable .npz file ({exc}); {REGENERATE_HINT}") from exc
+    with npz:
+        files = set(npz.files)
+        if "meta" not in files:
+            raise DemoDataError(
+                f"{src}: array 'meta' is missing, so this is not a demonstrations file; {REGENERATE_HINT}"
+            )
+        try:
+            meta = json.loads(str(npz["meta"][()]))
+        except (ValueError, TypeError) as exc:
+            raise DemoDataError(f"{src}: array 'meta' is not valid JSON ({exc}); {REGENERATE_HINT}") from exc
+        if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
+            raise DemoDataError(f"{src}: array 'meta' does not describe {_FORMAT} data; {REGENERATE_HINT}")
+        if meta.get("version") != _FORMAT_VERSION:
+            raise DemoDataError(
+                f"{src}: format version {meta.get('version')!r}, this code reads {_FORMAT_VERSION}; {REGENERATE_HINT}"
+            )
+        file_pads, file_styles = list(meta.get("pads", [])), list(meta.get("styles", []))
+        if not file_pads or not file_styles:
+            raise DemoDataError(f"{src}: array 'meta' lists no pads or no styles; {REGENERATE_HINT}")
+        if "times" not in files:
+            raise DemoDataError(f"{src}: array 'times' is missing; {REGENERATE_HINT}")
+        data: dict[str, dict[str, dict[str, np.ndarray]]] = {name: {} for name in FIELDS_3D + FIELDS_1D}
+        for name in FIELDS_3D + FIELDS_1D:
+            for pad in file_pads:
+                data[name][pad] = {}
+                for style in file_styles:
+                    key = f"{pad}/{style}/{name}"
+                    if key not in files:
+                        raise DemoDataError(
+                            f"{src}: array '{key}' is missing (pad {pad!r}, style {style!r} are listed in 'meta'); "
+                            f"{REGENERATE_HINT}"
+                        )
+                    data[name][pad][style] = npz[key]
+        times = npz["times"]
+    try:
+        demos = Demonstrations(
+            **data, times=times, pre_s=float(meta["pre_s"]), post_s=float(meta["post_s"]), dof=int(meta["dof"]),
+            settings=dict(meta.get("settings", {})),
+        )  # fmt: skip
+    except DemoDataError as exc:
+        raise DemoDataError(str(exc).replace("Demonstrations:", f"{src}:", 1)) from None
+    demos.require(pads or (), styles or (), source=src)
+    return demos
+
+
+# ------------------------------------------------------------------------------------------------------------
+# Reference trajectories
+# ------------------------------------------------------------------------------------------------------------
+
+
+def _quintic(p0, v0, p1, v1, duration: float) -> np.ndarray:
+    """Coefficients (6, dof) of the quintic with position/velocity p0, v0 at 0 and p1, v1 at ``duration``,
+    zero acceleration at both ends."""
+    T = float(duration)
+    p0, v0, p1, v1 = (np.asarray(x, dtype=float) for x in (p0, v0, p1, v1))
+    A = np.array([[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]])
+    b = np.stack([p1 - p0 - v0 * T, v1 - v0, np.zeros_like(p0)])
+    return np.vstack([p0, v0, np.zeros_like(p0), np.linalg.solve(A, b)])
+
+
+def _eval_quintic(coef: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    k = np.arange(6)
+    powers = tau[:, None] ** k
+    dpowers = np.where(k > 0, k * tau[:, None] ** np.maximum(k - 1, 0), 0.0)
+    return powers @ coef, dpowers @ coef
+
+
+@dataclass(frozen=True)
+class StrokePlan:
+    """A planned stroke: joint via-points, segment durations and the noise that produced them."""
+
+    pad: str
+    style: str
+    q_rest: np.ndarray
+    q_lift: np.ndarray
+    q_dip: np.ndarray
+    qd_dip: np.ndarray  # joint velocity at the bottom (downward tip speed)
+    upswing_s: float
+    down_s: float
+    rebound_s: float
+    rebound_coef: float
+    jitter_s: float  # deliberate onset offset
+    contact_z: float  # tip-centre height at which the tip touches the pad surface
+
+    def reference_contact_time(self, t_bottom: float, dof: int, stick_length: float) -> float:
+        """When the *reference* tip first reaches the contact height (0.1 ms resolution, interpolated)."""
+        t = np.arange(t_bottom - self.down_s, t_bottom + 1e-9, 1e-4)
+        z = tip_position(self.reference(t, t_bottom)[0], dof, stick_length)[:, 2] - self.contact_z
+        k = int(np.argmax(z <= 0.0))
+        if k == 0:
+            return float(t[0]) if z[0] <= 0 else math.nan
+        return float(t[k - 1] + (t[k] - t[k - 1]) * z[k - 1] / (z[k - 1] - z[k]))
+
+    def reference(self, t: np.ndarray, t_bottom: float) -> tuple[np.ndarray, np.ndarray]:
+        """Joint reference (positions, velocities) at times ``t`` for a bottom at ``t_bottom``."""
+        t = np.asarray(t, dtype=float)
+        zero = np.zeros_like(self.q_rest)
+        t_peak = t_bottom - self.down_s
+        t_up = t_peak - self.upswing_s
+        q = np.broadcast_to(self.q_rest, t.shape + self.q_rest.shape).copy()
+        qd = np.zeros_like(q)
+        segments = (
+            (t_up, self.upswing_s, _quintic(self.q_rest, zero, self.q_lift, zero, self.upswing_s)),
+            (t_peak, self.down_s, _quintic(self.q_lift, zero, self.q_dip, self.qd_dip, self.down_s)),
+            (t_bottom, self.rebound_s,
+             _quintic(self.q_dip, -self.rebound_coef * self.qd_dip, self.q_rest, zero, self.rebound_s)),
+        )  # fmt: skip
+        for start, duration, coef in segments:
+            sel = (t >= start) & (t < start + duration)
+            if sel.any():
+                q[sel], qd[sel] = _eval_quintic(coef, t[sel] - start)
+        return q, qd
+
+
+@dataclass
+class StrokeResult:
+    """Outcome of one simulated stroke (times relative to the score onset)."""
+
+    ok: bool
+    reason: str
+    contact_time: float = math.nan
+    impact_speed: float = math.nan
+    n_contacts: int = 0  # separate touch episodes on the intended pad
+    t: np.ndarray | None = None  # (n,) physics-step times
+    qpos: np.ndarray | None = None  # (n, dof) at those times
+    qvel: np.ndarray | None = None
+
+
+# ------------------------------------------------------------------------------------------------------------
+# The teacher
+# ------------------------------------------------------------------------------------------------------------
+
+
+class ScriptedTeacher:
+    """Plans, simulates and calibrates single strokes on one kit (see the module docstring).
+
+    Args:
+        kit: the drum kit and arm (default :class:`~blend_rl.envs.drumkit.wam.KitSpec()`, 7-DoF).
+        config: teacher settings.
+        styles: the stroke styles.
+    """
+
+    def __init__(
+        self,
+        kit: wam.KitSpec | None = None,
+        config: TeacherConfig | None = None,
+        styles: Sequence[StrokeStyle] = DEFAULT_STYLES,
+    ) -> None:
+        self.kit = kit if kit is not None else wam.KitSpec()
+        self.config = config if config is not None else TeacherConfig()
+        self.styles = {s.name: s for s in styles}
+        if len(self.styles) != len(styles) or not styles:
+            raise ValueError(f"style names must be unique and at least one given, got {[s.name for s in styles]}")
+        self.dof = self.kit.dof
+        self.model = wam.build_model(self.kit)
+        self.data = mujoco.MjData(self.model)
+        self.tip_geom = wam.tip_geom_id(self.model)
+        self.tip_site = wam.tip_site_id(self.model)
+        self.pad_geoms = wam.pad_geom_ids(self.model)
+        self.pad_specs = {p.name: p for p in self.kit.pads}
+        self.dt = float(self.model.opt.timestep)
+        self.kp = self.model.actuator_gainprm[:, 0].copy()
+        self.kv = -self.model.actuator_biasprm[:, 2].copy()
+        # IK moves J1, J2, J4 (+J6 on the 7-DoF arm), as wam.strike_postures does; the rest carry posture noise.
+        self.active = (0, 1, 3, 5) if self.dof == 7 else (0, 1, 3)
+        self.passive = tuple(j for j in range(self.dof) if j not in self.active)
+        self._seed = {p: wam.strike_postures(self.kit, p)[0] for p in self.pad_specs}
+        self._delta: dict[tuple[str, str], float] = {}
+        self._lag: dict[tuple[str, str], float] = {}
+
+    # ---- planning ------------------------------------------------------------------------------------------
+
+    def _ik(self, target: np.ndarray, seed: np.ndarray, what: str) -> np.ndarray:
+        q = tip_ik(target, seed, self.dof, self.kit.stick_length, active=self.active)
+        err = float(np.linalg.norm(tip_position(q, self.dof, self.kit.stick_length) - target))
+        if err > 1e-3:
+            raise ValueError(
+                f"IK for the {what} via-point (tip at {np.round(target, 3).tolist()}) misses by {err * 1e3:.1f} mm: "
+                "the pad is out of reach of this arm; move it closer or lower the lift heights"
+            )
+        return q
+
+    def plan(self, pad: str, style: str, rng: np.random.Generator | None = None) -> StrokePlan:
+        """Via-points and timing of one stroke; noise-free if ``rng`` is None."""
+        if pad not in self.pad_specs:
+            raise ValueError(f"no pad {pad!r} in this kit; pads are {list(self.pad_specs)}")
+        if style not in self.styles:
+            raise ValueError(f"unknown style {style!r}; styles are {list(self.styles)}")
+        cfg, st = self.config, self.styles[style]
+        centre = np.array(self.pad_specs[pad].pos, dtype=float)
+        seed = self._seed[pad].copy()
+        lift, up_s, down_s, jitter, xy = st.lift, cfg.upswing_s - st.down_s, st.down_s, 0.0, np.zeros(2)
+        if up_s <= 0.02:
+            raise ValueError(
+                f"style {style!r}: down_s={st.down_s} leaves no time for the upswing (upswing_s={cfg.upswing_s})"
+            )
+        if rng is not None:
+            jit, tj = cfg.onset_jitter_s, cfg.tempo_jitter
+            seed[list(self.passive)] += rng.normal(0.0, cfg.posture_std, len(self.passive))
+            seed[list(self.active)] += rng.normal(0.0, 0.5 * cfg.posture_std, len(self.active))
+            lift *= rng.uniform(1.0 - cfg.lift_noise, 1.0 + cfg.lift_noise)
+            up_s *= 1.0 + np.clip(rng.normal(0.0, tj), -2 * tj, 2 * tj)
+            down_s *= 1.0 + np.clip(rng.normal(0.0, tj), -2 * tj, 2 * tj)
+            jitter = float(np.clip(rng.normal(0.0, jit), -2 * jit, 2 * jit))
+            xy = rng.normal(0.0, cfg.strike_xy_std, 2)
+        strike = centre + np.array([xy[0], xy[1], wam.TIP_RADIUS])  # tip centre touching the surface here
+        q_rest = self._ik(strike + [0, 0, cfg.rest_height], seed, "rest")
+        q_lift = self._ik(strike + [0, 0, lift], q_rest, "lift")
+        q_dip = self._ik(strike - [0, 0, cfg.dip], q_rest, "dip")
+        # Joint velocity of a downward tip velocity at q_dip (damped pseudo-inverse on the active joints).
+        L = self.kit.stick_length
+        p0 = tip_position(q_dip, self.dof, L)
+        J = np.zeros((3, len(self.active)))
+        for c, j in enumerate(self.active):
+            dq = np.zeros(self.dof)
+            dq[j] = 1e-6
+            J[:, c] = (tip_position(q_dip + dq, self.dof, L) - p0) / 1e-6
+        qd_dip = np.zeros(self.dof)
+        qd_dip[list(self.active)] = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(3), [0.0, 0.0, -st.impact_speed])
+        return StrokePlan(pad, style, q_rest, q_lift, q_dip, qd_dip, float(up_s), float(down_s), cfg.rebound_s,
+                          cfg.rebound_coef, jitter, float(strike[2]))  # fmt: skip
+
+    # ---- simulation ----------------------------------------------------------------------------------------
+
+    def simulate(self, plan: StrokePlan, t_bottom: float, target_onset: float = 0.0) -> StrokeResult:
+        """Simulate ``plan`` with its downstroke bottom at ``t_bottom`` (s, score time, onset at 0).
+
+        The arm starts at rest at ``plan.q_rest``; the run covers the window around ``target_onset`` with
+        margins. Returns the contact time / impact speed and the joint states at every physics step.
+        """
+        cfg, m, d, dt = self.config, self.model, self.data, self.dt
+        t0 = target_onset - cfg.pre_s - cfg.settle_s
+        t_end = max(t_bottom + cfg.rebound_s, target_onset + cfg.post_s) + 0.03
+        n = int(math.ceil((t_end - t0) / dt)) + 1
+        t = t0 + dt * np.arange(n)
+        q_ref, qd_ref = plan.reference(t, t_bottom)
+        # Feed-forward through the servo set-point. Without it the arm sags under gravity and lags the
+        # reference by ~kv/kp (40-70 ms), which distorts the tip path so much that soft strokes miss the pad.
+        ff_v = (self.kv / self.kp) * qd_ref  # velocity feed-forward
+        inv_kp = 1.0 / self.kp  # gravity / bias-force feed-forward
+
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = plan.q_rest
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        qpos = np.empty((n, self.dof))
+        qvel = np.empty((n, self.dof))
+        pad_geom, tip = self.pad_geoms[plan.pad], self.tip_geom
+        jacp = np.zeros((3, m.nv))
+        prev_gap = math.inf
+        first_k, first_gap, last_contact_k = -1, 0.0, -10
+        episodes, impact_speed, contact_time = 0, math.nan, math.nan
+        for k in range(n):
+            qpos[k] = d.qpos
+            qvel[k] = d.qvel
+            d.ctrl[:] = q_ref[k] + ff_v[k] + d.qfrc_bias * inv_kp
+            mujoco.mj_step(m, d)  # contacts and kinematics in `d` now describe the state at t[k]
+            touching = False
+            for i in range(d.ncon):
+                con = d.contact[i]
+                if con.geom1 != tip and con.geom2 != tip:
+                    continue
+                other = con.geom2 if con.geom1 == tip else con.geom1
+                if other != pad_geom:
+                    name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, other)
+                    return StrokeResult(False, f"tip touched {name!r} at t={t[k] * 1e3:.1f} ms")
+                touching = True
+            if touching:
+                if first_k < 0:
+                    first_k = k
+                    first_gap = mujoco.mj_geomDistance(m, d, tip, pad_geom, 1.0, None)
+                    mujoco.mj_jacSite(m, d, jacp, None, self.tip_site)
+                    impact_speed = float(np.linalg.norm(jacp @ qvel[k]))
+                    # Sub-step contact time: the signed distance is ~linear in time over one 1 ms step.
+                    gap0 = prev_gap if math.isfinite(prev_gap) else 0.0
+                    frac = gap0 / (gap0 - first_gap) if gap0 - first_gap > 0 else 1.0
+                    contact_time = float(t[k - 1] + dt * frac) if k > 0 else float(t[k])
+                if k - last_contact_k > 1:
+                    episodes += 1
+                last_contact_k = k
+            else:
+                prev_gap = mujoco.mj_geomDistance(m, d, tip, pad_geom, 1.0, None)
+        if first_k < 0:
+            return StrokeResult(False, "the tip never touched the pad", t=t, qpos=qpos, qvel=qvel)
+        return StrokeResult(True, "", contact_time, impact_speed, episodes, t, qpos, qvel)
+
+    def calibrate(self, pad: str, style: str) -> float:
+        """Bottom-time offset ``delta`` (s) so that the noise-free stroke touches the pad at its onset."""
+        key = (pad, style)
+        if key not in self._delta:
+            plan = self.plan(pad, style)
+            delta = 0.0
+            for _ in range(max(self.config.calib_iters, 1) + 2):
+                res = self.simulate(plan, delta)
+                if not res.ok:
+                    raise RuntimeError(f"noise-free {style} stroke on {pad!r} fails: {res.reason}")
+                err = res.contact_time
+                if abs(err) < self.config.calib_tol_s:
+                    break
+                delta -= err
+            self._delta[key] = delta
+            # Servo lag: simulated contact minus the moment the reference tip reaches the pad.
+            self._lag[key] = res.contact_time - plan.reference_contact_time(delta, self.dof, self.kit.stick_length)
+        return self._delta[key]
+
+    def servo_lag(self, pad: str, style: str) -> float:
+        """Simulated minus reference contact time of the calibrated noise-free stroke (s)."""
+        self.calibrate(pad, style)
+        return self._lag[(pad, style)]
+
+    def demonstrate(self, pad: str, style: str, rng: np.random.Generator) -> tuple[StrokeResult, StrokePlan, int]:
+        """One accepted noisy stroke: (result, plan, number of rejected draws before it)."""
+        cfg = self.config
+        base = self.calibrate(pad, style)
+        reasons: list[str] = []
+        for attempt in range(cfg.max_redraws + 1):
+            plan = self.plan(pad, style, rng)
+            target = plan.jitter_s
+            delta = base
+            res = StrokeResult(False, "not simulated")
+            for _ in range(max(cfg.calib_iters, 1)):
+                res = self.simulate(plan, target + delta, target)
+                if not res.ok:
+                    break
+                err = res.contact_time - target
+                if abs(err) < cfg.calib_tol_s:
+                    break
+                delta -= err
+            if res.ok:
+                err = res.contact_time - target
+                if res.n_contacts != 1:
+                    res = replace(res, ok=False, reason=f"{res.n_contacts} separate hits on the pad")
+                elif abs(err) > cfg.max_contact_error_s:
+                    res = replace(res, ok=False, reason=f"contact {err * 1e3:.2f} ms off the intended onset")
+                elif res.contact_time - cfg.pre_s < res.t[0] or res.contact_time + cfg.post_s > res.t[-1]:
+                    res = replace(res, ok=False, reason="window not covered by the simulation")
+            if res.ok:
+                return res, plan, attempt
+            reasons.append(res.reason)
+        raise RuntimeError(
+            f"{cfg.max_redraws + 1} noisy {style} strokes on {pad!r} were all rejected (last reasons: {reasons[-3:]}); "
+            "reduce the noise in TeacherConfig"
+        )
+
+    def record(self, res: StrokeResult) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions and velocities (T, dof) on the recording grid around the simulated contact."""
+        grid = res.contact_time + self.config.times
+        pos = np.stack([np.interp(grid, res.t, res.qpos[:, j]) for j in range(self.dof)], axis=-1)
+        vel = np.stack([np.interp(grid, res.t, res.qvel[:, j]) for j in range(self.dof)], axis=-1)
+        return pos, vel
+
+
+# ------------------------------------------------------------------------------------------------------------
+# Generation
+# ------------------------------------------------------------------------------------------------------------
+
+
+def _kit_settings(kit: wam.KitSpec) -> dict[str, Any]:
+    return {
+        "dof": kit.dof,
+        "stick_length": kit.stick_length,
+        "shoulder_height": kit.shoulder_height,
+        "contact_solref": list(kit.contact_solref),
+        "pads": [{"name": p.name, "pos": list(p.pos), "radius": p.radius, "thickness": p.thickness} for p in kit.pads],
+    }
+
+
+def generate_demonstrations(
+    kit: wam.KitSpec | None = None,
+    per_style: int = 10,
+    seed: int = 0,
+    config: TeacherConfig | None = None,
+    styles: Sequence[StrokeStyle] = DEFAULT_STYLES,
+    pads: Sequence[str] | None = None,
+    verbose: bool = False,
+) -> Demonstrations:
+    """Play ``per_style`` noisy strokes per pad and style with the scripted teacher.
+
+    Each (pad, style) draws its noise from its own stream ``default_rng([seed, pad index, style index])``
+    (indices in the kit's pad list and in ``styles``), so the data of one pad/style does not depend on
+    which other pads or styles are generated. Deterministic per seed.
+    """
+    if int(per_style) != per_style or per_style < 2:
+        raise ValueError(f"per_style must be an integer >= 2 (a ProMP needs 2+ demonstrations), got {per_style!r}")
+    teacher = ScriptedTeacher(kit, config, styles)
+    kit, cfg = teacher.kit, teacher.config
+    kit_pads = list(kit.pad_names)
+    pads = kit_pads if pads is None else list(pads)
+    for p in pads:
+        if p not in kit_pads:
+            raise ValueError(f"no pad {p!r} in this kit; pads are {kit_pads}")
+    style_names = [s.name for s in styles]
+    fields: dict[str, dict[str, dict[str, np.ndarray]]] = {name: {} for name in FIELDS_3D + FIELDS_1D}
+    rejected: dict[str, dict[str, int]] = {}
+    delta: dict[str, dict[str, float]] = {}
+    lag: dict[str, dict[str, float]] = {}
+    start = time.perf_counter()
+    for pad in pads:
+        for name in fields:
+            fields[name][pad] = {}
+        rejected[pad], delta[pad], lag[pad] = {}, {}, {}
+        for si, style in enumerate(style_names):
+            rng = np.random.default_rng([int(seed), kit_pads.index(pad), si])
+            delta[pad][style] = teacher.calibrate(pad, style)
+            lag[pad][style] = teacher.servo_lag(pad, style)
+            rows: dict[str, list] = {name: [] for name in fields}
+            n_rej = 0
+            for _ in range(int(per_style)):
+                res, plan, n_bad = teacher.demonstrate(pad, style, rng)
+                n_rej += n_bad
+                pos, vel = teacher.record(res)
+                rows["positions"].append(pos)
+                rows["velocities"].append(vel)
+                rows["impact_speeds"].append(res.impact_speed)
+                rows["contact_errors"].append(res.contact_time)
+                rows["timing_jitter"].append(plan.jitter_s)
+            for name in fields:
+                # Joint states are rounded to float32 (the precision they are stored with, far below the noise).
+                dtype = np.float32 if name in FIELDS_3D else np.float64
+                fields[name][pad][style] = np.asarray(rows[name], dtype=dtype).astype(np.float64)
+            rejected[pad][style] = n_rej
+            if verbose:
+                v, e = fields["impact_speeds"][pad][style], fields["contact_errors"][pad][style]
+                print(
+                    f"  {pad:>10s} {style:<7s} n={per_style} impact {v.mean():.2f}+-{v.std():.2f} m/s, "
+                    f"|contact error| max {np.abs(e).max() * 1e3:.2f} ms, servo lag {lag[pad][style] * 1e3:+.1f} ms, "
+                    f"rejected {n_rej}  [{time.perf_counter() - start:.1f} s]",
+                    flush=True,
+                )
+    settings = {
+        "seed": int(seed),
+        "per_style": int(per_style),
+        "kit": _kit_settings(kit),
+        "styles": [asdict(s) for s in styles],
+        "teacher": asdict(cfg),
+        "calibrated_bottom_offset_s": delta,
+        "servo_lag_s": lag,
+        "rejected": rejected,
+        "physics_dt": teacher.dt,
+        "generation_s": round(time.perf_counter() - start, 3),
+    }
+    return Demonstrations(**fields, times=cfg.times, pre_s=cfg.pre_s, post_s=cfg.post_s, dof=kit.dof,
+                          settings=settings)  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------------------------------
+# CLI
+# ------------------------------------------------------------------------------------------------------------
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m blend_rl.drum.demos", description="Generate scripted stroke demonstrations (MuJoCo WAM)."
+    )
+    parser.add_argument("--out", default="data/drum/demos.npz", help="output .npz (+ a .json sidecar next to it)")
+    parser.add_argument("--dof", type=int, default=7, choices=(4, 7), help="WAM version")
+    parser.add_argument("--kit", default="default", choices=("default", "four"), help="two-pad or four-pad kit")
+    parser.add_argument("--per-style", type=int, default=10, help="demonstrations per pad and style (>= 2)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--pre-s", type=float, default=TeacherConfig.pre_s, help="window start before the onset [s]")
+    parser.add_argument("--post-s", type=float, default=TeacherConfig.post_s, help="window end after the onset [s]")
+    args = parser.parse_args(argv)
+    if args.per_style < 2:
+        parser.error("--per-style must be >= 2 (a ProMP needs at least 2 demonstrations)")
+    pads = wam.DEFAULT_PADS if args.kit == "default" else wam.FOUR_PAD_KIT
+    kit = wam.KitSpec(pads=pads, dof=args.dof)
+    config = TeacherConfig(pre_s=args.pre_s, post_s=args.post_s)
+    print(
+        f"scripted teacher: {args.dof}-DoF WAM, pads {list(kit.pad_names)}, {args.per_style} demos per style, "
+        f"seed {args.seed}"
+    )
+    start = time.perf_counter()
+    demos = generate_demonstrations(kit, per_style=args.per_style, seed=args.seed, config=config, verbose=True)
+    path, sidecar = demos.save(args.out)
+    elapsed = time.perf_counter() - start
+    size = path.stat().st_size + sidecar.stat().st_size
+    print(f"wrote {path} and {sidecar} ({size / 1024:.0f} KiB) in {elapsed:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
