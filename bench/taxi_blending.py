@@ -72,6 +72,10 @@ def measure(cfg, seeds, fraction, loaded=None, out: Path | None = None):
             write_run(run_dir, seed_cfg, model, split, algo, res, seed, list(MODES), "trained", elapsed)
     target = threshold(optimal_return(model, model.reward()), fraction)
     steps = {m: [steps_to(res.x, res.curves[s, m], target) for s in seeds] for m in MODES}
+    # A second, threshold-free yardstick: steps until a mode first matches what `none` reached at the end of its
+    # budget (the same seed's final return). It separates modes where no one reaches the optimum-based threshold.
+    match = {m: [steps_to(res.x, res.curves[s, m], res.curves[s, "none"][-1]) for s in seeds] for m in MODES}
+    measure.last_match = match
     return steps, algo.composite_budget, algo.subpolicy_budget, elapsed
 
 
@@ -79,8 +83,9 @@ def fmt(v):
     return "never" if v is None else f"{v:.0f}"
 
 
-def table(title, steps, budget, fraction, unit):
-    print(f"\n## {title}: {unit} to {fraction:.0%} of the optimal return (budget {budget})")
+def table(title, steps, budget, fraction, unit, what=None):
+    what = what or f"{fraction:.0%} of the optimal return"
+    print(f"\n## {title}: {unit} to {what} (budget {budget})")
     print(f"{'mode':<16}{'reached':>8}{'mean':>11}{'IQM':>11}{'ratio/none':>12}  95% CI          verdict")
     ratios = {}
     for mode in MODES:
@@ -118,6 +123,11 @@ def main(argv=None):
         steps, budget, sub_budget, el = measure(cfg, seeds, fraction, out=args.out)
         ratios = table(f"tabular soft Q-learning, {name} ({len(seeds)} seeds, sub-policies {sub_budget} steps "
                        f"each, not counted; {el:.0f} s)", steps, budget, fraction, "env steps")
+        match = table(f"same runs, {name}", measure.last_match, budget, fraction, "env steps",
+                      what="the final return of `none` (same seed)")
+        m_mode, m_r = best(match)
+        claims.append(f"{name}: to match none's final return, best blending mode {m_mode} needs {m_r['ratio']:.2f}x "
+                      f"the steps (CI [{m_r['ci'][0]:.2f}, {m_r['ci'][1]:.2f}], {m_r['kind']}, {m_r['verdict']})")
         mode, r = best(ratios)
         ok = r["ratio"] <= target_ratio and r["excludes_one"] and r["kind"] in ("exact", "upper")
         claims.append(f"{name}: best blending mode {mode} needs {r['ratio']:.2f}x the steps of none "
