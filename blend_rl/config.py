@@ -86,3 +86,6 @@ def register_configs() -> None:
     cs.store(group="schema/algo", name="tabular_soft_q", node=TabularSoftQConfig)
     cs.store(group="schema/shaping", name="shaping", node=ShapingConfig)
     cs.store(group="schema/logger", name="logger", node=LoggerConfig)
+    from blend_rl.neural.config import register_neural_configs  # here, not at the top: it extends Config
+
+    register_neural_configs(cs)  # neural groups (collector, checkpoint) and top-level keys (resume)

@@ -17,9 +17,10 @@ class BlendError(Exception):
 
 def _experiments():
     # Imported lazily so that `train.py --help` and config errors stay fast.
+    from blend_rl.experiments import neural
     from blend_rl.experiments.taxi_blend import run_taxi_blend, summary_table
 
-    return {"taxi_blend": (run_taxi_blend, summary_table)}
+    return {"taxi_blend": (run_taxi_blend, summary_table), "neural": (neural.run_neural, neural.summary_table)}
 
 
 def run_dir_from_hydra() -> Path:

@@ -1,0 +1,168 @@
+"""``experiment=sac_gym`` (``experiment_name: neural``): one neural learner on one env, one off-policy loop.
+
+Read top to bottom:
+
+1. build the env once to read its signature (observation size, action space) and, with ``resume=<run>``, load
+   that run's newest readable checkpoint, refusing a run of another algorithm or env; the run then goes on in
+   that folder;
+2. build the algorithm (SAC or soft-Q: a loss module, its policy, optimisers, target updater), the shaping seam
+   (``(None, None)`` for ``shaping=none``), the replay buffer and the :class:`TrainingState`, restored from the
+   checkpoint when resuming;
+3. build the collector on the training env, a separate eval env, the logger and the checkpointer, and run
+   :func:`blend_rl.neural.loop.train` until ``algo.frames`` frames or SIGTERM (which checkpoints and exits 0);
+4. write ``policy.pt`` (what a later run loads with :func:`blend_rl.neural.checkpoint.load_policy`),
+   ``metrics.json``, ``curves.csv`` and the TensorBoard hyperparameters.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import random
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm.auto import tqdm
+
+from blend_rl.curves import auc
+from blend_rl.logging import Logger
+
+log = logging.getLogger(__name__)
+
+
+def _check_groups(cfg: DictConfig) -> None:
+    missing = [k for k in ("collector", "checkpoint") if cfg.get(k) is None]
+    if missing:
+        raise ValueError(f"experiment_name=neural needs the config groups {missing}; start from "
+                         f"`python train.py experiment=sac_gym`, which selects them")
+
+
+def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
+    """Train ``cfg.algo`` on ``cfg.env`` into ``run_dir`` (or continue ``cfg.resume``); returns ``metrics.json``."""
+    # TorchRL is imported here, not at the top: blend_rl.run imports this module for every experiment.
+    from blend_rl.neural.checkpoint import (
+        load_buffer_file,
+        load_latest_checkpoint,
+        make_checkpointer,
+        run_signature,
+        save_policy,
+    )
+    from blend_rl.neural.envs import EVAL_SEED_OFFSET, env_signature, make_env, make_shaping
+    from blend_rl.neural.loop import TrainingState, make_collector, make_replay_buffer, train
+    from blend_rl.neural.losses import make_algorithm
+
+    _check_groups(cfg)
+    logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storage allocation) clutter stdout
+    seed = int(cfg.seed)
+    np.random.seed(seed)
+    random.seed(seed)
+
+    # 1. env signature, and the checkpoint to resume from
+    probe = make_env(cfg.env)
+    sig = env_signature(probe)
+    probe.close()
+    signature = run_signature(cfg, sig)
+    payload = ckpt_path = None
+    if cfg.get("resume"):
+        payload, ckpt_path = load_latest_checkpoint(cfg.resume, signature)
+        run_dir = Path(cfg.resume)  # a resumed run goes on in its own folder: checkpoints and curves continue
+        log.info("resuming %s from %s (frame %d)", run_dir, ckpt_path.name, payload["frames"])
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    hydra_cfg = run_dir / ".hydra" / "config.yaml"
+    if not hydra_cfg.is_file():  # run() called without Hydra: later runs still find the config there
+        hydra_cfg.parent.mkdir(parents=True, exist_ok=True)
+        OmegaConf.save(cfg, hydra_cfg, resolve=True)
+
+    # 2. algorithm, shaping seam, replay buffer, training state
+    device = torch.device(cfg.device)
+    algo = make_algorithm(cfg.algo, sig, device)
+    env_transforms, rb_transform = make_shaping(cfg, env_signature=sig, device=cfg.device)
+    state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform))
+    resumed_from = None
+    if payload is not None:
+        state.load_state_dict(payload["state"])
+        if payload["buffer"]:
+            state.load_buffer_state_dict(load_buffer_file(ckpt_path, payload["buffer"]))
+        resumed_from = state.frames
+
+    # 3. collector, eval env, logger, checkpointer; the loop
+    # After a resume the envs start new episodes from new seeds (an env's internal state is not checkpointed).
+    train_seed, eval_seed = seed + state.frames, seed + EVAL_SEED_OFFSET + state.frames
+    collector = make_collector(cfg, algo.policy, transforms=env_transforms, frames_done=state.frames,
+                               seed=train_seed)
+    eval_env = make_env(cfg.env, seed=eval_seed)
+    logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
+    checkpointer = make_checkpointer(cfg, run_dir, signature)
+    bar = tqdm(total=int(cfg.algo.frames), initial=min(state.frames, int(cfg.algo.frames)), unit="frame",
+               disable=not cfg.progress, desc=f"{cfg.algo.name} {cfg.env.name}", dynamic_ncols=True)
+    t_start = time.perf_counter()
+    try:
+        result = train(cfg, state, collector=collector, eval_env=eval_env, logger=logger,
+                       checkpointer=checkpointer, bar=bar)
+    finally:
+        bar.close()
+        collector.shutdown()
+        eval_env.close()
+
+    # 4. outputs
+    if result.status == "completed":
+        save_policy(run_dir, algo, cfg, sig, state.frames)
+    x = [e["frames"] for e in state.evals]
+    y = [e["return"] for e in state.evals]
+    mode = "none"  # the shaping mode of this learner (only shaping=none so far)
+    metrics = {
+        "algo": algo.name,
+        "env": cfg.env.name,
+        "subreward": cfg.env.get("subreward"),
+        "seed": seed,
+        "x_unit": "frames",
+        "optimal_return": None,  # unknown for function-approximation envs
+        "budget": int(cfg.algo.frames),
+        "status": result.status,
+        "frames": state.frames,
+        "updates": state.updates,
+        "episodes": state.episodes,
+        "resumed_from": resumed_from,
+        "elapsed_s": state.elapsed_s,
+        "session_s": time.perf_counter() - t_start,
+        "frames_per_s": result.frames_per_s,
+        "updates_per_s": result.updates_per_s,
+        "alpha": algo.alpha(),
+        "checkpoint": result.checkpoint,
+        "evals": state.evals,
+        "modes": {mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)}},
+    }
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    with open(run_dir / "curves.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["mode", "frame", "return"])
+        w.writerows([mode, int(e["frames"]), float(e["return"])] for e in state.evals)
+    if result.status == "completed":
+        logger.hparams(cfg, {f"hparams/{mode}/auc": metrics["modes"][mode]["auc"],
+                             f"hparams/{mode}/final_return": y[-1], "hparams/frames_per_s": result.frames_per_s})
+    logger.close()
+    if result.status == "preempted":
+        log.warning("SIGTERM: checkpoint %s written; continue with resume=%s", result.checkpoint, run_dir)
+    return metrics
+
+
+def summary_table(metrics: dict) -> str:
+    """Run summary and the evaluation curve (at most ~12 rows) for the terminal."""
+    sub = f", sub-reward {metrics['subreward']}" if metrics.get("subreward") else ""
+    head = (f"{metrics['algo']} on {metrics['env']}{sub} (seed {metrics['seed']}): {metrics['status']} at "
+            f"{metrics['frames']}/{metrics['budget']} frames, {metrics['updates']} updates, "
+            f"{metrics['frames_per_s']:.0f} frames/s, {metrics['updates_per_s']:.0f} updates/s, alpha "
+            f"{metrics['alpha']:.3g}")
+    if metrics["status"] == "preempted":
+        head += f"\ncheckpoint written; continue with resume=<run folder> ({metrics['checkpoint']})"
+    evals = metrics["evals"]
+    step = max(1, -(-len(evals) // 12))
+    shown = evals[::step] if evals[-1] in evals[::step] else evals[::step] + [evals[-1]]
+    lines = [head, f"{'frames':>10}{'return':>12}{'full return':>14}{'length':>9}"]
+    lines += [f"{e['frames']:>10}{e['return']:>12.2f}{e['return_full']:>14.2f}{e['length']:>9.0f}" for e in shown]
+    return "\n".join(lines)

@@ -1,0 +1,16 @@
+"""Neural (deep) maximum-entropy RL: SAC and neural soft Q-learning behind one off-policy TorchRL loop.
+
+Modules, in the order a run uses them:
+
+* :mod:`~blend_rl.neural.config`      structured-config schemas of the groups ``algo=sac|soft_q``, the gym and
+  one-hot Taxi envs, ``collector=`` and ``checkpoint=``, plus the top-level ``resume`` key;
+* :mod:`~blend_rl.neural.envs`        ``make_env(cfg)``: gymnasium envs through TorchRL with reward terms, the
+  sub-reward override, and the shaping seam ``make_shaping(cfg)``;
+* :mod:`~blend_rl.neural.networks`    MLP actor (TanhNormal) and Q-networks;
+* :mod:`~blend_rl.neural.losses`      ``SoftQLoss`` (discrete actions), and ``make_algorithm(cfg, env)``, which
+  wraps it or TorchRL's ``SACLoss`` with its optimisers and target-network updater;
+* :mod:`~blend_rl.neural.loop`        the one off-policy loop and ``TrainingState``;
+* :mod:`~blend_rl.neural.checkpoint`  atomic checkpoints, resume, ``policy.pt`` and ``load_policy(run_dir)``.
+
+Nothing here is imported by ``import blend_rl``: the tabular experiments never pay for TorchRL's import time.
+"""

@@ -1,0 +1,395 @@
+"""The one off-policy training loop, and :class:`TrainingState`, everything in it that changes while it runs.
+
+Read :func:`train` top to bottom: a TorchRL collector yields ``collector.frames_per_batch`` frames at a time (the
+first ``algo.init_random_frames`` drawn uniformly from the action space); they are logged per finished episode and
+stored in a ``TensorDictReplayBuffer`` on ``LazyTensorStorage``; then ``utd_ratio`` gradient updates per collected
+frame each sample a batch (through the optional replay-buffer transform: shaping on sample), sum the loss module's
+``loss_*`` terms, step the optimisers and the ``SoftUpdate`` of the target networks. Between batches the loop
+evaluates the deterministic policy on the separate eval env every ``algo.eval_every`` frames, writes scalars every
+``algo.log_every`` frames and a checkpoint every ``checkpoint.every`` frames; on SIGTERM it writes a checkpoint and
+returns ``"preempted"``.
+
+Every algorithm runs through the same loop: only its :class:`~blend_rl.neural.losses.Algorithm` differs.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDict, TensorDictBase
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.data import LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
+from torchrl.envs import EnvBase, Transform
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from blend_rl.neural.checkpoint import Checkpointer, capture_rng, restore_rng
+from blend_rl.neural.envs import RAW_REWARD_KEY, TERMS_KEY, env_factory, time_limit
+from blend_rl.neural.losses import Algorithm
+
+
+class NonFiniteLossError(ValueError):
+    """A loss term became NaN or infinite; the run stops before applying that update."""
+
+
+# ------------------------------------------------------------------------------------------------------- state
+
+
+@dataclass
+class TrainingState:
+    """All mutable training state in one object: what a checkpoint saves and a resume restores.
+
+    The algorithm (modules, target networks, optimisers, temperature, all inside ``algo``), the replay buffer,
+    counters, the evaluation history, and (in :meth:`state_dict`) the torch / numpy / python RNG states.
+    """
+
+    algo: Algorithm
+    replay_buffer: TensorDictReplayBuffer
+    frames: int = 0  # env frames collected (the x-axis)
+    updates: int = 0  # gradient updates done
+    episodes: int = 0  # finished training episodes
+    update_credit: float = 0.0  # fractional updates owed (utd_ratio * frames is rarely an integer)
+    last_eval: int = -1  # frame of the last evaluation (-1: none yet)
+    last_log: int = 0
+    last_checkpoint: int = 0
+    elapsed_s: float = 0.0  # wall-clock training time over all sessions of this run
+    evals: list = field(default_factory=list)  # [{"frames", "return", "return_full", "length"}]
+
+    def state_dict(self) -> dict:
+        a = self.algo
+        return {
+            "loss": {k: v.detach().cpu().clone() for k, v in a.loss.state_dict().items()},
+            "optimizers": {name: opt.state_dict() for name, opt in a.optimizers.items()},
+            "counters": {"frames": self.frames, "updates": self.updates, "episodes": self.episodes,
+                         "update_credit": self.update_credit, "last_eval": self.last_eval, "last_log": self.last_log,
+                         "last_checkpoint": self.last_checkpoint, "elapsed_s": self.elapsed_s},
+            "evals": [dict(e) for e in self.evals],
+            "rng": capture_rng(),
+        }
+
+    def load_state_dict(self, sd: dict) -> None:
+        a = self.algo
+        a.loss.load_state_dict(sd["loss"])
+        if set(sd["optimizers"]) != set(a.optimizers):
+            raise ValueError(f"checkpoint optimisers {sorted(sd['optimizers'])} do not match this algorithm's "
+                             f"{sorted(a.optimizers)} (was algo.learn_alpha changed?)")
+        for name, opt in a.optimizers.items():
+            opt.load_state_dict(sd["optimizers"][name])
+        c = sd["counters"]
+        self.frames, self.updates, self.episodes = int(c["frames"]), int(c["updates"]), int(c["episodes"])
+        self.update_credit, self.elapsed_s = float(c["update_credit"]), float(c["elapsed_s"])
+        self.last_eval, self.last_log, self.last_checkpoint = int(c["last_eval"]), int(c["last_log"]), int(
+            c["last_checkpoint"])
+        self.evals = [dict(e) for e in sd["evals"]]
+        restore_rng(sd["rng"])
+
+    def buffer_state_dict(self) -> dict:
+        """The stored transitions (only the filled part) and the writer's cursor, for an exact resume."""
+        rb = self.replay_buffer
+        n = len(rb)
+        data = rb.storage.get(torch.arange(n)) if n else None
+        return {"length": n, "data": None if data is None else data.cpu().to_dict(),
+                "writer": dict(rb.writer.state_dict())}
+
+    def load_buffer_state_dict(self, sd: dict) -> None:
+        n = int(sd["length"])
+        if n == 0:
+            return
+        rb = self.replay_buffer
+        capacity = rb.storage.max_size
+        data = TensorDict(sd["data"], batch_size=[n])
+        if n > capacity:  # the run's buffer capacity shrank: keep the newest transitions (slot order is lost)
+            data = data[-capacity:]
+        rb.extend(data)
+        if n <= capacity:
+            rb.writer.load_state_dict(sd["writer"])
+
+
+# ------------------------------------------------------------------------------------------------- factories
+
+
+def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None) -> TensorDictReplayBuffer:
+    """Uniform replay on ``LazyTensorStorage`` of ``min(buffer_size, frames)`` transitions (CPU)."""
+    if algo_cfg.buffer_size < algo_cfg.batch_size:
+        raise ValueError(f"algo.buffer_size={algo_cfg.buffer_size} is smaller than algo.batch_size="
+                         f"{algo_cfg.batch_size}")
+    capacity = int(min(algo_cfg.buffer_size, max(algo_cfg.frames, algo_cfg.batch_size)))
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity), sampler=RandomSampler(),
+                                  batch_size=int(algo_cfg.batch_size), transform=transform)
+
+
+def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | None, frames_done: int, seed: int):
+    """TorchRL ``Collector`` (or ``MultiSyncCollector`` for ``collector.num_workers > 1``) on the training env, endless.
+
+    Worker ``i`` steps ``make_env(cfg.env)`` seeded with ``seed + i`` at construction, before the collector's first
+    reset (so even the first episode's start state is reproducible), with the shaping ``transforms`` appended.
+    Uniformly random actions for the first ``algo.init_random_frames`` frames of the run (rounded up to a multiple
+    of ``frames_per_batch``; a resumed run only draws what is left of them).
+    """
+    c = cfg.collector
+    if c.num_workers < 1 or c.frames_per_batch < 1:
+        raise ValueError(f"collector.num_workers and collector.frames_per_batch must be >= 1 (got {c.num_workers}, "
+                         f"{c.frames_per_batch})")
+    if c.frames_per_batch % c.num_workers:
+        raise ValueError(f"collector.frames_per_batch={c.frames_per_batch} must be a multiple of "
+                         f"collector.num_workers={c.num_workers}")
+    env_fns = [env_factory(cfg.env, seed=seed + i, transforms=transforms) for i in range(int(c.num_workers))]
+    kwargs = dict(frames_per_batch=int(c.frames_per_batch), total_frames=-1,
+                  init_random_frames=random_frames_left(cfg, frames_done), exploration_type=ExplorationType.RANDOM,
+                  policy_device=cfg.device, env_device="cpu", storing_device="cpu",
+                  auto_register_policy_transforms=False)
+    if len(env_fns) == 1:
+        return Collector(env_fns[0](), policy, **kwargs)
+    return MultiSyncCollector(env_fns, policy, **kwargs)
+
+
+def random_frames_left(cfg: DictConfig, frames_done: int) -> int:
+    fpb = int(cfg.collector.frames_per_batch)
+    left = max(0, int(cfg.algo.init_random_frames) - int(frames_done))
+    return int(math.ceil(left / fpb) * fpb)
+
+
+# ------------------------------------------------------------------------------------------------ one update
+
+
+def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, frames: int) -> TensorDictBase:
+    """One gradient step on the sum of the ``loss_*`` terms, then the target-network update.
+
+    Raises:
+        NonFiniteLossError: before touching any weight, naming the term and the frame.
+    """
+    out = algo.loss(batch)
+    terms = [k for k in out.keys() if k.startswith("loss_")]
+    total = sum(out.get(k) for k in terms)
+    if not bool(torch.isfinite(total)):
+        bad = [f"{k}={out.get(k).item():g}" for k in terms if not bool(torch.isfinite(out.get(k)))]
+        raise NonFiniteLossError(
+            f"non-finite loss at frame {frames}: {', '.join(bad) or f'sum={total.item():g}'}. The run stopped before "
+            f"applying this update; the last good checkpoint in <run>/checkpoints/ is kept. Lower the learning "
+            f"rates, set algo.grad_clip, or check the env's rewards.")
+    for opt in algo.optimizers.values():
+        opt.zero_grad(set_to_none=True)
+    total.backward()
+    for opt in algo.optimizers.values():
+        if grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], float(grad_clip))
+        opt.step()
+    algo.target_updater.step()
+    return out.detach()
+
+
+# -------------------------------------------------------------------------------------------------- evaluation
+
+
+@torch.no_grad()
+def evaluate(policy, env: EnvBase, episodes: int) -> dict:
+    """Mean return, full-reward return (sum of all terms) and length of ``episodes`` deterministic episodes."""
+    limit = time_limit(env)
+    returns, full, lengths = [], [], []
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(int(episodes)):
+            td = env.rollout(limit, policy, break_when_any_done=True)
+            nxt = td.get("next")
+            returns.append(float(nxt.get("reward").sum()))
+            terms = nxt.get(TERMS_KEY, None)
+            full.append(float(sum(v.sum() for v in terms.values())) if terms is not None and len(terms.keys())
+                        else returns[-1])
+            lengths.append(int(td.shape[-1]))
+    n = max(len(returns), 1)
+    return {"return": sum(returns) / n, "return_full": sum(full) / n, "length": sum(lengths) / n}
+
+
+# ------------------------------------------------------------------------------------------- episode statistics
+
+
+class EpisodeTracker:
+    """Running returns of the episodes in flight in the collector's envs; reports each one that finishes.
+
+    Returns are of the reward the learner trains on before any shaping (``reward_raw`` when a collector-side
+    shaping transform kept it), plus the full env reward (sum of all terms) and, when shaped, the shaped return.
+    """
+
+    def __init__(self):
+        self.running: dict[int, list[float]] = {}
+
+    def add(self, batch: TensorDictBase) -> list[dict]:
+        rows = batch if batch.ndim == 2 else batch.unsqueeze(0)
+        nxt = rows.get("next")
+        shaped = nxt.get(RAW_REWARD_KEY, None) is not None
+        raw = (nxt.get(RAW_REWARD_KEY) if shaped else nxt.get("reward")).reshape(rows.shape).tolist()
+        rew = nxt.get("reward").reshape(rows.shape).tolist()
+        terms = nxt.get(TERMS_KEY, None)
+        full = (sum(v for v in terms.values()).reshape(rows.shape).tolist() if terms is not None
+                and len(terms.keys()) else raw)
+        done = nxt.get("done").reshape(rows.shape).tolist()
+        finished = []
+        for i in range(rows.shape[0]):
+            acc = self.running.setdefault(i, [0.0, 0.0, 0.0, 0])
+            for r, f, s, d in zip(raw[i], full[i], rew[i], done[i], strict=True):
+                acc[0] += r
+                acc[1] += f
+                acc[2] += s
+                acc[3] += 1
+                if d:
+                    ep = {"return": acc[0], "return_full": acc[1], "length": acc[3]}
+                    if shaped:
+                        ep["return_shaped"] = acc[2]
+                    finished.append(ep)
+                    acc[:] = [0.0, 0.0, 0.0, 0]
+        return finished
+
+
+class LossStats:
+    """Means of the loss module's scalar outputs over a logging interval."""
+
+    def __init__(self):
+        self.values: dict[str, list[torch.Tensor]] = {}
+
+    def add(self, out: TensorDictBase) -> None:
+        for k, v in out.items():
+            if isinstance(v, torch.Tensor) and v.numel() == 1:
+                self.values.setdefault(k, []).append(v.reshape(()))
+
+    def pop(self) -> dict[str, float]:
+        means = {k: float(torch.stack(v).float().mean()) for k, v in self.values.items() if v}
+        self.values = {}
+        return means
+
+
+# ----------------------------------------------------------------------------------------------------- SIGTERM
+
+
+class Preemption:
+    """Context manager: while active, SIGTERM only sets :attr:`requested` (the loop then checkpoints and stops)."""
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def _handler(self, signum, frame):
+        self.requested = True
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+        return False
+
+
+# -------------------------------------------------------------------------------------------------------- loop
+
+
+@dataclass
+class TrainResult:
+    status: str  # "completed" | "preempted"
+    frames_per_s: float  # this session's collected frames per wall-clock second (updates included)
+    updates_per_s: float
+    checkpoint: str | None  # the last checkpoint written
+
+
+def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase, logger, checkpointer: Checkpointer,
+          bar=None, on_update: Callable[[TrainingState, TensorDictBase], None] | None = None) -> TrainResult:
+    """Run the loop until ``algo.frames`` frames or SIGTERM (see the module docstring).
+
+    Args:
+        cfg: the run config (``algo``, ``collector`` keys are read).
+        state: the training state, fresh or restored from a checkpoint; updated in place.
+        collector: from :func:`make_collector` with ``state.algo.policy``.
+        eval_env: the separate evaluation env.
+        logger: a :class:`blend_rl.logging.Logger`; step axis = frames.
+        checkpointer: writes ``<run>/checkpoints/``.
+        bar: optional tqdm bar (advanced by frames).
+        on_update: called after every gradient update with the state and the detached loss outputs.
+    """
+    a = cfg.algo
+    algo, rb = state.algo, state.replay_buffer
+    device = torch.device(cfg.device)
+    multi = int(cfg.collector.num_workers) > 1
+    tracker, stats = EpisodeTracker(), LossStats()
+    session = (state.frames, state.updates, time.perf_counter())
+    t0 = session[2]  # start of the wall-clock slice not yet added to state.elapsed_s
+    interval = [t0, state.frames, state.updates]  # start of the current logging interval
+
+    def run_eval() -> None:
+        result = evaluate(algo.policy, eval_env, a.eval_episodes)
+        state.evals.append({"frames": state.frames, **result})
+        state.last_eval = state.frames
+        for key in ("return", "return_full", "length"):
+            logger.scalar(f"eval/{key}", result[key], state.frames)
+        if bar is not None:
+            bar.set_postfix_str(f"eval return {result['return']:.1f}")
+
+    def log_interval() -> None:
+        now = time.perf_counter()
+        for key, value in stats.pop().items():
+            logger.scalar(f"shaping/{key[len('shaping_'):]}_mean" if key.startswith("shaping_") else f"train/{key}",
+                          value, state.frames)
+        logger.scalar("train/alpha", algo.alpha(), state.frames)
+        logger.scalar("train/buffer_size", len(rb), state.frames)
+        logger.scalar("time/frames_per_s", (state.frames - interval[1]) / (now - interval[0]), state.frames)
+        logger.scalar("time/updates_per_s", (state.updates - interval[2]) / (now - interval[0]), state.frames)
+        logger.scalar("time/elapsed_s", state.elapsed_s + now - t0, state.frames)
+        interval[:] = [now, state.frames, state.updates]
+        state.last_log = state.frames
+
+    def learn(n_new: int) -> None:
+        """``utd_ratio`` updates per new frame, once the random frames are in and a batch can be drawn."""
+        if state.frames < a.init_random_frames or len(rb) < a.batch_size:
+            return
+        state.update_credit += n_new * float(a.utd_ratio)
+        k = int(state.update_credit)
+        state.update_credit -= k
+        for _ in range(k):
+            sample = rb.sample().to(device)  # the replay-buffer transform (shaping on sample) runs here
+            if RAW_REWARD_KEY in sample.get("next").keys():
+                stats.add(TensorDict({"shaping_reward_raw": sample.get(("next", RAW_REWARD_KEY)).mean(),
+                                      "shaping_reward": sample.get(("next", "reward")).mean()}, []))
+            out = update(algo, sample, grad_clip=a.grad_clip, frames=state.frames)
+            state.updates += 1
+            stats.add(out)
+            if on_update is not None:
+                on_update(state, out)
+        if multi and k:
+            collector.update_policy_weights_()  # worker processes act with copies of the policy
+
+    with Preemption() as preemption:
+        if state.last_eval < 0:
+            run_eval()  # the untrained policy: every curve starts at frame 0
+        if state.frames < a.frames and not preemption.requested:
+            for batch in collector:
+                state.frames += batch.numel()
+                for ep in tracker.add(batch):
+                    state.episodes += 1
+                    for key, value in ep.items():
+                        logger.scalar(f"train/episode_{key}", value, state.frames)
+                rb.extend(batch.reshape(-1))
+                if bar is not None:
+                    bar.update(batch.numel())
+                learn(batch.numel())
+                if state.frames - state.last_log >= a.log_every:
+                    log_interval()
+                if state.frames - state.last_eval >= a.eval_every or state.frames >= a.frames:
+                    run_eval()
+                if preemption.requested or state.frames >= a.frames:
+                    break
+                if checkpointer.due(state.frames, state.last_checkpoint):
+                    now = time.perf_counter()
+                    state.elapsed_s, t0 = state.elapsed_s + now - t0, now
+                    checkpointer.save(state)
+        state.elapsed_s += time.perf_counter() - t0
+        checkpointer.save(state)  # at the end, and on SIGTERM: what resume continues from
+    wall = max(time.perf_counter() - session[2], 1e-9)
+    return TrainResult(status="completed" if state.frames >= a.frames else "preempted",
+                       frames_per_s=(state.frames - session[0]) / wall,
+                       updates_per_s=(state.updates - session[1]) / wall,
+                       checkpoint=str(checkpointer.last_path) if checkpointer.last_path else None)

@@ -1,0 +1,233 @@
+"""Loss modules and what each algorithm adds to the one off-policy loop.
+
+The loop (:mod:`blend_rl.neural.loop`) is the same for every algorithm; an algorithm is only
+
+* a TorchRL ``LossModule`` whose ``loss_*`` outputs are summed and minimised,
+* a policy module that acts in the env (stochastic when collecting, deterministic when evaluating),
+* the optimisers of its parameters, and a ``SoftUpdate`` of its target networks.
+
+``algo=sac`` uses TorchRL's own ``SACLoss`` (v2: clipped double-Q, no V-net) with a fixed temperature (the default:
+sub-policies trained at the same alpha have MaxEnt-consistent soft values) or a learned one. ``algo=soft_q`` uses
+:class:`SoftQLoss` below. Both bootstrap through time-limit truncation: the target is masked by
+``("next", "terminated")`` only, never by ``done`` (TorchRL's TD0 estimator used by ``SACLoss`` does the same).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDict, TensorDictBase, TensorDictParams
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torchrl.envs.utils import ExplorationType, exploration_type
+from torchrl.objectives import LossModule, SACLoss, SoftUpdate, ValueEstimators
+from torchrl.objectives.utils import distance_loss
+
+from blend_rl.neural.envs import check_finite_bounds
+from blend_rl.neural.networks import action_box, make_actor, make_discrete_q, make_qvalue
+
+LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
+DETERMINISTIC_TYPES = (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN)
+
+
+def soft_value(q: torch.Tensor, alpha: float | torch.Tensor) -> torch.Tensor:
+    """``V(s) = alpha * logsumexp(Q(s, .) / alpha)`` over the last (action) dimension."""
+    return alpha * torch.logsumexp(q / alpha, dim=-1)
+
+
+def _action_index(action: torch.Tensor) -> torch.Tensor:
+    """Integer action indices from categorical ``(...)`` (integer) or one-hot ``(..., A)`` (bool/float) actions."""
+    if action.dtype == torch.bool or action.is_floating_point():
+        return action.float().argmax(-1)
+    return action.long()
+
+
+class SoftQLoss(LossModule):
+    """Neural soft Q-learning for discrete actions (Haarnoja et al. 2017, with a target network).
+
+    ``L = E[(Q(s, a) - y)^2]``, ``y = r + gamma * (1 - terminated) * alpha * logsumexp(Q_target(s', .) / alpha)``.
+
+    Truncation is not termination: a transition with ``("next", "truncated")=True`` and
+    ``("next", "terminated")=False`` bootstraps from ``s'``. The target network lives in
+    ``target_qvalue_network_params``, so TorchRL's ``SoftUpdate`` updates it.
+
+    Args:
+        qvalue_network: ``observation -> action_value (..., A)`` module.
+        alpha: entropy temperature (fixed).
+        gamma: discount factor.
+        loss_function: ``"l2"``, ``"l1"`` or ``"smooth_l1"``.
+
+    Outputs: ``loss_qvalue`` and the diagnostics ``alpha``, ``entropy`` (of the Boltzmann policy
+    ``softmax(Q / alpha)`` at the batch states), ``q_mean`` and ``td_abs``. Writes ``td_error`` into the input.
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        action: NestedKey = "action"
+        action_value: NestedKey = "action_value"
+        reward: NestedKey = "reward"
+        done: NestedKey = "done"
+        terminated: NestedKey = "terminated"
+        priority: NestedKey = "td_error"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+    # Annotated so that LossModule.convert_to_functional recognises the attributes it creates.
+    qvalue_network: TensorDictModule
+    qvalue_network_params: TensorDictParams
+    target_qvalue_network_params: TensorDictParams
+
+    def __init__(self, qvalue_network: TensorDictModule, *, alpha: float, gamma: float, loss_function: str = "l2"):
+        super().__init__()
+        if loss_function not in LOSS_FUNCTIONS:
+            raise ValueError(f"unknown loss_function {loss_function!r}; choose from {list(LOSS_FUNCTIONS)}")
+        if alpha <= 0:
+            raise ValueError(f"alpha must be > 0 (got {alpha})")
+        self.convert_to_functional(qvalue_network, "qvalue_network", create_target_params=True)
+        self.register_buffer("alpha", torch.tensor(float(alpha)))
+        self.register_buffer("gamma", torch.tensor(float(gamma)))
+        self.loss_function = loss_function
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        pass  # the soft Bellman target is computed here, not by a TorchRL value estimator
+
+    @property
+    def in_keys(self):
+        obs = list(self.qvalue_network.in_keys)
+        return [self.tensor_keys.action, *obs, *[("next", k) for k in obs], ("next", self.tensor_keys.reward),
+                ("next", self.tensor_keys.terminated)]
+
+    @property
+    def out_keys(self):
+        return ["loss_qvalue", "alpha", "entropy", "q_mean", "td_abs"]
+
+    def _q(self, tensordict: TensorDictBase, params) -> torch.Tensor:
+        td = tensordict.select(*self.qvalue_network.in_keys)
+        with params.to_module(self.qvalue_network):
+            return self.qvalue_network(td).get(self.tensor_keys.action_value)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        q = self._q(tensordict, self.qvalue_network_params)  # (B, A)
+        index = _action_index(tensordict.get(self.tensor_keys.action))
+        q_sa = q.gather(-1, index.unsqueeze(-1)).squeeze(-1)
+        with torch.no_grad():
+            nxt = tensordict.get("next")
+            v_next = soft_value(self._q(nxt, self.target_qvalue_network_params), self.alpha)
+            reward = nxt.get(self.tensor_keys.reward).reshape(v_next.shape)
+            # Mask on termination only: a time-limit truncation still bootstraps from s'.
+            not_terminated = (~nxt.get(self.tensor_keys.terminated).reshape(v_next.shape)).to(v_next.dtype)
+            target = reward + self.gamma * not_terminated * v_next
+            td_error = q_sa.detach() - target
+            log_pi = torch.log_softmax(q.detach() / self.alpha, dim=-1)
+            entropy = -(log_pi.exp() * log_pi).sum(-1).mean()
+        tensordict.set(self.tensor_keys.priority, td_error.pow(2))
+        loss = distance_loss(q_sa, target, loss_function=self.loss_function).mean()
+        return TensorDict({"loss_qvalue": loss, "alpha": self.alpha.clone(), "entropy": entropy,
+                           "q_mean": q_sa.detach().mean(), "td_abs": td_error.abs().mean()}, [])
+
+
+class BoltzmannPolicy(TensorDictModuleBase):
+    """Acts with ``softmax(Q(s, .) / temperature)``; greedy (argmax) under a deterministic exploration type.
+
+    Collectors run policies under ``ExplorationType.RANDOM`` (sampling); evaluation sets ``DETERMINISTIC``. Draws
+    come from torch's global generator, so a seeded run is reproducible.
+    """
+
+    def __init__(self, qvalue_network: TensorDictModule, temperature: float, action_key: NestedKey = "action"):
+        super().__init__()
+        if temperature <= 0:
+            raise ValueError(f"explore_temperature must be > 0 (got {temperature})")
+        self.qvalue_network = qvalue_network
+        self.temperature = float(temperature)
+        self.in_keys = list(qvalue_network.in_keys)
+        self.out_keys = [action_key]
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        q = self.qvalue_network(tensordict.select(*self.in_keys)).get("action_value")
+        if exploration_type() in DETERMINISTIC_TYPES:
+            action = q.argmax(-1)
+        else:
+            probs = torch.softmax(q / self.temperature, dim=-1)
+            action = torch.multinomial(probs.reshape(-1, q.shape[-1]), 1).reshape(q.shape[:-1])
+        tensordict.set(self.out_keys[0], action)
+        return tensordict
+
+
+# --------------------------------------------------------------------------------------------------- algorithms
+
+
+@dataclass
+class Algorithm:
+    """What one algorithm contributes to the loop (see the module docstring)."""
+
+    name: str
+    loss: LossModule
+    policy: TensorDictModuleBase
+    optimizers: dict[str, torch.optim.Optimizer]
+    target_updater: SoftUpdate
+
+    def alpha(self) -> float:
+        """Current entropy temperature."""
+        if isinstance(self.loss, SACLoss):
+            return float(self.loss.log_alpha.detach().exp())
+        return float(self.loss.alpha)
+
+
+def _check_common(algo_cfg: DictConfig) -> None:
+    if algo_cfg.prioritized:
+        raise ValueError("algo.prioritized=true is unavailable: TorchRL's prioritized replay needs its C++ extension, "
+                         "which does not load with this torch build. Use algo.prioritized=false (uniform replay).")
+    if algo_cfg.loss_function not in LOSS_FUNCTIONS:
+        raise ValueError(f"unknown algo.loss_function {algo_cfg.loss_function!r}; choose from {list(LOSS_FUNCTIONS)}")
+    if not 0.0 < algo_cfg.tau <= 1.0:
+        raise ValueError(f"algo.tau must be in (0, 1] (got {algo_cfg.tau})")
+
+
+def make_sac(algo_cfg: DictConfig, sig: dict, device: torch.device) -> Algorithm:
+    """TorchRL ``SACLoss`` with TanhNormal actor, ``num_qvalue_nets`` Q-nets, fixed or learned temperature."""
+    if sig["action_kind"] != "continuous":
+        raise ValueError("algo=sac needs a continuous action space; for a discrete env (env=taxi_onehot) use "
+                         "algo=soft_q")
+    check_finite_bounds(sig)
+    actor = make_actor(sig, algo_cfg.hidden, algo_cfg.activation).to(device)
+    qvalue = make_qvalue(sig, algo_cfg.hidden, algo_cfg.activation).to(device)
+    loss = SACLoss(actor, qvalue, num_qvalue_nets=int(algo_cfg.num_qvalue_nets),
+                   loss_function=algo_cfg.loss_function, alpha_init=float(algo_cfg.alpha),
+                   min_alpha=algo_cfg.min_alpha, fixed_alpha=not algo_cfg.learn_alpha,
+                   action_spec=action_box(sig).to(device),
+                   target_entropy="auto" if algo_cfg.target_entropy is None else float(algo_cfg.target_entropy))
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=float(algo_cfg.gamma))
+    optimizers = {
+        "actor": torch.optim.Adam(list(loss.actor_network_params.values(True, True)), lr=algo_cfg.actor_lr),
+        "critic": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.critic_lr),
+    }
+    if algo_cfg.learn_alpha:
+        optimizers["alpha"] = torch.optim.Adam([loss.log_alpha], lr=algo_cfg.alpha_lr)
+    return Algorithm("sac", loss, actor, optimizers, SoftUpdate(loss, tau=float(algo_cfg.tau)))
+
+
+def make_soft_q(algo_cfg: DictConfig, sig: dict, device: torch.device) -> Algorithm:
+    """:class:`SoftQLoss` with an MLP Q-net and a Boltzmann behaviour policy at ``explore_temperature``."""
+    if sig["action_kind"] != "discrete":
+        raise ValueError("algo=soft_q needs a discrete action space; for a continuous env use algo=sac")
+    qnet = make_discrete_q(sig, algo_cfg.hidden, algo_cfg.activation).to(device)
+    loss = SoftQLoss(qnet, alpha=float(algo_cfg.alpha), gamma=float(algo_cfg.gamma),
+                     loss_function=algo_cfg.loss_function)
+    temperature = algo_cfg.alpha if algo_cfg.explore_temperature is None else algo_cfg.explore_temperature
+    optimizers = {"qvalue": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.lr)}
+    return Algorithm("soft_q", loss, BoltzmannPolicy(qnet, float(temperature)), optimizers,
+                     SoftUpdate(loss, tau=float(algo_cfg.tau)))
+
+
+ALGORITHMS = {"sac": make_sac, "soft_q": make_soft_q}
+
+
+def make_algorithm(algo_cfg: DictConfig, sig: dict, device: str | torch.device = "cpu") -> Algorithm:
+    """The :class:`Algorithm` named by ``algo.name`` for an env with signature ``sig`` (modules on ``device``)."""
+    if algo_cfg.name not in ALGORITHMS:
+        raise ValueError(f"algo.name={algo_cfg.name!r} has no neural loss; neural runs take algo=sac or algo=soft_q")
+    _check_common(algo_cfg)
+    return ALGORITHMS[algo_cfg.name](algo_cfg, sig, torch.device(device))

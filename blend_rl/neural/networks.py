@@ -1,0 +1,73 @@
+"""MLP actor and Q-networks, as TensorDict modules that TorchRL's losses and collectors consume.
+
+* :func:`make_actor`: ``observation -> (loc, scale) -> TanhNormal -> action`` in the env's action box
+  (``ProbabilisticActor``); under ``ExplorationType.DETERMINISTIC`` it returns the distribution's deterministic
+  action, which is what evaluation uses;
+* :func:`make_qvalue`: ``(observation, action) -> state_action_value`` (one Q-net; ``SACLoss`` makes the ensemble);
+* :func:`make_discrete_q`: ``observation -> action_value`` of shape ``(..., A)`` for soft Q-learning.
+
+The architecture is fully described by ``(hidden, activation)`` and the env signature, which is what
+``policy.pt`` stores so that :func:`blend_rl.neural.checkpoint.load_policy` can rebuild the same modules.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import MLP, NormalParamExtractor, ProbabilisticActor, TanhNormal, ValueOperator
+
+ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+
+
+def activation_class(name: str) -> type[nn.Module]:
+    if name not in ACTIVATIONS:
+        raise ValueError(f"unknown activation {name!r}; choose from {sorted(ACTIVATIONS)}")
+    return ACTIVATIONS[name]
+
+
+def mlp(in_features: int, out_features: int, hidden: Sequence[int], activation: str) -> MLP:
+    return MLP(in_features=in_features, out_features=out_features, num_cells=[int(h) for h in hidden],
+               activation_class=activation_class(activation))
+
+
+def action_box(sig: dict) -> Bounded:
+    """The continuous action spec of an env signature (see :func:`blend_rl.neural.envs.env_signature`)."""
+    low = torch.tensor(sig["action_low"], dtype=torch.float32)
+    high = torch.tensor(sig["action_high"], dtype=torch.float32)
+    return Bounded(low, high, (int(sig["action_dim"]),), dtype=torch.float32)
+
+
+def make_actor(sig: dict, hidden: Sequence[int], activation: str) -> ProbabilisticActor:
+    """Gaussian policy squashed by tanh into the action box; the net outputs ``loc`` and a softplus ``scale``."""
+    n_obs, n_act = sig["observation_dim"], sig["action_dim"]
+    box = action_box(sig)
+    net = nn.Sequential(mlp(n_obs, 2 * n_act, hidden, activation), NormalParamExtractor())
+    module = TensorDictModule(net, in_keys=[sig["observation_key"]], out_keys=["loc", "scale"])
+    return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=box, distribution_class=TanhNormal,
+                              distribution_kwargs={"low": box.space.low, "high": box.space.high},
+                              return_log_prob=False)
+
+
+class StateActionMLP(nn.Module):
+    """``Q(s, a)``: an MLP on the concatenation of observation and action."""
+
+    def __init__(self, n_obs: int, n_act: int, hidden: Sequence[int], activation: str):
+        super().__init__()
+        self.mlp = mlp(n_obs + n_act, 1, hidden, activation)
+
+    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.mlp(torch.cat([observation, action], dim=-1))
+
+
+def make_qvalue(sig: dict, hidden: Sequence[int], activation: str) -> ValueOperator:
+    net = StateActionMLP(sig["observation_dim"], sig["action_dim"], hidden, activation)
+    return ValueOperator(net, in_keys=[sig["observation_key"], "action"], out_keys=["state_action_value"])
+
+
+def make_discrete_q(sig: dict, hidden: Sequence[int], activation: str) -> TensorDictModule:
+    net = mlp(sig["observation_dim"], sig["n_actions"], hidden, activation)
+    return TensorDictModule(net, in_keys=[sig["observation_key"]], out_keys=["action_value"])

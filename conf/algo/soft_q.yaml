@@ -1,0 +1,24 @@
+# Neural soft Q-learning (blend_rl SoftQLoss) on a discrete-action env, Boltzmann exploration.
+defaults:
+  - /schema/algo@_here_: soft_q
+  - _self_
+
+name: soft_q                 # algorithm label in metrics.json (and the loss module the loop builds)
+alpha: 0.1                   # entropy temperature of the soft Bellman target alpha * logsumexp(Q / alpha)
+explore_temperature: null    # Boltzmann temperature of the behaviour policy; null = alpha (MaxEnt-consistent)
+gamma: 0.99                  # discount factor
+frames: 100000               # env frames (steps) of the whole run: the x-axis of every curve
+init_random_frames: 2000     # first frames drawn uniformly from the action space (no updates before them)
+batch_size: 128              # transitions per gradient update
+buffer_size: 100000          # replay capacity in transitions (allocated up to min(buffer_size, frames))
+utd_ratio: 0.25              # update-to-data ratio: gradient updates per collected frame
+tau: 0.01                    # target-network Polyak rate: target <- (1 - tau) target + tau online
+hidden: [256, 256]           # hidden layer widths of the Q-net
+activation: relu             # hidden activation: relu | tanh | elu
+loss_function: l2            # TD regression loss: l2 | l1 | smooth_l1
+lr: 1.0e-3                   # Adam learning rate of the Q-net
+grad_clip: 10.0              # clip the gradient norm to this value (null = no clipping)
+prioritized: false           # prioritized replay: unavailable here (TorchRL's C++ extension does not load)
+eval_every: 5000             # frames between deterministic (greedy) evaluations on the separate eval env
+eval_episodes: 10            # episodes per evaluation (mean return is logged)
+log_every: 1000              # frames between train/ and time/ scalars (losses averaged over the interval)

@@ -1,0 +1,244 @@
+"""Checkpoints and resume: atomic writes, keep-k, RNG and buffer round trips, kill -9 then resume, SIGTERM,
+corrupt or foreign checkpoints, runs of another algo/env, and a non-finite loss."""
+
+import json
+import os
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from tensordict import TensorDict
+
+from blend_rl.config import register_configs
+from blend_rl.neural.checkpoint import (
+    Checkpointer,
+    CheckpointError,
+    atomic_save,
+    capture_rng,
+    list_checkpoints,
+    load_buffer_file,
+    load_latest_checkpoint,
+    restore_rng,
+)
+from blend_rl.run import BlendError, run
+
+torch.set_num_threads(1)
+REPO = Path(__file__).resolve().parents[1]
+register_configs()
+TINY = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.frames=300",
+        "algo.init_random_frames=100", "algo.eval_every=100", "algo.eval_episodes=1", "algo.log_every=100",
+        "env.time_limit=50", "checkpoint.every=100", "collector.frames_per_batch=20", "progress=false"]
+# Subprocess runs: mostly collection (utd 0.1), a checkpoint every 200 frames, a few seconds in all.
+SUB = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.init_random_frames=100",
+       "algo.utd_ratio=0.1", "algo.eval_every=1000", "algo.eval_episodes=1", "algo.log_every=500",
+       "env.time_limit=50", "checkpoint.every=200", "collector.frames_per_batch=20", "progress=false"]
+
+
+def make_cfg(overrides):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides))
+
+
+def frames_of(path: Path) -> int:
+    return int(path.name[len("ckpt_"):-len(".pt")])
+
+
+def start(run_dir: Path, *extra) -> subprocess.Popen:
+    log = open(run_dir.parent / f"{run_dir.name}.log", "w")
+    return subprocess.Popen([sys.executable, "train.py", *SUB, f"hydra.run.dir={run_dir}", *extra], cwd=REPO,
+                            stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "OMP_NUM_THREADS": "1"})
+
+
+def wait_for_checkpoint(run_dir: Path, proc: subprocess.Popen, timeout: float = 120) -> Path:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        found = list_checkpoints(run_dir)
+        if found:
+            return found[-1]
+        assert proc.poll() is None, (run_dir.parent / f"{run_dir.name}.log").read_text()[-3000:]
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError("no checkpoint appeared")
+
+
+# ---------------------------------------------------------------------------------------------------- units
+
+
+def test_rng_states_round_trip():
+    state = capture_rng()
+    a = (torch.rand(3), np.random.rand(3), random.random())
+    restore_rng(state)
+    b = (torch.rand(3), np.random.rand(3), random.random())
+    assert torch.equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and a[2] == b[2]
+
+
+def test_atomic_save_leaves_the_old_file_when_writing_fails(tmp_path, monkeypatch):
+    path = atomic_save({"v": 1}, tmp_path / "x.pt")
+
+    def broken_save(obj, f):
+        f.write(b"partial")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(torch, "save", broken_save)
+    with pytest.raises(OSError, match="disk full"):
+        atomic_save({"v": 2}, path)
+    monkeypatch.undo()
+    assert torch.load(path, weights_only=True) == {"v": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["x.pt"]  # no temporary left behind
+
+
+def small_state():
+    from blend_rl.neural.loop import TrainingState, make_replay_buffer
+    from blend_rl.neural.losses import make_algorithm
+
+    cfg = make_cfg(TINY + ["algo.buffer_size=64", "algo.frames=64"])
+    sig = {"observation_key": "observation", "observation_dim": 3, "action_kind": "continuous", "action_dim": 2,
+           "action_low": [-1.0, -1.0], "action_high": [1.0, 1.0]}
+    state = TrainingState(algo=make_algorithm(cfg.algo, sig), replay_buffer=make_replay_buffer(cfg.algo))
+    return cfg, state
+
+
+def test_checkpointer_keeps_the_newest_and_round_trips_the_buffer(tmp_path):
+    cfg, state = small_state()
+    ckpt = Checkpointer(tmp_path, cfg, {"sig": 1}, every=10, keep=2, save_buffer=True)
+    for i in range(4):  # 4 x 30 transitions into a 64-slot buffer: it wraps around
+        state.replay_buffer.extend(TensorDict({"observation": torch.randn(30, 3) + i}, [30]))
+        state.frames += 30
+        ckpt.save(state)
+    names = sorted(p.name for p in (tmp_path / "checkpoints").iterdir())
+    assert names == ["ckpt_000000000090.buffer.pt", "ckpt_000000000090.pt", "ckpt_000000000120.buffer.pt",
+                     "ckpt_000000000120.pt"]
+    payload, path = load_latest_checkpoint(tmp_path, {"sig": 1})
+    assert payload["frames"] == 120 and path.name == "ckpt_000000000120.pt"
+    _, fresh = small_state()
+    fresh.load_state_dict(payload["state"])
+    fresh.load_buffer_state_dict(load_buffer_file(path, payload["buffer"]))
+    assert len(fresh.replay_buffer) == 64 and fresh.replay_buffer.write_count == 120
+    assert torch.equal(fresh.replay_buffer[:]["observation"], state.replay_buffer[:]["observation"])
+    assert fresh.frames == 120
+    for a, b in zip(fresh.algo.loss.state_dict().values(), state.algo.loss.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+
+
+class NotAllowed:
+    """Loading this would mean unpickling code: weights_only refuses it."""
+
+
+def test_loading_never_unpickles_code_and_falls_back(tmp_path):
+    cfg, state = small_state()
+    Checkpointer(tmp_path, cfg, {"sig": 1}, every=10, keep=5, save_buffer=False).save(state)
+    torch.save({"format": "blend_rl.neural_checkpoint.v1", "obj": NotAllowed()},
+               tmp_path / "checkpoints" / "ckpt_000000009999.pt")
+    with pytest.warns(UserWarning, match="cannot read checkpoint .*ckpt_000000009999.pt"):
+        payload, path = load_latest_checkpoint(tmp_path)
+    assert path.name == "ckpt_000000000000.pt"
+
+
+def test_missing_or_empty_resume_folder(tmp_path):
+    with pytest.raises(CheckpointError, match="no such run folder.*python train.py experiment=sac_gym"):
+        load_latest_checkpoint(tmp_path / "nope")
+    with pytest.raises(CheckpointError, match="holds no checkpoints/ckpt_"):
+        load_latest_checkpoint(tmp_path)
+
+
+# ------------------------------------------------------------------------------------------- in-process runs
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("ckpt") / "run"
+    run(make_cfg(TINY), run_dir=run_dir)
+    return run_dir
+
+
+def test_corrupt_latest_checkpoint_resumes_from_the_previous_one(finished_run, tmp_path):
+    run_dir = tmp_path / "run"
+    shutil.copytree(finished_run, run_dir)
+    latest = list_checkpoints(run_dir)[-1]
+    assert frames_of(latest) == 300
+    latest.write_bytes(latest.read_bytes()[:1000])  # truncated mid-write by a crash (or a full disk)
+    with pytest.warns(UserWarning, match="cannot read checkpoint .*ckpt_000000000300.pt"):
+        metrics = run(make_cfg(TINY + ["algo.frames=400", f"resume={run_dir}"]), run_dir=tmp_path / "new")
+    assert metrics["resumed_from"] == 200 and metrics["frames"] == 400 and metrics["status"] == "completed"
+    saved = json.loads((run_dir / "metrics.json").read_text())  # the run went on in its own folder
+    assert saved["frames"] == 400 and [e["frames"] for e in saved["evals"]] == [0, 100, 200, 300, 400]
+    assert not (tmp_path / "new" / "metrics.json").exists()
+
+
+def test_a_run_of_another_env_or_algo_is_refused(finished_run, tmp_path):
+    with pytest.raises(BlendError, match=r"does not fit this one \(it is algo=sac env=halfcheetah, this run is "
+                                         r"algo=sac env=pusher.*Resume it with its own options: `python train.py "
+                                         r"experiment=sac_gym"):
+        run(make_cfg(TINY + ["env=pusher", f"resume={finished_run}"]), run_dir=tmp_path)
+    with pytest.raises(BlendError, match="this run is algo=soft_q env=taxi_onehot"):
+        run(make_cfg(TINY + ["algo=soft_q", "env=taxi_onehot", f"resume={finished_run}"]), run_dir=tmp_path)
+    with pytest.raises(BlendError, match=r"learner.alpha: 0.2 there, 0.5 here"):
+        run(make_cfg(TINY + ["algo.alpha=0.5", f"resume={finished_run}"]), run_dir=tmp_path)
+
+
+def test_non_finite_loss_stops_with_the_term_and_frame_and_keeps_the_last_checkpoint(tmp_path, monkeypatch):
+    import blend_rl.neural.loop as loop
+
+    real_update, calls = loop.update, []
+
+    def poisoned(algo, batch, **kwargs):
+        calls.append(1)
+        if len(calls) > 130:  # in the batch of frame 220, after the checkpoint at frame 200
+            batch.set(("next", "reward"), torch.full_like(batch.get(("next", "reward")), float("nan")))
+        return real_update(algo, batch, **kwargs)
+
+    monkeypatch.setattr(loop, "update", poisoned)
+    with pytest.raises(BlendError, match=r"non-finite loss at frame 220: loss_qvalue=nan.*last good checkpoint"):
+        run(make_cfg(TINY), run_dir=tmp_path)
+    assert [frames_of(p) for p in list_checkpoints(tmp_path)] == [100, 200]
+    payload, _ = load_latest_checkpoint(tmp_path)
+    assert all(torch.isfinite(v).all() for v in payload["state"]["loss"].values() if v.is_floating_point())
+    assert not (tmp_path / "policy.pt").exists()
+
+
+# -------------------------------------------------------------------------------------- processes: kill, SIGTERM
+
+
+def test_kill_9_then_resume_continues_from_the_last_checkpoint(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = start(run_dir, "algo.frames=3000")
+    wait_for_checkpoint(run_dir, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    latest = frames_of(list_checkpoints(run_dir)[-1])
+    assert 0 < latest < 3000 and not (run_dir / "metrics.json").exists()
+    out = subprocess.run([sys.executable, "train.py", *SUB, "algo.frames=3000", f"resume={run_dir}",
+                          f"hydra.run.dir={tmp_path / 'resumed'}"], cwd=REPO, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["resumed_from"] == latest
+    assert metrics["frames"] == 3000 and metrics["status"] == "completed"
+    assert (run_dir / "policy.pt").is_file()
+    frames = [e["frames"] for e in metrics["evals"]]
+    assert frames == sorted(frames) and frames[-1] == 3000
+
+
+def test_sigterm_writes_a_checkpoint_and_exits_0(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = start(run_dir, "algo.frames=100000")
+    try:
+        wait_for_checkpoint(run_dir, proc)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 0, (tmp_path / "run.log").read_text()[-3000:]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["status"] == "preempted" and metrics["frames"] < 100000
+    assert frames_of(list_checkpoints(run_dir)[-1]) == metrics["frames"]
+    assert not (run_dir / "policy.pt").exists()  # only a finished run has a policy.pt
+    assert "continue with resume=" in (tmp_path / "run.log").read_text()
