@@ -54,7 +54,10 @@ class TabularSoftQConfig:
 @dataclass
 class ShapingConfig:
     modes: List[str] = field(default_factory=lambda: ["none"])
-    subpolicies: Optional[str] = None
+    subpolicies: Any = None  # tabular: one run folder; neural: a list of run folders
+    zero_reward: Optional[str] = None
+    where: str = "env"
+    n_samples: int = 16
 
 
 @dataclass
@@ -86,6 +89,10 @@ def register_configs() -> None:
     cs.store(group="schema/algo", name="tabular_soft_q", node=TabularSoftQConfig)
     cs.store(group="schema/shaping", name="shaping", node=ShapingConfig)
     cs.store(group="schema/logger", name="logger", node=LoggerConfig)
-    from blend_rl.neural.config import register_neural_configs  # here, not at the top: it extends Config
+    # Imported here, not at the top: both extend the root schema registered above (drum last: it extends the
+    # neural one).
+    from blend_rl.drum.config import register_drum_configs
+    from blend_rl.neural.config import register_neural_configs
 
     register_neural_configs(cs)  # neural groups (collector, checkpoint) and top-level keys (resume)
+    register_drum_configs(cs)  # drum groups, the top-level `score` key, and evaluate.py's schema

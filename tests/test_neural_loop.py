@@ -188,7 +188,7 @@ def test_wrong_algorithm_for_the_action_space_and_prioritized_replay_are_refused
         run(make_cfg(TINY + ["env=taxi_onehot"]), run_dir=tmp_path / "a")
     with pytest.raises(BlendError, match="algo.prioritized=true is unavailable"):
         run(make_cfg(TINY + ["algo.prioritized=true"]), run_dir=tmp_path / "b")
-    with pytest.raises(BlendError, match="only shaping=none for now"):
+    with pytest.raises(BlendError, match="shaping.subpolicies must list the sub-policies' run folders"):
         run(make_cfg(TINY + ["shaping=value"]), run_dir=tmp_path / "c")
 
 

@@ -152,8 +152,11 @@ def subreward_weights(env_cfg: DictConfig) -> dict[str, float] | None:
                              f"to 1 across the sub-rewards; these do not: {wrong} (term -> total weight)")
     if env_cfg.subreward is None:
         return None
+    if env_cfg.subreward == "zero":  # the entropy bonus alone: V_0 for shaping=value_corrected
+        return {t: 0.0 for t in terms}
     if env_cfg.subreward not in split:
-        raise ValueError(f"env.subreward={env_cfg.subreward!r} is not one of env.subrewards {sorted(split)}")
+        raise ValueError(f"env.subreward={env_cfg.subreward!r} is not one of env.subrewards {sorted(split)} "
+                         "(or 'zero', the zero reward)")
     return {t: float(w) for t, w in split[env_cfg.subreward].items()}
 
 
@@ -264,13 +267,10 @@ def make_shaping(cfg: DictConfig, *, env_signature: dict | None = None, device: 
     ``("next", "reward_raw")`` (:data:`RAW_REWARD_KEY`); the loop logs both. Evaluation never sees either: it
     always measures the unshaped objective.
 
-    For now only ``shaping=none`` exists for neural runs, which returns ``(None, None)``; the ``ValueShaping``
-    transform of ``blend_rl/shaping/transform.py`` plugs in here (it will rebuild frozen sub-policies with
-    :func:`blend_rl.neural.checkpoint.load_policy` from ``cfg.shaping.subpolicies``).
+    ``shaping=none`` returns ``(None, None)``; the potential modes build a
+    :class:`~blend_rl.shaping.transform.ValueShaping` from frozen sub-policies
+    (:func:`blend_rl.shaping.factory.make_value_shaping`).
     """
-    shaping = cfg.get("shaping")
-    modes = list(shaping.modes) if shaping is not None and shaping.get("modes") is not None else ["none"]
-    if modes == ["none"]:
-        return None, None
-    raise ValueError(f"shaping.modes={modes}: neural runs support only shaping=none for now (one learner per run; "
-                     "the ValueShaping transform of blend_rl/shaping/transform.py is not wired in yet)")
+    from blend_rl.shaping.factory import make_value_shaping
+
+    return make_value_shaping(cfg, env_signature=env_signature, device=device)

@@ -13,4 +13,4 @@ terms: [reward_forward, reward_ctrl]   # info keys that are reward terms; they m
 subrewards:                  # sub-reward name -> {reward term: weight}; the groups must sum to the full reward
   forward: {reward_forward: 1.0}       # forward velocity
   ctrl: {reward_ctrl: 1.0}             # -0.1 * |action|^2
-subreward: null              # train on this sub-reward instead of the env reward (null = the full reward)
+subreward: null              # train on this sub-reward instead (null = the full reward; zero = the zero reward)

@@ -13,4 +13,4 @@ terms: [reward_near, reward_dist, reward_ctrl]   # info keys that are reward ter
 subrewards:                  # sub-reward name -> {reward term: weight}; each term's weights add up to 1
   reach: {reward_near: 1.0, reward_ctrl: 0.5}    # bring the fingertip to the object (half the control cost)
   push: {reward_dist: 1.0, reward_ctrl: 0.5}     # bring the object to the goal (half the control cost)
-subreward: null              # train on this sub-reward instead of the env reward (null = the full reward)
+subreward: null              # train on this sub-reward instead (null = the full reward; zero = the zero reward)

@@ -12,4 +12,4 @@ time_limit: 200              # episode step limit: truncation, bootstrapped by l
 subrewards:                  # sub-reward name -> {reward term: weight}; the groups must sum to the full reward
   walls: {wall: 1.0}                               # "avoid walls": 0 or wall_penalty
   task: {move: 1.0, dropoff: 1.0, illegal: 1.0}    # "deliver": Taxi-v4's own reward (-1 / +20 / -10)
-subreward: null              # train on this sub-reward instead of the env reward (null = the full reward)
+subreward: null              # train on this sub-reward instead (null = the full reward; zero = the zero reward)

@@ -1,0 +1,137 @@
+"""Structured-config schemas of the drumming runs, registered by :func:`register_drum_configs`.
+
+* ``schema/env/drumkit`` (:class:`DrumEnvConfig`): the kit, control rate, count-in and skills of
+  ``conf/env/drumkit.yaml`` (the options of :class:`blend_rl.envs.drumkit.env.DrumKitConfig` a run needs).
+* ``schema/algo/trajopt`` (:class:`TrajOptConfig`): trajectory optimisation, ``conf/algo/trajopt.yaml``.
+* ``evaluate_schema`` (:class:`EvaluateConfig`): the root of ``conf/evaluate.yaml`` (``python evaluate.py``).
+* ``base_config`` again, extended by the top-level key ``score`` (the score a drum run plays: a MIDI / JSON
+  file path or an inline list; ``python train.py experiment=drum_trajopt score=<file.mid>``). The extension
+  is built on whatever ``base_config`` is registered when this runs, so call it last.
+
+Like :mod:`blend_rl.config`, the comments documenting each key live beside the key in the YAML files, and the
+module imports nothing heavy (``train.py --help`` stays fast).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, make_dataclass
+from typing import Any, Dict, List, Optional
+
+__all__ = ["DrumEnvConfig", "EvaluateConfig", "TrajOptConfig", "drumkit_options", "register_drum_configs"]
+
+
+@dataclass
+class DrumEnvConfig:
+    name: str = "drumkit"
+    kind: str = "drumkit"
+    dof: int = 7
+    pads: Optional[List[Dict[str, Any]]] = None
+    control_hz: float = 100.0
+    max_delta: float = 0.5
+    count_in_s: float = 1.0
+    tail_s: float = 0.5
+    skills: Optional[str] = "data/drum/skills.pt"
+    note_map: Optional[Dict[str, List[int]]] = None
+    drop_unknown: bool = False
+    min_gap_s: float = 0.25
+    refractory_s: float = 0.03
+    speed_range: List[float] = field(default_factory=lambda: [0.3, 4.0])
+    vaj_alpha: float = 1.0e9
+    hit_tolerance_s: float = 0.1
+    render_width: int = 320
+    render_height: int = 240
+    shadow_size: int = 512
+    camera: str = "side"
+
+
+@dataclass
+class TrajOptConfig:
+    name: str = "trajopt"
+    iterations: int = 500
+    optimizer: str = "lbfgs"
+    lr: float = 1.0
+    history_size: int = 50
+    vaj_alpha: float = 1.0e9
+    windows: str = "score"
+    torque_weight: float = 1.0
+    torque_scale: float = 0.8
+    clearance_mm: float = 10.0
+    clearance_weight: float = 1.0
+    strike_depth_mm: float = 3.0
+    strike_weight: float = 10.0
+    strike_zone_s: float = 0.02
+    init: str = "promp"
+    feedforward: str = "inverse_dynamics"
+    calibrate: bool = True
+    calibration_iterations: int = 60
+    timing_iterations: int = 5
+    timing_tol_ms: float = 1.0
+    timing_window_s: float = 0.1
+    linearise_every: int = 50
+    log_every: int = 1
+
+
+@dataclass
+class EvaluateConfig:
+    run: Optional[str] = None
+    score: Any = None
+    out: Optional[str] = None
+    video: bool = False
+    video_fps: int = 25
+    audio_rate: int = 22050
+    window_s: float = 0.05
+    threads: int = 1
+    progress: bool = True
+
+
+def drumkit_options(env_cfg: Any) -> Dict[str, Any]:
+    """:class:`DrumKitConfig` options from an ``env=drumkit`` config or a partial mapping of its keys (missing keys
+    take :class:`DrumEnvConfig`'s defaults; ``pads`` -> ``kit``; ``name`` / ``kind`` dropped)."""
+    from dataclasses import asdict
+
+    from omegaconf import DictConfig, OmegaConf
+
+    given = OmegaConf.to_container(env_cfg, resolve=True) if isinstance(env_cfg, DictConfig) else dict(env_cfg)
+    valid = sorted(DrumEnvConfig.__dataclass_fields__)
+    unknown = sorted(set(given) - set(valid))
+    if unknown:
+        raise ValueError(f"unknown drumkit env option(s) {unknown}; valid: {valid}")
+    data = {**asdict(DrumEnvConfig()), **given}
+    data.pop("name", None)
+    kind = data.pop("kind", "drumkit")
+    if kind != "drumkit":
+        raise ValueError(f"env.kind must be 'drumkit' for a drumming run, got {kind!r}; use env=drumkit")
+    pads = data.pop("pads", None)
+    data["kit"] = None if pads is None else {"pads": pads, "dof": int(data.get("dof", 7))}
+    data["speed_range"] = tuple(data.get("speed_range", (0.3, 4.0)))
+    if data.get("note_map") is not None:
+        data["note_map"] = {k: tuple(v) for k, v in data["note_map"].items()}
+    return data
+
+
+def _extended_root(cs) -> type:
+    """The currently registered ``base_config`` schema plus ``score`` (falls back to blend_rl.config.Config)."""
+    from omegaconf import OmegaConf
+
+    base = None
+    try:
+        node = cs.load("base_config.yaml").node
+        base = OmegaConf.get_type(node)
+    except Exception:  # nothing registered yet, or a plain dict node
+        base = None
+    if not isinstance(base, type) or not hasattr(base, "__dataclass_fields__"):
+        from blend_rl.config import Config
+
+        base = Config
+    if "score" in base.__dataclass_fields__:
+        return base
+    # Any: a path string on the command line, or an inline list of [time_s, pad, velocity] notes.
+    return make_dataclass("DrumRootConfig", [("score", Any, field(default=None))], bases=(base,))
+
+
+def register_drum_configs(cs) -> None:
+    """Register the drum schemas in the ConfigStore ``cs``: call it after every other ``base_config`` store."""
+    cs.store(name="base_config", node=_extended_root(cs))
+    cs.store(group="schema/env", name="drumkit", node=DrumEnvConfig)
+    cs.store(group="schema/algo", name="trajopt", node=TrajOptConfig)
+    cs.store(name="evaluate_schema", node=EvaluateConfig)

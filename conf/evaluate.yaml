@@ -1,0 +1,24 @@
+# Play a score with a drum run's trajectory and write hits.csv, eval.json, timeline.png (+ performance.mp4).
+# python evaluate.py run=<run folder> score=<file.mid> [video=true] [out=<dir>]
+defaults:
+  - evaluate_schema          # structured schema (blend_rl/drum/config.py): typed keys, unknown keys rejected
+  - _self_
+  - override hydra/job_logging: stdout   # log to the terminal only: evaluate writes nothing into the cwd
+
+run: null                    # a drum_trajopt run folder (python train.py experiment=drum_trajopt score=<file.mid>)
+score: null                  # .mid / .json path or inline notes; null = the run's own score. The run's stored trajectory is
+                             # played when it was made for this very score; any other score is re-optimised with the run's settings
+out: null                    # where the files go; null = the run folder
+video: false                 # also render performance.mp4 (MuJoCo, headless EGL) with synthesized drum audio
+video_fps: 25                # video frame rate (frames are the simulated state at those times)
+audio_rate: 22050            # audio sample rate of the video's sound track [Hz]
+window_s: 0.05               # onset matching window (+-) for F1 and the timing statistics [s]
+threads: 1                   # torch intra-op threads
+progress: true               # print progress lines
+
+hydra:
+  run:
+    dir: .                   # no Hydra output folder: the run folder (or out) gets the files
+  output_subdir: null        # do not write .hydra/ anywhere (the run folder keeps its training config)
+  job:
+    chdir: false             # paths stay relative to the launch directory

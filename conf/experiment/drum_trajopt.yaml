@@ -1,0 +1,12 @@
+# @package _global_
+# Robot drumming by trajectory optimisation (thesis Ch. 6): optimise the joint trajectory for a whole score on the
+# ProMP log-density reward minus the velocity/acceleration/jerk penalty, play it in MuJoCo, re-time, evaluate.
+# python train.py experiment=drum_trajopt score=../shared/scores/alternate_quarters_100bpm.mid
+# python evaluate.py run=<run folder> score=<file.mid> [video=true]
+defaults:
+  - override /env: drumkit
+  - override /algo: trajopt
+  - override /shaping: none
+
+experiment_name: drum_trajopt  # runner: blend_rl/experiments/drum_trajopt.py
+score: null                  # the score to play: .mid / .json path (relative to the cwd) or inline [[time_s, pad, velocity], ...]

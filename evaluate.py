@@ -1,0 +1,37 @@
+"""Evaluate: ``python evaluate.py run=<run folder> score=<file.mid> [video=true] [out=<dir>]`` (Hydra).
+
+Plays a score with a drumming run's trajectory (a ``drum_trajopt`` run: its stored trajectory for the score it
+was made for, else one re-optimised with the run's settings) and writes ``hits.csv``, ``eval.json``,
+``timeline.png`` and with ``video=true`` ``performance.mp4`` into the run folder (or ``out``). A thin entry
+point: everything happens in :func:`blend_rl.experiments.drum_trajopt.evaluate_run`.
+"""
+
+import os
+import sys
+
+# Headless rendering: MuJoCo picks its GL backend on first import, so choose EGL before anything imports it.
+if not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+
+import hydra  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from blend_rl.config import register_configs  # noqa: E402
+from blend_rl.run import BlendError  # noqa: E402
+
+register_configs()
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
+def main(cfg: DictConfig) -> None:
+    from blend_rl.experiments.drum_trajopt import evaluate_run
+
+    try:
+        evaluate_run(cfg)
+    except BlendError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()
