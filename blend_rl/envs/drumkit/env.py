@@ -380,7 +380,11 @@ class DrumKitEnv(gym.Env):
         if not isinstance(skills, StrokeSkills):
             raise TypeError(f"skills must be a StrokeSkills, a path to a saved one, or None; got {type(skills)}")
         if skills.dof != self.dof:
-            raise ValueError(f"skills are for a {skills.dof}-dof arm but the env's arm has dof={self.dof}")
+            raise ValueError(
+                f"skills are for a {skills.dof}-dof arm but the env's arm has dof={self.dof}; make matching ones with "
+                f"`python -m blend_rl.drum.demos --dof {self.dof} --out data/drum/demos_{self.dof}dof.npz` and "
+                f"`python -m blend_rl.drum.fit_skills --demos data/drum/demos_{self.dof}dof.npz --out "
+                f"data/drum/skills_{self.dof}dof.pt`, then pass env.skills=data/drum/skills_{self.dof}dof.pt")
         if not set(skills.pads) & set(self.pad_names):
             raise ValueError(
                 f"skills cover pads {list(skills.pads)}, none of which is on the kit {list(self.pad_names)}"
