@@ -8,6 +8,11 @@ optimal return, AUC and final return (mean and IQM with 95 % percentile-bootstra
 of each mode's steps-to-threshold to ``none``'s, the best blending mode, learning curves
 (``curves_<algo>_<env>.png``) and greedy-policy maps of the first seed (``policy_map_<algo>_<env>.png``).
 
+Neural runs (``experiment=sac_gym``: ``optimal_return`` null, ``x_unit`` frames, one mode per run folder) are paired
+across folders by seed; their groups skip the optimum-based thresholds and policy maps, and list the sub-policies'
+own training frames (from ``.hydra/config.yaml`` ``shaping.subpolicies``) separately. Every group, Taxi included,
+also gets the threshold-free x to reach the final return of the same seed's ``none`` run, with its paired ratio.
+
 Statistics:
 
 * IQM is the interquartile mean, ``scipy.stats.trim_mean(x, 0.25)``: with fewer than 4 seeds it trims nothing and
@@ -35,7 +40,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from blend_rl.curves import threshold
+from blend_rl.curves import steps_to, threshold
 from blend_rl.run import BlendError
 
 MODE_ORDER = ("none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "gpi")
@@ -123,7 +128,7 @@ def summarize_values(values, budgets=None) -> dict:
     n = len(values)
     reached = [v is not None for v in values]
     x = np.array([float(v) if v is not None else float(b) if b is not None else math.nan
-                  for v, b in zip(values, budgets)], dtype=float)
+                  for v, b in zip(values, budgets, strict=True)], dtype=float)
     n_cens = n - sum(reached)
     out = {"n": n, "n_reached": int(sum(reached)), "values": values,
            "mean": float(x.mean()) if n else math.nan, "iqm": iqm(x) if n else math.nan,
@@ -143,8 +148,8 @@ def paired_ratio(num, den, num_budgets, den_budgets) -> dict:
     earlier (``faster``, including seeds where only the mode reached it), later (``slower``), at the same point
     (``tie``), or where neither reached it (``unknown``).
     """
-    a = np.array([b if v is None else v for v, b in zip(num, num_budgets)], dtype=float)
-    b = np.array([bb if v is None else v for v, bb in zip(den, den_budgets)], dtype=float)
+    a = np.array([b if v is None else v for v, b in zip(num, num_budgets, strict=True)], dtype=float)
+    b = np.array([bb if v is None else v for v, bb in zip(den, den_budgets, strict=True)], dtype=float)
     c_num = sum(v is None for v in num)
     c_den = sum(v is None for v in den)
     n = len(a)
@@ -167,7 +172,7 @@ def paired_ratio(num, den, num_budgets, den_budgets) -> dict:
     else:
         verdict = "inconclusive (both censored)"
     faster = slower = ties = unknown = 0
-    for v, w in zip(num, den):
+    for v, w in zip(num, den, strict=True):
         if v is None and w is None:
             unknown += 1
         elif v is not None and (w is None or v < w):
@@ -256,7 +261,8 @@ def _collect(root) -> tuple[list[dict], list[str]]:
             "env": str(metrics["env"]),
             "seed": int(metrics["seed"]),
             "x_unit": metrics.get("x_unit", "steps"),
-            "optimal_return": float(metrics["optimal_return"]),
+            "optimal_return": None if metrics["optimal_return"] is None else float(metrics["optimal_return"]),
+            "subreward": metrics.get("subreward"),
             "budget": int(metrics["budget"]),
             "modes": metrics["modes"],
             "subpolicies": metrics.get("subpolicies"),
@@ -266,6 +272,38 @@ def _collect(root) -> tuple[list[dict], list[str]]:
         })
     runs.sort(key=lambda r: (r["algo"], r["env"], r["seed"], str(r["run_dir"])))
     return runs, skipped
+
+
+def _seed_rows(runs: list[dict]) -> list[dict]:
+    """Pair runs across folders by seed: ``[{"seed": s, "modes": {mode: run}}]``, sorted by seed.
+
+    A mode's value for seed ``s`` comes from whichever folder holds that mode for ``s`` (a Taxi folder holds all
+    modes, a neural one a single mode). A (seed, mode) met again in a later folder opens a further row of that
+    seed, so that every folder still counts as one sample.
+    """
+    rows: list[dict] = []
+    for r in runs:
+        for mode in r["modes"]:
+            row = next((w for w in rows if w["seed"] == r["seed"] and mode not in w["modes"]), None)
+            if row is None:
+                row = {"seed": r["seed"], "modes": {}}
+                rows.append(row)
+            row["modes"][mode] = r
+    rows.sort(key=lambda w: w["seed"])  # stable: rows of one seed keep their folder order
+    return rows
+
+
+def _to_none_final(row: dict, mode: str):
+    """``(x, budget)``: first x where ``mode``'s curve reaches the final return of the same seed's ``none`` run.
+
+    ``x`` is None when never reached (censored at ``budget``); returns None when either curve is missing.
+    """
+    run, base = row["modes"].get(mode), row["modes"].get("none")
+    if run is None or base is None or mode not in run["curves"] or "none" not in base["curves"]:
+        return None
+    x, y = run["curves"][mode]
+    target = float(base["curves"]["none"][1][-1])
+    return steps_to(x, y, target), run["budget"]
 
 
 def collect_runs(root) -> list[dict]:
@@ -305,39 +343,133 @@ def _curve_stack(runs, mode):
     return grid, np.stack([np.interp(grid, x, y) for x, y in pairs]), True
 
 
-def _group(runs: list[dict]) -> dict:
+def _resolve_run_folder(p, run: dict, root: Path | None):
+    """The folder ``p`` (as written in a run's config) that holds a ``metrics.json``, or None."""
+    p = Path(str(p)).expanduser()
+    if p.is_absolute():
+        cands = [p]
+    else:
+        cands = [Path.cwd() / p]
+        hydra_cwd = _hydra_cwd(run["run_dir"])
+        if hydra_cwd:
+            cands.insert(0, Path(hydra_cwd) / p)
+        cands += [a / p for a in [run["run_dir"], *run["run_dir"].parents]]
+        if root is not None:
+            cands.append(root / p)
+    return next((c for c in cands if (c / "metrics.json").is_file()), None)
+
+
+def _hydra_cwd(run_dir: Path):
+    path = run_dir / ".hydra" / "hydra.yaml"
+    if not path.is_file():
+        return None
+    try:
+        import yaml
+
+        return ((yaml.safe_load(path.read_text()) or {}).get("hydra", {}).get("runtime", {}) or {}).get("cwd")
+    except (OSError, ValueError, AttributeError, yaml.YAMLError):
+        return None
+
+
+def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
+    """Sub-policies' own training cost from the runs' ``.hydra/config.yaml`` (``shaping.subpolicies``).
+
+    Returns ``{"known": bool, "reason", "folders": [{"path", "name", "budget", "x_unit"}], "total", "x_unit"}``:
+    ``total`` sums the ``budget`` of every distinct sub-policy run folder named by any run of the group.
+    """
+    lists, reasons = [], []
+    for r in runs:
+        if set(r["modes"]) <= {"none"}:  # learning from scratch uses no sub-policy
+            continue
+        cfg = r["config"]
+        if cfg is None:
+            reasons.append(f"no readable .hydra/config.yaml in `{r['run_dir']}`")
+            continue
+        sub = cfg.get("shaping.subpolicies")
+        if isinstance(sub, str):
+            sub = [sub]
+        if not sub:
+            reasons.append(f"`shaping.subpolicies` is empty in `{r['run_dir']}`")
+            continue
+        lists.append((r, list(sub)))
+    if not lists:
+        return {"known": False, "reason": "; ".join(reasons) or "no run of this group uses sub-policies",
+                "folders": [], "total": None, "x_unit": None}
+    folders, seen = [], set()
+    for r, sub in lists:
+        for p in sub:
+            found = _resolve_run_folder(p, r, root)
+            if found is None:
+                reasons.append(f"sub-policy folder `{p}` (from `{r['run_dir']}`) has no reachable metrics.json")
+                continue
+            key = found.resolve()
+            if key in seen:
+                continue
+            seen.add(key)
+            try:
+                m = json.loads((found / "metrics.json").read_text())
+                budget = int(m["budget"])
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                reasons.append(f"`{found}/metrics.json` has no readable budget ({exc})")
+                continue
+            folders.append({"path": str(found), "name": m.get("subreward") or found.name, "budget": budget,
+                            "x_unit": m.get("x_unit", "frames")})
+    known = not reasons and bool(folders)
+    units = sorted({f["x_unit"] for f in folders})
+    return {"known": known, "reason": "; ".join(reasons), "folders": folders,
+            "total": sum(f["budget"] for f in folders) if known else None,
+            "x_unit": units[0] if len(units) == 1 else "/".join(units) or None}
+
+
+def _group(runs: list[dict], root: Path | None = None) -> dict:
     first = runs[0]
     notes = []
     seeds = [r["seed"] for r in runs]
-    if len(set(seeds)) < len(seeds):
-        dup = sorted({s for s in seeds if seeds.count(s) > 1})
+    rows = _seed_rows(runs)
+    row_seeds = [w["seed"] for w in rows]
+    if len(set(row_seeds)) < len(row_seeds):
+        dup = sorted({s for s in row_seeds if row_seeds.count(s) > 1})
         notes.append(f"seed(s) {dup} appear in more than one run folder; every folder counts as one sample.")
     budgets = sorted({r["budget"] for r in runs})
     if len(budgets) > 1:
         notes.append(f"runs have different budgets {budgets}; never-reached values are censored at each run's own "
                      f"budget.")
-    optima = sorted({round(r["optimal_return"], 9) for r in runs})
-    if len(optima) > 1:
-        notes.append(f"runs disagree on the optimal return {optima}; the first run's is used.")
-    configs = [r["config"] for r in runs if r["config"] is not None]
+    known = [r["optimal_return"] for r in runs if r["optimal_return"] is not None]
+    optimum = first["optimal_return"]
+    if known and len(known) < len(runs):
+        notes.append("some runs of this group give an optimal return and some do not: it is treated as unknown.")
+        optimum = None
+    else:
+        optima = sorted({round(v, 9) for v in known})
+        if len(optima) > 1:
+            notes.append(f"runs disagree on the optimal return {optima}; the first run's is used.")
+    configs = [r for r in runs if r["config"] is not None]
     if len(configs) > 1:
-        keys = sorted(set().union(*configs))
-        differ = [k for k in keys if not k.startswith(_IGNORED_CONFIG_KEYS) and not k.startswith("hydra")
-                  and len({json.dumps(c.get(k), sort_keys=True, default=str) for c in configs}) > 1]
+        keys = sorted(set().union(*(r["config"] for r in configs)))
+
+        def _differs(k, rs):
+            return len({json.dumps(r["config"].get(k), sort_keys=True, default=str) for r in rs}) > 1
+
+        differ = [k for k in keys if not k.startswith((*_IGNORED_CONFIG_KEYS, "hydra", "shaping."))
+                  and _differs(k, configs)]
+        # shaping.* may differ between the folders of different modes (one mode per neural folder): compare it
+        # only between folders holding the same modes.
+        by_modes: dict[tuple, list] = {}
+        for r in configs:
+            by_modes.setdefault(tuple(sorted(r["modes"])), []).append(r)
+        differ += sorted({k for rs in by_modes.values() if len(rs) > 1 for k in keys
+                          if k.startswith("shaping.") and k != "shaping.modes" and _differs(k, rs)})
         if differ:
             notes.append("runs of this group differ in config key(s) " + ", ".join(f"`{k}`" for k in differ)
                          + " besides the seed: they are pooled as if they were seeds of one experiment.")
     modes = _ordered_modes(m for r in runs for m in r["modes"])
-    absent = {m: sum(m not in r["modes"] for r in runs) for m in modes}
-    for m, k in absent.items():
-        if k:
-            notes.append(f"mode `{m}` is missing from {k} of {len(runs)} runs; its statistics use the others.")
+    thresholds = THRESHOLDS if optimum is not None else ()
 
     per_mode = {}
     for mode in modes:
-        rs = [r for r in runs if mode in r["modes"]]
+        rs = [w["modes"][mode] for w in rows if mode in w["modes"]]
         entry = {"n": len(rs)}
-        for key, _, _ in THRESHOLDS:
+        for key, _, _ in thresholds:
             entry[key] = summarize_values([r["modes"][mode].get(key) for r in rs], [r["budget"] for r in rs])
         entry["auc"] = summarize_values([r["modes"][mode]["auc"] for r in rs])
         entry["final_return"] = summarize_values([r["modes"][mode]["final_return"] for r in rs])
@@ -348,17 +480,34 @@ def _group(runs: list[dict]) -> dict:
 
     ratios = {}
     if "none" in modes:
-        for key, _, _ in THRESHOLDS:
+        for key, _, _ in thresholds:
             ratios[key] = {}
             for mode in modes:
                 if mode == "none":
                     continue
-                rs = [r for r in runs if mode in r["modes"] and "none" in r["modes"]]
-                if not rs:
+                ws = [w for w in rows if mode in w["modes"] and "none" in w["modes"]]
+                if not ws:
                     continue
-                ratios[key][mode] = paired_ratio([r["modes"][mode].get(key) for r in rs],
-                                                 [r["modes"]["none"].get(key) for r in rs],
-                                                 [r["budget"] for r in rs], [r["budget"] for r in rs])
+                ratios[key][mode] = paired_ratio([w["modes"][mode]["modes"][mode].get(key) for w in ws],
+                                                 [w["modes"]["none"]["modes"]["none"].get(key) for w in ws],
+                                                 [w["modes"][mode]["budget"] for w in ws],
+                                                 [w["modes"]["none"]["budget"] for w in ws])
+
+    # Threshold-free: x to reach the final return of the same seed's `none` run.
+    to_none = {}
+    if "none" in modes:
+        for mode in modes:
+            pairs = [(w, _to_none_final(w, mode)) for w in rows]
+            pairs = [(w, v) for w, v in pairs if v is not None]
+            if not pairs:
+                continue
+            vals = [v for _, (v, _) in pairs]
+            budg = [b for _, (_, b) in pairs]
+            entry = {"seeds": [w["seed"] for w, _ in pairs], "summary": summarize_values(vals, budg)}
+            if mode != "none":
+                base = [_to_none_final(w, "none") for w, _ in pairs]
+                entry["ratio"] = paired_ratio(vals, [v for v, _ in base], budg, [b for _, b in base])
+            to_none[mode] = entry
 
     curves, regridded = {}, False
     for mode in modes:
@@ -379,44 +528,59 @@ def _group(runs: list[dict]) -> dict:
                      f"samples.")
 
     # Best blending mode: lowest (censored) mean steps to 99 %, ties broken by more seeds reaching it, then AUC.
+    # Without an optimum: lowest (censored) mean x to reach none's final return, same tie-breaks.
     cands = [m for m in BLEND_MODES if m in per_mode]
-    best = None
+    best = best_by = None
     if cands:
-        reached = [m for m in cands if per_mode[m]["steps_to_99pct"]["n_reached"] > 0]
+        if optimum is not None:
+            key, summ = "steps_to_99pct", {m: per_mode[m]["steps_to_99pct"] for m in cands}
+        else:
+            key, summ = "to_none_final", {m: to_none[m]["summary"] for m in cands if m in to_none}
+        reached = [m for m in summ if summ[m]["n_reached"] > 0]
         if reached:
-            best = min(reached, key=lambda m: (per_mode[m]["steps_to_99pct"]["mean"],
-                                               -per_mode[m]["steps_to_99pct"]["n_reached"],
-                                               -per_mode[m]["auc"]["mean"]))
-            best_by = "steps_to_99pct"
+            best = min(reached, key=lambda m: (summ[m]["mean"], -summ[m]["n_reached"], -per_mode[m]["auc"]["mean"]))
+            best_by = key
         else:
             best = max(cands, key=lambda m: per_mode[m]["auc"]["mean"])
             best_by = "auc"
+    neural = optimum is None
     return {
-        "algo": first["algo"], "env": first["env"], "x_unit": first["x_unit"], "n_runs": len(runs),
-        "seeds": seeds, "n_seeds": len(set(seeds)), "optimal_return": first["optimal_return"],
-        "budgets": budgets, "modes": modes, "stats": per_mode, "ratios": ratios, "curves": curves,
-        "best_blend": best, "best_by": best_by if best else None, "notes": notes, "runs": runs,
+        "algo": first["algo"], "env": first["env"], "subreward": first.get("subreward"),
+        "x_unit": first["x_unit"], "n_runs": len(runs),
+        "seeds": seeds, "n_seeds": len(set(seeds)), "optimal_return": optimum,
+        "budgets": budgets, "modes": modes, "stats": per_mode, "ratios": ratios, "to_none_final": to_none,
+        "curves": curves, "best_blend": best, "best_by": best_by, "notes": notes, "runs": runs, "rows": rows,
         "first_run": min(runs, key=lambda r: (not (r["run_dir"] / "subpolicies.pt").is_file(), r["seed"],
                                               str(r["run_dir"]))),
-        "subpolicies": first["subpolicies"],
+        "subpolicies": first["subpolicies"], "taxi": not neural,
+        "subpolicy_cost": _neural_subpolicies(runs, root) if neural else None,
     }
 
 
-def aggregate(runs: list[dict]) -> list[dict]:
+def aggregate(runs: list[dict], root=None) -> list[dict]:
     """Group ``runs`` (from :func:`collect_runs`) by ``(algo, env)`` and compute every statistic of the report.
 
-    Returns one dict per group, sorted by (algo, env), with keys ``algo``, ``env``, ``x_unit``, ``n_runs``,
-    ``seeds``, ``n_seeds``, ``optimal_return``, ``budgets``, ``modes`` (ordered), ``stats``
-    (``{mode: {"steps_to_99pct", "steps_to_95pct", "auc", "final_return": summary}}``, summaries as in
-    :func:`summarize_values`), ``ratios`` (``{"steps_to_99pct"|"steps_to_95pct": {mode: paired_ratio}}`` against
-    ``none``), ``curves`` (``{mode: {"x", "runs", "mean", "lo", "hi"}}``), ``best_blend`` and ``best_by``
-    (``"steps_to_99pct"``, or ``"auc"`` when no blending mode reached 99 %), ``notes`` (oddities found),
-    ``runs`` and ``first_run`` (the lowest-seed run holding sub-policies, used for the policy map).
+    Runs trained on a sub-reward (``metrics.json`` ``subreward``, neural sub-policies) form groups of their own.
+    Within a group the per-seed table pairs folders by seed (:func:`_seed_rows`): a Taxi folder holds every mode,
+    a neural folder one. ``root`` (the multirun folder) is one more place to resolve relative sub-policy paths.
+
+    Returns one dict per group, sorted by (algo, env), with keys ``algo``, ``env``, ``subreward``, ``x_unit``,
+    ``n_runs``, ``seeds``, ``n_seeds``, ``optimal_return`` (None when unknown), ``budgets``, ``modes`` (ordered),
+    ``stats`` (``{mode: {"steps_to_99pct", "steps_to_95pct", "auc", "final_return": summary}}``, summaries as in
+    :func:`summarize_values`; no ``steps_to_*`` without an optimum), ``ratios``
+    (``{"steps_to_99pct"|"steps_to_95pct": {mode: paired_ratio}}`` against ``none``; empty without an optimum),
+    ``to_none_final`` (``{mode: {"seeds", "summary", "ratio"}}``: x to reach the same seed's ``none`` final
+    return, censored at the budget; ``ratio`` vs ``none``'s own, absent for ``none``), ``curves``
+    (``{mode: {"x", "runs", "mean", "lo", "hi"}}``), ``best_blend`` and ``best_by`` (``"steps_to_99pct"``,
+    ``"to_none_final"`` without an optimum, or ``"auc"`` when no blending mode reached it), ``notes`` (oddities
+    found), ``runs``, ``rows`` (the per-seed pairing), ``first_run`` (the lowest-seed run holding sub-policies,
+    used for the policy map), ``taxi`` (optimum known: tabular Taxi) and ``subpolicy_cost`` (neural groups: see
+    :func:`_neural_subpolicies`).
     """
-    groups: dict[tuple[str, str], list[dict]] = {}
-    for r in runs:
-        groups.setdefault((r["algo"], r["env"]), []).append(r)
-    return [_group(groups[k]) for k in sorted(groups)]
+    groups: dict[tuple[str, str, str], list[dict]] = {}
+    for r in runs:  # a run trained on a sub-reward (a neural sub-policy) is not a seed of the full-reward group
+        groups.setdefault((r["algo"], r["env"], r.get("subreward") or ""), []).append(r)
+    return [_group(groups[k], None if root is None else Path(root)) for k in sorted(groups)]
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -437,10 +601,12 @@ def plot_curves(group: dict, path) -> Path:
 
     path = Path(path)
     opt = group["optimal_return"]
+    if opt is None:
+        return _plot_curves_unknown_optimum(group, path)
     thr = threshold(opt, 0.99)
     fig = Figure(figsize=(12, 5.0), layout="constrained")
     axes = fig.subplots(1, 2)
-    for ax, zoom in zip(axes, (False, True)):
+    for ax, zoom in zip(axes, (False, True), strict=True):
         drawn = {}
         for mode, c in group["curves"].items():
             same = next((m for m, (x, y) in drawn.items()
@@ -469,6 +635,36 @@ def plot_curves(group: dict, path) -> Path:
     fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 9), fontsize=9)
     fig.suptitle(f"{group['algo']} on {group['env']}: mean over {group['n_runs']} run(s), "
                  f"95 % bootstrap band")
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _plot_curves_unknown_optimum(group: dict, path: Path) -> Path:
+    """One linear panel, y range from the data, no optimal line (neural runs: the optimum is unknown)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9, 5.0), layout="constrained")
+    ax = fig.subplots()
+    lows, highs = [], []
+    for mode, c in group["curves"].items():
+        color = _COLORS.get(mode)
+        n = c["runs"].shape[0]
+        ax.plot(c["x"], c["mean"], ls=":" if mode in ZERO_SHOT else "-", color=color, lw=1.8,
+                label=f"{mode} ({n} seed{'s' if n != 1 else ''})")
+        band = np.all(np.isfinite(c["lo"]))
+        if band:
+            ax.fill_between(c["x"], c["lo"], c["hi"], color=color, alpha=0.2, lw=0)
+        lows.append(float(np.min(c["lo"] if band else c["mean"])))
+        highs.append(float(np.max(c["hi"] if band else c["mean"])))
+    if lows:
+        lo, hi = min(lows), max(highs)
+        pad = 0.05 * (hi - lo) if hi > lo else max(1.0, 0.05 * abs(hi))
+        ax.set_ylim(lo - pad, hi + pad)
+    ax.set_xlabel(group["x_unit"])
+    ax.set_ylabel("mean evaluation return (deterministic policy)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=9)
+    fig.suptitle(f"{group['algo']} on {group['env']}: mean over seeds, 95 % bootstrap band (optimum unknown)")
     fig.savefig(path, dpi=110)
     return path
 
@@ -514,7 +710,7 @@ def _policy_tables(run: dict):
     if (run_dir / SUBPOLICY_FILE).is_file():
         data = torch.load(run_dir / SUBPOLICY_FILE, map_location="cpu", weights_only=True)
         q = data["q"].double()
-        for name, qi in zip(data["names"], q):
+        for name, qi in zip(data["names"], q, strict=True):
             tables.append((f"sub-policy '{name}'", qi.numpy(), sub_ret.get(name, {}).get("full_reward")))
         tables.append(("naive Q-average (q_sum)", q.sum(0).numpy(), modes.get("q_sum", {}).get("final_return")))
     else:
@@ -558,13 +754,13 @@ def plot_policy_map(run: dict, path, passenger: str = "R", destination: str = "B
     axes = np.atleast_1d(fig.subplots(1, n))
     arrow = {0: (0, 1), 1: (0, -1), 2: (1, 0), 3: (-1, 0)}  # (dx, dy) in data coords, y grows downwards
     loc_colors = ("#e41a1c", "#4daf4a", "#d4b000", "#377eb8")
-    for ax, (label, q, ret) in zip(axes, tables):
+    for ax, (label, q, ret) in zip(axes, tables, strict=True):
         ax.set_xlim(-0.05, 5.05)
         ax.set_ylim(5.05, -0.05)
         ax.set_aspect("equal")
         ax.set_xticks([])
         ax.set_yticks([])
-        for i, ((r, c), name) in enumerate(zip(LOCATION_CELLS, LOCATIONS)):
+        for i, ((r, c), name) in enumerate(zip(LOCATION_CELLS, LOCATIONS, strict=True)):
             ax.add_patch(Rectangle((c, r), 1, 1, color=loc_colors[i], alpha=0.18, lw=0))
             ax.text(c + 0.06, r + 0.08, name, fontsize=8, color=loc_colors[i], va="top", ha="left",
                     fontweight="bold")
@@ -649,35 +845,108 @@ RATIO_TEXT = ("Ratio of means, mean(mode) / mean(none) over the seeds both ran, 
               "per-seed counts compare each seed's own pair and need no censoring assumption.")
 
 
-def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_note: str) -> list[str]:
+TO_NONE_TEXT = ("Threshold-free comparison: for each seed, the first evaluation point where the mode's curve reaches "
+                "the final evaluation return of the same seed's `none` run (learning from scratch), censored at the "
+                "budget when never reached (`never` per seed, `≥` on the statistics). `none` itself is the "
+                "reference: the first point where it reaches its own final return. Ratio of means, mean(mode) / "
+                "mean(none) over the seeds that ran both, with a paired 95 % bootstrap CI over seeds; < 1 means "
+                "the mode gets there in fewer {unit}. `≥` marks a lower bound (the mode was censored), `≤` an upper "
+                "bound (`none` was censored), `?` both.")
+
+
+def _mode_label(mode: str) -> str:
+    return f"`{mode}`" + (" (zero-shot)" if mode in ZERO_SHOT else "")
+
+
+def _subpolicy_line(g: dict) -> str:
+    cost = g["subpolicy_cost"]
+    unit = g["x_unit"]
+    if not cost["known"]:
+        why = f" ({cost['reason']})" if cost["reason"] else ""
+        return f"- sub-policies' own training {unit}: **unknown**{why}; not counted in the x axis or the ratios"
+    sub_unit = cost["x_unit"] or unit
+    parts = ", ".join(f"`{f['name']}` {f['budget']:,} (`{f['path']}`)" for f in cost["folders"])
+    return (f"- sub-policies' own training (from `.hydra/config.yaml` `shaping.subpolicies`): **{cost['total']:,} "
+            f"{sub_unit}** in all ({parts}); **not counted** in the x axis or the ratios, reported separately")
+
+
+def _to_none_markdown(g: dict) -> list[str]:
+    unit = g["x_unit"]
+    lines = [f"### {unit.capitalize()} to reach the unshaped run's final evaluation return (paired per seed)", ""]
+    tn = g["to_none_final"]
+    if not tn:
+        return lines + ["No `none` run (or no curves.csv) in this group: nothing to compare against.", ""]
+    lines += [TO_NONE_TEXT.format(unit=unit), "",
+              ("| mode | reached | mean [CI] | IQM [CI] | per seed (seeds) | ratio vs `none` [95 % CI] | "
+               "CI excludes 1? | censored seeds (mode / none) | per seed: faster / slower / tie / neither reached "
+               "| verdict |"),
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for mode, e in tn.items():
+        s = e["summary"]
+        seeds = ", ".join(str(x) for x in e["seeds"])
+        head = (f"| {_mode_label(mode)} | {s['n_reached']}/{s['n']} | {_stat(s, 'mean')} | {_stat(s, 'iqm')} | "
+                f"{_per_seed(s['values'])} ({seeds}) |")
+        r = e.get("ratio")
+        if r is None:
+            lines.append(f"{head} 1 (reference) | | | | |")
+            continue
+        none_info = r["censored_num"] == r["n"] and r["censored_den"] == r["n"]
+        ex = "n/a" if r["excludes_one"] is None or none_info else ("yes" if r["excludes_one"] else "no")
+        ps = r["per_seed"]
+        lines.append(f"{head} {'–' if none_info else _ratio_text(r)} | {ex} | {r['censored_num']} / "
+                     f"{r['censored_den']} of {r['n']} | {ps['faster']} / {ps['slower']} / {ps['tie']} / "
+                     f"{ps['unknown']} | {r['verdict']} |")
+    lines.append("")
+    return lines
+
+
+def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_note: str | None) -> list[str]:
     unit = g["x_unit"]
     opt = g["optimal_return"]
     budget = "/".join(f"{b:,}" for b in g["budgets"])
-    lines = [f"## `{g['algo']}` on `{g['env']}`", ""]
+    sub_reward = f" (sub-reward `{g['subreward']}`)" if g.get("subreward") else ""
+    lines = [f"## `{g['algo']}` on `{g['env']}`{sub_reward}", ""]
     seeds = ", ".join(str(s) for s in sorted(set(g["seeds"])))
     lines.append(f"- seeds: **{g['n_seeds']}** ({seeds})" + (f" in {g['n_runs']} runs" if g["n_runs"] != g["n_seeds"]
                                                           else ""))
-    lines.append(f"- optimal return: **{opt:.3f}**; 99 % threshold {threshold(opt, 0.99):.3f}, 95 % threshold "
-                 f"{threshold(opt, 0.95):.3f}")
+    if opt is not None:
+        lines.append(f"- optimal return: **{opt:.3f}**; 99 % threshold {threshold(opt, 0.99):.3f}, 95 % threshold "
+                     f"{threshold(opt, 0.95):.3f}")
+    else:
+        lines.append(f"- optimal return: **unknown** (`optimal_return` is null): the optimum-based thresholds "
+                     f"(steps to 99 % / 95 %), their columns and their ratios are skipped; modes are compared by "
+                     f"{unit} to reach the unshaped (`none`) run's final evaluation return instead")
     lines.append(f"- budget: {budget} {unit} per composite learner (x axis: {unit})")
     sub = g["subpolicies"]
     if sub:
         lines.append(f"- sub-policies ({', '.join(sub.get('names', []))}): {sub.get('source')}, "
                      f"{sub.get('algo')}, {sub.get('steps'):,} {unit} each (not counted in the x axis)")
+    if g.get("subpolicy_cost") is not None:
+        lines.append(_subpolicy_line(g))
     st = g["stats"]
     if g["best_blend"]:
         b = g["best_blend"]
-        s99 = st[b]["steps_to_99pct"]
+        cands = ", ".join(f"`{m}`" for m in BLEND_MODES if m in st)
         if g["best_by"] == "steps_to_99pct":
+            s99 = st[b]["steps_to_99pct"]
             text = (f"- **best blending mode: `{b}`** (lowest mean steps to 99 % among "
-                    f"{', '.join(f'`{m}`' for m in BLEND_MODES if m in st)}: {_stat(s99, 'mean')} {unit}, "
+                    f"{cands}: {_stat(s99, 'mean')} {unit}, "
                     f"reached in {s99['n_reached']}/{s99['n']} seeds)")
             r = g["ratios"].get("steps_to_99pct", {}).get(b)
             if r:
                 text += f"; vs `none`: ratio {_ratio_text(r)}, {r['verdict']}"
+        elif g["best_by"] == "to_none_final":
+            e = g["to_none_final"][b]
+            s = e["summary"]
+            text = (f"- **best blending mode: `{b}`** (lowest mean {unit} to reach `none`'s final return among "
+                    f"{cands}: {_stat(s, 'mean')} {unit}, reached in {s['n_reached']}/{s['n']} seeds)")
+            r = e.get("ratio")
+            if r:
+                text += f"; vs `none`: ratio {_ratio_text(r)}, {r['verdict']}"
         else:
+            what = "reached 99 % within the budget" if opt is not None else "reached `none`'s final return"
             text = (f"- **best blending mode: `{b}`** by mean AUC ({_num(st[b]['auc']['mean'])}); no blending mode "
-                    f"reached 99 % within the budget in any seed")
+                    f"{what} in any seed")
         lines.append(text)
     else:
         lines.append("- no blending mode (value, value_corrected, log_policy) in these runs")
@@ -685,52 +954,64 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
         lines.append(f"- note: {note}")
     lines.append("")
 
-    lines += [f"### Per-mode results ({unit})", "",
-              ("| mode | 99 % reached | 99 % mean [CI] | 99 % IQM [CI] | 95 % reached | 95 % mean [CI] | "
-               "95 % IQM [CI] | AUC mean [CI] | AUC IQM [CI] | final return mean [CI] | final IQM |"),
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for mode in g["modes"]:
-        e = st[mode]
-        s99, s95 = e["steps_to_99pct"], e["steps_to_95pct"]
-        label = f"`{mode}`" + (" (zero-shot)" if mode in ZERO_SHOT else "")
-        lines.append(f"| {label} | {s99['n_reached']}/{s99['n']} | {_stat(s99, 'mean')} | {_stat(s99, 'iqm')} | "
-                     f"{s95['n_reached']}/{s95['n']} | {_stat(s95, 'mean')} | {_stat(s95, 'iqm')} | "
-                     f"{_stat(e['auc'], 'mean')} | {_stat(e['auc'], 'iqm')} | "
-                     f"{_stat(e['final_return'], 'mean')} | {_num(e['final_return']['iqm'])} |")
-    order = ", ".join(str(r["seed"]) for r in g["runs"])
-    lines += ["", f"Per-seed steps to threshold (run order: seeds {order}; `never` = not reached within the budget):",
-              "", "| mode | to 99 % | to 95 % |", "|---|---|---|"]
-    for mode in g["modes"]:
-        e = st[mode]
-        lines.append(f"| `{mode}` | {_per_seed(e['steps_to_99pct']['values'])} | "
-                     f"{_per_seed(e['steps_to_95pct']['values'])} |")
+    if opt is not None:
+        lines += [f"### Per-mode results ({unit})", "",
+                  ("| mode | 99 % reached | 99 % mean [CI] | 99 % IQM [CI] | 95 % reached | 95 % mean [CI] | "
+                   "95 % IQM [CI] | AUC mean [CI] | AUC IQM [CI] | final return mean [CI] | final IQM |"),
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for mode in g["modes"]:
+            e = st[mode]
+            s99, s95 = e["steps_to_99pct"], e["steps_to_95pct"]
+            lines.append(f"| {_mode_label(mode)} | {s99['n_reached']}/{s99['n']} | {_stat(s99, 'mean')} | "
+                         f"{_stat(s99, 'iqm')} | {s95['n_reached']}/{s95['n']} | {_stat(s95, 'mean')} | "
+                         f"{_stat(s95, 'iqm')} | {_stat(e['auc'], 'mean')} | {_stat(e['auc'], 'iqm')} | "
+                         f"{_stat(e['final_return'], 'mean')} | {_num(e['final_return']['iqm'])} |")
+        order = ", ".join(str(w["seed"]) for w in g["rows"])
+        lines += ["", (f"Per-seed steps to threshold (run order: seeds {order}; `never` = not reached within the "
+                       f"budget):"),
+                  "", "| mode | to 99 % | to 95 % |", "|---|---|---|"]
+        for mode in g["modes"]:
+            e = st[mode]
+            lines.append(f"| `{mode}` | {_per_seed(e['steps_to_99pct']['values'])} | "
+                         f"{_per_seed(e['steps_to_95pct']['values'])} |")
+    else:
+        lines += [f"### Per-mode results ({unit})", "",
+                  "Optimum unknown: no steps-to-threshold columns.", "",
+                  "| mode | seeds | AUC mean [CI] | AUC IQM [CI] | final return mean [CI] | final IQM |",
+                  "|---|---|---|---|---|---|"]
+        for mode in g["modes"]:
+            e = st[mode]
+            lines.append(f"| {_mode_label(mode)} | {e['n']} | {_stat(e['auc'], 'mean')} | {_stat(e['auc'], 'iqm')} "
+                         f"| {_stat(e['final_return'], 'mean')} | {_num(e['final_return']['iqm'])} |")
     gaps = {m: st[m]["potential_gap"] for m in g["modes"] if "potential_gap" in st[m]}
     if gaps:
         lines += ["", "Potential gap (mean over seeds of E_start |Φ − V*|): "
                   + ", ".join(f"`{m}` {v:.3f}" for m, v in gaps.items())]
     lines.append("")
 
-    lines += ["### Ratio of steps-to-threshold to `none` (paired per seed)", ""]
-    if not any(g["ratios"].values()):
-        lines += ["No run of this group has both `none` and another mode: no paired ratios.", ""]
-    else:
-        lines += [RATIO_TEXT, "",
-                  ("| mode | threshold | ratio [95 % CI] | CI excludes 1? | censored seeds (mode / none) | "
-                   "per seed: faster / slower / tie / neither reached | verdict |"),
-                  "|---|---|---|---|---|---|---|"]
-        for key, _, label in THRESHOLDS:
-            for mode, r in g["ratios"].get(key, {}).items():
-                none_info = r["censored_num"] == r["n"] and r["censored_den"] == r["n"]
-                ex = "n/a" if r["excludes_one"] is None or none_info else ("yes" if r["excludes_one"] else "no")
-                ps = r["per_seed"]
-                name = f"`{mode}`" + (" (zero-shot)" if mode in ZERO_SHOT else "")
-                lines.append(f"| {name} | {label} | {'–' if none_info else _ratio_text(r)} | {ex} | "
-                             f"{r['censored_num']} / {r['censored_den']} of {r['n']} | {ps['faster']} / "
-                             f"{ps['slower']} / {ps['tie']} / {ps['unknown']} | {r['verdict']} |")
-        lines.append("")
+    if opt is not None:
+        lines += ["### Ratio of steps-to-threshold to `none` (paired per seed)", ""]
+        if not any(g["ratios"].values()):
+            lines += ["No run of this group has both `none` and another mode: no paired ratios.", ""]
+        else:
+            lines += [RATIO_TEXT, "",
+                      ("| mode | threshold | ratio [95 % CI] | CI excludes 1? | censored seeds (mode / none) | "
+                       "per seed: faster / slower / tie / neither reached | verdict |"),
+                      "|---|---|---|---|---|---|---|"]
+            for key, _, label in THRESHOLDS:
+                for mode, r in g["ratios"].get(key, {}).items():
+                    none_info = r["censored_num"] == r["n"] and r["censored_den"] == r["n"]
+                    ex = "n/a" if r["excludes_one"] is None or none_info else ("yes" if r["excludes_one"] else "no")
+                    ps = r["per_seed"]
+                    lines.append(f"| {_mode_label(mode)} | {label} | {'–' if none_info else _ratio_text(r)} | {ex} | "
+                                 f"{r['censored_num']} / {r['censored_den']} of {r['n']} | {ps['faster']} / "
+                                 f"{ps['slower']} / {ps['tie']} / {ps['unknown']} | {r['verdict']} |")
+            lines.append("")
+
+    lines += _to_none_markdown(g)
 
     lines += ["### Figures", ""]
-    if curve_png:
+    if curve_png and opt is not None:
         lines += [f"![learning curves]({curve_png})", "",
                   (f"*Learning curves ({curve_png}): mean exact return of each mode's greedy policy over "
                   f"{g['n_runs']} run(s), shaded 95 % bootstrap CI across seeds; dashed black: optimal return, "
@@ -739,8 +1020,15 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
                   f"(linear within ±10), since early returns near −20 000 would squash everything else. Right: y "
                   f"clipped to [optimal − {ZOOM_BELOW:.0f}, optimal + {ZOOM_ABOVE:.0f}], curves below it leave "
                   f"the panel.*"), ""]
+    elif curve_png:
+        lines += [f"![learning curves]({curve_png})", "",
+                  (f"*Learning curves ({curve_png}): mean evaluation return of each mode (deterministic policy) "
+                   f"vs {unit}, over the seeds holding that mode (counts in the legend), shaded 95 % bootstrap CI "
+                   f"across seeds; linear y range from the data; no optimal line (the optimum is unknown).*"), ""]
     else:
         lines += ["No curves.csv in these runs: no learning-curve plot.", ""]
+    if map_note is None:  # no policy map for this kind of group (neural runs)
+        return lines
     if map_png:
         lines += [f"![policy map]({map_png})", "", f"*Policy map ({map_png}): {map_note}*", ""]
     else:
@@ -754,7 +1042,8 @@ def _ratio_text(r: dict) -> str:
 
 
 def _header(root: Path, runs: list, groups: list, skipped: list) -> list[str]:
-    lines = ["# Taxi blending report", "",
+    neural = [g for g in groups if g["optimal_return"] is None]
+    lines = ["# Taxi blending report" if not neural else "# Blending report", "",
              f"Source: `{root}`: {len(runs)} run(s) in {len(groups)} (algo, env) group(s).", "",
              ("How to read it: steps to 99 % / 95 % are the first evaluation point where the greedy policy's exact "
              "expected return reaches that fraction of the optimal return (`blend_rl.curves.threshold`). "
@@ -765,7 +1054,18 @@ def _header(root: Path, runs: list, groups: list, skipped: list) -> list[str]:
              "statistic is then a lower bound, marked `≥` (its CI too is a CI of the bound); `reached` counts the "
              "seeds that actually reached it. The IQM loses its `≥` when all censored seeds fall in the trimmed "
              "top quarter. Zero-shot modes (q_sum, gpi) do not learn: their curves are flat and their steps are "
-             "0 or never."), ""]
+             "0 or never."), "",
+             ("Every group also gets a threshold-free comparison: the x (steps, iterations or frames) at which a "
+              "mode's curve first reaches the final evaluation return of the same seed's `none` run, censored at the "
+              "budget, and its paired ratio to `none`'s own. Runs are paired across folders by seed: a Taxi folder "
+              "holds every mode, a neural folder one mode (`shaping.modes[0]`).")]
+    if neural:
+        lines += ["", ("Neural groups (" + ", ".join(f"`{g['algo']}` on `{g['env']}`" for g in neural) + "): the "
+                       "optimal return is unknown, so the steps-to-99 % / 95 % columns and ratios are skipped and "
+                       "only the threshold-free comparison is given; x is env frames; no policy map. The "
+                       "sub-policies' own training frames are not counted in the x axis or the ratios: they are "
+                       "listed separately per group (or `unknown` when their run folders cannot be found).")]
+    lines.append("")
     if skipped:
         lines += ["Problems while reading runs:", ""] + [f"- {s}" for s in skipped] + [""]
     return lines
@@ -798,13 +1098,16 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
                           f"`python train.py -m seed=0,1,2 hydra.sweep.dir={root}`.")
     out = Path(out) if out is not None else root
     out.mkdir(parents=True, exist_ok=True)
-    groups = aggregate(runs)
+    groups = aggregate(runs, root)
     lines = _header(root, runs, groups, skipped)
     for g in groups:
-        stem = f"{_safe(g['algo'])}_{_safe(g['env'])}"
+        stem = f"{_safe(g['algo'])}_{_safe(g['env'])}" + (f"_{_safe(g['subreward'])}" if g.get("subreward") else "")
         curve_png = None
         if g["curves"]:
             curve_png = plot_curves(g, out / f"curves_{stem}.png").name
+        if not g["taxi"]:  # policy maps draw Taxi Q-tables: nothing to draw for neural runs
+            lines += _group_markdown(g, curve_png, None, None)
+            continue
         first = g["first_run"]
         where = "in the taxi" if passenger == "taxi" else f"waiting at {passenger}"
         try:

@@ -44,12 +44,28 @@ def test_composite_learns_through_value_shaping(subpolicies, tmp_path, mode, whe
     acc.Reload()
     tags = set(acc.Tags()["scalars"])
     assert "shaping/reward_raw_mean" in tags and "shaping/reward_mean" in tags
-    # the composite's checkpoints and policy never contain the frozen sub-policies' weights
-    policy = torch.load(tmp_path / "policy.pt", weights_only=True)
-    n_sub = sum(v.numel() for v in torch.load(subpolicies / "reach" / "policy.pt", weights_only=True)["state"]
-                .values() if isinstance(v, torch.Tensor)) if "state" in policy else None
+    assert list(metrics["modes"]) == [mode]
+    # the composite's policy and checkpoints never contain the frozen sub-policies' weights: same size as the
+    # policy of a sub-policy run (same architecture, no shaping)
+    def numel(path):
+        data = torch.load(path, weights_only=True)
+        stack = [data]
+        total = 0
+        while stack:
+            item = stack.pop()
+            if isinstance(item, torch.Tensor):
+                total += item.numel()
+            elif isinstance(item, dict):
+                stack.extend(item.values())
+            elif isinstance(item, (list, tuple)):
+                stack.extend(item)
+        return total
+
+    assert numel(tmp_path / "policy.pt") == numel(subpolicies / "reach" / "policy.pt")
+    ckpts = sorted((tmp_path / "checkpoints").glob("ckpt_*.pt"))
+    sub_ckpt = sorted((subpolicies / "reach" / "checkpoints").glob("ckpt_*.pt"))[-1]
+    assert ckpts and numel(ckpts[-1]) == numel(sub_ckpt)
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "completed"
-    assert n_sub is None or n_sub > 0
 
 
 def test_bad_subpolicy_folders_are_refused(subpolicies, tmp_path):

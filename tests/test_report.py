@@ -122,7 +122,7 @@ def test_map_walls_agree_with_the_exact_model():
 
     model = build_taxi_model(1.0)
     hits = (model.terms["wall"][:, :4, 0] != 0).numpy()
-    from_model = {(*decode_state(s)[:2], a) for s, a in zip(*np.nonzero(hits))}
+    from_model = {(*decode_state(s)[:2], a) for s, a in zip(*np.nonzero(hits), strict=True)}
     assert report._map_walls() == from_model
 
 
@@ -246,3 +246,146 @@ def test_metrics_contract_fields_survive(multirun):
     run_ = report.collect_runs(multirun / "q" / "0")[0]
     assert run_["budget"] == data["budget"] == 5000 and run_["x_unit"] == "steps"
     assert set(run_["curves"]) == set(data["modes"])
+
+
+# ---------------------------------------------------------------------------------------------------- neural runs
+# Fake but format-exact neural run folders (blend_rl/experiments/neural.py): one folder per (seed, mode), metrics.json
+# with optimal_return null and x_unit frames, curves.csv `mode,frame,return`, .hydra/config.yaml.
+
+NEURAL_FRAMES, NEURAL_EVAL_EVERY, SUB_FRAMES = 10_000, 2_000, 50_000
+NEURAL_CURVES = {  # (seed, mode) -> eval returns at frames 2000, 4000, ..., 10000
+    (0, "none"): [-100, -80, -60, -50, -40],  # final -40, first reached at 10000
+    (1, "none"): [-100, -70, -45, -60, -45],  # final -45, first reached at 6000
+    (2, "none"): [-100, -90, -70, -55, -42],  # final -42, first reached at 10000
+    (0, "value"): [-90, -40, -35, -30, -30],  # reaches -40 at 4000
+    (1, "value"): [-80, -44, -40, -38, -36],  # reaches -45 at 4000
+    (2, "value"): [-95, -85, -75, -60, -50],  # never reaches -42: censored at the budget (10000)
+}
+
+
+def _write_neural_run(run_dir: Path, *, seed: int, mode: str, returns, subpolicies=None, subreward=None,
+                      frames: int = NEURAL_FRAMES) -> None:
+    import yaml
+
+    from blend_rl.curves import auc
+
+    run_dir.mkdir(parents=True)
+    step = frames // len(returns)
+    evals = [{"frames": step * (i + 1), "return": float(r), "return_full": float(r) - 1.0, "length": 100.0}
+             for i, r in enumerate(returns)]
+    x, y = [e["frames"] for e in evals], [e["return"] for e in evals]
+    metrics = {
+        "algo": "sac", "env": "pusher", "subreward": subreward, "seed": seed, "x_unit": "frames",
+        "optimal_return": None, "budget": frames, "status": "completed", "frames": frames, "updates": frames - 1000,
+        "episodes": frames // 100, "resumed_from": None, "elapsed_s": 12.5, "session_s": 12.5, "frames_per_s": 800.0,
+        "updates_per_s": 720.0, "alpha": 0.2, "checkpoint": None, "evals": evals,
+        "modes": {mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)}},
+    }
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    lines = ["mode,frame,return"] + [f"{mode},{int(e['frames'])},{float(e['return'])}" for e in evals]
+    (run_dir / "curves.csv").write_text("\r\n".join(lines) + "\r\n")  # csv.writer's line ends
+    cfg = {"experiment_name": "neural", "seed": seed, "device": "cpu", "progress": False, "threads": 1,
+           "resume": None,
+           "algo": {"name": "sac", "alpha": 0.2, "learn_alpha": False, "gamma": 0.99, "frames": frames,
+                    "init_random_frames": 1000, "batch_size": 256, "eval_every": step, "eval_episodes": 5},
+           "env": {"name": "pusher", "kind": "gym", "id": "Pusher-v5", "time_limit": None,
+                   "terms": ["reward_near", "reward_dist", "reward_ctrl"], "subreward": subreward},
+           "shaping": {"modes": [mode], "subpolicies": subpolicies, "zero_reward": None, "where": "env",
+                       "n_samples": 16},
+           "logger": {"backends": ["csv"], "flush_secs": 10}}
+    (run_dir / ".hydra").mkdir()
+    (run_dir / ".hydra" / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+
+
+@pytest.fixture(scope="module")
+def neural_multirun(tmp_path_factory) -> Path:
+    """sweep/0..5 = seeds 0, 1, 2 x shaping none, value (one mode per folder) + two sub-policy runs in subs/."""
+    root = tmp_path_factory.mktemp("neural")
+    subs = [root / "subs" / "reach", root / "subs" / "push"]
+    for i, sub in enumerate(subs):
+        _write_neural_run(sub, seed=0, mode="none", returns=[-200, -150, -120, -110, -100 - i], frames=SUB_FRAMES,
+                          subreward=sub.name)
+    job = 0
+    for seed in range(3):
+        for mode in ("none", "value"):
+            _write_neural_run(root / "sweep" / str(job), seed=seed, mode=mode, returns=NEURAL_CURVES[seed, mode],
+                              subpolicies=[str(s) for s in subs])
+            job += 1
+    return root
+
+
+def _neural_group(root):
+    groups = report.aggregate(report.collect_runs(root), root)
+    return next(g for g in groups if g["env"] == "pusher" and not g["subreward"]), groups
+
+
+def test_neural_runs_pair_by_seed_and_ratio_is_censored(neural_multirun):
+    g, groups = _neural_group(neural_multirun)
+    assert sorted(x["subreward"] or "" for x in groups) == ["", "push", "reach"]  # sub-policies stay apart
+    assert g["optimal_return"] is None and not g["taxi"] and g["ratios"] == {}
+    assert g["n_runs"] == 6 and g["n_seeds"] == 3 and [w["seed"] for w in g["rows"]] == [0, 1, 2]
+    assert all(set(w["modes"]) == {"none", "value"} for w in g["rows"])
+    assert not any("more than one run folder" in n or "config key" in n for n in g["notes"])
+    assert "steps_to_99pct" not in g["stats"]["value"] and g["stats"]["value"]["n"] == 3
+    tn = g["to_none_final"]
+    assert tn["none"]["summary"]["values"] == [10_000, 6_000, 10_000] and "ratio" not in tn["none"]
+    assert tn["value"]["summary"]["values"] == [4_000, 4_000, None]
+    assert tn["value"]["summary"]["n_reached"] == 2 and tn["value"]["summary"]["mean_bound"]
+    r = tn["value"]["ratio"]
+    assert r["ratio"] == pytest.approx((4_000 + 4_000 + 10_000) / (10_000 + 6_000 + 10_000)) and r["ratio"] < 1
+    assert r["kind"] == "lower" and r["censored_num"] == 1 and r["censored_den"] == 0
+    assert r["per_seed"] == {"faster": 2, "slower": 1, "tie": 0, "unknown": 0}
+    assert g["best_blend"] == "value" and g["best_by"] == "to_none_final"
+    cost = g["subpolicy_cost"]
+    assert cost["known"] and cost["total"] == 2 * SUB_FRAMES and len(cost["folders"]) == 2
+
+
+def test_neural_report_layout(neural_multirun, tmp_path):
+    import matplotlib.image as mpimg
+
+    md = report.write_report(neural_multirun, tmp_path).read_text()
+    assert md.startswith("# Blending report")
+    sec = _group_section(md, "sac", "pusher")
+    assert "optimal return: **unknown**" in sec and "skipped" in sec
+    assert "99 % reached" not in sec and "| to 99 % |" not in sec and "### Ratio of steps-to-threshold" not in sec
+    row = _row(sec, "value", "### Per-mode results")
+    assert len(row) == 6 and row[1] == "3"
+    row = _row(sec, "value", "### Frames to reach the unshaped run's final evaluation return")
+    assert row[1] == "2/3" and row[2].startswith("≥") and row[4] == "4,000, 4,000, never (0, 1, 2)"
+    assert row[5].startswith("≥0.692") and row[7] == "1 / 0 of 3" and row[8] == "2 / 1 / 0 / 0"
+    assert _row(sec, "none", "### Frames to reach")[5] == "1 (reference)"
+    assert "**100,000 frames** in all" in sec and "not counted" in sec
+    assert "policy map" not in sec.lower() and not list(tmp_path.glob("policy_map_*"))
+    assert "](curves_sac_pusher.png)" in sec and "no optimal line" in sec
+    assert "## `sac` on `pusher` (sub-reward `reach`)" in md
+    img = mpimg.imread(tmp_path / "curves_sac_pusher.png")
+    assert img.ndim == 3 and img.shape[1] > 400
+
+
+def test_neural_subpolicy_frames_unknown_when_unreachable(neural_multirun, tmp_path):
+    root = tmp_path / "only_sweep"
+    shutil.copytree(neural_multirun / "sweep", root / "sweep")
+    for cfg in root.glob("sweep/*/.hydra/config.yaml"):  # point at folders that do not exist
+        cfg.write_text(cfg.read_text().replace(str(neural_multirun / "subs"), str(tmp_path / "gone")))
+    g, _ = _neural_group(root)
+    assert not g["subpolicy_cost"]["known"] and g["subpolicy_cost"]["total"] is None
+    md = report.write_report(root, tmp_path / "out").read_text()
+    assert "sub-policies' own training frames: **unknown**" in md
+
+
+def test_taxi_threshold_free_metric(written, multirun):
+    from blend_rl.curves import steps_to
+
+    md = written[0].read_text()
+    assert md.startswith("# Taxi blending report")
+    q = _group_section(md, "tabular_soft_q")
+    head = "### Steps to reach the unshaped run's final evaluation return (paired per seed)"
+    assert q.index("### Ratio of steps-to-threshold") < q.index(head) < q.index("### Figures")
+    runs = [r for r in report.collect_runs(multirun) if r["algo"] == "tabular_soft_q"]
+    g = next(x for x in report.aggregate(runs) if x["algo"] == "tabular_soft_q")
+    for mode in ALL_MODES:
+        want = [steps_to(*r["curves"][mode], r["curves"]["none"][1][-1]) for r in runs]
+        assert g["to_none_final"][mode]["summary"]["values"] == want
+        assert _row(q, mode, head)[4].endswith("(0, 1, 2)")
+    assert _row(q, "none", head)[5] == "1 (reference)"
+    assert set(g["to_none_final"]) == set(ALL_MODES)

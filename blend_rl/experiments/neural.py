@@ -114,7 +114,9 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         save_policy(run_dir, algo, cfg, sig, state.frames)
     x = [e["frames"] for e in state.evals]
     y = [e["return"] for e in state.evals]
-    mode = "none"  # the shaping mode of this learner (only shaping=none so far)
+    # The shaping mode of this learner (one per neural run; the report pairs runs of one sweep by seed).
+    shaping = cfg.get("shaping")
+    mode = str(shaping.modes[0]) if shaping is not None and shaping.get("modes") else "none"
     metrics = {
         "algo": algo.name,
         "env": cfg.env.name,
