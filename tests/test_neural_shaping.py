@@ -68,6 +68,36 @@ def test_composite_learns_through_value_shaping(subpolicies, tmp_path, mode, whe
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "completed"
 
 
+@pytest.mark.parametrize("mode", ["q_sum", "gpi"])
+def test_zero_shot_baselines_are_evaluated_without_training(subpolicies, tmp_path, mode):
+    subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
+    metrics = run(make_cfg(TINY + [f"shaping={mode}", f"shaping.subpolicies={subs}", "shaping.n_samples=4"]),
+                  run_dir=tmp_path)
+    assert metrics["updates"] == 0 and metrics["zero_shot"]["subpolicies"][0].endswith("reach")
+    entry = metrics["modes"][mode]
+    assert entry["final_return"] == entry["auc"] and entry["final_return"] < 0  # Pusher rewards are costs
+    assert (tmp_path / "curves.csv").read_text().splitlines()[0] == "mode,frame,return"
+
+
+def test_composed_policy_rules():
+    """Discrete q_sum / gpi pick the argmax of the summed / maximal Q-values."""
+    from blend_rl.shaping.baselines import ComposedPolicy
+
+    class Fake:
+        discrete = True
+
+        def __init__(self, q):
+            self._q = torch.tensor(q)
+
+        def q_all(self, obs):
+            return self._q.expand(obs.shape[0], -1)
+
+    a, b = Fake([1.0, 0.0, 0.9]), Fake([0.0, 1.0, 0.9])
+    obs = torch.zeros(2, 3)
+    assert ComposedPolicy([a, b], "q_sum").act(obs).tolist() == [2, 2]  # 1.8 beats 1.0
+    assert ComposedPolicy([a, b], "gpi").act(obs).tolist() == [0, 0]  # max 1.0, first index
+
+
 def test_bad_subpolicy_folders_are_refused(subpolicies, tmp_path):
     with pytest.raises(BlendError, match="does not exist"):
         run(make_cfg(TINY + ["shaping=value", f"shaping.subpolicies=[{tmp_path / 'nope'}]"]), run_dir=tmp_path / "a")

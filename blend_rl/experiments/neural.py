@@ -78,6 +78,11 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         hydra_cfg.parent.mkdir(parents=True, exist_ok=True)
         OmegaConf.save(cfg, hydra_cfg, resolve=True)
 
+    shaping = cfg.get("shaping")
+    mode = str(shaping.modes[0]) if shaping is not None and shaping.get("modes") else "none"
+    if mode in ("q_sum", "gpi"):
+        return _run_zero_shot(cfg, run_dir, sig, mode)
+
     # 2. algorithm, shaping seam, replay buffer, training state
     device = torch.device(cfg.device)
     algo = make_algorithm(cfg.algo, sig, device)
@@ -114,9 +119,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         save_policy(run_dir, algo, cfg, sig, state.frames)
     x = [e["frames"] for e in state.evals]
     y = [e["return"] for e in state.evals]
-    # The shaping mode of this learner (one per neural run; the report pairs runs of one sweep by seed).
-    shaping = cfg.get("shaping")
-    mode = str(shaping.modes[0]) if shaping is not None and shaping.get("modes") else "none"
+    # ``mode``: the shaping mode of this learner (one per neural run; the report pairs runs of a sweep by seed).
     metrics = {
         "algo": algo.name,
         "env": cfg.env.name,
@@ -153,9 +156,57 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     return metrics
 
 
+def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict:
+    """``shaping=q_sum`` / ``shaping=gpi``: evaluate the composed sub-policies as they stand (no training)."""
+    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.neural.envs import EVAL_SEED_OFFSET, make_env
+    from blend_rl.neural.loop import evaluate
+    from blend_rl.shaping.baselines import ComposedPolicy
+
+    runs = cfg.shaping.get("subpolicies")
+    if not runs or isinstance(runs, str):
+        raise ValueError(f"shaping={mode} composes sub-policies: list their run folders in shaping.subpolicies, "
+                         "e.g. shaping.subpolicies=[outputs/reach,outputs/push] (produce each with "
+                         "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)")
+    policies = [load_policy(r, cfg.device, signature=sig) for r in runs]
+    policy = ComposedPolicy(policies, mode, n_candidates=int(cfg.shaping.get("n_samples", 16)))
+    eval_env = make_env(cfg.env, seed=int(cfg.seed) + EVAL_SEED_OFFSET)
+    t0 = time.perf_counter()
+    try:
+        ev = evaluate(policy, eval_env, cfg.algo.eval_episodes)
+    finally:
+        eval_env.close()
+    logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
+    logger.scalar("eval/return", ev["return"], 0)
+    logger.scalar("eval/return_full", ev["return_full"], 0)
+    budget = int(cfg.algo.frames)
+    metrics = {
+        "algo": cfg.algo.name, "env": cfg.env.name, "subreward": cfg.env.get("subreward"), "seed": int(cfg.seed),
+        "x_unit": "frames", "optimal_return": None, "budget": budget, "status": "completed", "frames": 0,
+        "updates": 0, "episodes": int(cfg.algo.eval_episodes), "resumed_from": None,
+        "elapsed_s": time.perf_counter() - t0, "zero_shot": {"subpolicies": [str(r) for r in runs]},
+        "evals": [{"frames": 0, **ev}],
+        # a flat curve over the budget: the baseline does not learn
+        "modes": {mode: {"auc": ev["return"], "final_return": ev["return"], "best_return": ev["return"]}},
+    }
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    with open(run_dir / "curves.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["mode", "frame", "return"])
+        w.writerows([[mode, 0, ev["return"]], [mode, budget, ev["return"]]])
+    logger.hparams(cfg, {f"hparams/{mode}/final_return": ev["return"]})
+    logger.close()
+    return metrics
+
+
 def summary_table(metrics: dict) -> str:
     """Run summary and the evaluation curve (at most ~12 rows) for the terminal."""
     sub = f", sub-reward {metrics['subreward']}" if metrics.get("subreward") else ""
+    if metrics.get("zero_shot"):
+        mode, entry = next(iter(metrics["modes"].items()))
+        return (f"{mode} (zero-shot) of {len(metrics['zero_shot']['subpolicies'])} {metrics['algo']} sub-policies on "
+                f"{metrics['env']} (seed {metrics['seed']}): return {entry['final_return']:.2f} over "
+                f"{metrics['episodes']} deterministic episodes, no training")
     head = (f"{metrics['algo']} on {metrics['env']}{sub} (seed {metrics['seed']}): {metrics['status']} at "
             f"{metrics['frames']}/{metrics['budget']} frames, {metrics['updates']} updates, "
             f"{metrics['frames_per_s']:.0f} frames/s, {metrics['updates_per_s']:.0f} updates/s, alpha "

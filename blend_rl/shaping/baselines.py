@@ -1,0 +1,62 @@
+"""Zero-shot composition baselines for neural sub-policies: act on ``sum_i Q_i`` or on ``max_i Q_i``.
+
+* ``q_sum`` (Haarnoja et al. 2018): the composed policy ``pi ~ exp(sum_i Q_i / alpha)``; evaluated greedily, its
+  action is ``argmax_a sum_i Q_i(s, a)``;
+* ``gpi`` (generalised policy improvement, Barreto et al. 2017): ``argmax_a max_i Q_i(s, a)``.
+
+Discrete actions are maximised exactly. For continuous actions the argmax runs over candidates: ``n_candidates``
+samples from every sub-policy plus each sub-policy's own deterministic action, scored by the combined critics (the
+standard practical form of both rules). No learning happens: the baseline is evaluated as it stands.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+RULES = {"q_sum": "sum", "gpi": "max"}
+
+
+class ComposedPolicy:
+    """A TorchRL-compatible policy (``td -> td`` with ``"action"``) composed from loaded sub-policies.
+
+    Args:
+        policies: :class:`~blend_rl.neural.checkpoint.LoadedPolicy` objects (all discrete or all continuous).
+        mode: ``q_sum`` or ``gpi``.
+        n_candidates: action samples per sub-policy (continuous actions only).
+    """
+
+    def __init__(self, policies, mode: str, n_candidates: int = 16, observation_key="observation",
+                 action_key="action"):
+        if mode not in RULES:
+            raise ValueError(f"unknown zero-shot mode {mode!r}; choose one of {sorted(RULES)}")
+        kinds = {p.discrete for p in policies}
+        if len(kinds) != 1:
+            raise ValueError("zero-shot composition needs sub-policies of one kind (all discrete or all continuous)")
+        self.policies, self.rule, self.k = list(policies), RULES[mode], int(n_candidates)
+        self.discrete = kinds.pop()
+        self.observation_key, self.action_key = observation_key, action_key
+
+    def _combine(self, q: torch.Tensor) -> torch.Tensor:
+        return q.sum(0) if self.rule == "sum" else q.max(0).values
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.discrete:
+            return self._combine(torch.stack([p.q_all(obs) for p in self.policies])).argmax(-1)
+        cands = []
+        for p in self.policies:
+            cands.append(p.sample(obs, self.k))  # (k, ..., d)
+            with set_exploration_type(ExplorationType.DETERMINISTIC):
+                cands.append(p.sample(obs, 1))
+        cands = torch.cat(cands)  # (C, ..., d)
+        obs_c = obs.unsqueeze(0).expand(cands.shape[0], *obs.shape)
+        score = self._combine(torch.stack([p.q(obs_c, cands) for p in self.policies]))  # (C, ...)
+        best = score.argmax(0)  # (...)
+        index = best.reshape(1, *best.shape, 1).expand(1, *best.shape, cands.shape[-1])
+        return cands.gather(0, index)[0]
+
+    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
+        tensordict.set(self.action_key, self.act(tensordict.get(self.observation_key)))
+        return tensordict
