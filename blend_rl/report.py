@@ -235,8 +235,14 @@ _REQUIRED = ("algo", "env", "seed", "optimal_return", "budget", "modes")
 def _collect(root) -> tuple[list[dict], list[str]]:
     root = Path(root)
     runs, skipped = [], []
-    for path in sorted(root.rglob("metrics.json")):
+    found = sorted(root.rglob("metrics.json"))
+    run_dirs = {p.parent for p in found}
+    for path in found:
         run_dir = path.parent
+        # A run nested inside another run (the sub-policies and per-mode runs of experiment=taxi_blend_neural) is
+        # already summarised by its parent's metrics.json: counting it again would double its samples.
+        if any(parent in run_dirs for parent in run_dir.parents):
+            continue
         try:
             metrics = json.loads(path.read_text())
             missing = [k for k in _REQUIRED if k not in metrics]

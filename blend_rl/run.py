@@ -17,12 +17,13 @@ class BlendError(Exception):
 
 def _experiments():
     # Imported lazily so that `train.py --help` and config errors stay fast.
-    from blend_rl.experiments import neural
+    from blend_rl.experiments import neural, neural_blend
     from blend_rl.experiments.drum_trajopt import run_drum_trajopt
     from blend_rl.experiments.drum_trajopt import summary_table as drum_summary_table
     from blend_rl.experiments.taxi_blend import run_taxi_blend, summary_table
 
     return {"taxi_blend": (run_taxi_blend, summary_table), "neural": (neural.run_neural, neural.summary_table),
+            "neural_blend": (neural_blend.run_neural_blend, neural_blend.summary_table),
             "drum_trajopt": (run_drum_trajopt, drum_summary_table)}
 
 

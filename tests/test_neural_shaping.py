@@ -106,3 +106,24 @@ def test_bad_subpolicy_folders_are_refused(subpolicies, tmp_path):
             run_dir=tmp_path / "b")
     with pytest.raises(BlendError, match="one learner"):
         run(make_cfg(TINY + ["shaping=all"]), run_dir=tmp_path / "c")
+
+
+def test_taxi_blend_neural_runs_every_mode_and_resumes(tmp_path):
+    tiny = ["experiment=taxi_blend_neural", "algo.hidden=[16]", "algo.batch_size=16", "algo.frames=120",
+            "algo.init_random_frames=40", "algo.eval_every=60", "algo.eval_episodes=1", "algo.log_every=40",
+            "env.time_limit=30", "checkpoint.every=60", "collector.frames_per_batch=20", "progress=false"]
+    metrics = run(make_cfg(tiny), run_dir=tmp_path)
+    assert list(metrics["modes"]) == ["none", "value", "value_corrected", "log_policy", "q_sum", "gpi"]
+    assert sorted(p.name for p in (tmp_path / "subpolicies").iterdir()) == ["task", "walls", "zero"]
+    header, *rows = (tmp_path / "curves.csv").read_text().splitlines()
+    assert header == "mode,frame,return" and {r.split(",")[0] for r in rows} == set(metrics["modes"])
+    # the report sees one run with every mode (the nested runs are summarised by their parent)
+    from blend_rl.report import collect_runs, write_report
+
+    assert len(collect_runs(tmp_path)) == 1
+    assert "value_corrected" in write_report(tmp_path).read_text()
+    # resuming the finished experiment reuses every nested run instead of training again
+    stamp = (tmp_path / "modes" / "value" / "metrics.json").stat().st_mtime_ns
+    again = run(make_cfg(tiny + [f"resume={tmp_path}"]), run_dir=tmp_path / "ignored")
+    assert again["modes"] == metrics["modes"]
+    assert (tmp_path / "modes" / "value" / "metrics.json").stat().st_mtime_ns == stamp

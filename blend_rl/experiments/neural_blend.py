@@ -1,0 +1,101 @@
+"""``experiment=taxi_blend_neural`` / ``experiment=pusher_blend``: the whole blending pipeline with neural learners.
+
+One Hydra job (one seed) does what the Taxi experiment does, with the neural loop:
+
+1. one sub-policy per sub-reward of ``env.subrewards`` (``env.subreward=<name>``), plus one on the zero reward when
+   ``value_corrected`` is among the modes, each in ``<run>/subpolicies/<name>/``;
+2. one composite learner per mode of ``shaping.modes`` in ``<run>/modes/<mode>/``, shaped by the frozen
+   sub-policies (``value``, ``value_corrected``, ``log_policy``), from scratch (``none``), or zero-shot
+   (``q_sum``, ``gpi``);
+3. ``<run>/metrics.json`` gathers every mode (the report reads it like a Taxi run) plus each nested run's folder;
+   ``<run>/curves.csv`` holds every mode's evaluation curve.
+
+Every nested run is an ordinary neural run with its own checkpoints. Re-running with ``resume=<run>`` reuses the
+finished ones and resumes the interrupted one from its latest checkpoint, so a crash loses at most the work since
+that checkpoint.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from blend_rl.experiments.neural import run_neural
+
+log = logging.getLogger(__name__)
+POTENTIAL_MODES = ("value", "value_corrected", "log_policy")
+
+
+def _child(cfg: DictConfig, folder: Path, **changes) -> dict:
+    """Run (or reuse, or resume) one nested neural run in ``folder``."""
+    metrics_file = folder / "metrics.json"
+    if metrics_file.is_file():
+        done = json.loads(metrics_file.read_text())
+        if done.get("status") == "completed":
+            log.info("reusing the finished run %s", folder)
+            return done
+    sub = cfg.copy()
+    with open_dict(sub):
+        sub.experiment_name = "neural"
+        sub.resume = str(folder) if (folder / "checkpoints").is_dir() and any((folder / "checkpoints").iterdir()) \
+            else None
+        for key, value in changes.items():
+            OmegaConf.update(sub, key, value, force_add=True)
+    return run_neural(sub, folder)
+
+
+def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
+    """Sub-policies, then every mode, for one seed; returns the combined ``metrics.json``."""
+    run_dir = Path(cfg.resume) if cfg.get("resume") else Path(run_dir)
+    modes = list(cfg.shaping.modes)
+    unsupported = [m for m in modes if m not in ("none", "q_sum", "gpi", *POTENTIAL_MODES)]
+    if unsupported:
+        raise ValueError(f"shaping.modes {unsupported} are not available for neural blending; use any of "
+                         f"['none', 'value', 'value_corrected', 'log_policy', 'q_sum', 'gpi']")
+    names = list(cfg.env.subrewards or {})
+    if any(m != "none" for m in modes) and not names:
+        raise ValueError(f"env {cfg.env.name} defines no env.subrewards to train sub-policies on")
+    subs = {}
+    for name in names + (["zero"] if "value_corrected" in modes else []):
+        subs[name] = _child(cfg, run_dir / "subpolicies" / name,
+                            **{"env.subreward": name, "shaping.modes": ["none"], "shaping.subpolicies": None})
+    sub_dirs = [str(run_dir / "subpolicies" / n) for n in names]
+    results = {}
+    for mode in modes:
+        changes = {"env.subreward": None, "shaping.modes": [mode], "shaping.subpolicies": sub_dirs}
+        if mode == "value_corrected":
+            changes["shaping.zero_reward"] = str(run_dir / "subpolicies" / "zero")
+        results[mode] = _child(cfg, run_dir / "modes" / mode, **changes)
+    metrics = {
+        "algo": cfg.algo.name, "env": cfg.env.name, "seed": int(cfg.seed), "x_unit": "frames",
+        "optimal_return": None, "budget": int(cfg.algo.frames),
+        "subpolicies": {"source": "trained", "algo": cfg.algo.name, "steps": int(cfg.algo.frames),
+                        "names": names, "runs": {n: str(run_dir / "subpolicies" / n) for n in subs}},
+        "runs": {m: str(run_dir / "modes" / m) for m in modes},
+        "modes": {m: r["modes"][m] for m, r in results.items()},
+    }
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    with open(run_dir / "curves.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["mode", "frame", "return"])
+        for mode, r in results.items():
+            if r.get("zero_shot"):  # flat: the baseline does not learn
+                w.writerows([[mode, 0, r["modes"][mode]["final_return"]],
+                             [mode, int(cfg.algo.frames), r["modes"][mode]["final_return"]]])
+            else:
+                w.writerows([mode, int(e["frames"]), float(e["return"])] for e in r["evals"])
+    return metrics
+
+
+def summary_table(metrics: dict) -> str:
+    """One line per mode: final and best evaluation return, AUC."""
+    lines = [f"{metrics['algo']} blending on {metrics['env']} (seed {metrics['seed']}), sub-policies "
+             f"{metrics['subpolicies']['names']} ({metrics['subpolicies']['steps']} frames each, not counted)",
+             f"{'mode':<16}{'final':>10}{'best':>10}{'AUC':>10}"]
+    for mode, e in metrics["modes"].items():
+        lines.append(f"{mode:<16}{e['final_return']:>10.2f}{e['best_return']:>10.2f}{e['auc']:>10.2f}")
+    return "\n".join(lines)

@@ -1,0 +1,15 @@
+# @package _global_
+# Pusher-v5 blending with SAC: sub-policies "reach" (near + half the control cost) and "push" (distance + half the
+# control cost), then the composite under every mode. Long: each nested run trains algo.frames frames.
+# python train.py experiment=pusher_blend [seed=N] [algo.frames=...]
+defaults:
+  - /collector: single       # one env in the training process (conf/collector/)
+  - /checkpoint: default     # periodic checkpoints in each nested run (conf/checkpoint/)
+  - override /env: pusher
+  - override /algo: sac
+  - override /shaping: all
+
+experiment_name: neural_blend  # runner: blend_rl/experiments/neural_blend.py
+resume: null                 # this experiment's run folder: reuse finished nested runs, resume the interrupted one
+shaping:
+  modes: [none, value, value_corrected, log_policy, q_sum, gpi]  # composite learners (q_init: tabular only)

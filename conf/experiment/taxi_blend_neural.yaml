@@ -1,0 +1,14 @@
+# @package _global_
+# Taxi blending with neural soft Q-learning: sub-policies "walls" and "task", then the composite under every mode.
+# python train.py experiment=taxi_blend_neural [seed=N]     (sweep: python train.py -m experiment=... seed=0,1,2)
+defaults:
+  - /collector: single       # one env in the training process (conf/collector/)
+  - /checkpoint: default     # periodic checkpoints in each nested run (conf/checkpoint/)
+  - override /env: taxi_onehot
+  - override /algo: soft_q
+  - override /shaping: all
+
+experiment_name: neural_blend  # runner: blend_rl/experiments/neural_blend.py
+resume: null                 # this experiment's run folder: reuse finished nested runs, resume the interrupted one
+shaping:
+  modes: [none, value, value_corrected, log_policy, q_sum, gpi]  # composite learners (q_init: tabular only)
