@@ -42,9 +42,12 @@ class Logger:
     Args:
         run_dir: the run folder; TensorBoard events go directly into it (``tensorboard --logdir outputs``).
         backends: any of :data:`BACKENDS`.
+        purge_step: when resuming from a checkpoint at this step, TensorBoard hides the events logged at or after
+            it by the interrupted run (they are about to be logged again), so curves show no doubled stretch.
     """
 
-    def __init__(self, run_dir: str | Path, backends=("tensorboard",), flush_secs: int = 10):
+    def __init__(self, run_dir: str | Path, backends=("tensorboard",), flush_secs: int = 10,
+                 purge_step: int | None = None):
         unknown = sorted(set(backends) - set(BACKENDS))
         if unknown:
             raise ValueError(f"unknown logger backend(s) {unknown}; choose from {list(BACKENDS)}")
@@ -55,11 +58,14 @@ class Logger:
         if "tensorboard" in backends:
             from torch.utils.tensorboard import SummaryWriter
 
-            self._tb = SummaryWriter(log_dir=str(self.run_dir), flush_secs=flush_secs)
+            self._tb = SummaryWriter(log_dir=str(self.run_dir), flush_secs=flush_secs, purge_step=purge_step)
         if "csv" in backends:
-            self._csv_file = open(self.run_dir / "scalars.csv", "w", newline="")
+            path = self.run_dir / "scalars.csv"
+            append = bool(purge_step) and path.is_file()  # a resumed run continues its own file
+            self._csv_file = open(path, "a" if append else "w", newline="")
             self._csv = csv.writer(self._csv_file)
-            self._csv.writerow(["tag", "step", "value"])
+            if not append:
+                self._csv.writerow(["tag", "step", "value"])
 
     def scalar(self, tag: str, value: float, step: int) -> None:
         value = float(value)

@@ -101,7 +101,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     collector = make_collector(cfg, algo.policy, transforms=env_transforms, frames_done=state.frames,
                                seed=train_seed)
     eval_env = make_env(cfg.env, seed=eval_seed)
-    logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
+    logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs, purge_step=resumed_from or None)
     checkpointer = make_checkpointer(cfg, run_dir, signature)
     bar = tqdm(total=int(cfg.algo.frames), initial=min(state.frames, int(cfg.algo.frames)), unit="frame",
                disable=not cfg.progress, desc=f"{cfg.algo.name} {cfg.env.name}", dynamic_ncols=True)
