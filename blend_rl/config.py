@@ -57,7 +57,7 @@ class ShapingConfig:
     subpolicies: Any = None  # tabular: one run folder; neural: a list of run folders
     zero_reward: Optional[str] = None
     where: str = "env"
-    n_samples: int = 16
+    n_samples: int = 4
 
 
 @dataclass

@@ -169,7 +169,7 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
                          "e.g. shaping.subpolicies=[outputs/reach,outputs/push] (produce each with "
                          "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)")
     policies = [load_policy(r, cfg.device, signature=sig) for r in runs]
-    policy = ComposedPolicy(policies, mode, n_candidates=int(cfg.shaping.get("n_samples", 16)))
+    policy = ComposedPolicy(policies, mode, n_candidates=int(cfg.shaping.get("n_samples", 4)))
     eval_env = make_env(cfg.env, seed=int(cfg.seed) + EVAL_SEED_OFFSET)
     t0 = time.perf_counter()
     try:

@@ -29,6 +29,16 @@ from blend_rl.neural.envs import check_finite_bounds
 from blend_rl.neural.networks import action_box, make_actor, make_discrete_q, make_qvalue
 
 LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
+# Adam options of every optimiser. ``fused=True`` (CPU fused Adam, torch >= 2.4) does each parameter's whole Adam
+# step in one kernel instead of ~8 elementwise passes (mul_, lerp_, addcmul_, sqrt, div, addcdiv_, ...). Measured
+# with bench/sac_throughput.py (SAC, HalfCheetah, 2x256, batch 256, 1 thread, 3 alternated pairs): +7 % loop frames
+# per CPU-second (45.3 -> 48.4). Deterministic: same seed, same results.
+ADAM_KWARGS: dict = {"fused": True}
+# SACLoss evaluates its twin Q-nets with torch.vmap by default. On CPU the vmapped Linear becomes bmm plus a separate
+# broadcast bias add (no fused addmm) behind functorch's per-op dispatch; a plain loop over the (stacked) Q-net
+# parameters runs addmm and is faster here: +6 % loop frames per CPU-second (51.9 -> 55.0, 3 alternated pairs, with
+# fused Adam on both sides). The parameters stay stacked, so checkpoints and SoftUpdate are unchanged.
+SAC_DEACTIVATE_VMAP = True
 DETERMINISTIC_TYPES = (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN)
 
 
@@ -197,15 +207,18 @@ def make_sac(algo_cfg: DictConfig, sig: dict, device: torch.device) -> Algorithm
     loss = SACLoss(actor, qvalue, num_qvalue_nets=int(algo_cfg.num_qvalue_nets),
                    loss_function=algo_cfg.loss_function, alpha_init=float(algo_cfg.alpha),
                    min_alpha=algo_cfg.min_alpha, fixed_alpha=not algo_cfg.learn_alpha,
+                   deactivate_vmap=SAC_DEACTIVATE_VMAP,
                    action_spec=action_box(sig).to(device),
                    target_entropy="auto" if algo_cfg.target_entropy is None else float(algo_cfg.target_entropy))
     loss.make_value_estimator(ValueEstimators.TD0, gamma=float(algo_cfg.gamma))
     optimizers = {
-        "actor": torch.optim.Adam(list(loss.actor_network_params.values(True, True)), lr=algo_cfg.actor_lr),
-        "critic": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.critic_lr),
+        "actor": torch.optim.Adam(list(loss.actor_network_params.values(True, True)), lr=algo_cfg.actor_lr,
+                                  **ADAM_KWARGS),
+        "critic": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.critic_lr,
+                                   **ADAM_KWARGS),
     }
     if algo_cfg.learn_alpha:
-        optimizers["alpha"] = torch.optim.Adam([loss.log_alpha], lr=algo_cfg.alpha_lr)
+        optimizers["alpha"] = torch.optim.Adam([loss.log_alpha], lr=algo_cfg.alpha_lr, **ADAM_KWARGS)
     return Algorithm("sac", loss, actor, optimizers, SoftUpdate(loss, tau=float(algo_cfg.tau)))
 
 
@@ -217,7 +230,8 @@ def make_soft_q(algo_cfg: DictConfig, sig: dict, device: torch.device) -> Algori
     loss = SoftQLoss(qnet, alpha=float(algo_cfg.alpha), gamma=float(algo_cfg.gamma),
                      loss_function=algo_cfg.loss_function)
     temperature = algo_cfg.alpha if algo_cfg.explore_temperature is None else algo_cfg.explore_temperature
-    optimizers = {"qvalue": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.lr)}
+    optimizers = {"qvalue": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.lr,
+                                             **ADAM_KWARGS)}
     return Algorithm("soft_q", loss, BoltzmannPolicy(qnet, float(temperature)), optimizers,
                      SoftUpdate(loss, tau=float(algo_cfg.tau)))
 

@@ -7,7 +7,8 @@ Used by the neural loop's seam :func:`blend_rl.neural.envs.make_shaping`. Config
   typically with ``env.subreward=<name>``);
 * ``shaping.zero_reward``: for ``value_corrected``, a run trained on the zero reward (all weights 0) on the same env;
 * ``shaping.where``: ``env`` (shape in the env, collector side) or ``replay`` (store raw rewards, shape on sample);
-* ``shaping.n_samples``: action samples per state in a SAC sub-policy's soft value.
+* ``shaping.n_samples``: action samples per state in a SAC sub-policy's soft value (4: the shaped loop is ~10 %
+  slower than the unshaped one in bench/sac_throughput.py, 16: ~32 %).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
     where = sh.get("where", "env")
     if where not in WHERE:
         raise ValueError(f"shaping.where={where!r}; choose one of {list(WHERE)}")
-    k = int(sh.get("n_samples", 16))
+    k = int(sh.get("n_samples", 4))
     values = [soft_value_of(load_policy(r, device, signature=env_signature), k) for r in runs]
     zero = None
     if mode == "value_corrected":

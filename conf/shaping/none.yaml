@@ -7,4 +7,4 @@ modes: [none]                # composition mode(s) to run; see blend_rl/shaping/
 subpolicies: null            # tabular: run folder with subpolicies.pt (null = train here); neural: list of run folders
 zero_reward: null            # neural value_corrected: run folder of a policy trained on the zero reward (same env)
 where: env                   # neural: shape in the env (collector side) or on replay samples (replay)
-n_samples: 16                # neural SAC sub-policies: action samples per state in V(s) = E[Q - alpha log pi]
+n_samples: 4                 # neural SAC: action samples per state in V(s) = E[Q - alpha log pi] (16: +32 % time)
