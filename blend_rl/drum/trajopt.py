@@ -96,6 +96,7 @@ import mujoco
 import numpy as np
 import torch
 
+from blend_rl.drum.config import TrajOptConfig
 from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance
 from blend_rl.drum.skills import StrokeSkills, stroke_phase, stroke_phases_by_pad
 from blend_rl.envs.drumkit.hits import Hit
@@ -141,32 +142,12 @@ class TrajectoryError(ValueError):
 
 
 @dataclass
-class TrajOptSettings:
-    """Trajectory optimisation settings (the keys of ``conf/algo/trajopt.yaml``, documented there)."""
+class TrajOptSettings(TrajOptConfig):
+    """Trajectory optimisation settings: the schema of ``conf/algo/trajopt.yaml`` (keys documented there), validated.
 
-    name: str = "trajopt"
-    iterations: int = 500
-    optimizer: str = "lbfgs"
-    lr: float = 1.0
-    history_size: int = 50
-    vaj_alpha: float = 1.0e9
-    windows: str = "score"
-    torque_weight: float = 1.0
-    torque_scale: float = 0.8
-    clearance_mm: float = 10.0
-    clearance_weight: float = 1.0
-    strike_depth_mm: float = 3.0
-    strike_weight: float = 10.0
-    strike_zone_s: float = 0.02
-    init: str = "promp"
-    feedforward: str = "inverse_dynamics"
-    calibrate: bool = True
-    calibration_iterations: int = 60
-    timing_iterations: int = 5
-    timing_tol_ms: float = 1.0
-    timing_window_s: float = 0.1
-    linearise_every: int = 50
-    log_every: int = 1
+    The fields are inherited from :class:`blend_rl.drum.config.TrajOptConfig`, so the config schema and the runtime
+    settings cannot drift apart.
+    """
 
     def __post_init__(self) -> None:
         choices = {"optimizer": ("lbfgs", "adam"), "windows": ("score", "pad"), "init": ("promp", "ready"),
