@@ -896,12 +896,7 @@ def _to_none_markdown(g: dict) -> list[str]:
         if r is None:
             lines.append(f"{head} 1 (reference) | | | | |")
             continue
-        none_info = r["censored_num"] == r["n"] and r["censored_den"] == r["n"]
-        ex = "n/a" if r["excludes_one"] is None or none_info else ("yes" if r["excludes_one"] else "no")
-        ps = r["per_seed"]
-        lines.append(f"{head} {'–' if none_info else _ratio_text(r)} | {ex} | {r['censored_num']} / "
-                     f"{r['censored_den']} of {r['n']} | {ps['faster']} / {ps['slower']} / {ps['tie']} / "
-                     f"{ps['unknown']} | {r['verdict']} |")
+        lines.append(f"{head} {_ratio_cells(r)}")
     lines.append("")
     return lines
 
@@ -1006,12 +1001,7 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
                       "|---|---|---|---|---|---|---|"]
             for key, _, label in THRESHOLDS:
                 for mode, r in g["ratios"].get(key, {}).items():
-                    none_info = r["censored_num"] == r["n"] and r["censored_den"] == r["n"]
-                    ex = "n/a" if r["excludes_one"] is None or none_info else ("yes" if r["excludes_one"] else "no")
-                    ps = r["per_seed"]
-                    lines.append(f"| {_mode_label(mode)} | {label} | {'–' if none_info else _ratio_text(r)} | {ex} | "
-                                 f"{r['censored_num']} / {r['censored_den']} of {r['n']} | {ps['faster']} / "
-                                 f"{ps['slower']} / {ps['tie']} / {ps['unknown']} | {r['verdict']} |")
+                    lines.append(f"| {_mode_label(mode)} | {label} | {_ratio_cells(r)}")
             lines.append("")
 
     lines += _to_none_markdown(g)
@@ -1040,6 +1030,15 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
     else:
         lines += [f"No policy map: {map_note}", ""]
     return lines
+
+
+def _ratio_cells(r: dict) -> str:
+    """The table cells of one paired ratio: ratio, CI excludes 1?, censoring, per-seed counts, verdict."""
+    none_info = r["censored_num"] == r["n"] and r["censored_den"] == r["n"]
+    ex = "n/a" if r["excludes_one"] is None or none_info else ("yes" if r["excludes_one"] else "no")
+    ps = r["per_seed"]
+    return (f"{'–' if none_info else _ratio_text(r)} | {ex} | {r['censored_num']} / {r['censored_den']} of "
+            f"{r['n']} | {ps['faster']} / {ps['slower']} / {ps['tie']} / {ps['unknown']} | {r['verdict']} |")
 
 
 def _ratio_text(r: dict) -> str:

@@ -28,3 +28,14 @@ def noisy_taxi_model():
 @pytest.fixture(scope="session")
 def thesis_split():
     return {"walls": {"wall": 1.0}, "task": {"move": 1.0, "dropoff": 1.0, "illegal": 1.0}}
+
+
+def compose_config(overrides=()):
+    """Compose the project's Hydra config in-process, as ``python train.py <overrides>`` would."""
+    from hydra import compose, initialize_config_dir
+
+    from blend_rl.config import register_configs
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides))

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
+from conftest import compose_config
 from tensordict import TensorDict
 
 from blend_rl.config import register_configs
@@ -43,8 +43,7 @@ SUB = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.
 
 
 def make_cfg(overrides):
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides))
+    return compose_config(overrides)
 
 
 def frames_of(path: Path) -> int:

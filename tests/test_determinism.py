@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
+from conftest import compose_config
 
 from blend_rl.config import register_configs
 from blend_rl.run import run
@@ -19,8 +19,7 @@ BASE = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo
 
 
 def make_cfg(overrides):
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides))
+    return compose_config(overrides)
 
 
 def losses_of(overrides, run_dir, monkeypatch) -> torch.Tensor:
