@@ -1,9 +1,10 @@
-"""Evaluate: ``python evaluate.py run=<run folder> score=<file.mid> [video=true] [out=<dir>]`` (Hydra).
+"""Evaluate: ``python evaluate.py [run=<run folder>] score=<file.mid> [video=true] [out=<dir>]`` (Hydra).
 
-Plays a score with a drumming run's trajectory (a ``drum_trajopt`` run: its stored trajectory for the score it
-was made for, else one re-optimised with the run's settings) and writes ``hits.csv``, ``eval.json``,
-``timeline.png`` and with ``video=true`` ``performance.mp4`` into the run folder (or ``out``). A thin entry
-point: everything happens in :func:`blend_rl.experiments.drum_trajopt.evaluate_run`.
+Plays a score with a drumming run: a ``drum_trajopt`` run (its stored trajectory for the score it was made for,
+else one re-optimised with the run's settings) or a learned policy (``experiment=drum_sac``; without ``run=`` the
+policy shipped in ``data/drum/policy``), and writes ``hits.csv``, ``eval.json``, ``timeline.png`` and with
+``video=true`` ``performance.mp4`` into the run folder (or ``out``). A thin entry point: everything happens in
+:func:`blend_rl.experiments.drum_trajopt.evaluate_run` and :func:`blend_rl.drum.policy.evaluate_policy_run`.
 """
 
 import os

@@ -78,6 +78,16 @@ class Logger:
         for tag, value in values.items():
             self.scalar(tag, value, step)
 
+    def video(self, tag: str, frames, step: int, fps: int = 25) -> None:
+        """A ``(T, H, W, 3)`` uint8 clip as a TensorBoard video (IMAGES tab; needs ``moviepy<2``, a dependency)."""
+        if self._tb is None:
+            return
+        import numpy as np
+        import torch
+
+        clip = torch.from_numpy(np.ascontiguousarray(np.asarray(frames, dtype=np.uint8).transpose(0, 3, 1, 2)))
+        self._tb.add_video(tag, clip[None], step, fps=int(fps))
+
     def hparams(self, cfg: DictConfig | Mapping, metrics: Mapping[str, float]) -> None:
         """Log the flattened config with summary metrics (TensorBoard's HPARAMS tab), in this run's own event file."""
         if self._tb is None:

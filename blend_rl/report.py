@@ -45,6 +45,7 @@ from blend_rl.run import BlendError
 
 MODE_ORDER = ("none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "gpi")
 ZERO_SHOT = ("q_sum", "gpi")
+DRUM_KEYS = ("frames_to_f1_0.9", "frames_to_f1_0.95")  # drumming runs: validation F1 milestones (metrics.json)
 BLEND_MODES = ("value", "value_corrected", "log_policy")
 THRESHOLDS = (("steps_to_99pct", 0.99, "99 %"), ("steps_to_95pct", 0.95, "95 %"))
 CONFIDENCE = 0.95
@@ -515,6 +516,29 @@ def _group(runs: list[dict], root: Path | None = None) -> dict:
                 entry["ratio"] = paired_ratio(vals, [v for v, _ in base], budg, [b for _, b in base])
             to_none[mode] = entry
 
+    # Drumming runs: frames to reach validation F1 levels (metrics.json frames_to_f1_<level>), paired vs none.
+    drum = {}
+    for key in DRUM_KEYS:
+        if not any(key in w["modes"][m]["modes"][m] for w in rows for m in w["modes"]):
+            continue
+        drum[key] = {}
+        for mode in modes:
+            ws = [w for w in rows if mode in w["modes"] and key in w["modes"][mode]["modes"][mode]]
+            if not ws:
+                continue
+            vals = [w["modes"][mode]["modes"][mode][key] for w in ws]
+            budg = [w["modes"][mode]["budget"] for w in ws]
+            entry = {"summary": summarize_values(vals, budg),
+                     "final_f1": float(np.mean([w["modes"][mode]["modes"][mode].get("final_f1", math.nan)
+                                                for w in ws]))}
+            base = [w for w in ws if "none" in w["modes"] and key in w["modes"]["none"]["modes"]["none"]]
+            if mode != "none" and base:
+                entry["ratio"] = paired_ratio([w["modes"][mode]["modes"][mode][key] for w in base],
+                                              [w["modes"]["none"]["modes"]["none"][key] for w in base],
+                                              [w["modes"][mode]["budget"] for w in base],
+                                              [w["modes"]["none"]["budget"] for w in base])
+            drum[key][mode] = entry
+
     curves, regridded = {}, False
     for mode in modes:
         x, Y, interp = _curve_stack(runs, mode)
@@ -555,6 +579,7 @@ def _group(runs: list[dict], root: Path | None = None) -> dict:
         "x_unit": first["x_unit"], "n_runs": len(runs),
         "seeds": seeds, "n_seeds": len(set(seeds)), "optimal_return": optimum,
         "budgets": budgets, "modes": modes, "stats": per_mode, "ratios": ratios, "to_none_final": to_none,
+        "drum": drum,
         "curves": curves, "best_blend": best, "best_by": best_by, "notes": notes, "runs": runs, "rows": rows,
         "first_run": min(runs, key=lambda r: (not (r["run_dir"] / "subpolicies.pt").is_file(), r["seed"],
                                               str(r["run_dir"]))),
@@ -876,6 +901,29 @@ def _subpolicy_line(g: dict) -> str:
             f"{sub_unit}** in all ({parts}); **not counted** in the x axis or the ratios, reported separately")
 
 
+def _drum_markdown(g: dict) -> list[str]:
+    """Drumming groups: frames to reach validation F1 levels per mode, and the paired ratio to ``none``."""
+    if not g.get("drum"):
+        return []
+    unit = g["x_unit"]
+    lines = [f"### {unit.capitalize()} to reach validation onset F1 (drumming, paired per seed)", "",
+             (f"First evaluation at which the mean onset F1 on the fixed validation scores reached the level "
+              f"(`never`: not within the budget, censored at it). Sub-policy {unit} are not counted here."), "",
+             "| level | mode | reached | mean [CI] | per seed | final F1 | ratio vs `none` [95 % CI] | CI excludes 1? | "
+             "censored seeds (mode / none) | per seed: faster / slower / tie / neither reached | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for key, per_mode in g["drum"].items():
+        level = key.removeprefix("frames_to_f1_")
+        for mode, e in per_mode.items():
+            s = e["summary"]
+            head = (f"| F1 {level} | {_mode_label(mode)} | {s['n_reached']}/{s['n']} | {_stat(s, 'mean')} | "
+                    f"{_per_seed(s['values'])} | {_num(e['final_f1'])} |")
+            r = e.get("ratio")
+            lines.append(f"{head} {_ratio_cells(r)}" if r else f"{head} 1 (reference) | | | | |")
+    lines.append("")
+    return lines
+
+
 def _to_none_markdown(g: dict) -> list[str]:
     unit = g["x_unit"]
     lines = [f"### {unit.capitalize()} to reach the unshaped run's final evaluation return (paired per seed)", ""]
@@ -1005,6 +1053,7 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
             lines.append("")
 
     lines += _to_none_markdown(g)
+    lines += _drum_markdown(g)
 
     lines += ["### Figures", ""]
     if curve_png and opt is not None:

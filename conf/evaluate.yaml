@@ -1,14 +1,17 @@
-# Play a score with a drum run's trajectory and write hits.csv, eval.json, timeline.png (+ performance.mp4).
-# python evaluate.py run=<run folder> score=<file.mid> [video=true] [out=<dir>]
+# Play a score with a drumming run (a trajectory run or a learned policy) and write hits.csv, eval.json,
+# timeline.png (+ performance.mp4).
+# python evaluate.py [run=<run folder>] score=<file.mid> [video=true] [out=<dir>]   (no run=: the shipped policy)
 defaults:
   - evaluate_schema          # structured schema (blend_rl/drum/config.py): typed keys, unknown keys rejected
   - _self_
   - override hydra/job_logging: stdout   # log to the terminal only: evaluate writes nothing into the cwd
 
-run: null                    # a drum_trajopt run folder (python train.py experiment=drum_trajopt score=<file.mid>)
-score: null                  # .mid / .json path or inline notes; null = the run's own score. The run's stored trajectory is
-                             # played when it was made for this very score; any other score is re-optimised with the run's settings
-out: null                    # where the files go; null = the run folder
+run: null                    # a drum_trajopt run folder or a policy run (experiment=drum_sac, or a drum_blend nested run);
+                             # null = the policy shipped in data/drum/policy
+score: null                  # .mid / .json path or inline notes. Trajectory runs: null = the run's own score; its stored
+                             # trajectory is played for that very score, any other is re-optimised with the run's settings.
+                             # Policy runs: any score (null = validation score 0), played as it is read
+out: null                    # where the files go; null = the run folder (outputs/evaluate/<score> for the shipped policy)
 video: false                 # also render performance.mp4 (MuJoCo, headless EGL) with synthesized drum audio
 video_fps: 25                # video frame rate (frames are the simulated state at those times)
 audio_rate: 22050            # audio sample rate of the video's sound track [Hz]

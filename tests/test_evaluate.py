@@ -110,7 +110,7 @@ def test_folders_that_are_not_trajopt_runs(tiny_run, tmp_path):
     taxi = tmp_path / "taxi"
     (taxi / ".hydra").mkdir(parents=True)
     (taxi / ".hydra" / "config.yaml").write_text("experiment_name: taxi_blend\n")
-    with pytest.raises(BlendError, match="'taxi_blend' run, not a drumming trajectory run"):
+    with pytest.raises(BlendError, match="'taxi_blend' run on env None, not a drumming run"):
         evaluate_run(eval_cfg([f"run={taxi}"]))
     broken = tmp_path / "broken"
     shutil.copytree(tiny_run / ".hydra", broken / ".hydra")

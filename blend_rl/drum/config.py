@@ -17,7 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, make_dataclass
 from typing import Any, Dict, List, Optional
 
-__all__ = ["DrumEnvConfig", "EvaluateConfig", "TrajOptConfig", "drumkit_options", "register_drum_configs"]
+__all__ = ["NEURAL_ENV_KEYS", "DrumEnvConfig", "EvaluateConfig", "TrajOptConfig", "drumkit_options",
+           "register_drum_configs"]
 
 
 @dataclass
@@ -42,6 +43,38 @@ class DrumEnvConfig:
     render_height: int = 240
     shadow_size: int = 512
     camera: str = "side"
+    # the learned-policy keys (experiment=drum_sac / drum_blend); DrumKitConfig's defaults otherwise
+    action_mode: str = "delta"
+    action_range: Optional[float] = None
+    n_upcoming: int = 4
+    horizon_s: float = 2.0
+    recent_note: bool = False
+    obs_scaling: bool = False
+    reward_weights: Dict[str, float] = field(default_factory=lambda: {"promp": 1.0, "vaj": 1.0, "hit": 10.0,
+                                                                      "wrong": 10.0})
+    promp_floor: Optional[float] = None
+    hit_sigma_s: float = 0.02
+    velocity_sigma: Optional[float] = None
+    wrong_pad_penalty: float = 1.0
+    extra_hit_penalty: float = 1.0
+    miss_penalty: float = 1.0
+    init_noise: float = 0.01
+    random_duration_s: float = 8.0
+    random_bpm_range: List[float] = field(default_factory=lambda: [60.0, 140.0])
+    random_velocity_range: List[int] = field(default_factory=lambda: [40, 127])
+    random_grid: List[int] = field(default_factory=lambda: [1, 2, 3, 4])
+    random_off_grid_prob: float = 0.15
+    random_pads: Optional[List[str]] = None
+    # neural runs: the reward split by pad (DrumKitEnv's info["pad_reward_terms"]) and the one to train on
+    subrewards: Dict[str, Dict[str, float]] = field(default_factory=dict)
+    subreward: Optional[str] = None
+    eval_video_s: float = 4.0
+    eval_window_s: float = 0.05
+
+
+#: Keys of DrumEnvConfig that configure the neural pipeline (training, evaluation), not DrumKitEnv.
+NEURAL_ENV_KEYS = ("subrewards", "subreward", "eval_video_s", "eval_window_s")
+_TUPLE_KEYS = ("speed_range", "random_bpm_range", "random_velocity_range", "random_grid")
 
 
 @dataclass
@@ -98,12 +131,17 @@ def drumkit_options(env_cfg: Any) -> Dict[str, Any]:
         raise ValueError(f"unknown drumkit env option(s) {unknown}; valid: {valid}")
     data = {**asdict(DrumEnvConfig()), **given}
     data.pop("name", None)
+    for key in NEURAL_ENV_KEYS:
+        data.pop(key, None)
     kind = data.pop("kind", "drumkit")
     if kind != "drumkit":
         raise ValueError(f"env.kind must be 'drumkit' for a drumming run, got {kind!r}; use env=drumkit")
     pads = data.pop("pads", None)
     data["kit"] = None if pads is None else {"pads": pads, "dof": int(data.get("dof", 7))}
-    data["speed_range"] = tuple(data.get("speed_range", (0.3, 4.0)))
+    for key in _TUPLE_KEYS:
+        data[key] = tuple(data[key])
+    if data.get("random_pads") is not None:
+        data["random_pads"] = tuple(data["random_pads"])
     if data.get("note_map") is not None:
         data["note_map"] = {k: tuple(v) for k, v in data["note_map"].items()}
     return data

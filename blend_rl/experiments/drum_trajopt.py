@@ -84,20 +84,22 @@ def _load_score(setup: DrumSetup, spec: Any) -> Score:
     return setup.load_score(spec)
 
 
-def write_evaluation(out_dir: Path, setup: DrumSetup, score: Score, perf: Performance, *,
+def write_evaluation(out_dir: Path, pads, score: Score, perf: Performance, *,
                      window_s: float = DEFAULT_WINDOW_S, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write ``hits.csv``, ``eval.json`` and ``timeline.png`` for one performance; returns the eval dict."""
+    """Write ``hits.csv``, ``eval.json`` and ``timeline.png`` for one performance; returns the eval dict.
+
+    ``pads``: the kit's pad names in kit order (``DrumSetup.pads``, ``DrumKitEnv.pad_names``)."""
     from blend_rl.drum.media import plot_timeline
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    ev = evaluate_performance(score, perf.hits, window_s=window_s, pads=setup.pads)
+    ev = evaluate_performance(score, perf.hits, window_s=window_s, pads=pads)
     ev["env_reward_terms"] = perf.reward_terms
     ev["env_return"] = perf.episode_return
     ev["clipped_steps"] = perf.clipped_steps
     ev.update(extra or {})
     write_hits_csv(out_dir / "hits.csv", perf.hits)
     (out_dir / "eval.json").write_text(json.dumps(ev, indent=2) + "\n")
-    plot_timeline(out_dir / "timeline.png", score, perf.hits, ev, pads=setup.pads)
+    plot_timeline(out_dir / "timeline.png", score, perf.hits, ev, pads=pads)
     return ev
 
 
@@ -139,7 +141,7 @@ def run_drum_trajopt(cfg: DictConfig, run_dir: str | Path) -> dict:
             f"{setup.n_steps(score)} control steps at {1 / setup.dt:g} Hz")  # fmt: skip
         result = optimise_score(setup, score, settings, logger=logger, progress=say)
         save_trajectory(run_dir / "trajectory.npz", setup, result, settings)
-        ev = write_evaluation(run_dir, setup, score, result.performance,
+        ev = write_evaluation(run_dir, setup.pads, score, result.performance,
                               extra={"source": "trained", "trajectory": "trajectory.npz"})  # fmt: skip
     finally:
         setup.close()
@@ -201,10 +203,14 @@ def _same_score(a: Score, b: Score) -> bool:
     )
 
 
-def _trajopt_run(run_dir: Path) -> DictConfig:
-    """The training config of a drum_trajopt run folder, or a BlendError naming the folder and the fix."""
+POLICY_HINT = "python train.py experiment=drum_sac"
+
+
+def _run_config(run_dir: Path) -> DictConfig:
+    """The training config of a drumming run folder (trajectory or policy), or a BlendError naming the fix."""
     if not run_dir.is_dir():
-        raise BlendError(f"run folder {run_dir} does not exist; make one with `{TRAIN_HINT}`")
+        raise BlendError(f"run folder {run_dir} does not exist; make one with `{TRAIN_HINT}` (a trajectory) or "
+                         f"`{POLICY_HINT}` (a learned policy)")
     config_path = run_dir / ".hydra" / "config.yaml"
     if not config_path.is_file():
         raise BlendError(f"{run_dir} is not a run folder (it has no .hydra/config.yaml); make one with `{TRAIN_HINT}`")
@@ -213,22 +219,35 @@ def _trajopt_run(run_dir: Path) -> DictConfig:
     except Exception as exc:
         raise BlendError(f"cannot read {config_path} ({exc}); make a new run with `{TRAIN_HINT}`") from exc
     name = cfg.get("experiment_name") if isinstance(cfg, DictConfig) else None
-    if name != "drum_trajopt":
-        raise BlendError(f"{run_dir} is a {name!r} run, not a drumming trajectory run (experiment_name=drum_trajopt); "
-                         f"make one with `{TRAIN_HINT}`")  # fmt: skip
-    return cfg
+    kind = cfg.get("env", {}).get("kind") if isinstance(cfg, DictConfig) else None
+    if name == "neural_blend" and kind == "drumkit":
+        raise BlendError(f"{run_dir} is a drum_blend run holding several policies; pick one, e.g. "
+                         f"run={run_dir / 'modes' / 'value'} (or any folder under {run_dir / 'modes'} and "
+                         f"{run_dir / 'subpolicies'})")
+    if name == "drum_trajopt" or (name == "neural" and kind == "drumkit"):
+        return cfg
+    raise BlendError(f"{run_dir} is a {name!r} run on env {kind!r}, not a drumming run; make one with `{TRAIN_HINT}` "
+                     f"(a trajectory) or `{POLICY_HINT}` (a learned policy)")
 
 
 def evaluate_run(cfg: DictConfig) -> dict:
     """``python evaluate.py``: play a score with a run's trajectory and write the evaluation files."""
     import torch
 
-    if cfg.run is None:
-        raise BlendError("run= is required: python evaluate.py run=<run folder> score=<file.mid> [video=true]")
     torch.set_num_threads(max(1, int(cfg.threads)))
     say = _progress(bool(cfg.progress))
-    run_dir = Path(cfg.run)
-    train_cfg = _trajopt_run(run_dir)
+    if cfg.run is None:
+        from blend_rl.drum.policy import shipped_policy_dir
+
+        run_dir = shipped_policy_dir()
+        say(f"no run= given: playing the shipped default policy ({run_dir})")
+    else:
+        run_dir = Path(cfg.run)
+    train_cfg = _run_config(run_dir)
+    if train_cfg.experiment_name == "neural":
+        from blend_rl.drum.policy import evaluate_policy_run
+
+        return evaluate_policy_run(cfg, run_dir, train_cfg, default=cfg.run is None, say=say)
     out_dir = Path(cfg.out) if cfg.out is not None else run_dir
     try:
         stored = load_trajectory(run_dir / "trajectory.npz")
@@ -271,7 +290,7 @@ def evaluate_run(cfg: DictConfig) -> dict:
             files.append("performance.mp4")
         else:
             perf = play_targets(setup, score, targets)
-        ev = write_evaluation(out_dir, setup, score, perf, window_s=float(cfg.window_s),
+        ev = write_evaluation(out_dir, setup.pads, score, perf, window_s=float(cfg.window_s),
                               extra={"run": str(run_dir), "source": source, "trajectory": trajectory,
                                      "elapsed_s": time.perf_counter() - t_start})  # fmt: skip
     finally:

@@ -101,18 +101,34 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     collector = make_collector(cfg, algo.policy, transforms=env_transforms, frames_done=state.frames,
                                seed=train_seed)
     eval_env = make_env(cfg.env, seed=eval_seed)
+    evaluator = make_evaluator(cfg)
     logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs, purge_step=resumed_from or None)
+    if cfg.algo.get("demos"):  # demonstrations: a buffer of their own, pre-training once (blend_rl/neural/demos.py)
+        from blend_rl.neural.demos import demo_buffer, pretrain
+
+        from blend_rl.neural.loop import online_batch_size
+
+        demo_rb = demo_buffer(cfg, transforms=env_transforms, rb_transform=rb_transform)
+        todo = int(cfg.algo.pretrain_updates) - state.pretrained
+        if todo > 0 and state.frames == 0:
+            log.info("pre-training on %d demonstration transitions: %d updates", len(demo_rb), todo)
+            pretrain(algo, demo_rb, todo, batch_size=int(cfg.algo.batch_size), device=device, logger=logger)
+            state.pretrained += todo
+        # mixed into online batches only when algo.demo_ratio gives them a share
+        state.demo_rb = demo_rb if online_batch_size(cfg.algo) < int(cfg.algo.batch_size) else None
     checkpointer = make_checkpointer(cfg, run_dir, signature)
     bar = tqdm(total=int(cfg.algo.frames), initial=min(state.frames, int(cfg.algo.frames)), unit="frame",
                disable=not cfg.progress, desc=f"{cfg.algo.name} {cfg.env.name}", dynamic_ncols=True)
     t_start = time.perf_counter()
     try:
         result = train(cfg, state, collector=collector, eval_env=eval_env, logger=logger,
-                       checkpointer=checkpointer, bar=bar)
+                       checkpointer=checkpointer, bar=bar, evaluator=evaluator)
     finally:
         bar.close()
         collector.shutdown()
         eval_env.close()
+        if evaluator is not None:
+            evaluator.close()
 
     # 4. outputs
     if result.status == "completed":
@@ -142,6 +158,8 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         "evals": state.evals,
         "modes": {mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)}},
     }
+    if evaluator is not None:  # drumming: the validation figures of the last evaluation and the F1 milestones
+        metrics["modes"][mode].update(drum_summary(state.evals))
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     with open(run_dir / "curves.csv", "w", newline="") as f:
         w = csv.writer(f)
@@ -154,6 +172,35 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     if result.status == "preempted":
         log.warning("SIGTERM: checkpoint %s written; continue with resume=%s", result.checkpoint, run_dir)
     return metrics
+
+
+def make_evaluator(cfg: DictConfig):
+    """The env-specific evaluation of a run (drum kit: :class:`~blend_rl.drum.policy.DrumEvaluator`), or None."""
+    if cfg.env.kind != "drumkit":
+        return None
+    from blend_rl.drum.config import drumkit_options
+    from blend_rl.drum.policy import DrumEvaluator
+
+    return DrumEvaluator(drumkit_options(cfg.env), int(cfg.algo.eval_episodes), video_s=float(cfg.env.eval_video_s),
+                         window_s=float(cfg.env.eval_window_s), device=cfg.device)
+
+
+#: F1 levels whose first crossing (frames) a drumming run reports: ``frames_to_f1_<level>``.
+F1_LEVELS = (0.5, 0.9, 0.95)
+
+
+def drum_summary(evals: list[dict]) -> dict:
+    """Final / best validation F1 and timing, and the frames at which F1 first reached each of :data:`F1_LEVELS`."""
+    scored = [e for e in evals if e.get("f1") is not None]
+    if not scored:
+        return {}
+    last = scored[-1]
+    out = {"final_f1": last["f1"], "best_f1": max(e["f1"] for e in scored),
+           "final_timing_mean_abs_ms": last.get("timing_mean_abs_ms"),
+           "final_velocity_error": last.get("velocity_error")}
+    for level in F1_LEVELS:
+        out[f"frames_to_f1_{level:g}"] = next((int(e["frames"]) for e in scored if e["f1"] >= level), None)
+    return out
 
 
 def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict:
@@ -171,14 +218,26 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
     policies = [load_policy(r, cfg.device, signature=sig) for r in runs]
     policy = ComposedPolicy(policies, mode, n_candidates=int(cfg.shaping.get("n_samples", 4)))
     eval_env = make_env(cfg.env, seed=int(cfg.seed) + EVAL_SEED_OFFSET)
+    evaluator = make_evaluator(cfg)
     t0 = time.perf_counter()
+    figures, video = {}, None
     try:
         ev = evaluate(policy, eval_env, cfg.algo.eval_episodes)
+        if evaluator is not None:
+            figures, video = evaluator(policy)
     finally:
         eval_env.close()
+        if evaluator is not None:
+            evaluator.close()
+    ev.update(figures)
     logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
     logger.scalar("eval/return", ev["return"], 0)
     logger.scalar("eval/return_full", ev["return_full"], 0)
+    for key, value in figures.items():
+        if value is not None:
+            logger.scalar(f"eval/{evaluator.tag}/{key}", value, 0)
+    if video is not None:
+        logger.video("eval/video", video, 0, fps=evaluator.fps)
     budget = int(cfg.algo.frames)
     metrics = {
         "algo": cfg.algo.name, "env": cfg.env.name, "subreward": cfg.env.get("subreward"), "seed": int(cfg.seed),
@@ -189,6 +248,8 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
         # a flat curve over the budget: the baseline does not learn
         "modes": {mode: {"auc": ev["return"], "final_return": ev["return"], "best_return": ev["return"]}},
     }
+    if evaluator is not None:
+        metrics["modes"][mode].update(drum_summary(metrics["evals"]))
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     with open(run_dir / "curves.csv", "w", newline="") as f:
         w = csv.writer(f)
@@ -216,6 +277,20 @@ def summary_table(metrics: dict) -> str:
     evals = metrics["evals"]
     step = max(1, -(-len(evals) // 12))
     shown = evals[::step] if evals[-1] in evals[::step] else evals[::step] + [evals[-1]]
-    lines = [head, f"{'frames':>10}{'return':>12}{'full return':>14}{'length':>9}"]
-    lines += [f"{e['frames']:>10}{e['return']:>12.2f}{e['return_full']:>14.2f}{e['length']:>9.0f}" for e in shown]
+    drum = "f1" in evals[-1]
+    lines = [head, f"{'frames':>10}{'return':>12}{'full return':>14}{'length':>9}"
+             + (f"{'val F1':>8}{'|dt| ms':>9}" if drum else "")]
+
+    def _ms(v):
+        return "n/a" if v is None else f"{v:.1f}"
+
+    lines += [f"{e['frames']:>10}{e['return']:>12.2f}{e['return_full']:>14.2f}{e['length']:>9.0f}"
+              + (f"{e['f1']:>8.3f}{_ms(e.get('timing_mean_abs_ms')):>9}" if drum else "") for e in shown]
+    if drum:
+        m = next(iter(metrics["modes"].values()))
+        reach = m.get("frames_to_f1_0.9")
+        lines.append(f"validation scores: F1 {m['final_f1']:.3f} (best {m['best_f1']:.3f}), mean |timing error| "
+                     f"{_ms(m['final_timing_mean_abs_ms'])} ms, velocity error "
+                     f"{_ms(m['final_velocity_error'])}; F1 0.9 "
+                     + ("not reached" if reach is None else f"first at {reach} frames"))
     return "\n".join(lines)

@@ -73,6 +73,10 @@ class OffPolicyConfig:
     eval_every: int = 10_000
     eval_episodes: int = 5
     log_every: int = 1_000
+    demos: Optional[str] = None
+    demo_ratio: float = 0.25
+    pretrain_updates: int = 0
+    bc_weight: float = 0.0
 
 
 @dataclass

@@ -45,16 +45,18 @@ EVAL_SEED_OFFSET = 10_000  # the eval env's seed is seed + this: its episodes ne
 class RewardTermsReader(BaseInfoDictReader):
     """Info-dict reader writing each named reward term as a float32 ``(1,)`` entry under ``reward_terms``.
 
-    Terms are read from ``info[<term>]`` or, when present, ``info["reward_terms"][<term>]``. A term missing from
+    Terms are read from ``info[<term>]`` or, when present, ``info[source_key][<term>]`` (``"reward_terms"``; the
+    drum kit's per-pad split is ``"pad_reward_terms"``). A term missing from
     a step's info (e.g. at reset) reads 0, so the entry always exists and stacks.
     """
 
-    def __init__(self, terms: Sequence[str]):
+    def __init__(self, terms: Sequence[str], source_key: str = TERMS_KEY):
         self.terms = list(terms)
+        self.source_key = source_key
         self._spec = Composite({TERMS_KEY: Composite({t: Unbounded((1,), dtype=torch.float32) for t in self.terms})})
 
     def __call__(self, info_dict: Mapping[str, Any], tensordict: TensorDictBase) -> TensorDictBase:
-        source = info_dict.get(TERMS_KEY, info_dict) if isinstance(info_dict, Mapping) else {}
+        source = info_dict.get(self.source_key, info_dict) if isinstance(info_dict, Mapping) else {}
         for term in self.terms:
             tensordict.set((TERMS_KEY, term), torch.tensor([float(source.get(term, 0.0))], dtype=torch.float32))
         return tensordict
@@ -166,15 +168,30 @@ def env_terms(env_cfg: DictConfig) -> tuple[str, ...]:
         return TAXI_TERMS
     if env_cfg.kind == "gym":
         return tuple(env_cfg.terms)
-    raise ValueError(f"env.kind={env_cfg.kind!r} has no neural env builder; neural runs take env.kind=gym or "
-                     f"taxi_onehot (env=halfcheetah, env=pusher, env=taxi_onehot)")
+    if env_cfg.kind == "drumkit":
+        return drum_pad_terms(env_cfg)
+    raise ValueError(f"env.kind={env_cfg.kind!r} has no neural env builder; neural runs take env.kind=gym, "
+                     f"taxi_onehot or drumkit (env=halfcheetah, env=pusher, env=taxi_onehot, env=drumkit)")
+
+
+def drum_pad_terms(env_cfg: DictConfig) -> tuple[str, ...]:
+    """The drum kit's per-pad reward terms (``info["pad_reward_terms"]`` of DrumKit-v0) for ``cfg.env``'s kit."""
+    from blend_rl.drum.config import drumkit_options
+    from blend_rl.envs.drumkit.wam import KitSpec
+
+    options = drumkit_options(env_cfg)
+    kit = options["kit"]
+    spec = KitSpec(dof=int(options["dof"])) if kit is None else KitSpec(**kit)
+    return ("vaj", *(f"{term}_{pad}" for pad in spec.pad_names for term in ("promp", "hit", "wrong")))
 
 
 # ---------------------------------------------------------------------------------------------------------- envs
 
 
-def _base_env(env_cfg: DictConfig) -> tuple[EnvBase, list[Transform]]:
-    """The ``GymEnv`` of ``cfg.env`` and the env-specific transforms that follow it."""
+def _base_env(env_cfg: DictConfig, options: Mapping[str, Any] | None = None) -> tuple[EnvBase, list[Transform]]:
+    """The ``GymEnv`` of ``cfg.env`` and the env-specific transforms that follow it (``options``: drum kit only)."""
+    if options and env_cfg.kind != "drumkit":
+        raise ValueError(f"env options {sorted(options)} can only be given to env.kind=drumkit")
     if env_cfg.kind == "gym":
         kwargs = dict(OmegaConf.to_container(env_cfg.make_kwargs, resolve=True) or {})
         if env_cfg.time_limit is not None:
@@ -187,23 +204,35 @@ def _base_env(env_cfg: DictConfig) -> tuple[EnvBase, list[Transform]]:
                      wall_penalty=float(env_cfg.wall_penalty), time_limit=int(env_cfg.time_limit),
                      categorical_action_encoding=True)
         return env, [OneHotObservation(env.observation_spec["observation"].space.n)]
+    if env_cfg.kind == "drumkit":
+        import blend_rl.envs.drumkit as drumkit  # registers blend_rl/DrumKit-v0
+        from blend_rl.drum.config import drumkit_options
+
+        options = {**drumkit_options(env_cfg), **dict(options or {})}
+        if options.get("skills") is not None:
+            from blend_rl.drum.trajopt import resolve_path
+
+            options["skills"] = str(resolve_path(options["skills"]))
+        return GymEnv(drumkit.ENV_ID, **options), []  # observations are float32 already
     env_terms(env_cfg)  # raises the message naming the valid kinds
     raise AssertionError("unreachable")
 
 
-def make_env(env_cfg: DictConfig, *, seed: int | None = None, transforms: Sequence[Transform] | None = None
-             ) -> TransformedEnv:
+def make_env(env_cfg: DictConfig, *, seed: int | None = None, transforms: Sequence[Transform] | None = None,
+             options: Mapping[str, Any] | None = None) -> TransformedEnv:
     """Build ``cfg.env`` as a TorchRL env (see the module docstring for the transform stack).
 
     Args:
         env_cfg: the ``env`` config node.
         seed: seeds the env (gymnasium reset seed, then its own stream); None leaves it unseeded.
         transforms: appended last, e.g. a shaping transform on the training env.
+        options: extra DrumKit-v0 options (e.g. a fixed ``score`` to replay a demonstration on); drum kit only.
     """
     weights = subreward_weights(env_cfg)
-    base, specific = _base_env(env_cfg)
+    base, specific = _base_env(env_cfg, options)
     terms = env_terms(env_cfg)
-    base.set_info_dict_reader(RewardTermsReader(terms))
+    base.set_info_dict_reader(RewardTermsReader(terms, "pad_reward_terms" if env_cfg.kind == "drumkit"
+                                                else TERMS_KEY))
     stack = [*specific, StepCounter(), RewardTerms(terms, weights)]
     stack += [t.clone() if t.parent is not None else t for t in (transforms or [])]
     env = TransformedEnv(base, Compose(*stack))

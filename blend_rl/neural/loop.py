@@ -30,6 +30,7 @@ from torchrl.envs import EnvBase, Transform
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from blend_rl.neural.checkpoint import Checkpointer, capture_rng, restore_rng
+from blend_rl.neural.demos import behaviour_cloning_loss, select_loss_keys
 from blend_rl.neural.envs import RAW_REWARD_KEY, TERMS_KEY, env_factory, time_limit
 from blend_rl.neural.losses import Algorithm
 
@@ -60,6 +61,8 @@ class TrainingState:
     last_checkpoint: int = 0
     elapsed_s: float = 0.0  # wall-clock training time over all sessions of this run
     evals: list = field(default_factory=list)  # [{"frames", "return", "return_full", "length"}]
+    pretrained: int = 0  # demonstration pre-training updates done (blend_rl.neural.demos)
+    demo_rb: TensorDictReplayBuffer | None = None  # demonstrations (rebuilt on resume, never checkpointed)
 
     def state_dict(self) -> dict:
         a = self.algo
@@ -68,7 +71,8 @@ class TrainingState:
             "optimizers": {name: opt.state_dict() for name, opt in a.optimizers.items()},
             "counters": {"frames": self.frames, "updates": self.updates, "episodes": self.episodes,
                          "update_credit": self.update_credit, "last_eval": self.last_eval, "last_log": self.last_log,
-                         "last_checkpoint": self.last_checkpoint, "elapsed_s": self.elapsed_s},
+                         "last_checkpoint": self.last_checkpoint, "elapsed_s": self.elapsed_s,
+                         "pretrained": self.pretrained},
             "evals": [dict(e) for e in self.evals],
             "rng": capture_rng(),
         }
@@ -86,6 +90,7 @@ class TrainingState:
         self.update_credit, self.elapsed_s = float(c["update_credit"]), float(c["elapsed_s"])
         self.last_eval, self.last_log, self.last_checkpoint = int(c["last_eval"]), int(c["last_log"]), int(
             c["last_checkpoint"])
+        self.pretrained = int(c.get("pretrained", 0))
         self.evals = [dict(e) for e in sd["evals"]]
         restore_rng(sd["rng"])
 
@@ -114,6 +119,18 @@ class TrainingState:
 # ------------------------------------------------------------------------------------------------- factories
 
 
+def online_batch_size(algo_cfg: DictConfig) -> int:
+    """Transitions per update drawn from the online buffer: all of ``batch_size`` unless demonstrations take a share."""
+    batch = int(algo_cfg.batch_size)
+    if not algo_cfg.get("demos"):
+        return batch
+    ratio = float(algo_cfg.demo_ratio)
+    demo = int(round(batch * ratio))
+    if not 0.0 <= ratio < 1.0 or demo >= batch:
+        raise ValueError(f"algo.demo_ratio={ratio} must be in [0, 1) and leave online data in a batch of {batch}")
+    return batch - demo
+
+
 def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None) -> TensorDictReplayBuffer:
     """Uniform replay on ``LazyTensorStorage`` of ``min(buffer_size, frames)`` transitions (CPU)."""
     if algo_cfg.buffer_size < algo_cfg.batch_size:
@@ -121,7 +138,7 @@ def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None)
                          f"{algo_cfg.batch_size}")
     capacity = int(min(algo_cfg.buffer_size, max(algo_cfg.frames, algo_cfg.batch_size)))
     return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity), sampler=RandomSampler(),
-                                  batch_size=int(algo_cfg.batch_size), transform=transform)
+                                  batch_size=online_batch_size(algo_cfg), transform=transform)
 
 
 def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | None, frames_done: int, seed: int):
@@ -158,13 +175,19 @@ def random_frames_left(cfg: DictConfig, frames_done: int) -> int:
 # ------------------------------------------------------------------------------------------------ one update
 
 
-def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, frames: int) -> TensorDictBase:
+def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, frames: int,
+           extra: dict[str, Callable[[TensorDictBase], torch.Tensor]] | None = None) -> TensorDictBase:
     """One gradient step on the sum of the ``loss_*`` terms, then the target-network update.
+
+    ``extra``: additional loss terms ``{name: fn(batch) -> scalar}`` (e.g. ``loss_bc``, behaviour cloning on the
+    demonstration rows), added to the loss module's outputs before the sum.
 
     Raises:
         NonFiniteLossError: before touching any weight, naming the term and the frame.
     """
     out = algo.loss(batch)
+    for name, fn in (extra or {}).items():
+        out.set(name, fn(batch))
     terms = [k for k in out.keys() if k.startswith("loss_")]
     total = sum(out.get(k) for k in terms)
     if not bool(torch.isfinite(total)):
@@ -298,7 +321,8 @@ class TrainResult:
 
 
 def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase, logger, checkpointer: Checkpointer,
-          bar=None, on_update: Callable[[TrainingState, TensorDictBase], None] | None = None) -> TrainResult:
+          bar=None, on_update: Callable[[TrainingState, TensorDictBase], None] | None = None,
+          evaluator: Callable | None = None) -> TrainResult:
     """Run the loop until ``algo.frames`` frames or SIGTERM (see the module docstring).
 
     Args:
@@ -310,6 +334,10 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
         checkpointer: writes ``<run>/checkpoints/``.
         bar: optional tqdm bar (advanced by frames).
         on_update: called after every gradient update with the state and the detached loss outputs.
+        evaluator: an env-specific evaluation run after the return one, ``evaluator(policy) -> (figures, video)``
+            (e.g. :class:`blend_rl.drum.policy.DrumEvaluator`: onset F1 and timing on validation scores); the
+            figures go to ``eval/<env kind>/<name>`` and into the evaluation history, the video (``(T, H, W, 3)``
+            uint8 or None) to ``eval/video``.
     """
     a = cfg.algo
     algo, rb = state.algo, state.replay_buffer
@@ -322,6 +350,15 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
 
     def run_eval() -> None:
         result = evaluate(algo.policy, eval_env, a.eval_episodes)
+        if evaluator is not None:
+            figures, video = evaluator(algo.policy)
+            prefix = getattr(evaluator, "tag", "env")
+            for key, value in figures.items():
+                if value is not None:
+                    logger.scalar(f"eval/{prefix}/{key}", value, state.frames)
+            if video is not None:
+                logger.video("eval/video", video, state.frames, fps=getattr(evaluator, "fps", 25))
+            result.update(figures)
         state.evals.append({"frames": state.frames, **result})
         state.last_eval = state.frames
         for key in ("return", "return_full", "length"):
@@ -349,12 +386,21 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
         state.update_credit += n_new * float(a.utd_ratio)
         k = int(state.update_credit)
         state.update_credit -= k
+        demo_rb = state.demo_rb
+        extra = None
+        if demo_rb is not None and float(a.get("bc_weight", 0.0)) > 0:
+            n_demo, weight = demo_rb.batch_size, float(a.bc_weight)  # the demonstrations are the last rows
+            extra = {"loss_bc": lambda b: weight * behaviour_cloning_loss(algo, b[-n_demo:])}
         for _ in range(k):
-            sample = rb.sample().to(device)  # the replay-buffer transform (shaping on sample) runs here
+            if demo_rb is None:
+                sample = rb.sample().to(device)  # the replay-buffer transform (shaping on sample) runs here
+            else:  # a fixed share of every batch from the demonstrations (blend_rl.neural.demos)
+                online = select_loss_keys(rb.sample())  # make_replay_buffer left room for the demonstrations
+                sample = torch.cat([online, select_loss_keys(demo_rb.sample())]).to(device)
             if RAW_REWARD_KEY in sample.get("next").keys():
                 stats.add(TensorDict({"shaping_reward_raw": sample.get(("next", RAW_REWARD_KEY)).mean(),
                                       "shaping_reward": sample.get(("next", "reward")).mean()}, []))
-            out = update(algo, sample, grad_clip=a.grad_clip, frames=state.frames)
+            out = update(algo, sample, grad_clip=a.grad_clip, frames=state.frames, extra=extra)
             state.updates += 1
             stats.add(out)
             if on_update is not None:

@@ -184,8 +184,10 @@ class ValueShaping(Transform):
             bonus = sum(p.alpha * p.log_prob(obs, action) for p in self._subpolicies)
             bonus = bonus.reshape(reward.shape).to(reward.dtype)
             return bonus, {"log_policy": bonus}
-        phi = self.potential(obs).reshape(reward.shape).to(reward.dtype)
-        phi_next = self.potential(next_obs).reshape(reward.shape).to(reward.dtype)
+        # One network pass for s and s' together: half the calls, which is what a one-env step pays for.
+        both = self.potential(torch.stack([obs, next_obs]))
+        phi = both[0].reshape(reward.shape).to(reward.dtype)
+        phi_next = both[1].reshape(reward.shape).to(reward.dtype)
         not_done = (~terminated.bool()).reshape(reward.shape).to(reward.dtype)
         term = self.gamma * not_done * phi_next - phi
         return reward + term, {"phi": phi, "phi_next": phi_next, "term": term}

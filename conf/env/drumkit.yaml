@@ -24,3 +24,30 @@ render_width: 320            # video frame width [px]
 render_height: 240           # video frame height [px]
 shadow_size: 512             # shadow map size (<= 1024 keeps headless EGL/OSMesa rendering fast)
 camera: side                 # model camera the video is rendered from
+# --- the learned policy (experiment=drum_sac, drum_blend); trajectory optimisation ignores these ---
+action_mode: delta           # delta: target += action * max_delta; absolute: action = posture in ready +- action_range
+action_range: null           # absolute mode: half-width of the posture box around the ready posture [rad] (null: joint limits)
+n_upcoming: 4                # K: upcoming notes in the observation (time until onset, pad one-hot, velocity / 127)
+horizon_s: 2.0               # time-until-onset features are clipped to [0, horizon_s] [s]
+obs_scaling: false           # arm features as (x - ready posture) / typical spread (0.5 rad, 5 rad/s, 0.3 m, 3 m/s)
+recent_note: false           # also observe the last passed note (time since its onset, pad, velocity): the follow-through
+reward_weights: {promp: 1.0, vaj: 1.0, hit: 10.0, wrong: 10.0}   # env reward = sum of weight * term (module docstring)
+promp_floor: null            # clip each pad's ProMP log-density below at this value (null: Eq. 6.1 unclipped)
+hit_sigma_s: 0.02            # hit term exp(-(dt / hit_sigma_s)^2) of a credited hit [s]
+velocity_sigma: null         # if set, the hit term also *= exp(-((v - v_note) / velocity_sigma)^2) (MIDI units)
+wrong_pad_penalty: 1.0       # wrong term per uncredited hit while a note on another pad is open
+extra_hit_penalty: 1.0       # wrong term per other uncredited hit
+miss_penalty: 1.0            # wrong term per note whose tolerance window passed without a credited hit
+init_noise: 0.01             # std of the Gaussian noise on the initial ready posture [rad]
+random_duration_s: 8.0       # training scores (random each episode): onsets in [0, random_duration_s) [s]
+random_bpm_range: [60.0, 140.0]   # training scores: tempo range [bpm]
+random_velocity_range: [40, 127]  # training scores: MIDI velocity range
+random_grid: [1, 2, 3, 4]    # training scores: subdivisions per beat to choose from (3 = triplets)
+random_off_grid_prob: 0.15   # training scores: probability that an onset is moved off the grid
+random_pads: null            # training scores: pads to use (null = every kit pad)
+subrewards:                  # neural runs: sub-reward -> {pad reward term: weight}; each term's weights add up to 1
+  snare: {promp_snare: 1.0, hit_snare: 1.0, wrong_snare: 1.0, vaj: 0.5}   # play the snare's notes (half the vaj)
+  tom: {promp_tom: 1.0, hit_tom: 1.0, wrong_tom: 1.0, vaj: 0.5}           # play the tom's notes (half the vaj)
+subreward: null              # train on this sub-reward instead (null = the full reward; zero = the zero reward)
+eval_video_s: 4.0            # neural runs: seconds of the first validation score shown in TensorBoard's eval/video (0: none)
+eval_window_s: 0.05          # neural runs: onset matching window (+-) of the validation F1 and timing figures [s]

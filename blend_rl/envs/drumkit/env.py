@@ -9,16 +9,24 @@ the notes of the un-shifted score (see :mod:`blend_rl.envs.drumkit.score`).
 
 Actions
 -------
-``Box(-1, 1, (dof,))``: a bounded change of the joint targets, ``target += action * max_delta`` (rad,
-per joint), clipped to the joint limits; the targets drive the position servos for ``1000 / control_hz``
+``Box(-1, 1, (dof,))``. ``action_mode="delta"`` (default): a bounded change of the joint targets,
+``target += action * max_delta`` (rad, per joint). ``"absolute"``: the action picks a posture in the action box
+(``ready posture +- action_range``, within the joint limits; the joint limits when ``action_range`` is None) and
+the target moves towards it by at most ``max_delta`` per step (the same rate bound; a learned policy then maps
+the score phase to a posture instead of to its derivative, and exploration noise does not integrate into a
+drift). Targets are clipped to the joint limits; the targets drive the position servos for ``1000 / control_hz``
 physics steps of 1 ms (10 at the default 100 Hz).
 
 Observation (float32, see :attr:`DrumKitEnv.obs_layout` for the slices)
 ----------------------------------------------------------------------
 ``[qpos (dof), qvel (dof), joint targets (dof), tip position (3), tip linear velocity (3),
-K x (time until onset, pad one-hot (n_pads), target velocity / 127)]``. The joint targets are included
+K x (time until onset, pad one-hot (n_pads), target velocity / 127)]``. With ``obs_scaling`` the arm
+features are centred on the ready posture (and its tip position) and divided by typical spreads (0.5 rad,
+5 rad/s, 0.3 m, 3 m/s): O(1) inputs for a network. The joint targets are included
 because the action integrates them: without them the observation would not be Markov. Upcoming notes are
-the next ``K = n_upcoming`` notes with onset ``>=`` the current time, in time order; their time until
+the next ``K = n_upcoming`` notes with onset ``>=`` the current time, in time order (with ``recent_note``, one
+more block: the last note whose onset has passed, its first entry the time *since* its onset, clipped the same
+way, all zero before the first note: the follow-through of a stroke is then Markov too); their time until
 onset is clipped to ``[0, horizon_s]``; slots past the score's end are all zero (an all-zero one-hot
 marks them). Pad one-hots follow the kit's pad order.
 
@@ -45,6 +53,12 @@ Reward
   (within its tolerance window, not yet credited), ``-extra_hit_penalty`` per other uncredited hit, and
   ``-miss_penalty`` per note whose tolerance window ended without a credit (counted at the first control
   step after ``onset + hit_tolerance_s``; all still-open notes count as missed at the episode's end).
+
+``info["pad_reward_terms"]`` splits the same reward by pad, **weighted** (they sum to the reward): ``vaj`` and,
+per kit pad ``p``, ``promp_<p>`` (that pad's Eq. 6.1 share), ``hit_<p>`` (credits of notes on ``p``) and
+``wrong_<p>`` (uncredited hits that landed on ``p``, wrong-pad or extra, and misses of notes on ``p``). A
+per-pad subskill ("play the snare") trains on one pad's terms plus a share of ``vaj``
+(``env.subrewards`` in ``conf/env/drumkit.yaml``).
 
 Episodes end with ``truncated=True`` (a time limit) at ``count_in_s + last onset + tail_s``.
 """
@@ -92,10 +106,14 @@ class DrumKitConfig:
     dof: int = 7  # arm version, 7 or 4 (must equal kit.dof when a kit is given)
     control_hz: float = 100.0  # control rate; physics runs at 1 kHz, so 1000 / control_hz substeps per step
     max_delta: Any = 0.05  # max joint-target change per control step [rad], scalar or one per joint
+    action_mode: str = "delta"  # "delta": target += a * max_delta; "absolute": a picks a posture in the action box
+    action_range: Any = None  # absolute mode: box half-width around the ready posture [rad] (None: joint limits)
     count_in_s: float = 1.0  # performance time before the score's first beat (score time 0)
     tail_s: float = 0.5  # episode continues this long after the last onset
     n_upcoming: int = 4  # K: upcoming notes in the observation
     horizon_s: float = 2.0  # time-until-onset features are clipped to [0, horizon_s]
+    obs_scaling: bool = False  # arm features as (x - ready) / typical spread: O(1) inputs for a network
+    recent_note: bool = False  # also observe the last passed note (time since its onset, pad one-hot, velocity)
     score: Any = None  # fixed score: Score, inline spec or path for load_score; None -> random score each reset
     note_map: Any = None  # MIDI note map for score files (load_score's note_map)
     drop_unknown: bool = False  # drop score notes on pads the kit lacks instead of raising
@@ -313,6 +331,17 @@ class DrumKitEnv(gym.Env):
         self._q_lo = np.ascontiguousarray(limits[:, 0], dtype=np.float64)
         self._q_hi = np.ascontiguousarray(limits[:, 1], dtype=np.float64)
         self._ready = ready_posture(dof).astype(np.float64)
+        if cfg.action_mode not in ("delta", "absolute"):
+            raise ValueError(f"action_mode must be 'delta' or 'absolute', got {cfg.action_mode!r}")
+        self._absolute = cfg.action_mode == "absolute"
+        if cfg.action_range is None:
+            lo, hi = self._q_lo, self._q_hi
+        else:
+            half = np.broadcast_to(np.asarray(cfg.action_range, dtype=np.float64), (dof,))
+            if not np.all(half > 0):
+                raise ValueError(f"action_range must be > 0 rad (scalar or {dof} values), got {cfg.action_range!r}")
+            lo, hi = np.maximum(self._ready - half, self._q_lo), np.minimum(self._ready + half, self._q_hi)
+        self._abs_center, self._abs_half = (lo + hi) / 2.0, (hi - lo) / 2.0
         self._renderer: mujoco.Renderer | None = None
 
         # --- skills (promp term) ---
@@ -335,9 +364,12 @@ class DrumKitEnv(gym.Env):
             layout[name] = slice(i, i + size)
             i += size
         layout["notes"] = slice(i, i + K * self._note_width)
+        self._recent = bool(cfg.recent_note)
+        n_recent = self._note_width if self._recent else 0
+        layout["recent"] = slice(i + K * self._note_width, i + K * self._note_width + n_recent)
         self.obs_layout = layout
         self._n_arm = i
-        obs_dim = i + K * self._note_width
+        obs_dim = i + K * self._note_width + n_recent
         # Generous finite bounds for the arm part (observations are clipped to them, so they always lie in
         # the space): joint limits +- 0.5 rad, 100 rad/s, targets within the limits, tip within 5 m, 50 m/s.
         low = np.zeros(obs_dim, dtype=np.float32)
@@ -349,10 +381,26 @@ class DrumKitEnv(gym.Env):
         low[layout["tip_vel"]], high[layout["tip_vel"]] = -50.0, 50.0
         self._arm_low = low[:i].copy()
         self._arm_high = high[:i].copy()
+        # obs_scaling: the arm features as O(1) numbers around the ready posture (an MLP learns far better from
+        # them than from raw radians, rad/s and metres of very different spreads).
+        self._obs_scaling = bool(cfg.obs_scaling)
+        if self._obs_scaling:
+            d0 = mujoco.MjData(self.model)
+            d0.qpos[:] = self._ready
+            mujoco.mj_forward(self.model, d0)
+            tip0 = d0.site_xpos[self._tip_site].copy()
+            self._obs_offset = np.concatenate([self._ready, np.zeros(dof), self._ready, tip0, np.zeros(3)])
+            self._obs_inv_scale = 1.0 / np.concatenate([np.full(dof, 0.5), np.full(dof, 5.0), np.full(dof, 0.5),
+                                                        np.full(3, 0.3), np.full(3, 3.0)])
+            low[:i] = (low[:i] - self._obs_offset) * self._obs_inv_scale
+            high[:i] = (high[:i] - self._obs_offset) * self._obs_inv_scale
         note_hi = np.ones(self._note_width, dtype=np.float32)
         note_hi[0] = float(cfg.horizon_s)
         low[layout["notes"]] = 0.0
         high[layout["notes"]] = np.tile(note_hi, K)
+        if self._recent:
+            low[layout["recent"]] = 0.0
+            high[layout["recent"]] = note_hi
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
 
         # --- episode state (filled by reset) ---
@@ -514,7 +562,15 @@ class DrumKitEnv(gym.Env):
         np.maximum(a, -1.0, out=a)
         np.minimum(a, 1.0, out=a)
         target = self._target
-        a *= self.max_delta
+        if self._absolute:
+            # a in [-1, 1] -> a posture in the action box; the servo target moves towards it by <= max_delta.
+            a *= self._abs_half
+            a += self._abs_center
+            a -= target
+            np.maximum(a, -self.max_delta, out=a)
+            np.minimum(a, self.max_delta, out=a)
+        else:
+            a *= self.max_delta
         target += a
         np.maximum(target, self._q_lo, out=target)
         np.minimum(target, self._q_hi, out=target)
@@ -540,18 +596,29 @@ class DrumKitEnv(gym.Env):
         r_wrong = 0.0
         n_credit = n_wrong_pad = n_extra = n_missed = 0
         tol = float(cfg.hit_tolerance_s)
+        # Per-pad shares of the hit / wrong / promp terms (see pad_reward_terms in the module docstring).
+        n_pads = len(self.pad_names)
+        pad_hit = [0.0] * n_pads
+        pad_wrong = [0.0] * n_pads
         if new_hits:
             for h in new_hits:
+                j = self._pad_index.get(h.pad, -1)
                 gain = self._credit(h, tol)
                 if gain is not None:
                     r_hit += gain
                     n_credit += 1
+                    if j >= 0:
+                        pad_hit[j] += gain
                 elif self._other_pad_open(h, tol):
                     r_wrong -= cfg.wrong_pad_penalty
                     n_wrong_pad += 1
+                    if j >= 0:
+                        pad_wrong[j] -= cfg.wrong_pad_penalty
                 else:
                     r_wrong -= cfg.extra_hit_penalty
                     n_extra += 1
+                    if j >= 0:
+                        pad_wrong[j] -= cfg.extra_hit_penalty
         truncated = self._steps >= self._n_steps
         onsets = self._onset_list
         n_notes = len(onsets)
@@ -561,6 +628,8 @@ class DrumKitEnv(gym.Env):
                 self._resolved[i] = True
                 r_wrong -= cfg.miss_penalty
                 n_missed += 1
+                if self._note_pad[i] >= 0:
+                    pad_wrong[self._note_pad[i]] -= cfg.miss_penalty
             self._miss_ptr += 1
 
         # --- vaj (Eq. 6.2) ---
@@ -576,13 +645,20 @@ class DrumKitEnv(gym.Env):
         self._acc_prev = acc
 
         # --- promp (Eq. 6.1) ---
-        r_promp = self._promp_term(q, now) if self._densities else 0.0
+        pad_promp = [0.0] * n_pads
+        r_promp = self._promp_term(q, now, pad_promp) if self._densities else 0.0
 
         terms = {"promp": r_promp, "vaj": r_vaj, "hit": r_hit, "wrong": r_wrong}
         w = self._w
         reward = w[0] * r_promp + w[1] * r_vaj + w[2] * r_hit + w[3] * r_wrong
+        pad_terms = {"vaj": w[1] * r_vaj}
+        for j, pad in enumerate(self.pad_names):
+            pad_terms[f"promp_{pad}"] = w[0] * pad_promp[j]
+            pad_terms[f"hit_{pad}"] = w[2] * pad_hit[j]
+            pad_terms[f"wrong_{pad}"] = w[3] * pad_wrong[j]
         info = {
             "reward_terms": terms,
+            "pad_reward_terms": pad_terms,
             "hits": new_hits,
             "score_time": now,
             "events": {"credited": n_credit, "wrong_pad": n_wrong_pad, "extra": n_extra, "missed": n_missed},
@@ -623,8 +699,10 @@ class DrumKitEnv(gym.Env):
             i += 1
         return False
 
-    def _promp_term(self, q: np.ndarray, now: float) -> float:
-        """Eq. 6.1 at score time ``now``; the window rule of :func:`blend_rl.drum.skills.stroke_phase`."""
+    def _promp_term(self, q: np.ndarray, now: float, per_pad: list[float] | None = None) -> float:
+        """Eq. 6.1 at score time ``now``; the window rule of :func:`blend_rl.drum.skills.stroke_phase`.
+
+        ``per_pad`` (one slot per kit pad), when given, receives each pad's contribution."""
         cfg = self.config
         y = np.concatenate([q, self.data.qvel]) if self.skills.with_velocities else q
         pre, post = self._pre, self._post
@@ -641,9 +719,11 @@ class DrumKitEnv(gym.Env):
                 lp = density(y, (now - (ons[p] - pre)) / length)
                 if floor is not None and lp < floor:
                     lp = floor
-                total += lp
             else:
-                total += cfg.promp_outside
+                lp = cfg.promp_outside
+            total += lp
+            if per_pad is not None:
+                per_pad[self._densities[k][0]] += lp
         return total
 
     # ------------------------------------------------------------------------------------------------ obs
@@ -661,13 +741,25 @@ class DrumKitEnv(gym.Env):
         arm = obs[: self._n_arm]
         np.maximum(arm, self._arm_low, out=arm)
         np.minimum(arm, self._arm_high, out=arm)
-        if self.K:
+        if self._obs_scaling:
+            arm -= self._obs_offset
+            arm *= self._obs_inv_scale
+        if self.K or self._recent:
             now = d.time - float(self.config.count_in_s)
             onsets = self._onset_list
             p = self._obs_ptr
             while p < len(onsets) and onsets[p] < now:
                 p += 1
             self._obs_ptr = p
+        if self._recent:
+            rec = self.obs_layout["recent"]
+            if p > 0:
+                row = self._note_table[p - 1].copy()
+                row[0] = min(max(now - row[0], 0.0), self._horizon)
+                obs[rec] = row
+            else:
+                obs[rec] = 0.0
+        if self.K:
             block = self._note_table[p : p + self.K].copy()
             valid = self._note_valid[p : p + self.K]
             dt = block[:, 0] - now
@@ -675,7 +767,7 @@ class DrumKitEnv(gym.Env):
             np.minimum(dt, self._horizon, out=dt)
             dt[~valid] = 0.0
             block[:, 0] = dt
-            obs[self._n_arm :] = block.reshape(-1)
+            obs[self.obs_layout["notes"]] = block.reshape(-1)
         return obs.copy()
 
     # ------------------------------------------------------------------------------------------------ render

@@ -1,0 +1,111 @@
+"""A learned drumming policy on held-out scores, side by side with the trajectory optimiser (its peer).
+
+    python bench/drum_policy.py [--run <policy run folder>] [--no-planner] [--out results.json]
+
+Plays every score of ``data/drum/test_scores/`` (off-grid timing, one-drum runs, alternating triplets, accents,
+slow and fast tempi; written by ``data/drum/make_test_scores.py``, never seen in training or validation) and the
+example scores in ``../shared/scores/`` with the policy (default: the shipped one, ``data/drum/policy``) and with
+the trajectory optimiser of ``experiment=drum_trajopt`` at the policy's control rate. Prints per score onset F1,
+mean |timing error|, velocity error and seconds, then the means and the ratios policy/planner. The policy reads
+the score as it plays (one forward pass per 20 ms step); the planner optimises each score for ~15 s first.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+torch.set_num_threads(1)
+
+
+def main(argv=None) -> int:
+    from omegaconf import OmegaConf
+
+    from blend_rl.drum.config import drumkit_options
+    from blend_rl.drum.metrics import evaluate_performance
+    from blend_rl.drum.policy import make_drum_env, play_policy, shipped_policy_dir
+    from blend_rl.drum.trajopt import DrumSetup, TrajOptSettings, optimise_score
+    from blend_rl.envs.drumkit.score import load_score
+    from blend_rl.neural.checkpoint import load_policy
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--run", default=None, help="policy run folder (default: the shipped policy)")
+    p.add_argument("--no-planner", action="store_true", help="skip the trajectory-optimiser peer")
+    p.add_argument("--out", default=None, help="also write the figures as JSON")
+    args = p.parse_args(argv)
+
+    run = Path(args.run) if args.run else shipped_policy_dir()
+    train_cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
+    options = drumkit_options(train_cfg.env)
+    policy = load_policy(run)
+    env = make_drum_env(options)
+    files = sorted((REPO / "data" / "drum" / "test_scores").glob("*.mid"))
+    files += sorted((REPO.parent / "shared" / "scores").glob("*.mid"))
+    planner = None
+    if not args.no_planner:
+        from hydra import compose, initialize_config_dir
+
+        from blend_rl.config import register_configs
+
+        register_configs()
+        with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+            tcfg = compose("config", overrides=["experiment=drum_trajopt"])
+        planner = (DrumSetup({**options, "action_mode": "delta"}),
+                   TrajOptSettings.from_mapping(OmegaConf.to_container(tcfg.algo, resolve=True)))
+    rows = []
+    print(f"policy: {run} ({policy.frames} training frames)")
+    print(f"{'score':<30}{'notes':>6}{'F1':>7}{'|dt| ms':>9}{'vel err':>9}{'s':>7}"
+          + (f"{'plan F1':>9}{'plan ms':>9}{'plan s':>8}" if planner else ""))
+    for f in files:
+        score = load_score(f, note_map=options.get("note_map"), kit_pads=env.pad_names, min_gap_s=options["min_gap_s"])
+        t0 = time.perf_counter()
+        perf = play_policy(env, policy, score)
+        secs = time.perf_counter() - t0
+        ev = evaluate_performance(score, perf.hits, pads=env.pad_names)
+        row = {"score": f.stem, "notes": len(score.notes), "f1": ev["f1"], "timing_ms": ev["timing_mean_abs_ms"],
+               "velocity_error": ev["velocity_error"], "seconds": secs}
+        if planner:
+            t0 = time.perf_counter()
+            res = optimise_score(planner[0], score, planner[1])
+            pev = evaluate_performance(score, res.performance.hits, pads=planner[0].pads)
+            row.update(planner_f1=pev["f1"], planner_timing_ms=pev["timing_mean_abs_ms"],
+                       planner_seconds=time.perf_counter() - t0)
+        rows.append(row)
+
+        def ms(v):
+            return "n/a" if v is None else f"{v:.1f}"
+
+        line = (f"{f.stem:<30}{row['notes']:>6}{row['f1']:>7.3f}{ms(row['timing_ms']):>9}"
+                f"{ms(row['velocity_error']):>9}{secs:>7.1f}")
+        if planner:
+            line += f"{row['planner_f1']:>9.3f}{ms(row['planner_timing_ms']):>9}{row['planner_seconds']:>8.1f}"
+        print(line, flush=True)
+
+    def mean(key):
+        vals = [r[key] for r in rows if r.get(key) is not None]
+        return float(np.mean(vals)) if vals else None
+
+    summary = {k: mean(k) for k in ("f1", "timing_ms", "velocity_error", "seconds", "planner_f1",
+                                    "planner_timing_ms", "planner_seconds")}
+    print(f"\npolicy mean: F1 {summary['f1']:.3f}, |timing error| {summary['timing_ms']} ms, velocity error "
+          f"{summary['velocity_error']}, {summary['seconds']:.2f} s per score")
+    if planner:
+        print(f"planner mean: F1 {summary['planner_f1']:.3f}, |timing error| {summary['planner_timing_ms']} ms, "
+              f"{summary['planner_seconds']:.1f} s per score")
+        print(f"policy/planner F1 ratio: {summary['f1'] / max(summary['planner_f1'], 1e-9):.3f}")
+        print(f"planner/policy seconds per score: {summary['planner_seconds'] / summary['seconds']:.1f}")
+    if args.out:
+        Path(args.out).write_text(json.dumps({"run": str(run), "rows": rows, "summary": summary}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,193 @@
+"""Planner demonstrations for the drumming policy: trajectory optimisation on random scores, as policy actions.
+
+``python -m blend_rl.drum.planner_demos [--scores 24] [--seed 7] [--jobs 2] [--out data/drum/planner_demos.npz]``
+
+Learning the score-conditioned policy from scratch needs far more SAC updates than two CPU cores give in an hour
+(measured: validation F1 0.06 after 30k frames, docs in RESULTS.md). The trajectory optimiser
+(:mod:`blend_rl.drum.trajopt`, the thesis's own method) plays any score almost perfectly but needs ~15 s of
+optimisation per score. This module runs it on random training scores (the generator and limits of
+``experiment=drum_sac``, a seed of their own: never the validation scores) at the policy's control rate and
+target-rate bound, and stores what a policy in ``env.action_mode=absolute`` would have to output to play the same
+targets. ``experiment=drum_sac`` with ``algo.demos=<file>`` replays them through its own training env (so rewards,
+sub-rewards and observations are the run's own), pre-trains on them and keeps them in a second replay buffer
+(:mod:`blend_rl.neural.demos`).
+
+File format (``np.savez``): ``format`` = ``blend_rl.drum_planner_demos.v1``, ``meta`` (JSON: env options the actions
+are valid for, per-score F1 / timing of the planner), and per score ``i``: ``score_<i>`` ``(n_notes, 3)``
+``[time_s, pad index, velocity]`` and ``actions_<i>`` ``(n_steps, dof)`` float32 in ``[-1, 1]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+FORMAT = "blend_rl.drum_planner_demos.v1"
+DEFAULT_OUT = "data/drum/planner_demos.npz"
+#: Seed of the demonstration scores (validation scores use blend_rl.drum.policy.VALIDATION_SEED).
+DEMO_SEED = 7
+#: Env options that must match between the demonstrations and a run that uses them.
+MATCH_KEYS = ("dof", "kit", "control_hz", "max_delta", "action_mode", "action_range", "count_in_s", "tail_s")
+
+
+class DemoError(ValueError):
+    """A demonstration file is missing, unreadable or made for other env settings (the message says the fix)."""
+
+
+def _one(args: tuple[dict, dict, list, int]) -> dict:
+    """Plan one score (worker process): ``{"notes", "actions", "f1", "timing_mean_abs_ms", "seconds"}``."""
+    import torch
+
+    torch.set_num_threads(1)
+    from blend_rl.drum.metrics import evaluate_performance
+    from blend_rl.drum.trajopt import DrumSetup, TrajOptSettings, optimise_score
+    from blend_rl.envs.drumkit.score import Note, Score
+
+    options, settings, notes, index = args
+    t0 = time.perf_counter()
+    setup = DrumSetup({**options, "action_mode": "delta"})  # the planner plays delta actions; same rate bound
+    try:
+        score = Score(tuple(Note(t, p, v) for t, p, v in notes), name=f"demo_{index}")
+        result = optimise_score(setup, score, TrajOptSettings.from_mapping(settings))
+        ev = evaluate_performance(score, result.performance.hits, pads=setup.pads)
+        env = setup.env
+        # The targets the env actually played (rate-bounded), then the absolute action that reaches each of them.
+        played, prev = np.empty_like(result.targets), setup.ready.copy()
+        for k, goal in enumerate(result.targets):
+            prev = np.clip(prev + np.clip(goal - prev, -env.max_delta, env.max_delta), setup.q_lo, setup.q_hi)
+            played[k] = prev
+        center, half = _box(options, setup)
+        actions = np.clip((played - center) / half, -1.0, 1.0).astype(np.float32)
+    finally:
+        setup.close()
+    return {"notes": [[n.time_s, setup.pads.index(n.pad), n.velocity] for n in score.notes], "actions": actions,
+            "f1": float(ev["f1"]), "timing_mean_abs_ms": ev["timing_mean_abs_ms"],
+            "seconds": time.perf_counter() - t0}
+
+
+def _box(options: Mapping[str, Any], setup) -> tuple[np.ndarray, np.ndarray]:
+    """Center and half-width of the absolute-action box (as DrumKitEnv computes them)."""
+    from blend_rl.envs.drumkit.env import DrumKitEnv
+
+    env = DrumKitEnv({**options, "skills": None, "action_mode": "absolute"})
+    try:
+        return env._abs_center.copy(), env._abs_half.copy()
+    finally:
+        env.close()
+
+
+def make_planner_demos(env_options: Mapping[str, Any], trajopt_settings: Mapping[str, Any], *, n_scores: int,
+                       seed: int = DEMO_SEED, jobs: int = 1, progress=None) -> dict:
+    """Plan ``n_scores`` random training scores; returns the arrays and meta :func:`save_demos` writes."""
+    from blend_rl.drum.policy import make_drum_env, validation_scores
+
+    if env_options.get("action_mode") != "absolute":
+        raise DemoError("planner demonstrations are actions of env.action_mode=absolute (the drum_sac setting); "
+                        f"got action_mode={env_options.get('action_mode')!r}")
+    env = make_drum_env({**env_options, "skills": None})
+    pads = env.pad_names
+    scores = validation_scores(env, n_scores, seed=seed)
+    env.close()
+    work = [(dict(env_options), dict(trajopt_settings), [[n.time_s, n.pad, n.velocity] for n in s.notes], i)
+            for i, s in enumerate(scores)]
+    results = []
+    if jobs > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(int(jobs)) as pool:
+            for r in pool.imap(_one, work):
+                results.append(r)
+                if progress:
+                    progress(f"score {len(results)}/{n_scores}: F1 {r['f1']:.3f} ({r['seconds']:.0f} s)")
+    else:
+        for w in work:
+            results.append(_one(w))
+            if progress:
+                progress(f"score {len(results)}/{n_scores}: F1 {results[-1]['f1']:.3f} ({results[-1]['seconds']:.0f} s)")
+    match = {k: env_options.get(k) for k in MATCH_KEYS}
+    meta = {"format": FORMAT, "env": match, "pads": list(pads), "seed": int(seed),
+            "planner": {"f1": [r["f1"] for r in results], "timing_mean_abs_ms": [r["timing_mean_abs_ms"] for r in results]}}
+    return {"meta": meta, "scores": [np.asarray(r["notes"], dtype=np.float64) for r in results],
+            "actions": [r["actions"] for r in results]}
+
+
+def save_demos(path: str | Path, demos: dict) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    arrays = {"format": np.array(FORMAT), "meta": np.array(json.dumps(demos["meta"]))}
+    for i, (s, a) in enumerate(zip(demos["scores"], demos["actions"], strict=True)):
+        arrays[f"score_{i}"], arrays[f"actions_{i}"] = s, a
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(path)
+    return path
+
+
+def load_demos(path: str | Path, env_options: Mapping[str, Any] | None = None) -> dict:
+    """Read a demonstration file; with ``env_options``, refuse one made for other env settings (DemoError)."""
+    from blend_rl.drum.trajopt import resolve_path
+
+    hint = f"make one with `python -m blend_rl.drum.planner_demos --out {path}`"
+    p = resolve_path(path)
+    if not p.is_file():
+        raise DemoError(f"demonstration file {path} does not exist; {hint}")
+    try:
+        with np.load(p, allow_pickle=False) as f:
+            if str(f["format"]) != FORMAT:
+                raise DemoError(f"{p} is not a {FORMAT} file; {hint}")
+            meta = json.loads(str(f["meta"]))
+            n = sum(1 for k in f.files if k.startswith("score_"))
+            scores = [f[f"score_{i}"] for i in range(n)]
+            actions = [f[f"actions_{i}"] for i in range(n)]
+    except DemoError:
+        raise
+    except Exception as exc:
+        raise DemoError(f"cannot read the demonstration file {p} ({type(exc).__name__}: {exc}); {hint}") from exc
+    if env_options is not None:
+        want = {k: env_options.get(k) for k in MATCH_KEYS}
+        diff = {k: (meta["env"].get(k), want[k]) for k in MATCH_KEYS
+                if json.dumps(meta["env"].get(k)) != json.dumps(want[k])}
+        if diff:
+            raise DemoError(f"{p} was planned for other env settings ({', '.join(f'{k}: file {a!r}, run {b!r}' for k, (a, b) in diff.items())}); "
+                            f"{hint} and the run's env overrides")
+    return {"meta": meta, "scores": scores, "actions": actions, "path": p}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scores", type=int, default=24, help="random training scores to plan")
+    parser.add_argument("--seed", type=int, default=DEMO_SEED, help="seed of the demonstration scores")
+    parser.add_argument("--jobs", type=int, default=1, help="worker processes (one score each at a time)")
+    parser.add_argument("--out", default=DEFAULT_OUT, help="output .npz")
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides of experiment=drum_sac (e.g. env.control_hz=100)")
+    args = parser.parse_args(argv)
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from blend_rl.config import register_configs
+    from blend_rl.drum.config import drumkit_options
+    from blend_rl.drum.trajopt import _REPO
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(_REPO / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["experiment=drum_sac", *args.overrides])
+        tcfg = compose("config", overrides=["experiment=drum_trajopt"])
+    t0 = time.perf_counter()
+    demos = make_planner_demos(drumkit_options(cfg.env), OmegaConf.to_container(tcfg.algo, resolve=True),
+                               n_scores=args.scores, seed=args.seed, jobs=args.jobs,
+                               progress=lambda m: print(f"[demos] {m}", file=sys.stderr, flush=True))
+    path = save_demos(args.out, demos)
+    f1 = demos["meta"]["planner"]["f1"]
+    print(f"{len(f1)} planner demonstrations -> {path} (mean planner F1 {np.mean(f1):.3f}, "
+          f"{time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,143 @@
+"""Demonstrations in the off-policy loop: replayed through the run's own env, pre-training, mixed replay.
+
+``algo.demos=<file>`` (drum kit: :mod:`blend_rl.drum.planner_demos`) makes a run
+
+1. replay every demonstration's actions through the run's *training* env (same transform stack, same sub-reward,
+   same env-side shaping), so the stored transitions carry the run's own observations and rewards, into a second
+   replay buffer that is never overwritten;
+2. before the first frame of a fresh run, do ``algo.pretrain_updates`` updates on demonstration batches: the
+   critic's ordinary SAC loss (it learns the demonstrated behaviour's soft Q-values) and, for the actor,
+   behaviour cloning (negative log-likelihood of the demonstrated action under the TanhNormal policy) instead of the
+   SAC actor loss, which needs a trained critic;
+3. draw ``algo.demo_ratio`` of every online batch from it, the rest from the ordinary buffer (the symmetric
+   sampling of RLPD, Ball et al. 2023, with a configurable share); with ``algo.bc_weight > 0`` the actor also keeps
+   a behaviour-cloning term on those rows (``loss_bc``, as in Nair et al. 2018), so that a critic still learning
+   cannot pull it far from the demonstrations.
+
+Only the loss's keys are kept from both buffers, so the two kinds of batches concatenate. A resumed run rebuilds
+the demonstration buffer (deterministic) and skips the pre-training it already did.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import torch
+from omegaconf import DictConfig
+from tensordict import TensorDictBase
+from torchrl.data import LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
+
+from blend_rl.neural.envs import RAW_REWARD_KEY
+
+#: What the losses (and the shaping statistics) read from a transition.
+LOSS_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "terminated"),
+             ("next", "done"))
+
+
+def select_loss_keys(batch: TensorDictBase) -> TensorDictBase:
+    keys = list(LOSS_KEYS)
+    if RAW_REWARD_KEY in batch.get("next").keys():
+        keys.append(("next", RAW_REWARD_KEY))
+    return batch.select(*keys)
+
+
+class _Replay:
+    """A TorchRL-callable policy that plays a fixed action sequence, one action per call."""
+
+    def __init__(self, actions: torch.Tensor):
+        self.actions, self.k = actions, 0
+
+    def __call__(self, td: TensorDictBase) -> TensorDictBase:
+        td.set("action", self.actions[min(self.k, len(self.actions) - 1)].clone())
+        self.k += 1
+        return td
+
+
+def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> TensorDictReplayBuffer:
+    """The demonstrations of ``cfg.algo.demos`` replayed through the training env, in a replay buffer of their own."""
+    from blend_rl.drum.config import drumkit_options
+    from blend_rl.drum.planner_demos import DemoError, load_demos
+    from blend_rl.neural.envs import make_env
+
+    if cfg.env.kind != "drumkit":
+        raise ValueError(f"algo.demos is available for env=drumkit (planner demonstrations); env.kind is "
+                         f"{cfg.env.kind!r}: set algo.demos=null")
+    if rb_transform is not None:
+        raise ValueError("algo.demos with shaping.where=replay is not supported (the demonstration buffer would need "
+                         "its own copy of the shaping transform); use shaping.where=env or algo.demos=null")
+    try:
+        demos = load_demos(cfg.algo.demos, drumkit_options(cfg.env))
+    except DemoError as exc:
+        raise ValueError(str(exc)) from exc
+    pads = demos["meta"]["pads"]
+    rows = []
+    for i, (score, actions) in enumerate(zip(demos["scores"], demos["actions"], strict=True)):
+        notes = [[float(t), pads[int(p)], int(v)] for t, p, v in score]
+        env = make_env(cfg.env, seed=int(cfg.seed) + 50_000 + i, transforms=transforms, options={"score": notes})
+        try:
+            acts = torch.as_tensor(actions, dtype=torch.float32)
+            td = env.rollout(len(acts), _Replay(acts), break_when_any_done=True)
+        finally:
+            env.close()
+        if td.shape[-1] != len(acts):
+            raise ValueError(f"demonstration {i} of {demos['path']} has {len(acts)} actions but its episode lasted "
+                             f"{td.shape[-1]} steps: the file was planned for other timing settings; remake it with "
+                             f"`python -m blend_rl.drum.planner_demos --out {cfg.algo.demos}`")
+        rows.append(select_loss_keys(td))
+    data = torch.cat(rows)
+    from blend_rl.neural.loop import online_batch_size
+
+    share = int(cfg.algo.batch_size) - online_batch_size(cfg.algo)
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(data.shape[0]), sampler=RandomSampler(),
+                                batch_size=max(1, share))
+    rb.extend(data)
+    return rb
+
+
+def behaviour_cloning_loss(algo, batch: TensorDictBase, clip: float = 0.999) -> torch.Tensor:
+    """``-mean log pi(a_demo | s)`` of the TanhNormal actor (actions clipped inside the open box)."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    actor = algo.policy
+    td = batch.select("observation").clone(False)
+    with set_exploration_type(ExplorationType.RANDOM):
+        dist = actor.get_dist(td)
+    action = batch.get("action").clamp(-clip, clip)
+    return -dist.log_prob(action).mean()
+
+
+def pretrain(algo, demo_rb: TensorDictReplayBuffer, n_updates: int, *, batch_size: int, device, logger=None
+             ) -> dict:
+    """``n_updates`` of critic SAC loss + actor behaviour cloning on demonstration batches; returns the means."""
+    t0 = time.perf_counter()
+    sums = {"bc": 0.0, "qvalue": 0.0}
+    critic_opt = algo.optimizers.get("critic")
+    actor_opt = algo.optimizers.get("actor")
+    if critic_opt is None or actor_opt is None:
+        raise ValueError("algo.pretrain_updates needs an actor-critic algorithm (algo=sac)")
+    for _ in range(int(n_updates)):
+        with warnings.catch_warnings():  # the buffer's own batch size is the online share; here it is the whole batch
+            warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")
+            batch = demo_rb.sample(batch_size).to(device)
+        out = algo.loss(batch)
+        bc = behaviour_cloning_loss(algo, batch)
+        loss = out.get("loss_qvalue") + bc
+        if not bool(torch.isfinite(loss)):
+            raise ValueError(f"non-finite pre-training loss (qvalue {out.get('loss_qvalue').item():g}, behaviour "
+                             f"cloning {bc.item():g}); check the demonstrations and the env's rewards")
+        critic_opt.zero_grad(set_to_none=True)
+        actor_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        critic_opt.step()
+        actor_opt.step()
+        algo.target_updater.step()
+        sums["bc"] += float(bc)
+        sums["qvalue"] += float(out.get("loss_qvalue"))
+    n = max(1, int(n_updates))
+    result = {"bc": sums["bc"] / n, "qvalue": sums["qvalue"] / n, "seconds": time.perf_counter() - t0}
+    if logger is not None:
+        logger.scalar("train/pretrain_bc", result["bc"], 0)
+        logger.scalar("train/pretrain_loss_qvalue", result["qvalue"], 0)
+        logger.scalar("time/pretrain_s", result["seconds"], 0)
+    return result

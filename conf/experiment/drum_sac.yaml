@@ -1,0 +1,38 @@
+# @package _global_
+# The score-conditioned drumming policy (thesis Ch. 6 with RL): SAC on DrumKit-v0, trained on a new random score
+# every episode against the ProMP log-density reward (+ vaj, hit and wrong terms); evaluated on fixed validation
+# scores (onset F1, timing error) and shown in a short TensorBoard video at every evaluation.
+# python train.py experiment=drum_sac [seed=N] [algo.frames=...]
+# python evaluate.py run=<run folder> score=<file.mid> [video=true]
+defaults:
+  - /collector: single       # one env in the training process (conf/collector/)
+  - /checkpoint: default     # periodic checkpoints in <run>/checkpoints/ (conf/checkpoint/)
+  - override /env: drumkit
+  - override /algo: sac
+  - override /shaping: none
+
+experiment_name: neural      # runner: blend_rl/experiments/neural.py (the drum evaluation is chosen by env.kind)
+resume: null                 # run folder to continue from its latest checkpoint
+env:
+  control_hz: 50.0           # 20 ms decisions: half the frames of 100 Hz per second of music (hits are timed at 1 ms)
+  action_mode: absolute      # the action is a posture (ready +- action_range), reached at <= max_delta per step
+  action_range: 0.5          # the demonstrated strokes stay within 0.4 rad of the ready posture on every joint
+  max_delta: 0.2             # largest target change per 20 ms step [rad] (10 rad/s; loud strokes reach ~8 rad/s)
+  obs_scaling: true          # O(1) arm features: behaviour cloning on the planner demos reached validation F1 0.60
+                             # after 10k updates with them, 0.27 without (measured)
+  recent_note: true          # also see the note just played (its follow-through is then Markov)
+  reward_weights: {promp: 1.0e-3, vaj: 1.0e-3, hit: 10.0, wrong: 10.0}  # log-densities span -1e4..+20 per step:
+                             # scaled so that rest costs ~-0.3 per step and a clean stroke earns 10 per credited note
+algo:
+  frames: 180000             # env frames of the run (~4 s of music per 200 frames at 50 Hz): ~55 min on one core
+  alpha: 0.01                # fixed temperature: on this reward scale (rest ~-0.3 per step) entropy must not
+                             # dominate; a learned one chasing -dim(A) nats drove the arm into noise (measured)
+  init_random_frames: 0      # no uniform random actions: the pre-trained actor explores from the start
+  demos: data/drum/planner_demos.npz  # trajectory-optimiser performances of 32 random scores (python -m
+                             # blend_rl.drum.planner_demos); null = learn from scratch (RESULTS.md: far slower)
+  demo_ratio: 0.25           # a quarter of every batch from the demonstrations
+  pretrain_updates: 20000    # critic loss + behaviour cloning on the demonstrations before the first frame
+                             # (behaviour cloning alone: validation F1 0.30 / 0.60 / 0.61 after 5k / 10k / 15k)
+  bc_weight: 0.1             # keep behaviour cloning on the demonstration rows online (loss_bc)
+  eval_every: 10000          # frames between evaluations on the validation scores
+  eval_episodes: 4           # validation scores played per evaluation (fixed set, see blend_rl/drum/policy.py)
