@@ -88,6 +88,25 @@ def plot_timeline(
     plt.close(fig)
 
 
+class FrameGrabber:
+    """``on_step(k, env)`` callback of a play: renders a frame whenever the simulation passes the next frame time.
+
+    ``frames`` collects ``(H, W, 3)`` uint8 images at ``fps`` (performance time, from the reset); with ``until_s``
+    no frame after that time is rendered (the play itself goes on).
+    """
+
+    def __init__(self, fps: int, until_s: float | None = None):
+        self.fps, self.until_s = int(fps), until_s
+        self.frames: list[np.ndarray] = []
+
+    def __call__(self, _: int, env) -> None:
+        while True:
+            t = len(self.frames) / self.fps
+            if t > float(env.data.time) + 1e-9 or (self.until_s is not None and t > self.until_s):
+                return
+            self.frames.append(np.array(env.render(), copy=True))
+
+
 def synthesize_hits(
     hits: Sequence[Hit],
     duration_s: float,

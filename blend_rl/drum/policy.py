@@ -153,15 +153,11 @@ class DrumEvaluator:
 
     def video(self, policy: Any) -> np.ndarray:
         """The first ``video_s`` seconds (performance time) of the first validation score, rendered."""
-        env, frames, nxt = self._render_env, [], [0]
+        from blend_rl.drum.media import FrameGrabber
 
-        def grab(_: int, e) -> None:
-            while nxt[0] / self.fps <= float(e.data.time) + 1e-9 and nxt[0] / self.fps <= self.video_s:
-                frames.append(np.array(e.render(), copy=True))
-                nxt[0] += 1
-
-        play_policy(env, policy, self.scores[0], device=self.device, on_step=grab)
-        return np.stack(frames)
+        grab = FrameGrabber(self.fps, until_s=self.video_s)
+        play_policy(self._render_env, policy, self.scores[0], device=self.device, on_step=grab)
+        return np.stack(grab.frames)
 
     def close(self) -> None:
         self.env.close()
@@ -175,20 +171,13 @@ class DrumEvaluator:
 def record_policy_video(path: Path, env, policy: Any, score: Score, *, fps: int = 25, rate: int = 22050,
                         device: str | torch.device = "cpu") -> Performance:
     """Play ``score`` with ``policy`` in a rendering ``env``; write ``path`` (MP4 + synthesized hits); return the play."""
-    from blend_rl.drum.media import synthesize_hits, write_video
+    from blend_rl.drum.media import FrameGrabber, synthesize_hits, write_video
 
-    frames: list[np.ndarray] = []
-    nxt = [0]
-
-    def grab(_: int, e) -> None:
-        while nxt[0] / fps <= float(e.data.time) + 1e-9:
-            frames.append(np.array(e.render(), copy=True))
-            nxt[0] += 1
-
+    grab = FrameGrabber(fps)
     perf = play_policy(env, policy, score, device=device, on_step=grab)
-    audio = synthesize_hits(perf.hits, len(frames) / fps, rate=rate, offset_s=float(env.config.count_in_s),
+    audio = synthesize_hits(perf.hits, len(grab.frames) / fps, rate=rate, offset_s=float(env.config.count_in_s),
                             pads=env.pad_names)
-    write_video(path, frames, fps, audio, rate)
+    write_video(path, grab.frames, fps, audio, rate)
     return perf
 
 

@@ -106,21 +106,14 @@ def write_evaluation(out_dir: Path, pads, score: Score, perf: Performance, *,
 def record_video(path: Path, setup: DrumSetup, score: Score, targets: np.ndarray, *, fps: int = 25,
                  rate: int = 22050) -> Performance:
     """Play ``targets`` in a rendering env, write ``path`` (MP4 with the synthesized hits), return the play."""
-    from blend_rl.drum.media import synthesize_hits, write_video
+    from blend_rl.drum.media import FrameGrabber, synthesize_hits, write_video
 
     if setup.env.render_mode != "rgb_array":
         raise ValueError("record_video needs a DrumSetup built with render=True")
-    frames: list[np.ndarray] = []
-    next_frame = [0]
-
-    def on_step(_: int, env) -> None:
-        while next_frame[0] / fps <= float(env.data.time) + 1e-9:
-            frames.append(np.array(env.render(), copy=True))
-            next_frame[0] += 1
-
-    perf = play_targets(setup, score, targets, on_step=on_step)
-    audio = synthesize_hits(perf.hits, len(frames) / fps, rate=rate, offset_s=setup.count_in_s, pads=setup.pads)
-    write_video(path, frames, fps, audio, rate)
+    grab = FrameGrabber(fps)
+    perf = play_targets(setup, score, targets, on_step=grab)
+    audio = synthesize_hits(perf.hits, len(grab.frames) / fps, rate=rate, offset_s=setup.count_in_s, pads=setup.pads)
+    write_video(path, grab.frames, fps, audio, rate)
     return perf
 
 

@@ -132,8 +132,8 @@ def pretrain(algo, demo_rb: TensorDictReplayBuffer, n_updates: int, *, batch_siz
         critic_opt.step()
         actor_opt.step()
         algo.target_updater.step()
-        sums["bc"] += float(bc)
-        sums["qvalue"] += float(out.get("loss_qvalue"))
+        sums["bc"] += float(bc.detach())
+        sums["qvalue"] += float(out.get("loss_qvalue").detach())
     n = max(1, int(n_updates))
     result = {"bc": sums["bc"] / n, "qvalue": sums["qvalue"] / n, "seconds": time.perf_counter() - t0}
     if logger is not None:
