@@ -95,10 +95,13 @@ def main(argv=None) -> int:
 
     summary = {k: mean(k) for k in ("f1", "timing_ms", "velocity_error", "seconds", "planner_f1",
                                     "planner_timing_ms", "planner_seconds")}
-    print(f"\npolicy mean: F1 {summary['f1']:.3f}, |timing error| {summary['timing_ms']} ms, velocity error "
-          f"{summary['velocity_error']}, {summary['seconds']:.2f} s per score")
+    def fmt(v, spec=".1f"):
+        return "n/a" if v is None else format(v, spec)
+
+    print(f"\npolicy mean: F1 {summary['f1']:.3f}, |timing error| {fmt(summary['timing_ms'])} ms, velocity error "
+          f"{fmt(summary['velocity_error'])}, {summary['seconds']:.2f} s per score")
     if planner:
-        print(f"planner mean: F1 {summary['planner_f1']:.3f}, |timing error| {summary['planner_timing_ms']} ms, "
+        print(f"planner mean: F1 {summary['planner_f1']:.3f}, |timing error| {fmt(summary['planner_timing_ms'])} ms, "
               f"{summary['planner_seconds']:.1f} s per score")
         print(f"policy/planner F1 ratio: {summary['f1'] / max(summary['planner_f1'], 1e-9):.3f}")
         print(f"planner/policy seconds per score: {summary['planner_seconds'] / summary['seconds']:.1f}")
