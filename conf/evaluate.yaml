@@ -8,6 +8,7 @@ defaults:
 
 run: null                    # a drum_trajopt run folder or a policy run (experiment=drum_sac, or a drum_blend nested run);
                              # null = the policy shipped in data/drum/policy
+policy: final                # policy runs: final (policy.pt) or best (policy_best.pt: the best validation F1 so far)
 score: null                  # .mid / .json path or inline notes. Trajectory runs: null = the run's own score; its stored
                              # trajectory is played for that very score, any other is re-optimised with the run's settings.
                              # Policy runs: any score (null = validation score 0), played as it is read

@@ -200,6 +200,8 @@ def test_drum_sac_logs_validation_figures_and_video(policy_run):
     assert {"final_f1", "best_f1", "frames_to_f1_0.9", "frames_to_f1_0.95"} <= set(entry)
     assert 0.0 <= entry["final_f1"] <= 1.0
     assert (policy_run / "policy.pt").is_file()
+    best = torch.load(policy_run / "policy_best.pt", weights_only=True)  # the best validation F1 so far
+    assert best["frames"] == max(metrics["evals"], key=lambda e: e["f1"])["frames"]
     acc = EventAccumulator(str(policy_run), size_guidance={"scalars": 0, "images": 0})
     acc.Reload()
     assert {"eval/drum/f1", "eval/drum/missed", "eval/return", "train/pretrain_bc"} <= set(acc.Tags()["scalars"])
@@ -219,7 +221,11 @@ def test_evaluate_plays_a_policy_run(policy_run, tmp_path):
         assert (out_dir / name).is_file(), name
     ev = json.loads((out_dir / "eval.json").read_text())
     assert ev["source"] == "policy" and ev["n_notes"] == 2 and ev["run"] == str(policy_run)
+    assert ev["policy_file"] == "policy.pt"
     assert video_has_audio(out_dir / "performance.mp4")
+    out = cli("evaluate.py", f"run={policy_run}", "policy=best", f"out={tmp_path / 'best'}", "progress=false")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert json.loads((tmp_path / "best" / "eval.json").read_text())["policy_file"] == "policy_best.pt"
 
 
 def test_evaluate_refuses_unfit_policy_folders(policy_run, tmp_path):

@@ -107,6 +107,7 @@ class TrajOptConfig:
 @dataclass
 class EvaluateConfig:
     run: Optional[str] = None
+    policy: str = "final"
     score: Any = None
     out: Optional[str] = None
     video: bool = False

@@ -210,7 +210,13 @@ def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: boo
         raise BlendError(f"cannot build the drum kit of {run_dir}/.hydra/config.yaml: {exc}") from exc
     try:
         try:
-            policy = load_policy(run_dir, cfg.get("device", "cpu") if hasattr(cfg, "get") else "cpu")
+            from blend_rl.neural.checkpoint import BEST_POLICY_FILE, POLICY_FILE
+
+            which = str(cfg.get("policy", "final"))
+            if which not in ("final", "best"):
+                raise BlendError(f"policy={which!r}: choose final (policy.pt) or best (policy_best.pt)")
+            policy_file = BEST_POLICY_FILE if which == "best" else POLICY_FILE
+            policy = load_policy(run_dir, cfg.get("device", "cpu"), filename=policy_file)
         except PolicyError as exc:
             raise BlendError(f"{exc} (a drumming policy comes from `{POLICY_HINT}`)") from exc
         sig = policy.signature
@@ -252,6 +258,7 @@ def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: boo
             perf = play_policy(env, policy, score)
         ev = write_evaluation(out_dir, env.pad_names, score, perf, window_s=float(cfg.window_s),
                               extra={"run": str(run_dir), "source": "policy", "policy_frames": int(policy.frames),
+                                     "policy_file": policy_file,
                                      "elapsed_s": time.perf_counter() - t_start})  # fmt: skip
     finally:
         env.close()

@@ -45,6 +45,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     """Train ``cfg.algo`` on ``cfg.env`` into ``run_dir`` (or continue ``cfg.resume``); returns ``metrics.json``."""
     # TorchRL is imported here, not at the top: blend_rl.run imports this module for every experiment.
     from blend_rl.neural.checkpoint import (
+        BEST_POLICY_FILE,
         load_buffer_file,
         load_latest_checkpoint,
         make_checkpointer,
@@ -119,10 +120,19 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     checkpointer = make_checkpointer(cfg, run_dir, signature)
     bar = tqdm(total=int(cfg.algo.frames), initial=min(state.frames, int(cfg.algo.frames)), unit="frame",
                disable=not cfg.progress, desc=f"{cfg.algo.name} {cfg.env.name}", dynamic_ncols=True)
+    on_eval = None
+    if evaluator is not None:  # keep the policy of the best validation F1 (drumming evaluations are noisy)
+        best = [max((e["f1"] for e in state.evals if e.get("f1") is not None), default=-1.0)]
+
+        def on_eval(st, entry):
+            if entry.get("f1") is not None and entry["f1"] > best[0]:
+                best[0] = entry["f1"]
+                save_policy(run_dir, algo, cfg, sig, st.frames, filename=BEST_POLICY_FILE)
+
     t_start = time.perf_counter()
     try:
         result = train(cfg, state, collector=collector, eval_env=eval_env, logger=logger,
-                       checkpointer=checkpointer, bar=bar, evaluator=evaluator)
+                       checkpointer=checkpointer, bar=bar, evaluator=evaluator, on_eval=on_eval)
     finally:
         bar.close()
         collector.shutdown()

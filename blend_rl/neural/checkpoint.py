@@ -40,6 +40,7 @@ log = logging.getLogger(__name__)
 
 CHECKPOINT_DIR = "checkpoints"
 POLICY_FILE = "policy.pt"
+BEST_POLICY_FILE = "policy_best.pt"  # drumming runs: the policy of the best validation F1 so far
 CHECKPOINT_FORMAT = "blend_rl.neural_checkpoint.v1"
 BUFFER_FORMAT = "blend_rl.neural_buffer.v1"
 POLICY_FORMAT = "blend_rl.neural_policy.v1"
@@ -283,8 +284,9 @@ def load_buffer_file(checkpoint_path: Path, name: str) -> dict:
 # ------------------------------------------------------------------------------------------------------- policy
 
 
-def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frames: int) -> Path:
-    """Write ``<run>/policy.pt``: the final actor and Q-net weights, alpha, and what is needed to rebuild them."""
+def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frames: int,
+                filename: str = POLICY_FILE) -> Path:
+    """Write ``<run>/policy.pt`` (or ``filename``): the actor and Q-net weights, alpha, and what rebuilds them."""
     from tensordict import TensorDict
 
     from blend_rl.neural.networks import make_discrete_q, make_qvalue
@@ -310,7 +312,7 @@ def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frame
                "network": {"hidden": [int(h) for h in a.hidden], "activation": str(a.activation)},
                "env": OmegaConf.to_container(cfg.env, resolve=True), "subreward": cfg.env.get("subreward"),
                "actor": actor, "q": q}
-    return atomic_save(payload, Path(run_dir) / POLICY_FILE)
+    return atomic_save(payload, Path(run_dir) / filename)
 
 
 @dataclass
@@ -392,8 +394,8 @@ class LoadedPolicy:
 
 
 def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo: str | None = None,
-                signature: dict | None = None, alpha: float | None = None, gamma: float | None = None
-                ) -> LoadedPolicy:
+                signature: dict | None = None, alpha: float | None = None, gamma: float | None = None,
+                filename: str = POLICY_FILE) -> LoadedPolicy:
     """Rebuild the trained policy of a neural run folder, frozen, for a later run (e.g. value shaping).
 
     The optional arguments are checked against what the folder holds (the algorithm, the env signature of
@@ -409,7 +411,10 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
             f"holds {POLICY_FILE} once the run has finished).")
     if not run_dir.is_dir():
         raise PolicyError(f"policy folder {run_dir} does not exist. {hint}")
-    path = run_dir / POLICY_FILE
+    path = run_dir / filename
+    if filename != POLICY_FILE and not path.is_file():
+        raise PolicyError(f"{run_dir} holds no {filename} (only runs with validation figures, e.g. experiment=drum_sac, "
+                          f"write one); use its final {POLICY_FILE} instead")
     if not path.is_file():
         if list_checkpoints(run_dir):
             raise PolicyError(f"{run_dir} holds checkpoints but no {POLICY_FILE}: the run did not finish. Finish it "

@@ -322,7 +322,8 @@ class TrainResult:
 
 def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase, logger, checkpointer: Checkpointer,
           bar=None, on_update: Callable[[TrainingState, TensorDictBase], None] | None = None,
-          evaluator: Callable | None = None) -> TrainResult:
+          evaluator: Callable | None = None,
+          on_eval: Callable[[TrainingState, dict], None] | None = None) -> TrainResult:
     """Run the loop until ``algo.frames`` frames or SIGTERM (see the module docstring).
 
     Args:
@@ -338,6 +339,7 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             (e.g. :class:`blend_rl.drum.policy.DrumEvaluator`: onset F1 and timing on validation scores); the
             figures go to ``eval/<env kind>/<name>`` and into the evaluation history, the video (``(T, H, W, 3)``
             uint8 or None) to ``eval/video``.
+        on_eval: called after every evaluation with the state and its ``evals`` entry.
     """
     a = cfg.algo
     algo, rb = state.algo, state.replay_buffer
@@ -361,6 +363,8 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             result.update(figures)
         state.evals.append({"frames": state.frames, **result})
         state.last_eval = state.frames
+        if on_eval is not None:
+            on_eval(state, state.evals[-1])
         for key in ("return", "return_full", "length"):
             logger.scalar(f"eval/{key}", result[key], state.frames)
         if bar is not None:
