@@ -909,8 +909,9 @@ def _drum_markdown(g: dict) -> list[str]:
     lines = [f"### {unit.capitalize()} to reach validation onset F1 (drumming, paired per seed)", "",
              (f"First evaluation at which the mean onset F1 on the fixed validation scores reached the level "
               f"(`never`: not within the budget, censored at it). Sub-policy {unit} are not counted here."), "",
-             "| level | mode | reached | mean [CI] | per seed | final F1 | ratio vs `none` [95 % CI] | CI excludes 1? | "
-             "censored seeds (mode / none) | per seed: faster / slower / tie / neither reached | verdict |",
+             "| level | mode | reached | mean [CI] | per seed | final F1 | ratio vs `none` [95 % CI] | "
+             "CI excludes 1? | censored seeds (mode / none) | per seed: faster / slower / tie / neither reached | "
+             "verdict |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, per_mode in g["drum"].items():
         level = key.removeprefix("frames_to_f1_")

@@ -183,7 +183,7 @@ def test_planner_demos_round_trip_and_refuse_other_settings(tmp_path):
 
 
 def test_demo_share_of_the_batch():
-    from blend_rl.neural.loop import online_batch_size
+    from blend_rl.neural.demos import online_batch_size
 
     assert online_batch_size(compose_config(["experiment=drum_sac"]).algo) == 192
     assert online_batch_size(compose_config(["experiment=drum_sac", "algo.demos=null"]).algo) == 256

@@ -20,6 +20,7 @@ are valid for, per-score F1 / timing of the planner), and per score ``i``: ``sco
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -97,22 +98,22 @@ def make_planner_demos(env_options: Mapping[str, Any], trajopt_settings: Mapping
     work = [(dict(env_options), dict(trajopt_settings), [[n.time_s, n.pad, n.velocity] for n in s.notes], i)
             for i, s in enumerate(scores)]
     results = []
-    if jobs > 1:
-        import multiprocessing as mp
+    with contextlib.ExitStack() as stack:
+        if jobs > 1:
+            import multiprocessing as mp
 
-        with mp.get_context("spawn").Pool(int(jobs)) as pool:
-            for r in pool.imap(_one, work):
-                results.append(r)
-                if progress:
-                    progress(f"score {len(results)}/{n_scores}: F1 {r['f1']:.3f} ({r['seconds']:.0f} s)")
-    else:
-        for w in work:
-            results.append(_one(w))
+            pool = stack.enter_context(mp.get_context("spawn").Pool(int(jobs)))
+            planned = pool.imap(_one, work)
+        else:
+            planned = map(_one, work)
+        for r in planned:
+            results.append(r)
             if progress:
-                progress(f"score {len(results)}/{n_scores}: F1 {results[-1]['f1']:.3f} ({results[-1]['seconds']:.0f} s)")
+                progress(f"score {len(results)}/{n_scores}: F1 {r['f1']:.3f} ({r['seconds']:.0f} s)")
     match = {k: env_options.get(k) for k in MATCH_KEYS}
     meta = {"format": FORMAT, "env": match, "pads": list(pads), "seed": int(seed),
-            "planner": {"f1": [r["f1"] for r in results], "timing_mean_abs_ms": [r["timing_mean_abs_ms"] for r in results]}}
+            "planner": {"f1": [r["f1"] for r in results],
+                        "timing_mean_abs_ms": [r["timing_mean_abs_ms"] for r in results]}}
     return {"meta": meta, "scores": [np.asarray(r["notes"], dtype=np.float64) for r in results],
             "actions": [r["actions"] for r in results]}
 
@@ -154,8 +155,8 @@ def load_demos(path: str | Path, env_options: Mapping[str, Any] | None = None) -
         diff = {k: (meta["env"].get(k), want[k]) for k in MATCH_KEYS
                 if json.dumps(meta["env"].get(k)) != json.dumps(want[k])}
         if diff:
-            raise DemoError(f"{p} was planned for other env settings ({', '.join(f'{k}: file {a!r}, run {b!r}' for k, (a, b) in diff.items())}); "
-                            f"{hint} and the run's env overrides")
+            what = ", ".join(f"{k}: file {a!r}, run {b!r}" for k, (a, b) in diff.items())
+            raise DemoError(f"{p} was planned for other env settings ({what}); {hint} and the run's env overrides")
     return {"meta": meta, "scores": scores, "actions": actions, "path": p}
 
 

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance
-from blend_rl.drum.trajopt import Performance, resolve_path
+from blend_rl.drum.trajopt import Performance, play_episode, resolve_path
 from blend_rl.envs.drumkit.score import Score, random_score
 
 __all__ = ["DRUM_FIGURES", "VALIDATION_SEED", "DrumEvaluator", "evaluate_policy_run", "make_drum_env",
@@ -44,7 +44,8 @@ def shipped_policy_dir() -> Path:
 
 
 def make_drum_env(env_options: Mapping[str, Any], render: bool = False):
-    """A plain (gymnasium, not TorchRL) DrumKit-v0 with ``env_options`` (:func:`blend_rl.drum.config.drumkit_options`)."""
+    """A plain (gymnasium, not TorchRL) DrumKit-v0 with ``env_options`` (from
+    :func:`blend_rl.drum.config.drumkit_options`)."""
     from blend_rl.envs.drumkit.env import DrumKitEnv
 
     opts = dict(env_options)
@@ -92,27 +93,12 @@ def play_policy(env, policy: Any, score: Score, *, device: str | torch.device = 
     ``clipped_steps`` counts steps where the policy asked for the largest target change on some joint.
     """
     actor = _Actor(policy, device)
-    obs, _ = env.reset(options={"score": score})
-    if on_step is not None:
-        on_step(-1, env)
-    sums = dict.fromkeys(("promp", "vaj", "hit", "wrong"), 0.0)
-    total, saturated = 0.0, 0
-    n = env.episode_steps
-    qpos = np.empty((n, env.dof))
-    for k in range(n):
+
+    def act(_: int, obs: np.ndarray) -> tuple[np.ndarray, bool]:
         a = actor(obs)
-        saturated += int(np.any(np.abs(a) >= 1.0 - 1e-6))
-        obs, reward, _, truncated, info = env.step(a)
-        total += reward
-        for key, v in info["reward_terms"].items():
-            sums[key] = sums.get(key, 0.0) + float(v)
-        qpos[k] = env.data.qpos[: env.dof]
-        if on_step is not None:
-            on_step(k, env)
-        if truncated:
-            qpos = qpos[: k + 1]
-            break
-    return Performance(list(env.hits), sums, float(total), saturated, qpos)
+        return a, bool(np.any(np.abs(a) >= 1.0 - 1e-6))
+
+    return play_episode(env, score, act, on_step)
 
 
 def _mean(values: Sequence[float | None]) -> float | None:
@@ -170,7 +156,8 @@ class DrumEvaluator:
 
 def record_policy_video(path: Path, env, policy: Any, score: Score, *, fps: int = 25, rate: int = 22050,
                         device: str | torch.device = "cpu") -> Performance:
-    """Play ``score`` with ``policy`` in a rendering ``env``; write ``path`` (MP4 + synthesized hits); return the play."""
+    """Play ``score`` with ``policy`` in a rendering ``env``; write ``path`` (MP4 + synthesized hits); return the
+    play."""
     from blend_rl.drum.media import FrameGrabber, synthesize_hits, write_video
 
     grab = FrameGrabber(fps)

@@ -621,6 +621,43 @@ class Performance:
     qpos: np.ndarray  # (n, dof) joint positions after each control step
 
 
+def play_episode(
+    env,
+    score: Score,
+    act: Callable[[int, np.ndarray], tuple[np.ndarray, bool]],
+    on_step: Callable[[int, Any], None] | None = None,
+    expected_steps: int | None = None,
+) -> Performance:
+    """Reset ``env`` on ``score`` and play it to the time limit: ``act(k, obs) -> (action, flagged)`` chooses each
+    action (``flagged`` steps are counted in ``clipped_steps``); ``on_step(k, env)`` is called after the reset
+    (``k = -1``) and after every control step. With ``expected_steps`` an episode of another length is refused."""
+    obs, _ = env.reset(options={"score": score})
+    n = env.episode_steps
+    if expected_steps is not None and n != expected_steps:
+        raise RuntimeError(f"env episode has {n} steps, expected {expected_steps}")
+    if on_step is not None:
+        on_step(-1, env)
+    sums = dict.fromkeys(("promp", "vaj", "hit", "wrong"), 0.0)
+    total, flagged = 0.0, 0
+    qpos = np.empty((n, env.dof))
+    for k in range(n):
+        a, flag = act(k, obs)
+        flagged += int(flag)
+        obs, reward, _, truncated, info = env.step(a)
+        total += reward
+        for key, v in info["reward_terms"].items():
+            sums[key] = sums.get(key, 0.0) + float(v)
+        qpos[k] = env.data.qpos[: env.dof]
+        if on_step is not None:
+            on_step(k, env)
+        if truncated:
+            qpos = qpos[: k + 1]
+            break
+    if expected_steps is not None and len(qpos) != expected_steps:
+        raise RuntimeError("env truncated the episode early")
+    return Performance(list(env.hits), sums, float(total), flagged, qpos)
+
+
 def play_targets(
     setup: DrumSetup,
     score: Score,
@@ -635,32 +672,18 @@ def play_targets(
     if targets.shape != (n, setup.dof):
         raise ValueError(f"targets have shape {targets.shape}, but this score needs ({n}, {setup.dof}) at "
                          f"{1 / setup.dt:g} Hz, count-in {setup.count_in_s:g} s, tail {setup.tail_s:g} s")
-    env.reset(options={"score": score})
-    if env.episode_steps != n:
-        raise RuntimeError(f"env episode has {env.episode_steps} steps, expected {n}")
-    if on_step is not None:
-        on_step(-1, env)
     prev = setup.ready.copy()
     max_delta = env.max_delta
-    sums = dict.fromkeys(("promp", "vaj", "hit", "wrong"), 0.0)
-    total, clipped = 0.0, 0
-    qpos = np.empty((n, setup.dof))
-    for k in range(n):
+
+    def act(k: int, _obs: np.ndarray) -> tuple[np.ndarray, bool]:
+        nonlocal prev
         a = (targets[k] - prev) / max_delta
-        if np.any(np.abs(a) > 1.0 + 1e-9):
-            clipped += 1
+        clipped = bool(np.any(np.abs(a) > 1.0 + 1e-9))
         a = np.clip(a, -1.0, 1.0)
         prev = np.clip(prev + a * max_delta, setup.q_lo, setup.q_hi)
-        _, reward, _, truncated, info = env.step(a)
-        total += reward
-        for key, v in info["reward_terms"].items():
-            sums[key] = sums.get(key, 0.0) + float(v)
-        qpos[k] = env.data.qpos[: setup.dof]
-        if on_step is not None:
-            on_step(k, env)
-        if truncated and k != n - 1:
-            raise RuntimeError("env truncated the episode early")
-    return Performance(list(env.hits), sums, float(total), clipped, qpos)
+        return a, clipped
+
+    return play_episode(env, score, act, on_step, expected_steps=n)
 
 
 def _note_hits(score: Score, hits: Sequence[Hit], window: float) -> list[Hit | None]:

@@ -105,15 +105,14 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     evaluator = make_evaluator(cfg)
     logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs, purge_step=resumed_from or None)
     if cfg.algo.get("demos"):  # demonstrations: a buffer of their own, pre-training once (blend_rl/neural/demos.py)
-        from blend_rl.neural.demos import demo_buffer, pretrain
-
-        from blend_rl.neural.loop import online_batch_size
+        from blend_rl.neural.demos import demo_buffer, online_batch_size, pretrain
 
         demo_rb = demo_buffer(cfg, transforms=env_transforms, rb_transform=rb_transform)
         todo = int(cfg.algo.pretrain_updates) - state.pretrained
         if todo > 0 and state.frames == 0:
             log.info("pre-training on %d demonstration transitions: %d updates", len(demo_rb), todo)
-            pretrain(algo, demo_rb, todo, batch_size=int(cfg.algo.batch_size), device=device, logger=logger)
+            pretrain(algo, demo_rb, todo, batch_size=int(cfg.algo.batch_size), device=device, logger=logger,
+                     grad_clip=cfg.algo.grad_clip)
             state.pretrained += todo
         # mixed into online batches only when algo.demo_ratio gives them a share
         state.demo_rb = demo_rb if online_batch_size(cfg.algo) < int(cfg.algo.batch_size) else None

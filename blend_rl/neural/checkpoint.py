@@ -413,7 +413,8 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
         raise PolicyError(f"policy folder {run_dir} does not exist. {hint}")
     path = run_dir / filename
     if filename != POLICY_FILE and not path.is_file():
-        raise PolicyError(f"{run_dir} holds no {filename} (only runs with validation figures, e.g. experiment=drum_sac, "
+        raise PolicyError(f"{run_dir} holds no {filename} (only runs with validation figures, e.g. "
+                          f"experiment=drum_sac, "
                           f"write one); use its final {POLICY_FILE} instead")
     if not path.is_file():
         if list_checkpoints(run_dir):

@@ -35,6 +35,18 @@ LOSS_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"
              ("next", "done"))
 
 
+def online_batch_size(algo_cfg: DictConfig) -> int:
+    """Transitions per update drawn from the online buffer: all of ``batch_size`` unless demonstrations take a share."""
+    batch = int(algo_cfg.batch_size)
+    if not algo_cfg.get("demos"):
+        return batch
+    ratio = float(algo_cfg.demo_ratio)
+    demo = int(round(batch * ratio))
+    if not 0.0 <= ratio < 1.0 or demo >= batch:
+        raise ValueError(f"algo.demo_ratio={ratio} must be in [0, 1) and leave online data in a batch of {batch}")
+    return batch - demo
+
+
 def select_loss_keys(batch: TensorDictBase) -> TensorDictBase:
     keys = list(LOSS_KEYS)
     if RAW_REWARD_KEY in batch.get("next").keys():
@@ -86,8 +98,6 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
                              f"`python -m blend_rl.drum.planner_demos --out {cfg.algo.demos}`")
         rows.append(select_loss_keys(td))
     data = torch.cat(rows)
-    from blend_rl.neural.loop import online_batch_size
-
     share = int(cfg.algo.batch_size) - online_batch_size(cfg.algo)
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(data.shape[0]), sampler=RandomSampler(),
                                 batch_size=max(1, share))
@@ -107,33 +117,25 @@ def behaviour_cloning_loss(algo, batch: TensorDictBase, clip: float = 0.999) -> 
     return -dist.log_prob(action).mean()
 
 
-def pretrain(algo, demo_rb: TensorDictReplayBuffer, n_updates: int, *, batch_size: int, device, logger=None
-             ) -> dict:
-    """``n_updates`` of critic SAC loss + actor behaviour cloning on demonstration batches; returns the means."""
+def pretrain(algo, demo_rb: TensorDictReplayBuffer, n_updates: int, *, batch_size: int, device, logger=None,
+             grad_clip: float | None = None) -> dict:
+    """``n_updates`` of critic SAC loss + actor behaviour cloning on demonstration batches; returns the means.
+
+    Each one is an ordinary :func:`blend_rl.neural.loop.update` that sums only ``loss_qvalue`` and ``loss_bc``."""
+    from blend_rl.neural.loop import update
+
+    if "critic" not in algo.optimizers or "actor" not in algo.optimizers:
+        raise ValueError("algo.pretrain_updates needs an actor-critic algorithm (algo=sac)")
     t0 = time.perf_counter()
     sums = {"bc": 0.0, "qvalue": 0.0}
-    critic_opt = algo.optimizers.get("critic")
-    actor_opt = algo.optimizers.get("actor")
-    if critic_opt is None or actor_opt is None:
-        raise ValueError("algo.pretrain_updates needs an actor-critic algorithm (algo=sac)")
+    extra = {"loss_bc": lambda b: behaviour_cloning_loss(algo, b)}
     for _ in range(int(n_updates)):
         with warnings.catch_warnings():  # the buffer's own batch size is the online share; here it is the whole batch
             warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")
             batch = demo_rb.sample(batch_size).to(device)
-        out = algo.loss(batch)
-        bc = behaviour_cloning_loss(algo, batch)
-        loss = out.get("loss_qvalue") + bc
-        if not bool(torch.isfinite(loss)):
-            raise ValueError(f"non-finite pre-training loss (qvalue {out.get('loss_qvalue').item():g}, behaviour "
-                             f"cloning {bc.item():g}); check the demonstrations and the env's rewards")
-        critic_opt.zero_grad(set_to_none=True)
-        actor_opt.zero_grad(set_to_none=True)
-        loss.backward()
-        critic_opt.step()
-        actor_opt.step()
-        algo.target_updater.step()
-        sums["bc"] += float(bc.detach())
-        sums["qvalue"] += float(out.get("loss_qvalue").detach())
+        out = update(algo, batch, grad_clip=grad_clip, frames=0, extra=extra, terms=("loss_qvalue", "loss_bc"))
+        sums["bc"] += float(out.get("loss_bc"))
+        sums["qvalue"] += float(out.get("loss_qvalue"))
     n = max(1, int(n_updates))
     result = {"bc": sums["bc"] / n, "qvalue": sums["qvalue"] / n, "seconds": time.perf_counter() - t0}
     if logger is not None:

@@ -19,7 +19,7 @@ import signal
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Sequence
 
 import torch
 from omegaconf import DictConfig
@@ -30,7 +30,7 @@ from torchrl.envs import EnvBase, Transform
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from blend_rl.neural.checkpoint import Checkpointer, capture_rng, restore_rng
-from blend_rl.neural.demos import behaviour_cloning_loss, select_loss_keys
+from blend_rl.neural.demos import behaviour_cloning_loss, online_batch_size, select_loss_keys
 from blend_rl.neural.envs import RAW_REWARD_KEY, TERMS_KEY, env_factory, time_limit
 from blend_rl.neural.losses import Algorithm
 
@@ -119,18 +119,6 @@ class TrainingState:
 # ------------------------------------------------------------------------------------------------- factories
 
 
-def online_batch_size(algo_cfg: DictConfig) -> int:
-    """Transitions per update drawn from the online buffer: all of ``batch_size`` unless demonstrations take a share."""
-    batch = int(algo_cfg.batch_size)
-    if not algo_cfg.get("demos"):
-        return batch
-    ratio = float(algo_cfg.demo_ratio)
-    demo = int(round(batch * ratio))
-    if not 0.0 <= ratio < 1.0 or demo >= batch:
-        raise ValueError(f"algo.demo_ratio={ratio} must be in [0, 1) and leave online data in a batch of {batch}")
-    return batch - demo
-
-
 def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None) -> TensorDictReplayBuffer:
     """Uniform replay on ``LazyTensorStorage`` of ``min(buffer_size, frames)`` transitions (CPU)."""
     if algo_cfg.buffer_size < algo_cfg.batch_size:
@@ -176,11 +164,13 @@ def random_frames_left(cfg: DictConfig, frames_done: int) -> int:
 
 
 def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, frames: int,
-           extra: dict[str, Callable[[TensorDictBase], torch.Tensor]] | None = None) -> TensorDictBase:
+           extra: dict[str, Callable[[TensorDictBase], torch.Tensor]] | None = None,
+           terms: Sequence[str] | None = None) -> TensorDictBase:
     """One gradient step on the sum of the ``loss_*`` terms, then the target-network update.
 
     ``extra``: additional loss terms ``{name: fn(batch) -> scalar}`` (e.g. ``loss_bc``, behaviour cloning on the
-    demonstration rows), added to the loss module's outputs before the sum.
+    demonstration rows), added to the loss module's outputs before the sum. ``terms``: sum only these (e.g. the
+    demonstration pre-training's ``loss_qvalue`` + ``loss_bc``); default every ``loss_*`` output.
 
     Raises:
         NonFiniteLossError: before touching any weight, naming the term and the frame.
@@ -188,7 +178,7 @@ def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, f
     out = algo.loss(batch)
     for name, fn in (extra or {}).items():
         out.set(name, fn(batch))
-    terms = [k for k in out.keys() if k.startswith("loss_")]
+    terms = [k for k in out.keys() if k.startswith("loss_")] if terms is None else list(terms)
     total = sum(out.get(k) for k in terms)
     if not bool(torch.isfinite(total)):
         bad = [f"{k}={out.get(k).item():g}" for k in terms if not bool(torch.isfinite(out.get(k)))]

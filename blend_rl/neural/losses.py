@@ -22,8 +22,8 @@ from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, exploration_type
-from torchrl.objectives import LossModule, SACLoss, SoftUpdate, ValueEstimators
 from torchrl.modules import TanhNormal
+from torchrl.objectives import LossModule, SACLoss, SoftUpdate, ValueEstimators
 from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 
@@ -183,13 +183,13 @@ class LeanSACLoss(SACLoss):
     def _q_all(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """``(K, B)``: every Q-net's value at ``(observation, action)``."""
         x0 = torch.cat([observation, action], dim=-1)
-        layers = [(spec[0], params.get(spec[1]), params.get(spec[2])) if spec[0] == "linear" else (spec[0], spec[1], None)
-                  for spec in self._q_layers]
+        # (weight, bias) stacked over the K nets for a Linear, the activation module otherwise
+        layers = [(params.get(a), params.get(b)) if kind == "linear" else a for kind, a, b in self._q_layers]
         out = []
         for k in range(self.num_qvalue_nets):
             x = x0
-            for kind, w, b in layers:
-                x = torch.nn.functional.linear(x, w[k], b[k]) if kind == "linear" else w(x)
+            for layer in layers:
+                x = torch.nn.functional.linear(x, layer[0][k], layer[1][k]) if isinstance(layer, tuple) else layer(x)
             out.append(x.squeeze(-1))
         return torch.stack(out)
 
