@@ -259,6 +259,22 @@ def test_multi_sync_collector(tmp_path):
     assert metrics["episodes"] == 4 and metrics["updates"] == 120
 
 
+
+def test_distributed_collector_nodes(tmp_path):
+    """collector=distributed: two TorchRL DistributedSyncCollector nodes (local processes, gloo) feed the learner;
+    the frame budget is met, also when a finished run is resumed with a larger one."""
+    over = TINY + ["collector=distributed", "collector.frames_per_batch=20", "algo.frames=200"]
+    metrics = run(make_cfg(over), run_dir=tmp_path)
+    assert metrics["status"] == "completed" and metrics["frames"] == 200
+    assert metrics["updates"] == 120  # utd 1 after the random frames: the same schedule as the local collectors
+    # resumed with a larger budget, the nodes are asked for exactly what is left
+    metrics = run(make_cfg(over[:-1] + ["algo.frames=260", f"resume={tmp_path}"]), run_dir=tmp_path / "next")
+    assert metrics["resumed_from"] == 200 and metrics["frames"] == 260 and metrics["status"] == "completed"
+    with pytest.raises(BlendError, match="collector.backend"):
+        run(make_cfg(TINY + ["collector.backend=ray"]), run_dir=tmp_path / "bad")
+    with pytest.raises(BlendError, match="collector.launcher"):
+        run(make_cfg(over + ["collector.launcher=slurm"]), run_dir=tmp_path / "bad2")
+
 def test_pusher_trains_on_one_sub_reward_with_one_override(tmp_path):
     metrics = run(make_cfg(TINY + ["env=pusher", "env.subreward=reach", "algo.frames=200"]), run_dir=tmp_path)
     assert metrics["env"] == "pusher" and metrics["subreward"] == "reach" and metrics["status"] == "completed"

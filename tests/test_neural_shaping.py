@@ -67,6 +67,33 @@ def test_composite_learns_through_value_shaping(subpolicies, tmp_path, mode, whe
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "completed"
 
 
+@pytest.mark.parametrize("mode", ["value", "value_corrected"])
+def test_fused_potential_equals_the_per_network_sum(subpolicies, mode):
+    """The batched Phi (what make_value_shaping uses for SAC sub-policies) is the same function as the sum of the
+    sub-policies' own soft values, here on Pusher's [-2, 2] action box (the TanhNormal's affine part)."""
+    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.shaping.factory import fused_potential, soft_value_of
+    from blend_rl.shaping.transform import ValueShaping
+
+    pols = [load_policy(subpolicies / n) for n in ("reach", "push")]
+    zero = load_policy(subpolicies / "zero") if mode == "value_corrected" else None
+    values = [soft_value_of(p, 4) for p in pols]
+    coefs = [1.0, 1.0] + ([-1.0] if zero is not None else [])
+    fused = fused_potential(pols + ([zero] if zero is not None else []), coefs, 4)
+    assert fused is not None
+    zero_value = soft_value_of(zero, 4) if zero is not None else None
+    plain = ValueShaping(values, gamma=0.99, mode=mode, zero_value=zero_value)
+    fast = ValueShaping(values, gamma=0.99, mode=mode, zero_value=zero_value, potential_fn=fused)
+    torch.manual_seed(0)
+    for shape in [(pols[0].signature["observation_dim"],), (7, pols[0].signature["observation_dim"]),
+                  (3, 2, pols[0].signature["observation_dim"])]:
+        obs = 3 * torch.randn(*shape)  # large inputs reach tanh saturation too
+        a, b = plain.potential(obs), fast.potential(obs)
+        assert a.shape == b.shape == shape[:-1]
+        torch.testing.assert_close(b, a, rtol=1e-5, atol=1e-5)
+    assert fused_potential([], [], 4) is None  # nothing to fuse: the per-network path is used
+
+
 @pytest.mark.parametrize("mode", ["q_sum", "gpi"])
 def test_zero_shot_baselines_are_evaluated_without_training(subpolicies, tmp_path, mode):
     subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"

@@ -105,6 +105,10 @@ class SoftQConfig(OffPolicyConfig):
 class CollectorConfig:
     num_workers: int = 1
     frames_per_batch: int = 50
+    backend: str = "local"
+    launcher: str = "mp"
+    tcp_port: Optional[int] = None
+    slurm: Dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass

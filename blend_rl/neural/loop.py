@@ -130,7 +130,8 @@ def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None)
 
 
 def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | None, frames_done: int, seed: int):
-    """TorchRL ``Collector`` (or ``MultiSyncCollector`` for ``collector.num_workers > 1``) on the training env, endless.
+    """TorchRL ``Collector`` (or ``MultiSyncCollector`` for ``collector.num_workers > 1``, or
+    ``DistributedSyncCollector`` for ``collector.backend=distributed``) on the training env, endless.
 
     Worker ``i`` steps ``make_env(cfg.env)`` seeded with ``seed + i`` at construction, before the collector's first
     reset (so even the first episode's start state is reproducible), with the shaping ``transforms`` appended.
@@ -144,14 +145,56 @@ def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | Non
     if c.frames_per_batch % c.num_workers:
         raise ValueError(f"collector.frames_per_batch={c.frames_per_batch} must be a multiple of "
                          f"collector.num_workers={c.num_workers}")
+    backend = c.get("backend", "local")
+    if backend not in COLLECTOR_BACKENDS:
+        raise ValueError(f"collector.backend={backend!r}; choose one of {list(COLLECTOR_BACKENDS)} (local: in this "
+                         f"process or MultiSyncCollector workers; distributed: TorchRL's DistributedSyncCollector)")
     env_fns = [env_factory(cfg.env, seed=seed + i, transforms=transforms) for i in range(int(c.num_workers))]
     kwargs = dict(frames_per_batch=int(c.frames_per_batch), total_frames=-1,
                   init_random_frames=random_frames_left(cfg, frames_done), exploration_type=ExplorationType.RANDOM,
                   policy_device=cfg.device, env_device="cpu", storing_device="cpu",
                   auto_register_policy_transforms=False)
+    if backend == "distributed":
+        return _distributed_collector(cfg, policy, env_fns, kwargs, frames_done)
     if len(env_fns) == 1:
         return Collector(env_fns[0](), policy, **kwargs)
     return MultiSyncCollector(env_fns, policy, **kwargs)
+
+
+COLLECTOR_BACKENDS = ("local", "distributed")
+DISTRIBUTED_LAUNCHERS = ("mp", "submitit")
+
+
+def _distributed_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frames_done: int):
+    """TorchRL's ``DistributedSyncCollector``: one collector node per worker, joined over ``torch.distributed``.
+
+    ``collector.launcher=mp`` starts the nodes as local processes; ``submitit`` submits them as Slurm jobs
+    (``collector.slurm`` holds the submitit parameters, e.g. ``{partition: cpu, timeout_min: 60}``). Gloo carries
+    the batches to this process and the policy's weights to the nodes after every batch (the nodes collect one
+    batch ahead, so a batch may mix the last two policies: harmless for an off-policy learner). Unlike the local
+    collectors it needs a finite frame budget, which is what is left of ``algo.frames``.
+    """
+    from torchrl.collectors.distributed import DistributedSyncCollector
+
+    c = cfg.collector
+    if c.launcher not in DISTRIBUTED_LAUNCHERS:
+        raise ValueError(f"collector.launcher={c.launcher!r}; choose one of {list(DISTRIBUTED_LAUNCHERS)}")
+    fpb = int(c.frames_per_batch)
+    left = max(fpb, int(math.ceil((int(cfg.algo.frames) - int(frames_done)) / fpb)) * fpb)
+    port = c.get("tcp_port") or _free_port()  # a free one per run, so that parallel sweep jobs do not collide
+    kwargs = {**kwargs, "total_frames": left}
+    collector_kwargs = {"auto_register_policy_transforms": kwargs.pop("auto_register_policy_transforms")}
+    return DistributedSyncCollector(env_fns, policy, **kwargs, collector_kwargs=collector_kwargs,
+                                    launcher=str(c.launcher), tcp_port=str(port), backend="gloo",
+                                    slurm_kwargs=dict(c.get("slurm") or {}) or None)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("", 0))
+        return int(sock.getsockname()[1])
 
 
 def random_frames_left(cfg: DictConfig, frames_done: int) -> int:
@@ -334,7 +377,9 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
     a = cfg.algo
     algo, rb = state.algo, state.replay_buffer
     device = torch.device(cfg.device)
-    multi = int(cfg.collector.num_workers) > 1
+    # Local worker processes act with copies of the policy, refreshed after the updates; the distributed
+    # collector sends the weights itself before each batch.
+    multi = int(cfg.collector.num_workers) > 1 and cfg.collector.get("backend", "local") == "local"
     tracker, stats = EpisodeTracker(), LossStats()
     session = (state.frames, state.updates, time.perf_counter())
     t0 = session[2]  # start of the wall-clock slice not yet added to state.elapsed_s

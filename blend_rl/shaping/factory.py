@@ -7,15 +7,17 @@ Used by the neural loop's seam :func:`blend_rl.neural.envs.make_shaping`. Config
   typically with ``env.subreward=<name>``);
 * ``shaping.zero_reward``: for ``value_corrected``, a run trained on the zero reward (all weights 0) on the same env;
 * ``shaping.where``: ``env`` (shape in the env, collector side) or ``replay`` (store raw rewards, shape on sample);
-* ``shaping.n_samples``: action samples per state in a SAC sub-policy's soft value (4: the shaped loop is ~10 %
-  slower than the unshaped one in bench/sac_throughput.py, 16: ~32 %).
+* ``shaping.n_samples``: action samples per state in a SAC sub-policy's soft value (K). SAC sub-policies of one
+  architecture get their ``Phi`` from :class:`~blend_rl.shaping.transform.FusedSACPotential` (one batched pass
+  for all of them; the per-network path cost ~4x more per env step); bench/sac_throughput.py --shaping measures
+  the overhead on the whole loop.
 """
 
 from __future__ import annotations
 
 from omegaconf import ListConfig
 
-from blend_rl.shaping.transform import SHAPING_MODES, DiscreteSoftQValue, SACSoftValue, ValueShaping
+from blend_rl.shaping.transform import SHAPING_MODES, DiscreteSoftQValue, FusedSACPotential, SACSoftValue, ValueShaping
 
 WHERE = ("env", "replay")
 
@@ -36,6 +38,32 @@ def soft_value_of(policy, n_samples: int):
     if policy.discrete:
         return DiscreteSoftQValue(policy.q_all, policy.alpha)
     return _LoadedSACValue(policy, n_samples)
+
+
+def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None:
+    """One batched pass for ``sum_i c_i V_i`` when every policy is SAC with one network architecture, else None.
+
+    Uses the same fixed noise as :func:`soft_value_of` (``SACSoftValue``'s seed 0), so the numbers are the same.
+    """
+    if not policies or any(p.discrete for p in policies):
+        return None
+    first = policies[0]
+
+    def arch(p):
+        return (p.signature["observation_dim"], p.signature["action_dim"], tuple(p.signature["action_low"]),
+                tuple(p.signature["action_high"]), len(p.q_nets),
+                tuple((type(m), tuple(m.weight.shape)) if hasattr(m, "weight") else type(m)
+                      for m in p.actor.module[0].module[0]),
+                tuple((type(m), tuple(m.weight.shape)) if hasattr(m, "weight") else type(m) for m in p.q_nets[0].mlp))
+
+    if any(arch(p) != arch(first) or p.device != first.device for p in policies):
+        return None
+    actor_seq = first.actor.module[0].module  # Sequential(MLP obs -> 2 * action_dim, NormalParamExtractor)
+    dist_kwargs = dict(first.actor.module[-1].distribution_kwargs)
+    reference = SACSoftValue(first._dist, first.q, first.alpha, n_samples, first.signature["action_dim"])
+    return FusedSACPotential([p.actor.module[0].module[0] for p in policies], actor_seq[1],
+                             [[q.mlp for q in p.q_nets] for p in policies], [p.alpha for p in policies], coefs,
+                             dist_kwargs, reference.eps.to(first.device))
 
 
 def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
@@ -62,13 +90,20 @@ def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
     if where not in WHERE:
         raise ValueError(f"shaping.where={where!r}; choose one of {list(WHERE)}")
     k = int(sh.get("n_samples", 4))
-    values = [soft_value_of(load_policy(r, device, signature=env_signature), k) for r in runs]
-    zero = None
+    policies = [load_policy(r, device, signature=env_signature) for r in runs]
+    values = [soft_value_of(p, k) for p in policies]
+    zero = zero_policy = None
     if mode == "value_corrected":
         if sh.get("zero_reward") is None:
             raise ValueError("shaping=value_corrected needs shaping.zero_reward: the run folder of a policy trained on "
                              "the zero reward on this env (`python train.py experiment=sac_gym env=<env> "
                              "env.subreward=zero`)")
-        zero = soft_value_of(load_policy(sh.zero_reward, device, signature=env_signature), k)
-    transform = ValueShaping(values, gamma=float(cfg.algo.gamma), mode=mode, zero_value=zero)
+        zero_policy = load_policy(sh.zero_reward, device, signature=env_signature)
+        zero = soft_value_of(zero_policy, k)
+    fused = None
+    if mode != "log_policy":  # the same Phi in one batched pass (SAC sub-policies of one architecture)
+        extra = [zero_policy] if zero_policy is not None else []
+        coefs = [1.0] * len(policies) + [-(len(policies) - 1.0)] * len(extra)
+        fused = fused_potential(policies + extra, coefs, k)
+    transform = ValueShaping(values, gamma=float(cfg.algo.gamma), mode=mode, zero_value=zero, potential_fn=fused)
     return ([transform], None) if where == "env" else (None, transform)

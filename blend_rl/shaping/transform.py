@@ -27,6 +27,7 @@ the state, as potential-based shaping requires).
 
 from __future__ import annotations
 
+import math
 from typing import Callable, Protocol, Sequence
 
 import torch
@@ -138,6 +139,101 @@ class SACSoftValue:
         return dist.log_prob(action)
 
 
+class _StackedMLP:
+    """``N`` MLPs of one layer structure applied as one: ``(N, B, in) -> (N, B, out)`` with ``baddbmm``.
+
+    A one-env step asks each frozen network for a handful of rows, where the cost of a ``Linear`` call is its
+    overhead, not its arithmetic: one batched matmul per layer for all ``N`` networks replaces ``N`` calls.
+    """
+
+    def __init__(self, nets: Sequence[torch.nn.Sequential]):
+        structure = [[type(m) for m in net] for net in nets]
+        if any(s != structure[0] for s in structure):
+            raise ValueError("_StackedMLP needs networks of one layer structure")
+        self.layers: list = []  # (weight^T (N, in, out), bias (N, 1, out)) or an activation module
+        for layer in zip(*[list(net) for net in nets]):
+            if isinstance(layer[0], torch.nn.Linear):
+                w = torch.stack([m.weight.detach() for m in layer]).transpose(1, 2).contiguous()
+                b = torch.stack([m.bias.detach() for m in layer]).unsqueeze(1)
+                self.layers.append((w, b))
+            elif len(list(layer[0].parameters())) == 0:
+                self.layers.append(layer[0])
+            else:
+                raise ValueError(f"_StackedMLP cannot stack a {type(layer[0]).__name__} layer with parameters")
+
+    def __call__(self, x: Tensor) -> Tensor:
+        for layer in self.layers:
+            x = torch.baddbmm(layer[1], x, layer[0]) if isinstance(layer, tuple) else layer(x)
+        return x
+
+
+class FusedSACPotential:
+    """``Phi(s) = sum_i c_i V_i(s)`` of SAC sub-policies of one architecture, in one batched network pass.
+
+    The same numbers as ``sum_i c_i SACSoftValue.value(s)`` with the same fixed noise (up to float summation
+    order): the actors' MLPs run stacked, their ``(loc, scale)`` go through the same parameter extractor and
+    ``TanhNormal``, and the ``N x C`` critics (``C`` twin Q-nets per sub-policy) run stacked on each sub-policy's
+    own actions. Measured on HalfCheetah (2 sub-policies, ``n_samples=4``, one env step): ~4x less time than the
+    per-network path, which is what keeps collector-side shaping cheap (``bench/sac_throughput.py --shaping``).
+
+    Args:
+        actor_mlps: per sub-policy the actor's MLP ``obs -> 2 * action_dim``.
+        param_extractor: ``(..., 2 * action_dim) -> (loc, scale)`` (TorchRL's ``NormalParamExtractor``).
+        critic_mlps: per sub-policy its ``C`` Q-net MLPs ``cat(obs, action) -> 1``.
+        alphas: the sub-policies' temperatures; ``coefs``: the ``c_i`` (1 for ``value``; ``value_corrected``
+            adds the zero-reward policy with ``-(n - 1)``).
+        dist_kwargs: the actors' ``TanhNormal`` keyword arguments (``low`` / ``high``); ``eps``: the fixed base
+            noise ``(K, action_dim)``.
+    """
+
+    def __init__(self, actor_mlps, param_extractor, critic_mlps, alphas, coefs, dist_kwargs: dict, eps: Tensor):
+        self.n = len(actor_mlps)
+        if not (self.n == len(critic_mlps) == len(alphas) == len(coefs)) or self.n == 0:
+            raise ValueError("FusedSACPotential needs one actor, critic list, alpha and coefficient per sub-policy")
+        self.n_critics = len(critic_mlps[0])
+        if any(len(c) != self.n_critics for c in critic_mlps):
+            raise ValueError("FusedSACPotential needs the same number of Q-nets per sub-policy")
+        self.actor = _StackedMLP(actor_mlps)
+        self.critic = _StackedMLP([net for nets in critic_mlps for net in nets])
+        self.extract = param_extractor
+        self.alphas = torch.tensor([float(a) for a in alphas]).reshape(self.n, 1, 1)
+        self.coefs = torch.tensor([float(c) for c in coefs]).reshape(self.n, 1)
+        # TorchRL's TanhNormal: a = mid + half * tanh(x) (the affine part only for a box other than [-1, 1]),
+        # tanh clamped to 1 - resolution as its SafeTanhTransform does.
+        low = torch.as_tensor(dist_kwargs.get("low", -1.0), dtype=torch.float32)
+        high = torch.as_tensor(dist_kwargs.get("high", 1.0), dtype=torch.float32)
+        self.affine = bool((low != -1.0).any() or (high != 1.0).any())
+        self.mid, self.half = (high + low) / 2, (high - low) / 2
+        self.eps = eps
+
+    @torch.no_grad()
+    def __call__(self, obs: Tensor) -> Tensor:
+        batch = obs.shape[:-1]
+        x = obs.reshape(1, -1, obs.shape[-1])  # (1, B, d)
+        b = x.shape[1]
+        loc, scale = self.extract(self.actor(x.expand(self.n, b, -1)))  # (N, B, A)
+        # The TanhNormal of the actors, written out (its objects cost more than the networks at this batch size):
+        # x = loc + scale * eps, log N(x) - log|d tanh / dx| (- log half for the box), as _fixed_noise_actions.
+        eps = self.eps.to(obs.device, obs.dtype)
+        k = eps.shape[0]
+        eps = eps.reshape(k, 1, 1, -1)
+        pre = loc + scale * eps  # (K, N, B, A)
+        logp = (-0.5 * eps.square() - scale.log() - 0.5 * math.log(2 * math.pi)).sum(-1)
+        logp = logp - (2.0 * (math.log(2.0) - pre - torch.nn.functional.softplus(-2.0 * pre))).sum(-1)
+        lim = 1.0 - torch.finfo(pre.dtype).resolution
+        actions = pre.tanh().clamp(-lim, lim)
+        if self.affine:
+            half = self.half.to(pre)
+            actions = self.mid.to(pre) + half * actions
+            logp = logp - half.log().sum()
+        inp = torch.cat([x.unsqueeze(0).expand(k, self.n, b, x.shape[-1]), actions], dim=-1)  # (K, N, B, d + A)
+        inp = inp.permute(1, 0, 2, 3).reshape(self.n, 1, k * b, -1)
+        inp = inp.expand(self.n, self.n_critics, k * b, inp.shape[-1]).reshape(self.n * self.n_critics, k * b, -1)
+        q = self.critic(inp).reshape(self.n, self.n_critics, k, b).min(1).values  # (N, K, B)
+        v = (q - self.alphas.to(q) * logp.permute(1, 0, 2)).mean(1)  # (N, B)
+        return (self.coefs.to(v) * v).sum(0).reshape(batch)
+
+
 class ValueShaping(Transform):
     """Potential-based reward shaping from frozen MaxEnt sub-policies (see the module docstring).
 
@@ -148,11 +244,14 @@ class ValueShaping(Transform):
         zero_value: soft value of the zero reward (:class:`SoftValue`), required by ``value_corrected``.
         observation_key, action_key, reward_key, terminated_key: TensorDict keys.
         raw_reward_key: where the unshaped reward is kept.
+        potential_fn: optional faster computation of the same ``Phi(s)`` (:class:`FusedSACPotential`); the
+            sub-policies are still used for ``log_policy`` and by :meth:`potential` without it.
     """
 
     def __init__(self, subpolicies: Sequence[SoftValue], *, gamma: float, mode: str = "value",
                  zero_value: SoftValue | None = None, observation_key="observation", action_key="action",
-                 reward_key="reward", terminated_key="terminated", raw_reward_key="reward_raw"):
+                 reward_key="reward", terminated_key="terminated", raw_reward_key="reward_raw",
+                 potential_fn: Callable[[Tensor], Tensor] | None = None):
         if mode not in SHAPING_MODES:
             raise ValueError(f"unknown ValueShaping mode {mode!r}; valid modes are {list(SHAPING_MODES)}")
         if not subpolicies:
@@ -164,6 +263,7 @@ class ValueShaping(Transform):
         # A tuple, not a ModuleList: the frozen networks must stay out of parameters() and state_dict().
         self._subpolicies = tuple(subpolicies)
         self._zero_value = zero_value
+        self._potential_fn = potential_fn
         self.gamma, self.mode = float(gamma), mode
         self.observation_key, self.action_key = observation_key, action_key
         self.reward_key, self.terminated_key, self.raw_reward_key = reward_key, terminated_key, raw_reward_key
@@ -172,6 +272,8 @@ class ValueShaping(Transform):
     @torch.no_grad()
     def potential(self, obs: Tensor) -> Tensor:
         """``Phi(s)`` for a batch of observations (``value`` / ``value_corrected``)."""
+        if self._potential_fn is not None:
+            return self._potential_fn(obs)
         phi = sum(p.value(obs) for p in self._subpolicies)
         if self.mode == "value_corrected":
             phi = phi - (len(self._subpolicies) - 1) * self._zero_value.value(obs)
