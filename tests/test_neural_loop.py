@@ -149,6 +149,28 @@ def test_policy_pt_rebuilds_the_trained_sac_policy(sac_run):
     assert not torch.equal(policy.q_nets[0](obs, actions[0]), policy.q_nets[1](obs, actions[0]))
 
 
+
+def test_layer_norm_critics_train_save_resume_and_reload(tmp_path):
+    """algo.critic_layer_norm: the Q-nets get LayerNorm; policy.pt rebuilds them (the loaded critic is the trained
+    one), and a checkpoint refuses to resume without the key."""
+    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.neural.envs import env_signature, make_env
+    from blend_rl.neural.losses import make_algorithm
+
+    cfg = make_cfg(TINY + ["algo.critic_layer_norm=true", "algo.frames=200"])
+    metrics = run(cfg, run_dir=tmp_path / "ln")
+    assert metrics["status"] == "completed"
+    policy = load_policy(tmp_path / "ln")
+    assert any(isinstance(m, torch.nn.LayerNorm) for m in policy.q_nets[0].modules())
+    ln = [m for m in policy.q_nets[0].modules() if isinstance(m, torch.nn.LayerNorm)][0]
+    assert not torch.allclose(ln.weight, torch.ones_like(ln.weight))  # trained, not a fresh LayerNorm
+    env = make_env(cfg.env)
+    algo = make_algorithm(cfg.algo, env_signature(env))
+    env.close()
+    assert any(isinstance(m, torch.nn.LayerNorm) for m in algo.loss.qvalue_network.modules())
+    with pytest.raises(BlendError, match="critic_layer_norm"):
+        run(make_cfg(TINY + ["algo.frames=300", f"resume={tmp_path / 'ln'}"]), run_dir=tmp_path / "x")
+
 def test_load_policy_refuses_missing_and_incompatible_folders(sac_run, tmp_path):
     from blend_rl.neural.checkpoint import PolicyError, load_policy
 

@@ -14,9 +14,9 @@ SIG = {"observation_key": "observation", "observation_dim": 11, "action_kind": "
        "action_low": [-1.0, -2.0, -0.5], "action_high": [1.0, 2.0, 0.5]}
 
 
-def _losses(fixed_alpha: bool, loss_function: str):
+def _losses(fixed_alpha: bool, loss_function: str, layer_norm: bool = False):
     torch.manual_seed(0)
-    actor, q = make_actor(SIG, [32, 32], "tanh"), make_qvalue(SIG, [32, 32], "tanh")
+    actor, q = make_actor(SIG, [32, 32], "tanh"), make_qvalue(SIG, [32, 32], "tanh", layer_norm)
     built = []
     for cls in (SACLoss, LeanSACLoss):
         loss = cls(copy.deepcopy(actor), copy.deepcopy(q), num_qvalue_nets=2, loss_function=loss_function,
@@ -41,9 +41,14 @@ def _batch(n=64):
 
 
 @pytest.mark.parametrize("fixed_alpha", [True, False])
-@pytest.mark.parametrize("loss_function", ["l2", "smooth_l1"])
-def test_lean_sac_loss_equals_torchrl_sac_loss(fixed_alpha, loss_function):
-    ref, lean = _losses(fixed_alpha, loss_function)
+@pytest.mark.parametrize("loss_function,layer_norm", [("l2", False), ("smooth_l1", False), ("l2", True)])
+def test_lean_sac_loss_equals_torchrl_sac_loss(fixed_alpha, loss_function, layer_norm):
+    ref, lean = _losses(fixed_alpha, loss_function, layer_norm)
+    if layer_norm:  # the Q-nets' LayerNorm parameters differ between nets (not their init), as after training
+        with torch.no_grad():
+            for loss in (ref, lean):
+                for key, value in loss.qvalue_network_params.items(True, True):
+                    value.add_(0.1 * torch.randn(value.shape, generator=torch.Generator().manual_seed(len(key))))
     batch = _batch()
     torch.manual_seed(5)
     out_ref = ref(batch.clone())

@@ -180,3 +180,20 @@ def test_replay_buffer_gives_the_same_numbers_as_the_env():
     idx = sample["index"] if "index" in sample.keys() else None
     assert idx is not None
     assert torch.allclose(sample["next", "reward"], roll["next", "reward"][idx], atol=1e-5)
+
+
+def test_stacked_mlp_equals_its_networks_with_and_without_layer_norm():
+    """The batched pass behind FusedSACPotential runs each network's own weights (LayerNorm critics included)."""
+    from blend_rl.neural.networks import mlp
+    from blend_rl.shaping.transform import _StackedMLP
+
+    torch.manual_seed(0)
+    for layer_norm in (False, True):
+        nets = [mlp(5, 3, [16, 16], "relu", layer_norm) for _ in range(3)]
+        with torch.no_grad():
+            for net in nets:
+                for p in net.parameters():
+                    p.add_(0.2 * torch.randn_like(p))  # LayerNorm affine parameters away from their init
+        x = torch.randn(3, 7, 5)
+        expected = torch.stack([net(x[i]) for i, net in enumerate(nets)])
+        torch.testing.assert_close(_StackedMLP(nets)(x), expected, rtol=1e-5, atol=1e-5)

@@ -127,7 +127,9 @@ def run_signature(cfg: DictConfig, env_sig: dict) -> dict:
         "env_signature": dict(env_sig),
         "learner": {"alpha": float(a.alpha), "gamma": float(a.gamma), "hidden": [int(h) for h in a.hidden],
                     "activation": str(a.activation), "learn_alpha": bool(a.get("learn_alpha", False)),
-                    "num_qvalue_nets": int(a.get("num_qvalue_nets", 1))},
+                    "num_qvalue_nets": int(a.get("num_qvalue_nets", 1)),
+                    # only when set, so that checkpoints written before the key existed still resume
+                    **({"critic_layer_norm": True} if a.get("critic_layer_norm", False) else {})},
     }
 
 
@@ -297,7 +299,7 @@ def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frame
         stacked = algo.loss.qvalue_network_params.detach()
         q = []
         for k in range(stacked.shape[0]):
-            fresh = make_qvalue(env_sig, a.hidden, a.activation)
+            fresh = make_qvalue(env_sig, a.hidden, a.activation, bool(a.get("critic_layer_norm", False)))
             with torch.no_grad():
                 TensorDict.from_module(fresh).update_(stacked[k].cpu())
             q.append({n: t.detach().clone() for n, t in fresh.state_dict().items()})
@@ -309,7 +311,8 @@ def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frame
         q = [{n: t.detach().clone() for n, t in fresh.state_dict().items()}]
     payload = {"format": POLICY_FORMAT, "algo": algo.name, "alpha": algo.alpha(), "gamma": float(a.gamma),
                "frames": int(frames), "signature": dict(env_sig),
-               "network": {"hidden": [int(h) for h in a.hidden], "activation": str(a.activation)},
+               "network": {"hidden": [int(h) for h in a.hidden], "activation": str(a.activation),
+                           "critic_layer_norm": bool(a.get("critic_layer_norm", False))},
                "env": OmegaConf.to_container(cfg.env, resolve=True), "subreward": cfg.env.get("subreward"),
                "actor": actor, "q": q}
     return atomic_save(payload, Path(run_dir) / filename)
@@ -447,7 +450,8 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
         actor.load_state_dict(data["actor"])
         q_nets = []
         for state in data["q"]:
-            q = StateActionMLP(sig["observation_dim"], sig["action_dim"], net["hidden"], net["activation"])
+            q = StateActionMLP(sig["observation_dim"], sig["action_dim"], net["hidden"], net["activation"],
+                               bool(net.get("critic_layer_norm", False)))  # absent in files older than the key
             q.load_state_dict({k.removeprefix("module."): v for k, v in state.items()})
             q_nets.append(q)
     else:

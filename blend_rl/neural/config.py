@@ -86,6 +86,7 @@ class SACConfig(OffPolicyConfig):
     target_entropy: Optional[float] = None
     min_alpha: Optional[float] = None
     num_qvalue_nets: int = 2
+    critic_layer_norm: bool = False
     actor_lr: float = 3e-4
     critic_lr: float = 3e-4
     alpha_lr: float = 3e-4

@@ -172,24 +172,34 @@ class LeanSACLoss(SACLoss):
         # Q-nets: the template's layer sequence, applied with the stacked parameters (one slice per net).
         template = next(m for m in qvalue_network.modules() if isinstance(m, torch.nn.Sequential))
         prefix = next(name for name, m in qvalue_network.named_modules() if m is template)
-        self._q_layers = []  # ("linear", weight key, bias key) | ("act", module)
+        self._q_layers = []  # ("linear" | "norm", weight key, bias key, module) | ("act", module, None, None)
         for name, child in template.named_children():
+            base = tuple(f"{prefix}.{name}".split("."))
             if isinstance(child, torch.nn.Linear):
-                base = tuple(f"{prefix}.{name}".split("."))
-                self._q_layers.append(("linear", (*base, "weight"), (*base, "bias")))
+                self._q_layers.append(("linear", (*base, "weight"), (*base, "bias"), child))
+            elif isinstance(child, torch.nn.LayerNorm):
+                self._q_layers.append(("norm", (*base, "weight"), (*base, "bias"), child))
+            elif not list(child.parameters()):
+                self._q_layers.append(("act", child, None, None))
             else:
-                self._q_layers.append(("act", child, None))
+                raise ValueError(f"LeanSACLoss cannot run a Q-net layer {type(child).__name__} with parameters")
 
     def _q_all(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """``(K, B)``: every Q-net's value at ``(observation, action)``."""
         x0 = torch.cat([observation, action], dim=-1)
-        # (weight, bias) stacked over the K nets for a Linear, the activation module otherwise
-        layers = [(params.get(a), params.get(b)) if kind == "linear" else a for kind, a, b in self._q_layers]
+        # (kind, weight, bias, module) with weight and bias stacked over the K nets; the activation module otherwise
+        layers = [(kind, params.get(a), params.get(b), m) if kind != "act" else a for kind, a, b, m in self._q_layers]
         out = []
         for k in range(self.num_qvalue_nets):
             x = x0
             for layer in layers:
-                x = torch.nn.functional.linear(x, layer[0][k], layer[1][k]) if isinstance(layer, tuple) else layer(x)
+                if not isinstance(layer, tuple):
+                    x = layer(x)
+                elif layer[0] == "linear":
+                    x = torch.nn.functional.linear(x, layer[1][k], layer[2][k])
+                else:
+                    x = torch.nn.functional.layer_norm(x, layer[3].normalized_shape, layer[1][k], layer[2][k],
+                                                       layer[3].eps)
             out.append(x.squeeze(-1))
         return torch.stack(out)
 
@@ -292,7 +302,8 @@ def make_sac(algo_cfg: DictConfig, sig: dict, device: torch.device) -> Algorithm
                          "algo=soft_q")
     check_finite_bounds(sig)
     actor = make_actor(sig, algo_cfg.hidden, algo_cfg.activation).to(device)
-    qvalue = make_qvalue(sig, algo_cfg.hidden, algo_cfg.activation).to(device)
+    qvalue = make_qvalue(sig, algo_cfg.hidden, algo_cfg.activation,
+                         bool(algo_cfg.get("critic_layer_norm", False))).to(device)
     loss = LeanSACLoss(actor, qvalue, num_qvalue_nets=int(algo_cfg.num_qvalue_nets),
                    loss_function=algo_cfg.loss_function, alpha_init=float(algo_cfg.alpha),
                    min_alpha=algo_cfg.min_alpha, fixed_alpha=not algo_cfg.learn_alpha,

@@ -29,9 +29,12 @@ def activation_class(name: str) -> type[nn.Module]:
     return ACTIVATIONS[name]
 
 
-def mlp(in_features: int, out_features: int, hidden: Sequence[int], activation: str) -> MLP:
+def mlp(in_features: int, out_features: int, hidden: Sequence[int], activation: str, layer_norm: bool = False) -> MLP:
+    """Linear -> [LayerNorm] -> activation per hidden layer, then a Linear output layer."""
+    extra = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": int(h)} for h in hidden]} if layer_norm \
+        else {}
     return MLP(in_features=in_features, out_features=out_features, num_cells=[int(h) for h in hidden],
-               activation_class=activation_class(activation))
+               activation_class=activation_class(activation), **extra)
 
 
 def action_box(sig: dict) -> Bounded:
@@ -55,16 +58,19 @@ def make_actor(sig: dict, hidden: Sequence[int], activation: str) -> Probabilist
 class StateActionMLP(nn.Module):
     """``Q(s, a)``: an MLP on the concatenation of observation and action."""
 
-    def __init__(self, n_obs: int, n_act: int, hidden: Sequence[int], activation: str):
+    def __init__(self, n_obs: int, n_act: int, hidden: Sequence[int], activation: str, layer_norm: bool = False):
         super().__init__()
-        self.mlp = mlp(n_obs + n_act, 1, hidden, activation)
+        self.mlp = mlp(n_obs + n_act, 1, hidden, activation, layer_norm)
 
     def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.mlp(torch.cat([observation, action], dim=-1))
 
 
-def make_qvalue(sig: dict, hidden: Sequence[int], activation: str) -> ValueOperator:
-    net = StateActionMLP(sig["observation_dim"], sig["action_dim"], hidden, activation)
+def make_qvalue(sig: dict, hidden: Sequence[int], activation: str, layer_norm: bool = False) -> ValueOperator:
+    """One Q-net; ``layer_norm`` normalises each hidden layer (bounds the extrapolation to actions never taken,
+    which keeps a critic pre-trained on demonstrations from over-estimating the actor's first moves; Ball et al.
+    2023, RLPD)."""
+    net = StateActionMLP(sig["observation_dim"], sig["action_dim"], hidden, activation, layer_norm)
     return ValueOperator(net, in_keys=[sig["observation_key"], "action"], out_keys=["state_action_value"])
 
 

@@ -54,7 +54,8 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
                 tuple(p.signature["action_high"]), len(p.q_nets),
                 tuple((type(m), tuple(m.weight.shape)) if hasattr(m, "weight") else type(m)
                       for m in p.actor.module[0].module[0]),
-                tuple((type(m), tuple(m.weight.shape)) if hasattr(m, "weight") else type(m) for m in p.q_nets[0].mlp))
+                tuple((type(m), tuple(m.weight.shape)) if hasattr(m, "weight") else type(m)
+                      for q in p.q_nets for m in q.mlp))
 
     if any(arch(p) != arch(first) or p.device != first.device for p in policies):
         return None

@@ -150,12 +150,18 @@ class _StackedMLP:
         structure = [[type(m) for m in net] for net in nets]
         if any(s != structure[0] for s in structure):
             raise ValueError("_StackedMLP needs networks of one layer structure")
-        self.layers: list = []  # (weight^T (N, in, out), bias (N, 1, out)) or an activation module
+        # ("linear", weight^T (N, in, out), bias (N, 1, out)) | ("norm", weight (N, 1, d), bias (N, 1, d), eps)
+        # | an activation module
+        self.layers: list = []
         for layer in zip(*[list(net) for net in nets]):
             if isinstance(layer[0], torch.nn.Linear):
                 w = torch.stack([m.weight.detach() for m in layer]).transpose(1, 2).contiguous()
                 b = torch.stack([m.bias.detach() for m in layer]).unsqueeze(1)
-                self.layers.append((w, b))
+                self.layers.append(("linear", w, b))
+            elif isinstance(layer[0], torch.nn.LayerNorm) and layer[0].elementwise_affine:
+                w = torch.stack([m.weight.detach() for m in layer]).unsqueeze(1)
+                b = torch.stack([m.bias.detach() for m in layer]).unsqueeze(1)
+                self.layers.append(("norm", w, b, layer[0].eps))
             elif len(list(layer[0].parameters())) == 0:
                 self.layers.append(layer[0])
             else:
@@ -163,7 +169,12 @@ class _StackedMLP:
 
     def __call__(self, x: Tensor) -> Tensor:
         for layer in self.layers:
-            x = torch.baddbmm(layer[1], x, layer[0]) if isinstance(layer, tuple) else layer(x)
+            if not isinstance(layer, tuple):
+                x = layer(x)
+            elif layer[0] == "linear":
+                x = torch.baddbmm(layer[2], x, layer[1])
+            else:  # per-net affine after a shared normalisation
+                x = torch.nn.functional.layer_norm(x, x.shape[-1:], eps=layer[3]) * layer[1] + layer[2]
         return x
 
 

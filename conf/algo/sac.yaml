@@ -18,6 +18,8 @@ tau: 0.005                   # target-network Polyak rate: target <- (1 - tau) t
 hidden: [256, 256]           # hidden layer widths of the actor and of each Q-net
 activation: relu             # hidden activation: relu | tanh | elu
 num_qvalue_nets: 2           # Q-nets whose minimum is the critic (clipped double-Q)
+critic_layer_norm: false     # LayerNorm after each hidden layer of the Q-nets (curbs over-estimation off the data,
+                             # e.g. after pre-training on demonstrations; RLPD, Ball et al. 2023)
 loss_function: l2            # critic regression loss: l2 | l1 | smooth_l1
 actor_lr: 3.0e-4             # Adam learning rate of the actor
 critic_lr: 3.0e-4            # Adam learning rate of the Q-nets
