@@ -1,6 +1,6 @@
 """A learned drumming policy on held-out scores, side by side with the trajectory optimiser (its peer).
 
-    python bench/drum_policy.py [--run <policy run folder>] [--no-planner] [--out results.json]
+    python bench/drum_policy.py [--run <policy run folder>] [--policy final|best] [--no-planner] [--out results.json]
 
 Plays every score of ``data/drum/test_scores/`` (off-grid timing, one-drum runs, alternating triplets, accents,
 slow and fast tempi; written by ``data/drum/make_test_scores.py``, never seen in training or validation) and the
@@ -38,6 +38,8 @@ def main(argv=None) -> int:
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--run", default=None, help="policy run folder (default: the shipped policy)")
+    p.add_argument("--policy", choices=("final", "best"), default="final",
+                   help="the run's final policy.pt or policy_best.pt (best validation F1 during training)")
     p.add_argument("--no-planner", action="store_true", help="skip the trajectory-optimiser peer")
     p.add_argument("--out", default=None, help="also write the figures as JSON")
     args = p.parse_args(argv)
@@ -45,7 +47,9 @@ def main(argv=None) -> int:
     run = Path(args.run) if args.run else shipped_policy_dir()
     train_cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
     options = drumkit_options(train_cfg.env)
-    policy = load_policy(run)
+    from blend_rl.neural.checkpoint import BEST_POLICY_FILE, POLICY_FILE
+
+    policy = load_policy(run, filename=BEST_POLICY_FILE if args.policy == "best" else POLICY_FILE)
     env = make_drum_env(options)
     files = sorted((REPO / "data" / "drum" / "test_scores").glob("*.mid"))
     files += sorted((REPO.parent / "shared" / "scores").glob("*.mid"))
@@ -61,8 +65,8 @@ def main(argv=None) -> int:
         planner = (DrumSetup({**options, "action_mode": "delta"}),
                    TrajOptSettings.from_mapping(OmegaConf.to_container(tcfg.algo, resolve=True)))
     rows = []
-    print(f"policy: {run} ({policy.frames} training frames)")
-    print(f"{'score':<30}{'notes':>6}{'F1':>7}{'|dt| ms':>9}{'vel err':>9}{'s':>7}"
+    print(f"policy: {run} {args.policy} ({policy.frames} training frames)")
+    print(f"{'score':<30}{'notes':>6}{'F1':>7}{'|dt| ms':>9}{'dt ms':>7}{'vel err':>9}{'s':>7}"
           + (f"{'plan F1':>9}{'plan ms':>9}{'plan s':>8}" if planner else ""))
     for f in files:
         score = load_score(f, note_map=options.get("note_map"), kit_pads=env.pad_names, min_gap_s=options["min_gap_s"])
@@ -71,7 +75,8 @@ def main(argv=None) -> int:
         secs = time.perf_counter() - t0
         ev = evaluate_performance(score, perf.hits, pads=env.pad_names)
         row = {"score": f.stem, "notes": len(score.notes), "f1": ev["f1"], "timing_ms": ev["timing_mean_abs_ms"],
-               "velocity_error": ev["velocity_error"], "seconds": secs}
+               "timing_signed_ms": ev["timing_signed_mean_ms"], "velocity_error": ev["velocity_error"],
+               "seconds": secs}
         if planner:
             t0 = time.perf_counter()
             res = optimise_score(planner[0], score, planner[1])
@@ -84,7 +89,7 @@ def main(argv=None) -> int:
             return "n/a" if v is None else f"{v:.1f}"
 
         line = (f"{f.stem:<30}{row['notes']:>6}{row['f1']:>7.3f}{ms(row['timing_ms']):>9}"
-                f"{ms(row['velocity_error']):>9}{secs:>7.1f}")
+                f"{ms(row['timing_signed_ms']):>7}{ms(row['velocity_error']):>9}{secs:>7.1f}")
         if planner:
             line += f"{row['planner_f1']:>9.3f}{ms(row['planner_timing_ms']):>9}{row['planner_seconds']:>8.1f}"
         print(line, flush=True)
@@ -93,12 +98,13 @@ def main(argv=None) -> int:
         vals = [r[key] for r in rows if r.get(key) is not None]
         return float(np.mean(vals)) if vals else None
 
-    summary = {k: mean(k) for k in ("f1", "timing_ms", "velocity_error", "seconds", "planner_f1",
+    summary = {k: mean(k) for k in ("f1", "timing_ms", "timing_signed_ms", "velocity_error", "seconds", "planner_f1",
                                     "planner_timing_ms", "planner_seconds")}
     def fmt(v, spec=".1f"):
         return "n/a" if v is None else format(v, spec)
 
-    print(f"\npolicy mean: F1 {summary['f1']:.3f}, |timing error| {fmt(summary['timing_ms'])} ms, velocity error "
+    print(f"\npolicy mean: F1 {summary['f1']:.3f}, |timing error| {fmt(summary['timing_ms'])} ms (signed "
+          f"{fmt(summary['timing_signed_ms'])} ms), velocity error "
           f"{fmt(summary['velocity_error'])}, {summary['seconds']:.2f} s per score")
     if planner:
         print(f"planner mean: F1 {summary['planner_f1']:.3f}, |timing error| {fmt(summary['planner_timing_ms'])} ms, "
