@@ -180,6 +180,18 @@ def test_planner_demos_round_trip_and_refuse_other_settings(tmp_path):
         load_demos(tmp_path / "bad.npz")
     with pytest.raises(DemoError, match="action_mode=absolute"):
         make_planner_demos({**options, "action_mode": "delta"}, {}, n_scores=1)
+    # --merge: two files of the same settings concatenate (parts recorded); other settings are refused
+    from blend_rl.drum.planner_demos import main, merge_demos
+
+    assert main(["--merge", str(path), str(path), "--out", str(tmp_path / "m.npz")]) == 0
+    merged = load_demos(tmp_path / "m.npz", options)
+    assert len(merged["scores"]) == 2 and [p["scores"] for p in merged["meta"]["parts"]] == [1, 1]
+    np.testing.assert_array_equal(merged["actions"][1], demos["actions"][0])
+    assert merged["meta"]["parts"][0]["generator"]["random_duration_s"] == 1.5
+    other = dict(demos, meta={**demos["meta"], "env": {**demos["meta"]["env"], "control_hz": 100.0}})
+    save_demos(tmp_path / "o.npz", other)
+    with pytest.raises(DemoError, match="other env settings"):
+        merge_demos([path, tmp_path / "o.npz"])
 
 
 def test_demo_share_of_the_batch():

@@ -308,6 +308,32 @@ def test_random_score_variety_and_single_pad() -> None:
     assert solo.pads == ("snare",)
 
 
+
+def test_sustained_random_scores_hold_one_dense_pattern() -> None:
+    """sustain_prob=1: no rests, every slot of one subdivision played, a sticking of groups of 1-4 per pad; the
+    gap limit still holds; sustain_prob=0 leaves every seed's score unchanged (it draws nothing extra)."""
+    groups_seen = set()
+    for seed in range(40):
+        score = random_score(np.random.default_rng(seed), duration_s=8.0, sustain_prob=1.0, off_grid_prob=0.0)
+        gaps = np.diff(score.times)
+        assert gaps.min() >= 0.25 - 1e-9
+        np.testing.assert_allclose(gaps, gaps[0], atol=1e-6)  # one subdivision, no rests, nothing dropped
+        assert score.times[-1] + gaps[0] >= 8.0 - 1e-6  # held to the end
+        pads = [n.pad for n in score]
+        changes = [i for i, (a, b) in enumerate(itertools.pairwise(pads), 1) if a != b]
+        if changes:  # equal group lengths between pad changes
+            lengths = np.diff([0, *changes])
+            assert len(set(lengths.tolist())) == 1, (seed, pads)
+            groups_seen.add(int(lengths[0]))
+    assert groups_seen == {1, 2, 3, 4}
+    # pinned from the generator before sustain_prob existed: the training and validation streams are unchanged
+    old = random_score(np.random.default_rng(0), duration_s=8.0, sustain_prob=0.0)
+    assert len(old) == 16
+    assert [(round(n.time_s, 4), n.pad, n.velocity) for n in old.notes[:3]] == [
+        (1.0815, "tom", 112), (1.3519, "tom", 105), (1.8926, "snare", 111)]
+    with pytest.raises(ScoreError, match="sustain_prob"):
+        random_score(np.random.default_rng(0), duration_s=5.0, sustain_prob=2.0)
+
 def test_random_score_deterministic_per_seed() -> None:
     kw = {"duration_s": 15.0, "off_grid_prob": 0.3}
     a = random_score(np.random.default_rng(123), **kw)

@@ -64,6 +64,7 @@ class DrumEnvConfig:
     random_velocity_range: List[int] = field(default_factory=lambda: [40, 127])
     random_grid: List[int] = field(default_factory=lambda: [1, 2, 3, 4])
     random_off_grid_prob: float = 0.15
+    random_sustain_prob: float = 0.0
     random_pads: Optional[List[str]] = None
     # neural runs: the reward split by pad (DrumKitEnv's info["pad_reward_terms"]) and the one to train on
     subrewards: Dict[str, Dict[str, float]] = field(default_factory=dict)

@@ -1,6 +1,7 @@
 """Planner demonstrations for the drumming policy: trajectory optimisation on random scores, as policy actions.
 
 ``python -m blend_rl.drum.planner_demos [--scores 24] [--seed 7] [--jobs 2] [--out data/drum/planner_demos.npz]``
+``python -m blend_rl.drum.planner_demos --merge a.npz b.npz --out data/drum/planner_demos.npz``
 
 Learning the score-conditioned policy from scratch needs far more SAC updates than two CPU cores give in an hour
 (measured: validation F1 0.06 after 30k frames, docs in RESULTS.md). The trajectory optimiser
@@ -111,7 +112,9 @@ def make_planner_demos(env_options: Mapping[str, Any], trajopt_settings: Mapping
             if progress:
                 progress(f"score {len(results)}/{n_scores}: F1 {r['f1']:.3f} ({r['seconds']:.0f} s)")
     match = {k: env_options.get(k) for k in MATCH_KEYS}
-    meta = {"format": FORMAT, "env": match, "pads": list(pads), "seed": int(seed),
+    generator = {k: env_options.get(k) for k in ("random_duration_s", "random_bpm_range", "random_grid",
+                                                  "random_off_grid_prob", "random_sustain_prob")}
+    meta = {"format": FORMAT, "env": match, "pads": list(pads), "seed": int(seed), "generator": generator,
             "planner": {"f1": [r["f1"] for r in results],
                         "timing_mean_abs_ms": [r["timing_mean_abs_ms"] for r in results]}}
     return {"meta": meta, "scores": [np.asarray(r["notes"], dtype=np.float64) for r in results],
@@ -160,14 +163,44 @@ def load_demos(path: str | Path, env_options: Mapping[str, Any] | None = None) -
     return {"meta": meta, "scores": scores, "actions": actions, "path": p}
 
 
+def merge_demos(paths: list[str | Path]) -> dict:
+    """One demonstration set from several files planned for the same env settings (e.g. two score generators)."""
+    parts = [load_demos(p) for p in paths]
+    if not parts:
+        raise DemoError("merge needs at least one demonstration file")
+    first = parts[0]["meta"]
+    for part in parts[1:]:
+        meta = part["meta"]
+        if json.dumps(meta["env"], sort_keys=True) != json.dumps(first["env"], sort_keys=True) \
+                or meta["pads"] != first["pads"]:
+            raise DemoError(f"{part['path']} was planned for other env settings than {parts[0]['path']} "
+                            f"({meta['env']} / {meta['pads']} vs {first['env']} / {first['pads']}); plan both "
+                            f"with the same overrides")
+    meta = {"format": FORMAT, "env": first["env"], "pads": first["pads"], "seed": first["seed"],
+            "parts": [{"file": Path(p["path"]).name, "seed": p["meta"]["seed"], "scores": len(p["scores"]),
+                       **({"generator": p["meta"]["generator"]} if "generator" in p["meta"] else {})}
+                      for p in parts],
+            "planner": {k: [v for p in parts for v in p["meta"]["planner"][k]]
+                        for k in ("f1", "timing_mean_abs_ms")}}
+    return {"meta": meta, "scores": [s for p in parts for s in p["scores"]],
+            "actions": [a for p in parts for a in p["actions"]]}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scores", type=int, default=24, help="random training scores to plan")
     parser.add_argument("--seed", type=int, default=DEMO_SEED, help="seed of the demonstration scores")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (one score each at a time)")
     parser.add_argument("--out", default=DEFAULT_OUT, help="output .npz")
+    parser.add_argument("--merge", nargs="+", default=None, metavar="FILE",
+                        help="instead of planning: concatenate these demonstration files into --out")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides of experiment=drum_sac (e.g. env.control_hz=100)")
     args = parser.parse_args(argv)
+    if args.merge:
+        demos = merge_demos(args.merge)
+        path = save_demos(args.out, demos)
+        print(f"{len(demos['scores'])} planner demonstrations from {len(args.merge)} files -> {path}")
+        return 0
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 

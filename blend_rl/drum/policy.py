@@ -62,6 +62,7 @@ def validation_scores(env, n: int, seed: int = VALIDATION_SEED) -> list[Score]:
     return [random_score(rng, duration_s=cfg.random_duration_s, bpm_range=tuple(cfg.random_bpm_range),
                          min_gap_s=cfg.min_gap_s, pads=pads, velocity_range=tuple(cfg.random_velocity_range),
                          grid=tuple(cfg.random_grid), off_grid_prob=cfg.random_off_grid_prob,
+                         sustain_prob=cfg.random_sustain_prob,
                          name=f"validation_{i}") for i in range(int(n))]  # fmt: skip
 
 

@@ -44,6 +44,8 @@ random_bpm_range: [60.0, 140.0]   # training scores: tempo range [bpm]
 random_velocity_range: [40, 127]  # training scores: MIDI velocity range
 random_grid: [1, 2, 3, 4]    # training scores: subdivisions per beat to choose from (3 = triplets)
 random_off_grid_prob: 0.15   # training scores: probability that an onset is moved off the grid
+random_sustain_prob: 0.0     # training scores: probability that one pattern (alternation, doubles, runs of 3-4) is
+                             # held for the whole score without rests
 random_pads: null            # training scores: pads to use (null = every kit pad)
 subrewards:                  # neural runs: sub-reward -> {pad reward term: weight}; each term's weights add up to 1
   snare: {promp_snare: 1.0, hit_snare: 1.0, wrong_snare: 1.0, vaj: 0.5}   # play the snare's notes (half the vaj)

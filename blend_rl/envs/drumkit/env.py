@@ -123,6 +123,7 @@ class DrumKitConfig:
     random_velocity_range: tuple[int, int] = (40, 127)  # random scores: MIDI velocity range
     random_grid: tuple[int, ...] = (1, 2, 3, 4)  # random scores: subdivisions per beat
     random_off_grid_prob: float = 0.15  # random scores: probability of an off-grid onset
+    random_sustain_prob: float = 0.0  # random scores: probability of one pattern held for the whole score
     random_pads: Any = None  # random scores: pads to use; None -> all kit pads
     reward_weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_REWARD_WEIGHTS))  # term weights
     vaj_alpha: float = 1.0e9  # Eq. 6.2's alpha: vaj = -(vel^2 + acc^2 + jerk^2) / alpha
@@ -461,6 +462,7 @@ class DrumKitEnv(gym.Env):
             velocity_range=tuple(cfg.random_velocity_range),
             grid=tuple(cfg.random_grid),
             off_grid_prob=cfg.random_off_grid_prob,
+            sustain_prob=cfg.random_sustain_prob,
         )
 
     def _set_score(self, score: Score) -> None:

@@ -530,6 +530,7 @@ def random_score(
     velocity_range: tuple[int, int] = (40, 127),
     grid: Sequence[int] = (1, 2, 3, 4),
     off_grid_prob: float = 0.15,
+    sustain_prob: float = 0.0,
     name: str | None = None,
 ) -> Score:
     """A random training score with onsets in ``[0, duration_s)``, all gaps >= ``min_gap_s``.
@@ -544,7 +545,10 @@ def random_score(
     * an accent scheme: none, accents on the beat, or random accents, over a base velocity,
 
     and each onset is moved off the grid (by up to half a slot) with probability ``off_grid_prob``, so the
-    policy sees both metrical and free timing. Onsets that would land closer than ``min_gap_s`` to the
+    policy sees both metrical and free timing. With probability ``sustain_prob`` the score is instead one pattern
+    held from start to end without rests (every slot played, one subdivision, one accent scheme, and a sticking of
+    groups of 1-4 notes per pad: alternations, doubles, one-drum runs), the long, dense figures that phrases of
+    1-4 beats rarely produce. Onsets that would land closer than ``min_gap_s`` to the
     previous one are dropped, which is what guarantees the gap. Draws only from ``rng``, so a seed fixes
     the score. The default ``name`` records the tempo (``"random_<bpm>bpm"``).
     """
@@ -564,6 +568,8 @@ def random_score(
         raise ScoreError(f"grid must be positive subdivisions per beat, got {grid!r}")
     if not 0.0 <= off_grid_prob <= 1.0:
         raise ScoreError(f"off_grid_prob must be in [0, 1], got {off_grid_prob!r}")
+    if not 0.0 <= sustain_prob <= 1.0:
+        raise ScoreError(f"sustain_prob must be in [0, 1], got {sustain_prob!r}")
     if duration <= 0.0:
         raise ScoreError(f"duration_s must be > 0, got {duration_s!r}")
 
@@ -573,35 +579,49 @@ def random_score(
     v_mid = (v_lo + v_hi) // 2
     kinds = ("run", "alternate", "doubles", "random") if len(pads) > 1 else ("run",)
 
+    # Drawn only when enabled, so that sustain_prob=0 keeps every seed's score as it was.
+    sustained = sustain_prob > 0.0 and rng.random() < sustain_prob
+    held: dict | None = None  # a sustained score's phrase parameters, drawn once
     notes: list[Note] = []
     prev: float | None = None  # last accepted onset
     beat_pos = 0.0  # start of the current phrase, in beats
     total_beats = duration / beat_s
+    played = 0
     while beat_pos < total_beats:
         # Rests give the policy silence to wait through (and only after something was played, so scores
         # do not routinely open with long silences).
-        if notes and rng.random() < 0.2:
+        if not sustained and notes and rng.random() < 0.2:
             beat_pos += float(rng.integers(1, 3))
             continue
         phrase_beats = int(rng.choice((1, 2, 4)))
-        if feasible:
-            sub = int(rng.choice(feasible))
-            step_beats = 1.0 / sub
+        if held is not None:
+            sub, step_beats, density, kind, group, first, second, accent, base = held["params"]
+            phrase_beats = max(phrase_beats, int(math.ceil(step_beats)))
         else:
-            # Even quarters are too fast: play every k-th beat, the slowest grid that keeps the gap.
-            sub = 1
-            k = math.ceil((min_gap - GAP_TOLERANCE_S) / beat_s)
-            step_beats = float(k)
-            phrase_beats = max(phrase_beats, k)
+            if feasible:
+                sub = int(rng.choice(feasible))
+                step_beats = 1.0 / sub
+            else:
+                # Even quarters are too fast: play every k-th beat, the slowest grid that keeps the gap.
+                sub = 1
+                k = math.ceil((min_gap - GAP_TOLERANCE_S) / beat_s)
+                step_beats = float(k)
+                phrase_beats = max(phrase_beats, k)
+            density = float(rng.uniform(0.5, 1.0))
+            kind = kinds[int(rng.integers(len(kinds)))]
+            first = int(rng.integers(len(pads)))
+            second = (first + int(rng.integers(1, len(pads)))) % len(pads) if len(pads) > 1 else first
+            accent = ("none", "downbeat", "random")[int(rng.integers(3))]
+            # With accents, keep the unaccented base in the lower half so the accents stand out.
+            base = int(rng.integers(v_lo, (v_mid if accent != "none" else v_hi) + 1))
+            group = 1
+            if sustained:
+                density = 1.0
+                kind, group = ("groups", int(rng.integers(1, 5))) if len(pads) > 1 else ("run", 1)
+                held = {"params": (sub, step_beats, density, kind, group, first, second, accent, base)}
+            else:
+                played = 0
         n_slots = max(1, round(phrase_beats / step_beats))
-        density = float(rng.uniform(0.5, 1.0))
-        kind = kinds[int(rng.integers(len(kinds)))]
-        first = int(rng.integers(len(pads)))
-        second = (first + int(rng.integers(1, len(pads)))) % len(pads) if len(pads) > 1 else first
-        accent = ("none", "downbeat", "random")[int(rng.integers(3))]
-        # With accents, keep the unaccented base in the lower half so the accents stand out.
-        base = int(rng.integers(v_lo, (v_mid if accent != "none" else v_hi) + 1))
-        played = 0
         for j in range(n_slots):
             if rng.random() > density:
                 continue
@@ -625,6 +645,8 @@ def random_score(
                 pad = (pads[first], pads[second])[played % 2]
             elif kind == "doubles":
                 pad = (pads[first], pads[second])[(played // 2) % 2]
+            elif kind == "groups":  # sustained scores: groups of `group` notes per pad, 1 = alternation
+                pad = (pads[first], pads[second])[(played // group) % 2]
             else:
                 pad = pads[int(rng.integers(len(pads)))]
             on_beat = sub == 1 or j % sub == 0
