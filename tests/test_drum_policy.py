@@ -22,7 +22,8 @@ REPO = Path(__file__).resolve().parents[1]
 SKILLS = str(REPO / "data" / "drum" / "skills.pt")
 # A few hundred frames: enough to exercise every part (updates, evaluation, video, policy.pt), not to learn.
 TINY = ["algo.frames=300", "algo.init_random_frames=100", "algo.eval_every=300", "algo.eval_episodes=1",
-        "algo.batch_size=32", "algo.pretrain_updates=20", "env.random_duration_s=2.0", "progress=false"]
+        "algo.batch_size=32", "algo.pretrain_updates=20", "algo.demo_limit=8", "env.random_duration_s=2.0",
+        "progress=false"]
 DEMOS = REPO / "data" / "drum" / "planner_demos.npz"
 register_configs()
 
@@ -145,7 +146,8 @@ def test_shipped_planner_demos_replay_to_the_planners_performance():
 
     options = drumkit_options(compose_config(["experiment=drum_sac"]).env)
     demos = load_demos(DEMOS, options)
-    assert len(demos["scores"]) >= 16 and min(demos["meta"]["planner"]["f1"]) >= 0.9
+    f1 = demos["meta"]["planner"]["f1"]
+    assert len(demos["scores"]) >= 16 and np.mean(f1) >= 0.97 and min(f1) >= 0.85
     env = make_drum_env(options)
     pads = env.pad_names
     for notes, actions in list(zip(demos["scores"], demos["actions"], strict=True))[:2]:
@@ -202,6 +204,17 @@ def test_demo_share_of_the_batch():
     with pytest.raises(ValueError, match="demo_ratio=1.0 must be in"):
         online_batch_size(compose_config(["experiment=drum_sac", "algo.demo_ratio=1.0"]).algo)
 
+
+
+def test_demo_limit_takes_the_first_demonstrations():
+    from blend_rl.drum.planner_demos import load_demos
+    from blend_rl.neural.demos import demo_buffer
+
+    rb = demo_buffer(compose_config(["experiment=drum_sac", "algo.demo_limit=2"]))
+    steps = [len(a) for a in load_demos(DEMOS)["actions"][:2]]
+    assert len(rb) == sum(steps)  # every step of the first two performances, nothing else
+    with pytest.raises(ValueError, match="demo_limit=0"):
+        demo_buffer(compose_config(["experiment=drum_sac", "algo.demo_limit=0"]))
 
 def test_drum_sac_logs_validation_figures_and_video(policy_run):
     metrics = json.loads((policy_run / "metrics.json").read_text())

@@ -74,6 +74,7 @@ class OffPolicyConfig:
     eval_episodes: int = 5
     log_every: int = 1_000
     demos: Optional[str] = None
+    demo_limit: Optional[int] = None
     demo_ratio: float = 0.25
     pretrain_updates: int = 0
     bc_weight: float = 0.0

@@ -83,8 +83,12 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
     except DemoError as exc:
         raise ValueError(str(exc)) from exc
     pads = demos["meta"]["pads"]
+    limit = cfg.algo.get("demo_limit")
+    if limit is not None and int(limit) < 1:
+        raise ValueError(f"algo.demo_limit={limit}: use a positive number of demonstrations, or null for all")
+    pairs = list(zip(demos["scores"], demos["actions"], strict=True))[: None if limit is None else int(limit)]
     rows = []
-    for i, (score, actions) in enumerate(zip(demos["scores"], demos["actions"], strict=True)):
+    for i, (score, actions) in enumerate(pairs):
         notes = [[float(t), pads[int(p)], int(v)] for t, p, v in score]
         env = make_env(cfg.env, seed=int(cfg.seed) + 50_000 + i, transforms=transforms, options={"score": notes})
         try:

@@ -30,6 +30,7 @@ eval_every: 10000            # frames between deterministic evaluations on the s
 eval_episodes: 5             # episodes per evaluation (mean return is logged)
 log_every: 1000              # frames between train/ and time/ scalars (losses averaged over the interval)
 demos: null                  # demonstration file replayed into a second buffer (drum kit: python -m blend_rl.drum.planner_demos)
+demo_limit: null             # use only the first N demonstrations of the file (quick runs, tests); null = all
 demo_ratio: 0.25             # share of every batch drawn from the demonstrations (when demos is set)
 pretrain_updates: 0          # updates on demonstrations before the first frame: critic loss + behaviour cloning (SAC)
 bc_weight: 0.0               # online: + bc_weight * behaviour-cloning loss on the demonstration rows of every batch

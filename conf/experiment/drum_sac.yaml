@@ -23,16 +23,22 @@ env:
   recent_note: true          # also see the note just played (its follow-through is then Markov)
   reward_weights: {promp: 1.0e-3, vaj: 1.0e-3, hit: 10.0, wrong: 10.0}  # log-densities span -1e4..+20 per step:
                              # scaled so that rest costs ~-0.3 per step and a clean stroke earns 10 per credited note
+  random_sustain_prob: 0.3   # 30 % of training (and validation) scores hold one dense pattern end to end: phrases
+                             # alone left long alternations and runs rare (held-out F1 0.05 on them, measured)
 algo:
-  frames: 180000             # env frames of the run (~4 s of music per 200 frames at 50 Hz): ~55 min on one core
+  frames: 100000             # env frames of the run (~4 s of music per 200 frames at 50 Hz): ~35 min on one core
   alpha: 0.01                # fixed temperature: on this reward scale (rest ~-0.3 per step) entropy must not
                              # dominate; a learned one chasing -dim(A) nats drove the arm into noise (measured)
   init_random_frames: 0      # no uniform random actions: the pre-trained actor explores from the start
-  demos: data/drum/planner_demos.npz  # trajectory-optimiser performances of 32 random scores (python -m
-                             # blend_rl.drum.planner_demos); null = learn from scratch (RESULTS.md: far slower)
+  demos: data/drum/planner_demos.npz  # trajectory-optimiser performances of 192 random scores, 64 of them
+                             # sustained patterns (python -m blend_rl.drum.planner_demos; data/drum/README.md);
+                             # null = learn from scratch (RESULTS.md: far slower)
   demo_ratio: 0.25           # a quarter of every batch from the demonstrations
-  pretrain_updates: 20000    # critic loss + behaviour cloning on the demonstrations before the first frame
-                             # (behaviour cloning alone: validation F1 0.30 / 0.60 / 0.61 after 5k / 10k / 15k)
-  bc_weight: 0.1             # keep behaviour cloning on the demonstration rows online (loss_bc)
+  pretrain_updates: 80000    # critic loss + behaviour cloning on the demonstrations before the first frame
+                             # (128 demos: validation F1 0.72 / 0.83 / 0.90 after 20k / 30k / 80k; ~15 min)
+  bc_weight: 1.0             # keep behaviour cloning on the demonstration rows online (loss_bc)
+  critic_layer_norm: true    # without it the critic, pre-trained on demonstrations only, over-estimated the actor's
+                             # first moves and online learning collapsed (F1 0.9 -> 0.2 after 10k frames; measured)
   eval_every: 10000          # frames between evaluations on the validation scores
-  eval_episodes: 4           # validation scores played per evaluation (fixed set, see blend_rl/drum/policy.py)
+  eval_episodes: 8           # validation scores played per evaluation (fixed set, see blend_rl/drum/policy.py;
+                             # 4 moved by ~0.1 F1 between evaluations, and policy_best.pt is chosen on them)
