@@ -1,6 +1,7 @@
 """A learned drumming policy on held-out scores, side by side with the trajectory optimiser (its peer).
 
-    python bench/drum_policy.py [--run <policy run folder>] [--policy final|best] [--no-planner] [--out results.json]
+    python bench/drum_policy.py [--run <policy run folder>] [--policy final|best] [--plays 3] [--no-planner]
+                                [--out results.json]
 
 Plays every score of ``data/drum/test_scores/`` (off-grid timing, one-drum runs, alternating triplets, accents,
 slow and fast tempi; written by ``data/drum/make_test_scores.py``, never seen in training or validation) and the
@@ -40,6 +41,7 @@ def main(argv=None) -> int:
     p.add_argument("--run", default=None, help="policy run folder (default: the shipped policy)")
     p.add_argument("--policy", choices=("final", "best"), default="final",
                    help="the run's final policy.pt or policy_best.pt (best validation F1 during training)")
+    p.add_argument("--plays", type=int, default=3, help="performances per score from seeded start postures")
     p.add_argument("--no-planner", action="store_true", help="skip the trajectory-optimiser peer")
     p.add_argument("--out", default=None, help="also write the figures as JSON")
     args = p.parse_args(argv)
@@ -65,18 +67,26 @@ def main(argv=None) -> int:
         planner = (DrumSetup({**options, "action_mode": "delta"}),
                    TrajOptSettings.from_mapping(OmegaConf.to_container(tcfg.algo, resolve=True)))
     rows = []
-    print(f"policy: {run} {args.policy} ({policy.frames} training frames)")
-    print(f"{'score':<30}{'notes':>6}{'F1':>7}{'|dt| ms':>9}{'dt ms':>7}{'vel err':>9}{'s':>7}"
+    print(f"policy: {run} {args.policy} ({policy.frames} training frames), {max(1, args.plays)} plays per score")
+    print(f"{'score':<30}{'notes':>6}{'F1':>7}{'min F1':>8}{'|dt| ms':>9}{'dt ms':>7}{'vel err':>9}{'s':>7}"
           + (f"{'plan F1':>9}{'plan ms':>9}{'plan s':>8}" if planner else ""))
     for f in files:
         score = load_score(f, note_map=options.get("note_map"), kit_pads=env.pad_names, min_gap_s=options["min_gap_s"])
-        t0 = time.perf_counter()
-        perf = play_policy(env, policy, score)
-        secs = time.perf_counter() - t0
-        ev = evaluate_performance(score, perf.hits, pads=env.pad_names)
-        row = {"score": f.stem, "notes": len(score.notes), "f1": ev["f1"], "timing_ms": ev["timing_mean_abs_ms"],
-               "timing_signed_ms": ev["timing_signed_mean_ms"], "velocity_error": ev["velocity_error"],
-               "seconds": secs}
+        evs, secs = [], 0.0
+        for seed in range(max(1, args.plays)):
+            env.reset(seed=seed)  # seeds the start-posture noise of the performance's own reset
+            t0 = time.perf_counter()
+            perf = play_policy(env, policy, score)
+            secs += (time.perf_counter() - t0) / max(1, args.plays)
+            evs.append(evaluate_performance(score, perf.hits, pads=env.pad_names))
+
+        def avg(key, evs=evs):
+            vals = [e[key] for e in evs if e[key] is not None]
+            return float(np.mean(vals)) if vals else None
+
+        row = {"score": f.stem, "notes": len(score.notes), "f1": avg("f1"), "f1_min": min(e["f1"] for e in evs),
+               "timing_ms": avg("timing_mean_abs_ms"), "timing_signed_ms": avg("timing_signed_mean_ms"),
+               "velocity_error": avg("velocity_error"), "seconds": secs}
         if planner:
             t0 = time.perf_counter()
             res = optimise_score(planner[0], score, planner[1])
@@ -88,7 +98,7 @@ def main(argv=None) -> int:
         def ms(v):
             return "n/a" if v is None else f"{v:.1f}"
 
-        line = (f"{f.stem:<30}{row['notes']:>6}{row['f1']:>7.3f}{ms(row['timing_ms']):>9}"
+        line = (f"{f.stem:<30}{row['notes']:>6}{row['f1']:>7.3f}{row['f1_min']:>8.3f}{ms(row['timing_ms']):>9}"
                 f"{ms(row['timing_signed_ms']):>7}{ms(row['velocity_error']):>9}{secs:>7.1f}")
         if planner:
             line += f"{row['planner_f1']:>9.3f}{ms(row['planner_timing_ms']):>9}{row['planner_seconds']:>8.1f}"
