@@ -24,9 +24,9 @@ env:
   reward_weights: {promp: 1.0e-3, vaj: 1.0e-3, hit: 10.0, wrong: 10.0}  # log-densities span -1e4..+20 per step:
                              # scaled so that rest costs ~-0.3 per step and a clean stroke earns 10 per credited note
   random_sustain_prob: 0.3   # 30 % of training (and validation) scores hold one dense pattern end to end: phrases
-                             # alone left long alternations and runs rare (held-out F1 0.05 on them, measured)
+                             # alone left long alternations rare (held-out alternating triplets F1 0.70 -> 0.96)
 algo:
-  frames: 100000             # env frames of the run (~4 s of music per 200 frames at 50 Hz): ~35 min on one core
+  frames: 100000             # env frames of the run (~4 s of music per 200 frames at 50 Hz): ~30 min at 55 f/s
   alpha: 0.01                # fixed temperature: on this reward scale (rest ~-0.3 per step) entropy must not
                              # dominate; a learned one chasing -dim(A) nats drove the arm into noise (measured)
   init_random_frames: 0      # no uniform random actions: the pre-trained actor explores from the start

@@ -52,6 +52,7 @@ env:
   - 3
   - 4
   random_off_grid_prob: 0.15
+  random_sustain_prob: 0.3
   random_pads: null
   subrewards:
     snare:
@@ -71,7 +72,7 @@ algo:
   name: sac
   alpha: 0.01
   gamma: 0.99
-  frames: 180000
+  frames: 100000
   init_random_frames: 0
   batch_size: 256
   buffer_size: 1000000
@@ -85,16 +86,17 @@ algo:
   grad_clip: null
   prioritized: false
   eval_every: 10000
-  eval_episodes: 4
+  eval_episodes: 8
   log_every: 1000
   demos: data/drum/planner_demos.npz
   demo_ratio: 0.25
-  pretrain_updates: 20000
-  bc_weight: 0.1
+  pretrain_updates: 80000
+  bc_weight: 1.0
   learn_alpha: false
   target_entropy: null
   min_alpha: null
   num_qvalue_nets: 2
+  critic_layer_norm: true
   actor_lr: 0.0003
   critic_lr: 0.0003
   alpha_lr: 0.0003
@@ -113,10 +115,14 @@ experiment_name: neural
 seed: 0
 device: cpu
 threads: 1
-progress: false
+progress: true
 collector:
   num_workers: 1
   frames_per_batch: 50
+  backend: local
+  launcher: mp
+  tcp_port: null
+  slurm: {}
 checkpoint:
   every: 10000
   keep: 3
