@@ -45,6 +45,7 @@ def main(argv=None) -> int:
     p.add_argument("--no-planner", action="store_true", help="skip the trajectory-optimiser peer")
     p.add_argument("--out", default=None, help="also write the figures as JSON")
     args = p.parse_args(argv)
+    plays = max(1, args.plays)
 
     run = Path(args.run) if args.run else shipped_policy_dir()
     train_cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
@@ -67,17 +68,17 @@ def main(argv=None) -> int:
         planner = (DrumSetup({**options, "action_mode": "delta"}),
                    TrajOptSettings.from_mapping(OmegaConf.to_container(tcfg.algo, resolve=True)))
     rows = []
-    print(f"policy: {run} {args.policy} ({policy.frames} training frames), {max(1, args.plays)} plays per score")
+    print(f"policy: {run} {args.policy} ({policy.frames} training frames), {plays} plays per score")
     print(f"{'score':<30}{'notes':>6}{'F1':>7}{'min F1':>8}{'|dt| ms':>9}{'dt ms':>7}{'vel err':>9}{'s':>7}"
           + (f"{'plan F1':>9}{'plan ms':>9}{'plan s':>8}" if planner else ""))
     for f in files:
         score = load_score(f, note_map=options.get("note_map"), kit_pads=env.pad_names, min_gap_s=options["min_gap_s"])
         evs, secs = [], 0.0
-        for seed in range(max(1, args.plays)):
+        for seed in range(plays):
             env.reset(seed=seed)  # seeds the start-posture noise of the performance's own reset
             t0 = time.perf_counter()
             perf = play_policy(env, policy, score)
-            secs += (time.perf_counter() - t0) / max(1, args.plays)
+            secs += (time.perf_counter() - t0) / plays
             evs.append(evaluate_performance(score, perf.hits, pads=env.pad_names))
 
         def avg(key, evs=evs):

@@ -24,7 +24,7 @@ import torch
 
 from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance
 from blend_rl.drum.trajopt import Performance, play_episode, resolve_path
-from blend_rl.envs.drumkit.score import Score, random_score
+from blend_rl.envs.drumkit.score import Score
 
 __all__ = ["DRUM_FIGURES", "VALIDATION_SEED", "DrumEvaluator", "evaluate_policy_run", "make_drum_env",
            "play_policy", "record_policy_video", "shipped_policy_dir", "validation_scores"]
@@ -56,14 +56,8 @@ def make_drum_env(env_options: Mapping[str, Any], render: bool = False):
 
 def validation_scores(env, n: int, seed: int = VALIDATION_SEED) -> list[Score]:
     """``n`` scores from the env's training-score generator and limits, drawn from ``seed`` (not the env's stream)."""
-    cfg = env.config
     rng = np.random.default_rng(seed)
-    pads = tuple(cfg.random_pads) if cfg.random_pads is not None else env.pad_names
-    return [random_score(rng, duration_s=cfg.random_duration_s, bpm_range=tuple(cfg.random_bpm_range),
-                         min_gap_s=cfg.min_gap_s, pads=pads, velocity_range=tuple(cfg.random_velocity_range),
-                         grid=tuple(cfg.random_grid), off_grid_prob=cfg.random_off_grid_prob,
-                         sustain_prob=cfg.random_sustain_prob,
-                         name=f"validation_{i}") for i in range(int(n))]  # fmt: skip
+    return [env.random_training_score(rng, name=f"validation_{i}") for i in range(int(n))]
 
 
 class _Actor:

@@ -17,7 +17,14 @@ from __future__ import annotations
 
 from omegaconf import ListConfig
 
-from blend_rl.shaping.transform import SHAPING_MODES, DiscreteSoftQValue, FusedSACPotential, SACSoftValue, ValueShaping
+from blend_rl.shaping.transform import (
+    SHAPING_MODES,
+    DiscreteSoftQValue,
+    FusedSACPotential,
+    SACSoftValue,
+    ValueShaping,
+    fixed_noise,
+)
 
 WHERE = ("env", "replay")
 
@@ -43,28 +50,28 @@ def soft_value_of(policy, n_samples: int):
 def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None:
     """One batched pass for ``sum_i c_i V_i`` when every policy is SAC with one network architecture, else None.
 
-    Uses the same fixed noise as :func:`soft_value_of` (``SACSoftValue``'s seed 0), so the numbers are the same.
+    Uses the same fixed noise as :func:`soft_value_of` (:func:`~blend_rl.shaping.transform.fixed_noise`, seed 0), so
+    the numbers are the same.
     """
     if not policies or any(p.discrete for p in policies):
         return None
     first = policies[0]
 
+    def layers(modules):
+        return tuple((type(m), tuple(m.weight.shape)) if hasattr(m, "weight") else type(m) for m in modules)
+
     def arch(p):
-        return (p.signature["observation_dim"], p.signature["action_dim"], tuple(p.signature["action_low"]),
-                tuple(p.signature["action_high"]), len(p.q_nets),
-                tuple((type(m), tuple(m.weight.shape)) if hasattr(m, "weight") else type(m)
-                      for m in p.actor.module[0].module[0]),
-                tuple((type(m), tuple(m.weight.shape)) if hasattr(m, "weight") else type(m)
-                      for q in p.q_nets for m in q.mlp))
+        sig = p.signature
+        return (sig["observation_dim"], sig["action_dim"], tuple(sig["action_low"]), tuple(sig["action_high"]),
+                len(p.q_nets), layers(p.actor.module[0].module[0]), layers(m for q in p.q_nets for m in q.mlp))
 
     if any(arch(p) != arch(first) or p.device != first.device for p in policies):
         return None
     actor_seq = first.actor.module[0].module  # Sequential(MLP obs -> 2 * action_dim, NormalParamExtractor)
     dist_kwargs = dict(first.actor.module[-1].distribution_kwargs)
-    reference = SACSoftValue(first._dist, first.q, first.alpha, n_samples, first.signature["action_dim"])
     return FusedSACPotential([p.actor.module[0].module[0] for p in policies], actor_seq[1],
                              [[q.mlp for q in p.q_nets] for p in policies], [p.alpha for p in policies], coefs,
-                             dist_kwargs, reference.eps.to(first.device))
+                             dist_kwargs, fixed_noise(n_samples, first.signature["action_dim"]).to(first.device))
 
 
 def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):

@@ -74,6 +74,11 @@ class DiscreteSoftQValue:
         return logp.gather(-1, index[..., None])[..., 0]
 
 
+def fixed_noise(n_samples: int, action_dim: int, seed: int = 0) -> Tensor:
+    """The base noise ``(K, action_dim)`` behind a SAC soft value: the same for every state and every call."""
+    return torch.randn(n_samples, action_dim, generator=torch.Generator().manual_seed(seed))
+
+
 def _fixed_noise_actions(dist, eps: Tensor) -> tuple[Tensor, Tensor]:
     """Actions ``(K, ..., d)`` and their log-probabilities ``(K, ...)`` from base noise ``eps`` ``(K, d)``.
 
@@ -111,8 +116,7 @@ class SACSoftValue:
         if n_samples < 1:
             raise ValueError(f"SACSoftValue needs n_samples >= 1 (got {n_samples})")
         self.dist_fn, self.q_fn, self.alpha = dist_fn, q_fn, float(alpha)
-        g = torch.Generator().manual_seed(seed)
-        self.eps = torch.randn(n_samples, action_dim, generator=g)
+        self.eps = fixed_noise(n_samples, action_dim, seed)
 
     def value(self, obs):
         dist = self.dist_fn(obs)

@@ -450,11 +450,13 @@ class DrumKitEnv(gym.Env):
             drop_unknown=cfg.drop_unknown,
         )
 
-    def _random_score(self) -> Score:
+    def random_training_score(self, rng: np.random.Generator | None = None, name: str | None = None) -> Score:
+        """A score from this env's training-score generator and limits (``random_*`` options), drawn from ``rng``
+        (default: the env's own stream, as every episode without a fixed score does)."""
         cfg = self.config
         pads = tuple(cfg.random_pads) if cfg.random_pads is not None else self.pad_names
         return random_score(
-            self.np_random,
+            self.np_random if rng is None else rng,
             duration_s=cfg.random_duration_s,
             bpm_range=tuple(cfg.random_bpm_range),
             min_gap_s=cfg.min_gap_s,
@@ -463,6 +465,7 @@ class DrumKitEnv(gym.Env):
             grid=tuple(cfg.random_grid),
             off_grid_prob=cfg.random_off_grid_prob,
             sustain_prob=cfg.random_sustain_prob,
+            name=name,
         )
 
     def _set_score(self, score: Score) -> None:
@@ -530,7 +533,7 @@ class DrumKitEnv(gym.Env):
         elif self._fixed is not None:
             score = self._fixed
         else:
-            score = self._random_score()
+            score = self.random_training_score()
         self._set_score(score)
 
         m, d = self.model, self.data
