@@ -153,3 +153,32 @@ def test_taxi_blend_neural_runs_every_mode_and_resumes(tmp_path):
     again = run(make_cfg(tiny + [f"resume={tmp_path}"]), run_dir=tmp_path / "ignored")
     assert again["modes"] == metrics["modes"]
     assert (tmp_path / "modes" / "value" / "metrics.json").stat().st_mtime_ns == stamp
+
+
+def test_blend_seeds_can_share_subpolicies_and_skip_them_for_none(tmp_path):
+    tiny = ["experiment=taxi_blend_neural", "algo.hidden=[16]", "algo.batch_size=16", "algo.frames=80",
+            "algo.subpolicy_frames=60", "algo.init_random_frames=40", "algo.eval_every=40", "algo.eval_episodes=1",
+            "algo.log_every=40", "env.time_limit=30", "checkpoint.every=40", "collector.frames_per_batch=20",
+            "progress=false"]
+    first = run(make_cfg(tiny + ["shaping.modes=[value_corrected]"]), run_dir=tmp_path / "s0")
+    sub = json.loads((tmp_path / "s0" / "subpolicies" / "task" / "metrics.json").read_text())
+    assert sub["frames"] == 60 and first["subpolicies"]["steps"] == 60
+    assert first["subpolicies"]["source"] == "trained"
+    # a run of the unshaped learner alone needs no sub-policies and trains none
+    alone = run(make_cfg(tiny + ["seed=1", "shaping.modes=[none]"]), run_dir=tmp_path / "s1")
+    assert not (tmp_path / "s1" / "subpolicies").exists() and list(alone["modes"]) == ["none"]
+    # another seed reuses the first run's sub-policies (and, resumed, its own finished none run)
+    stamp = (tmp_path / "s1" / "modes" / "none" / "metrics.json").stat().st_mtime_ns
+    shared = run(make_cfg(tiny + ["seed=1", "shaping.modes=[none,value,value_corrected]",
+                                  f"shaping.subpolicies={tmp_path / 's0'}", f"resume={tmp_path / 's1'}"]),
+                 run_dir=tmp_path / "ignored")
+    assert list(shared["modes"]) == ["none", "value", "value_corrected"]
+    assert not (tmp_path / "s1" / "subpolicies").exists()
+    assert shared["subpolicies"]["source"].startswith("reused from") and shared["subpolicies"]["steps"] == 60
+    assert shared["subpolicies"]["runs"]["zero"] == str(tmp_path / "s0" / "subpolicies" / "zero")
+    assert (tmp_path / "s1" / "modes" / "none" / "metrics.json").stat().st_mtime_ns == stamp
+    assert json.loads((tmp_path / "s1" / "modes" / "value" / "metrics.json").read_text())["status"] == "completed"
+    # a folder without finished sub-policies is named, with the command that produces it
+    with pytest.raises(BlendError, match=r"holds no finished sub-policy run .*python train.py experiment="):
+        run(make_cfg(tiny + ["seed=2", "shaping.modes=[value]", f"shaping.subpolicies={tmp_path / 's1'}"]),
+            run_dir=tmp_path / "s2")

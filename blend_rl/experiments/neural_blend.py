@@ -48,6 +48,24 @@ def _child(cfg: DictConfig, folder: Path, **changes) -> dict:
     return run_neural(sub, folder)
 
 
+def _finished_subpolicy(folder: Path, cfg: DictConfig) -> dict:
+    """The ``metrics.json`` of a finished sub-policy run that ``shaping.subpolicies=<blend run>`` reuses."""
+    metrics_file = folder / "metrics.json"
+    done = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+    if done.get("status") != "completed":
+        raise ValueError(
+            f"{folder} holds no finished sub-policy run (shaping.subpolicies={cfg.shaping.subpolicies}); produce "
+            f"it with: python train.py experiment=<this experiment> seed=<s> hydra.run.dir={folder.parent.parent} "
+            f"(or leave shaping.subpolicies null to train the sub-policies in this run)")
+    return done
+
+
+def _subpolicy_frames(subs: dict, default: int) -> int:
+    """Frames each sub-policy was trained for (from their own metrics; ``default`` when none was trained)."""
+    frames = {int(m.get("frames", default)) for m in subs.values()}
+    return frames.pop() if len(frames) == 1 else max(frames, default=default)
+
+
 def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     """Sub-policies, then every mode, for one seed; returns the combined ``metrics.json``."""
     run_dir = Path(cfg.resume) if cfg.get("resume") else Path(run_dir)
@@ -59,22 +77,34 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     names = list(cfg.env.subrewards or {})
     if any(m != "none" for m in modes) and not names:
         raise ValueError(f"env {cfg.env.name} defines no env.subrewards to train sub-policies on")
+    needs_subs = any(m != "none" for m in modes)
+    wanted = (names + (["zero"] if "value_corrected" in modes else [])) if needs_subs else []
+    sub_frames = int(cfg.algo.get("subpolicy_frames") or cfg.algo.frames)
+    source = cfg.shaping.get("subpolicies")
+    if source is not None and not isinstance(source, str):
+        raise ValueError(f"shaping.subpolicies={source!r}: a blend experiment takes one run folder of the same "
+                         f"experiment whose trained sub-policies it reuses (null = train them here)")
+    sub_root = Path(source) / "subpolicies" if source else run_dir / "subpolicies"
     subs = {}
-    for name in names + (["zero"] if "value_corrected" in modes else []):
-        subs[name] = _child(cfg, run_dir / "subpolicies" / name,
-                            **{"env.subreward": name, "shaping.modes": ["none"], "shaping.subpolicies": None})
-    sub_dirs = [str(run_dir / "subpolicies" / n) for n in names]
+    for name in wanted:
+        if source:
+            subs[name] = _finished_subpolicy(sub_root / name, cfg)
+        else:
+            subs[name] = _child(cfg, sub_root / name, **{"env.subreward": name, "shaping.modes": ["none"],
+                                                         "shaping.subpolicies": None, "algo.frames": sub_frames})
+    sub_dirs = [str(sub_root / n) for n in names]
     results = {}
     for mode in modes:
         changes = {"env.subreward": None, "shaping.modes": [mode], "shaping.subpolicies": sub_dirs}
         if mode == "value_corrected":
-            changes["shaping.zero_reward"] = str(run_dir / "subpolicies" / "zero")
+            changes["shaping.zero_reward"] = str(sub_root / "zero")
         results[mode] = _child(cfg, run_dir / "modes" / mode, **changes)
     metrics = {
         "algo": cfg.algo.name, "env": cfg.env.name, "seed": int(cfg.seed), "x_unit": "frames",
         "optimal_return": None, "budget": int(cfg.algo.frames),
-        "subpolicies": {"source": "trained", "algo": cfg.algo.name, "steps": int(cfg.algo.frames),
-                        "names": names, "runs": {n: str(run_dir / "subpolicies" / n) for n in subs}},
+        "subpolicies": {"source": f"reused from {source}" if source else "trained", "algo": cfg.algo.name,
+                        "steps": _subpolicy_frames(subs, sub_frames), "names": names,
+                        "runs": {n: str(sub_root / n) for n in subs}},
         "runs": {m: str(run_dir / "modes" / m) for m in modes},
         "modes": {m: r["modes"][m] for m, r in results.items()},
     }

@@ -10,6 +10,7 @@ target_entropy: null         # entropy target of the learned temperature; null =
 min_alpha: null              # floor of the learned temperature (null = none)
 gamma: 0.99                  # discount factor
 frames: 100000               # env frames (steps) of the whole run: the x-axis of every curve
+subpolicy_frames: null       # blend experiments: frames of each sub-policy (null = frames; reported, never counted)
 init_random_frames: 5000     # first frames drawn uniformly from the action space (no updates before them)
 batch_size: 256              # transitions per gradient update
 buffer_size: 1000000         # replay capacity in transitions (allocated up to min(buffer_size, frames))

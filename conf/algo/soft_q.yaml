@@ -8,6 +8,7 @@ alpha: 0.1                   # entropy temperature of the soft Bellman target al
 explore_temperature: null    # Boltzmann temperature of the behaviour policy; null = alpha (MaxEnt-consistent)
 gamma: 0.99                  # discount factor
 frames: 100000               # env frames (steps) of the whole run: the x-axis of every curve
+subpolicy_frames: null       # blend experiments: frames of each sub-policy (null = frames; reported, never counted)
 init_random_frames: 2000     # first frames drawn uniformly from the action space (no updates before them)
 batch_size: 128              # transitions per gradient update
 buffer_size: 100000          # replay capacity in transitions (allocated up to min(buffer_size, frames))
