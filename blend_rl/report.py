@@ -10,8 +10,9 @@ of each mode's steps-to-threshold to ``none``'s, the best blending mode, learnin
 
 Neural runs (``experiment=sac_gym``: ``optimal_return`` null, ``x_unit`` frames, one mode per run folder) are paired
 across folders by seed; their groups skip the optimum-based thresholds and policy maps, and list the sub-policies'
-own training frames (from ``.hydra/config.yaml`` ``shaping.subpolicies``) separately. Every group, Taxi included,
-also gets the threshold-free x to reach the final return of the same seed's ``none`` run, with its paired ratio.
+own training frames (from ``.hydra/config.yaml`` ``shaping.subpolicies``, or the ``subpolicies.runs`` of a blend
+experiment's ``metrics.json``) separately. Every group, Taxi included, also gets the threshold-free x to reach the
+final return of the same seed's ``none`` run, with its paired ratio.
 
 Statistics:
 
@@ -378,6 +379,9 @@ def _hydra_cwd(run_dir: Path):
         return None
 
 
+_SUBPOLICY_KEYS = ("shaping.modes", "shaping.subpolicies", "shaping.zero_reward")
+
+
 def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
     """Sub-policies' own training cost from the runs' ``.hydra/config.yaml`` (``shaping.subpolicies``).
 
@@ -387,6 +391,10 @@ def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
     lists, reasons = [], []
     for r in runs:
         if set(r["modes"]) <= {"none"}:  # learning from scratch uses no sub-policy
+            continue
+        nested = (r.get("subpolicies") or {}).get("runs")
+        if nested:  # a blend experiment's metrics.json names the sub-policy runs of all its modes
+            lists.append((r, list(nested.values())))
             continue
         cfg = r["config"]
         if cfg is None:
@@ -402,7 +410,7 @@ def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
     if not lists:
         return {"known": False, "reason": "; ".join(reasons) or "no run of this group uses sub-policies",
                 "folders": [], "total": None, "x_unit": None}
-    folders, seen = [], set()
+    folders, seen = [], {}
     for r, sub in lists:
         for p in sub:
             found = _resolve_run_folder(p, r, root)
@@ -410,9 +418,9 @@ def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
                 reasons.append(f"sub-policy folder `{p}` (from `{r['run_dir']}`) has no reachable metrics.json")
                 continue
             key = found.resolve()
-            if key in seen:
+            seen[key] = seen.get(key, 0) + 1
+            if seen[key] > 1:
                 continue
-            seen.add(key)
             try:
                 m = json.loads((found / "metrics.json").read_text())
                 budget = int(m["budget"])
@@ -423,7 +431,7 @@ def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
                             "x_unit": m.get("x_unit", "frames")})
     known = not reasons and bool(folders)
     units = sorted({f["x_unit"] for f in folders})
-    return {"known": known, "reason": "; ".join(reasons), "folders": folders,
+    return {"known": known, "reason": "; ".join(reasons), "folders": folders, "users": max(seen.values(), default=0),
             "total": sum(f["budget"] for f in folders) if known else None,
             "x_unit": units[0] if len(units) == 1 else "/".join(units) or None}
 
@@ -464,8 +472,10 @@ def _group(runs: list[dict], root: Path | None = None) -> dict:
         by_modes: dict[tuple, list] = {}
         for r in configs:
             by_modes.setdefault(tuple(sorted(r["modes"])), []).append(r)
+        # The sub-policy folders differ by nature (one set per seed, or one shared set): the sub-policy line says
+        # which, so they are no config difference.
         differ += sorted({k for rs in by_modes.values() if len(rs) > 1 for k in keys
-                          if k.startswith("shaping.") and k != "shaping.modes" and _differs(k, rs)})
+                          if k.startswith("shaping.") and k not in _SUBPOLICY_KEYS and _differs(k, rs)})
         if differ:
             notes.append("runs of this group differ in config key(s) " + ", ".join(f"`{k}`" for k in differ)
                          + " besides the seed: they are pooled as if they were seeds of one experiment.")
@@ -897,8 +907,11 @@ def _subpolicy_line(g: dict) -> str:
         return f"- sub-policies' own training {unit}: **unknown**{why}; not counted in the x axis or the ratios"
     sub_unit = cost["x_unit"] or unit
     parts = ", ".join(f"`{f['name']}` {f['budget']:,} (`{f['path']}`)" for f in cost["folders"])
-    return (f"- sub-policies' own training (from `.hydra/config.yaml` `shaping.subpolicies`): **{cost['total']:,} "
-            f"{sub_unit}** in all ({parts}); **not counted** in the x axis or the ratios, reported separately")
+    shared = (f"; shared: each folder serves up to {cost['users']} run folders of this group, so the seeds do not "
+              f"vary the sub-policies" if cost.get("users", 0) > 1 else "")
+    return (f"- sub-policies' own training (the sub-policy run folders the runs name): **{cost['total']:,} "
+            f"{sub_unit}** in all ({parts}){shared}; **not counted** in the x axis or the ratios, reported "
+            f"separately")
 
 
 def _drum_markdown(g: dict) -> list[str]:

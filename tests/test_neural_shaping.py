@@ -178,6 +178,12 @@ def test_blend_seeds_can_share_subpolicies_and_skip_them_for_none(tmp_path):
     assert shared["subpolicies"]["runs"]["zero"] == str(tmp_path / "s0" / "subpolicies" / "zero")
     assert (tmp_path / "s1" / "modes" / "none" / "metrics.json").stat().st_mtime_ns == stamp
     assert json.loads((tmp_path / "s1" / "modes" / "value" / "metrics.json").read_text())["status"] == "completed"
+    # the report counts the shared sub-policies once and does not take the shared folder for a config difference
+    from blend_rl.report import write_report
+
+    md = write_report(tmp_path).read_text()
+    assert "**180 frames** in all" in md and "serves up to 2 run folders" in md
+    assert "differ in config" not in md
     # a folder without finished sub-policies is named, with the command that produces it
     with pytest.raises(BlendError, match=r"holds no finished sub-policy run .*python train.py experiment="):
         run(make_cfg(tiny + ["seed=2", "shaping.modes=[value]", f"shaping.subpolicies={tmp_path / 's1'}"]),
