@@ -104,6 +104,22 @@ def test_value_corrected_and_log_policy():
         ValueShaping([sac_value(1)], gamma=0.9, mode="value_corrected")
 
 
+@pytest.mark.parametrize("high", [1.0, 2.0])
+def test_log_prob_of_squashed_actions_matches_the_distribution_on_any_box(high):
+    # Pusher's box is [-2, 2]: TorchRL's TanhNormal is tanh then an affine map, and actions beyond +-1 must be
+    # scored where they are (a clamp to +-1 before inverting the affine map would score them as +-1).
+    def actor(obs):
+        loc, scale = torch.tensor([[0.3, -0.5]]).expand(len(obs), 2), torch.tensor([[0.8, 0.4]]).expand(len(obs), 2)
+        return TanhNormal(loc, scale, low=-high * torch.ones(2), high=high * torch.ones(2))
+
+    value = SACSoftValue(actor, lambda o, a: a.sum(-1), alpha=0.2, n_samples=4, action_dim=2)
+    obs = torch.zeros(3, OBS)
+    action = torch.tensor([[0.9, -0.2], [-0.97, 0.5], [0.1, 0.95]]) * high
+    assert torch.allclose(value.log_prob(obs, action), actor(obs).log_prob(action), atol=1e-5)
+    edge = value.log_prob(obs, torch.full((3, 2), high))  # on the box's edge: finite, not nan / inf
+    assert torch.isfinite(edge).all()
+
+
 def test_subpolicies_are_frozen_and_not_in_state_dict():
     t = shaping()
     assert list(t.parameters()) == []

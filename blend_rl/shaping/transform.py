@@ -100,6 +100,15 @@ def _fixed_noise_actions(dist, eps: Tensor) -> tuple[Tensor, Tensor]:
     return y, logp
 
 
+def _flat_transforms(transforms):
+    """The transforms of a ``TransformedDistribution`` with every ``ComposeTransform`` opened into its parts."""
+    for t in transforms:
+        if isinstance(t, torch.distributions.ComposeTransform):
+            yield from _flat_transforms(t.parts)
+        else:
+            yield t
+
+
 class SACSoftValue:
     """Soft values of a SAC sub-policy.
 
@@ -129,12 +138,17 @@ class SACSoftValue:
     def log_prob(self, obs, action):
         dist = self.dist_fn(obs)
         if hasattr(dist, "transforms") and dist.transforms:
-            # log-prob of a squashed action: invert the squashing (clamped away from +-1 for stability)
-            x = action.clamp(-1 + 1e-6, 1 - 1e-6)
-            for t in reversed(dist.transforms):
+            # log-prob of a squashed action: invert the transforms one by one (TorchRL's TanhNormal over a box is
+            # tanh then an affine map), clamping the tanh's output just inside +-1 (tanh is open) before inverting
+            # it, so that actions on the box's edge stay finite whatever the box.
+            parts = list(_flat_transforms(dist.transforms))
+            x = action
+            for t in reversed(parts):
+                if isinstance(t, torch.distributions.TanhTransform):
+                    x = x.clamp(-1 + 1e-6, 1 - 1e-6)
                 x = t.inv(x)
             y, logp = x, dist.base_dist.log_prob(x)
-            for t in dist.transforms:
+            for t in parts:
                 y_next = t(y)
                 ladj = t.log_abs_det_jacobian(y, y_next)
                 logp = logp - (ladj.sum(-1) if ladj.dim() == logp.dim() + 1 else ladj)
