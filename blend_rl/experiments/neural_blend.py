@@ -30,14 +30,19 @@ log = logging.getLogger(__name__)
 POTENTIAL_MODES = ("value", "value_corrected", "log_policy")
 
 
+def _finished(folder: Path) -> dict | None:
+    """The ``metrics.json`` of the run in ``folder`` if that run completed, else None."""
+    metrics_file = folder / "metrics.json"
+    done = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+    return done if done.get("status") == "completed" else None
+
+
 def _child(cfg: DictConfig, folder: Path, **changes) -> dict:
     """Run (or reuse, or resume) one nested neural run in ``folder``."""
-    metrics_file = folder / "metrics.json"
-    if metrics_file.is_file():
-        done = json.loads(metrics_file.read_text())
-        if done.get("status") == "completed":
-            log.info("reusing the finished run %s", folder)
-            return done
+    done = _finished(folder)
+    if done is not None:
+        log.info("reusing the finished run %s", folder)
+        return done
     sub = cfg.copy()
     with open_dict(sub):
         sub.experiment_name = "neural"
@@ -50,20 +55,13 @@ def _child(cfg: DictConfig, folder: Path, **changes) -> dict:
 
 def _finished_subpolicy(folder: Path, cfg: DictConfig) -> dict:
     """The ``metrics.json`` of a finished sub-policy run that ``shaping.subpolicies=<blend run>`` reuses."""
-    metrics_file = folder / "metrics.json"
-    done = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
-    if done.get("status") != "completed":
+    done = _finished(folder)
+    if done is None:
         raise ValueError(
             f"{folder} holds no finished sub-policy run (shaping.subpolicies={cfg.shaping.subpolicies}); produce "
             f"it with: python train.py experiment=<this experiment> seed=<s> hydra.run.dir={folder.parent.parent} "
             f"(or leave shaping.subpolicies null to train the sub-policies in this run)")
     return done
-
-
-def _subpolicy_frames(subs: dict, default: int) -> int:
-    """Frames each sub-policy was trained for (from their own metrics; ``default`` when none was trained)."""
-    frames = {int(m.get("frames", default)) for m in subs.values()}
-    return frames.pop() if len(frames) == 1 else max(frames, default=default)
 
 
 def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
@@ -75,9 +73,9 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         raise ValueError(f"shaping.modes {unsupported} are not available for neural blending; use any of "
                          f"['none', 'value', 'value_corrected', 'log_policy', 'q_sum', 'gpi']")
     names = list(cfg.env.subrewards or {})
-    if any(m != "none" for m in modes) and not names:
-        raise ValueError(f"env {cfg.env.name} defines no env.subrewards to train sub-policies on")
     needs_subs = any(m != "none" for m in modes)
+    if needs_subs and not names:
+        raise ValueError(f"env {cfg.env.name} defines no env.subrewards to train sub-policies on")
     wanted = (names + (["zero"] if "value_corrected" in modes else [])) if needs_subs else []
     sub_frames = int(cfg.algo.get("subpolicy_frames") or cfg.algo.frames)
     source = cfg.shaping.get("subpolicies")
@@ -103,7 +101,9 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         "algo": cfg.algo.name, "env": cfg.env.name, "seed": int(cfg.seed), "x_unit": "frames",
         "optimal_return": None, "budget": int(cfg.algo.frames),
         "subpolicies": {"source": f"reused from {source}" if source else "trained", "algo": cfg.algo.name,
-                        "steps": _subpolicy_frames(subs, sub_frames), "names": names,
+                        # frames each sub-policy was trained for, from their own metrics when reused
+                        "steps": max((int(m.get("frames", sub_frames)) for m in subs.values()), default=sub_frames),
+                        "names": names,
                         "runs": {n: str(sub_root / n) for n in subs}},
         "runs": {m: str(run_dir / "modes" / m) for m in modes},
         "modes": {m: r["modes"][m] for m, r in results.items()},

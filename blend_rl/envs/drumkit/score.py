@@ -581,7 +581,7 @@ def random_score(
 
     # Drawn only when enabled, so that sustain_prob=0 keeps every seed's score as it was.
     sustained = sustain_prob > 0.0 and rng.random() < sustain_prob
-    held: dict | None = None  # a sustained score's phrase parameters, drawn once
+    held: tuple | None = None  # a sustained score's phrase parameters, drawn once
     notes: list[Note] = []
     prev: float | None = None  # last accepted onset
     beat_pos = 0.0  # start of the current phrase, in beats
@@ -595,7 +595,7 @@ def random_score(
             continue
         phrase_beats = int(rng.choice((1, 2, 4)))
         if held is not None:
-            sub, step_beats, density, kind, group, first, second, accent, base = held["params"]
+            sub, step_beats, density, kind, group, first, second, accent, base = held
             phrase_beats = max(phrase_beats, int(math.ceil(step_beats)))
         else:
             if feasible:
@@ -614,11 +614,11 @@ def random_score(
             accent = ("none", "downbeat", "random")[int(rng.integers(3))]
             # With accents, keep the unaccented base in the lower half so the accents stand out.
             base = int(rng.integers(v_lo, (v_mid if accent != "none" else v_hi) + 1))
-            group = 1
+            group = {"alternate": 1, "doubles": 2}.get(kind, 1)  # notes per pad before the sticking switches
             if sustained:
                 density = 1.0
                 kind, group = ("groups", int(rng.integers(1, 5))) if len(pads) > 1 else ("run", 1)
-                held = {"params": (sub, step_beats, density, kind, group, first, second, accent, base)}
+                held = (sub, step_beats, density, kind, group, first, second, accent, base)
             else:
                 played = 0
         n_slots = max(1, round(phrase_beats / step_beats))
@@ -641,11 +641,7 @@ def random_score(
                     continue
             if kind == "run":
                 pad = pads[first]
-            elif kind == "alternate":
-                pad = (pads[first], pads[second])[played % 2]
-            elif kind == "doubles":
-                pad = (pads[first], pads[second])[(played // 2) % 2]
-            elif kind == "groups":  # sustained scores: groups of `group` notes per pad, 1 = alternation
+            elif kind in ("alternate", "doubles", "groups"):  # `group` notes on one pad, then on the other
                 pad = (pads[first], pads[second])[(played // group) % 2]
             else:
                 pad = pads[int(rng.integers(len(pads)))]
