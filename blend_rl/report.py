@@ -1,6 +1,6 @@
 """Aggregate Taxi blending runs into a markdown report with learning-curve and policy-map plots.
 
-``python -m blend_rl.report <multirun folder> [--out DIR] [--passenger R] [--destination B]``
+``python -m blend_rl.report <multirun folder> [--out DIR] [--passenger R] [--destination B] [--f1-levels 0.9 0.95]``
 
 Every folder below ``<multirun folder>`` that holds a ``metrics.json`` (written by ``experiment=taxi_blend``) is one
 run; runs are grouped by ``(algo, env)``. Per group the report gives, for every mode, steps to 99 % / 95 % of the
@@ -46,7 +46,7 @@ from blend_rl.run import BlendError
 
 MODE_ORDER = ("none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "gpi")
 ZERO_SHOT = ("q_sum", "gpi")
-DRUM_KEYS = ("frames_to_f1_0.9", "frames_to_f1_0.95")  # drumming runs: validation F1 milestones (metrics.json)
+F1_LEVELS = (0.9, 0.95)  # drumming runs: validation F1 milestones reported by default (the issue's 0.9 and 0.95)
 BLEND_MODES = ("value", "value_corrected", "log_policy")
 THRESHOLDS = (("steps_to_99pct", 0.99, "99 %"), ("steps_to_95pct", 0.95, "95 %"))
 CONFIDENCE = 0.95
@@ -436,7 +436,68 @@ def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
             "x_unit": units[0] if len(units) == 1 else "/".join(units) or None}
 
 
-def _group(runs: list[dict], root: Path | None = None) -> dict:
+_NO_F1 = object()  # a run without validation F1 figures (not a drumming run)
+
+
+def _f1_evals(run: dict, mode: str, root: Path | None = None) -> list[tuple[int, float]]:
+    """``[(frames, validation F1)]`` of ``mode`` in ``run``, from its stored evaluations (empty: none stored).
+
+    A one-mode neural run stores its own; a blend experiment's folder names its nested run per mode
+    (``metrics.json`` ``runs``), whose evaluations are read.
+    """
+    metrics = run["metrics"]
+    evals = metrics.get("evals") if len(run["modes"]) == 1 else None
+    nested = (metrics.get("runs") or {}).get(mode)
+    if evals is None and nested is not None:
+        folder = _resolve_run_folder(nested, run, root) or _resolve_run_folder(Path("modes") / mode, run, None)
+        if folder is not None:
+            try:
+                evals = json.loads((folder / "metrics.json").read_text()).get("evals")
+            except (OSError, ValueError):
+                evals = None
+    return [(int(e["frames"]), float(e["f1"])) for e in evals or [] if e.get("f1") is not None]
+
+
+def _frames_to_f1(run: dict, mode: str, level: float, root: Path | None = None):
+    """Frames at which ``mode``'s validation F1 in ``run`` first reached ``level`` (None: never).
+
+    Read off the stored evaluations (:func:`_f1_evals`); falls back to the ``frames_to_f1_<level>`` summary when
+    there are none, and returns :data:`_NO_F1` when neither holds F1 figures (not a drumming run).
+    """
+    scored = _f1_evals(run, mode, root)
+    if scored:
+        return next((x for x, f1 in scored if f1 >= level), None)
+    key = f"frames_to_f1_{level:g}"
+    entry = run["modes"][mode]
+    return entry[key] if key in entry else _NO_F1
+
+
+def _f1_curves(rows: list[dict], modes: list[str], root: Path | None) -> dict:
+    """``{mode: {"x", "runs", "mean", "lo", "hi"}}``: validation F1 per evaluation over seeds (drumming runs).
+
+    A zero-shot mode (one evaluation) is drawn flat over the others' x range; seeds whose evaluation points differ
+    from the first seed's are left out rather than interpolated (F1 is not a smooth curve)."""
+    per_mode = {m: [_f1_evals(w["modes"][m], m, root) for w in rows if m in w["modes"]] for m in modes}
+    per_mode = {m: [c for c in cs if c] for m, cs in per_mode.items()}
+    learned = [cs[0] for m, cs in per_mode.items() if cs and m not in ZERO_SHOT and len(cs[0]) > 1]
+    if not learned:
+        return {}
+    grid = np.array([x for x, _ in learned[0]], dtype=float)
+    out = {}
+    for mode, cs in per_mode.items():
+        if mode in ZERO_SHOT:
+            ys = [np.full(len(grid), c[0][1]) for c in cs]
+        else:
+            ys = [np.array([f for _, f in c]) for c in cs if [x for x, _ in c] == list(grid)]
+        if not ys:
+            continue
+        Y = np.stack(ys)
+        lo, hi = bootstrap_ci(Y, _mean_stat, axis=0)
+        out[mode] = {"x": grid, "runs": Y, "mean": Y.mean(0), "lo": np.asarray(lo), "hi": np.asarray(hi)}
+    return out
+
+
+def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> dict:
     first = runs[0]
     notes = []
     seeds = [r["seed"] for r in runs]
@@ -526,27 +587,29 @@ def _group(runs: list[dict], root: Path | None = None) -> dict:
                 entry["ratio"] = paired_ratio(vals, [v for v, _ in base], budg, [b for _, b in base])
             to_none[mode] = entry
 
-    # Drumming runs: frames to reach validation F1 levels (metrics.json frames_to_f1_<level>), paired vs none.
+    # Drumming runs: frames to reach validation F1 levels (from each run's evaluations), paired vs none.
     drum = {}
-    for key in DRUM_KEYS:
-        if not any(key in w["modes"][m]["modes"][m] for w in rows for m in w["modes"]):
+    for level in f1_levels:
+        key = f"frames_to_f1_{level:g}"
+        reach = {(i, m): _frames_to_f1(w["modes"][m], m, level, root) for i, w in enumerate(rows) for m in w["modes"]}
+        reach = {k: v for k, v in reach.items() if v is not _NO_F1}
+        if not reach:
             continue
         drum[key] = {}
         for mode in modes:
-            ws = [w for w in rows if mode in w["modes"] and key in w["modes"][mode]["modes"][mode]]
+            ws = [(i, w) for i, w in enumerate(rows) if (i, mode) in reach]
             if not ws:
                 continue
-            vals = [w["modes"][mode]["modes"][mode][key] for w in ws]
-            budg = [w["modes"][mode]["budget"] for w in ws]
+            vals = [reach[i, mode] for i, _ in ws]
+            budg = [w["modes"][mode]["budget"] for _, w in ws]
             entry = {"summary": summarize_values(vals, budg),
                      "final_f1": float(np.mean([w["modes"][mode]["modes"][mode].get("final_f1", math.nan)
-                                                for w in ws]))}
-            base = [w for w in ws if "none" in w["modes"] and key in w["modes"]["none"]["modes"]["none"]]
+                                                for _, w in ws]))}
+            base = [(i, w) for i, w in ws if (i, "none") in reach]
             if mode != "none" and base:
-                entry["ratio"] = paired_ratio([w["modes"][mode]["modes"][mode][key] for w in base],
-                                              [w["modes"]["none"]["modes"]["none"][key] for w in base],
-                                              [w["modes"][mode]["budget"] for w in base],
-                                              [w["modes"]["none"]["budget"] for w in base])
+                entry["ratio"] = paired_ratio([reach[i, mode] for i, _ in base], [reach[i, "none"] for i, _ in base],
+                                              [w["modes"][mode]["budget"] for _, w in base],
+                                              [w["modes"]["none"]["budget"] for _, w in base])
             drum[key][mode] = entry
 
     curves, regridded = {}, False
@@ -589,7 +652,8 @@ def _group(runs: list[dict], root: Path | None = None) -> dict:
         "x_unit": first["x_unit"], "n_runs": len(runs),
         "seeds": seeds, "n_seeds": len(set(seeds)), "optimal_return": optimum,
         "budgets": budgets, "modes": modes, "stats": per_mode, "ratios": ratios, "to_none_final": to_none,
-        "drum": drum,
+        "drum": drum, "f1_levels": tuple(f1_levels) if drum else (),
+        "f1_curves": _f1_curves(rows, modes, root) if drum else {},
         "curves": curves, "best_blend": best, "best_by": best_by, "notes": notes, "runs": runs, "rows": rows,
         "first_run": min(runs, key=lambda r: (not (r["run_dir"] / "subpolicies.pt").is_file(), r["seed"],
                                               str(r["run_dir"]))),
@@ -598,7 +662,7 @@ def _group(runs: list[dict], root: Path | None = None) -> dict:
     }
 
 
-def aggregate(runs: list[dict], root=None) -> list[dict]:
+def aggregate(runs: list[dict], root=None, f1_levels=F1_LEVELS) -> list[dict]:
     """Group ``runs`` (from :func:`collect_runs`) by ``(algo, env)`` and compute every statistic of the report.
 
     Runs trained on a sub-reward (``metrics.json`` ``subreward``, neural sub-policies) form groups of their own.
@@ -621,7 +685,7 @@ def aggregate(runs: list[dict], root=None) -> list[dict]:
     groups: dict[tuple[str, str, str], list[dict]] = {}
     for r in runs:  # a run trained on a sub-reward (a neural sub-policy) is not a seed of the full-reward group
         groups.setdefault((r["algo"], r["env"], r.get("subreward") or ""), []).append(r)
-    return [_group(groups[k], None if root is None else Path(root)) for k in sorted(groups)]
+    return [_group(groups[k], None if root is None else Path(root), f1_levels) for k in sorted(groups)]
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -682,12 +746,25 @@ def plot_curves(group: dict, path) -> Path:
 
 def _plot_curves_unknown_optimum(group: dict, path: Path) -> Path:
     """One linear panel, y range from the data, no optimal line (neural runs: the optimum is unknown)."""
+    return _plot_mean_curves(group, group["curves"], path, "mean evaluation return (deterministic policy)",
+                             "mean over seeds, 95 % bootstrap band (optimum unknown)")
+
+
+def plot_f1_curves(group: dict, path) -> Path:
+    """Drumming groups: mean validation onset F1 per mode vs frames with a 95 % bootstrap band."""
+    return _plot_mean_curves(group, group["f1_curves"], Path(path), "validation onset F1 (deterministic policy)",
+                             "validation onset F1, mean over seeds, 95 % bootstrap band", ylim=(0.0, 1.0),
+                             levels=group.get("f1_levels", ()))
+
+
+def _plot_mean_curves(group: dict, curves: dict, path: Path, ylabel: str, title: str, *, ylim=None,
+                      levels=()) -> Path:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(9, 5.0), layout="constrained")
     ax = fig.subplots()
     lows, highs = [], []
-    for mode, c in group["curves"].items():
+    for mode, c in curves.items():
         color = _COLORS.get(mode)
         n = c["runs"].shape[0]
         ax.plot(c["x"], c["mean"], ls=":" if mode in ZERO_SHOT else "-", color=color, lw=1.8,
@@ -697,15 +774,19 @@ def _plot_curves_unknown_optimum(group: dict, path: Path) -> Path:
             ax.fill_between(c["x"], c["lo"], c["hi"], color=color, alpha=0.2, lw=0)
         lows.append(float(np.min(c["lo"] if band else c["mean"])))
         highs.append(float(np.max(c["hi"] if band else c["mean"])))
-    if lows:
+    for level in levels:
+        ax.axhline(level, color="0.45", ls="--", lw=1)
+    if ylim is not None:
+        ax.set_ylim(*ylim)
+    elif lows:
         lo, hi = min(lows), max(highs)
         pad = 0.05 * (hi - lo) if hi > lo else max(1.0, 0.05 * abs(hi))
         ax.set_ylim(lo - pad, hi + pad)
     ax.set_xlabel(group["x_unit"])
-    ax.set_ylabel("mean evaluation return (deterministic policy)")
+    ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=9)
-    fig.suptitle(f"{group['algo']} on {group['env']}: mean over seeds, 95 % bootstrap band (optimum unknown)")
+    fig.suptitle(f"{group['algo']} on {group['env']}: {title}")
     fig.savefig(path, dpi=110)
     return path
 
@@ -935,6 +1016,11 @@ def _drum_markdown(g: dict) -> list[str]:
             r = e.get("ratio")
             lines.append(f"{head} {_ratio_cells(r)}" if r else f"{head} 1 (reference) | | | | |")
     lines.append("")
+    if g.get("f1_png"):
+        lines += [f"![validation F1]({g['f1_png']})", "",
+                  (f"*Validation onset F1 ({g['f1_png']}): mean over seeds of each mode's F1 on the fixed validation "
+                   f"scores at every evaluation, 95 % bootstrap band; dashed lines: the levels above; dotted: "
+                   f"zero-shot modes (one evaluation, drawn flat).*"), ""]
     return lines
 
 
@@ -1139,11 +1225,12 @@ def _header(root: Path, runs: list, groups: list, skipped: list) -> list[str]:
     return lines
 
 
-def write_report(root, out=None, *, passenger: str = "R", destination: str = "B") -> Path:
+def write_report(root, out=None, *, passenger: str = "R", destination: str = "B", f1_levels=F1_LEVELS) -> Path:
     """Write ``report.md`` and the PNGs for the runs below ``root`` into ``out`` (default ``root``).
 
     ``passenger`` (``R``/``G``/``Y``/``B``/``taxi``) and ``destination`` (``R``/``G``/``Y``/``B``) fix the state
-    slice drawn in the policy maps. Returns the path of ``report.md``.
+    slice drawn in the policy maps; ``f1_levels`` are the validation F1 levels of the drumming table (frames to
+    reach each). Returns the path of ``report.md``.
 
     Raises:
         NoRunsError: no readable ``metrics.json`` below ``root``.
@@ -1166,13 +1253,15 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
                           f"`python train.py -m seed=0,1,2 hydra.sweep.dir={root}`.")
     out = Path(out) if out is not None else root
     out.mkdir(parents=True, exist_ok=True)
-    groups = aggregate(runs, root)
+    groups = aggregate(runs, root, f1_levels)
     lines = _header(root, runs, groups, skipped)
     for g in groups:
         stem = f"{_safe(g['algo'])}_{_safe(g['env'])}" + (f"_{_safe(g['subreward'])}" if g.get("subreward") else "")
         curve_png = None
         if g["curves"]:
             curve_png = plot_curves(g, out / f"curves_{stem}.png").name
+        if g["f1_curves"]:
+            g["f1_png"] = plot_f1_curves(g, out / f"f1_{stem}.png").name
         if not g["taxi"]:  # policy maps draw Taxi Q-tables: nothing to draw for neural runs
             lines += _group_markdown(g, curve_png, None, None)
             continue
@@ -1200,7 +1289,8 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
 
 
 def main(argv=None) -> int:
-    """Command line: ``python -m blend_rl.report ROOT [--out DIR] [--passenger P] [--destination D]``.
+    """Command line: ``python -m blend_rl.report ROOT [--out DIR] [--passenger P] [--destination D]
+    [--f1-levels F1 ...]``.
 
     Prints the markdown to stdout. Returns (and exits with) 0 on success, 2 on an input error such as a folder
     without any ``metrics.json``.
@@ -1212,9 +1302,15 @@ def main(argv=None) -> int:
                         help="passenger location in the policy maps (default R; 'taxi' = already picked up)")
     parser.add_argument("--destination", default="B", choices=list(LOCATIONS),
                         help="destination in the policy maps (default B)")
+    parser.add_argument("--f1-levels", type=float, nargs="+", default=list(F1_LEVELS), metavar="F1",
+                        help="drumming runs: validation F1 levels to report frames-to-reach for (default 0.9 0.95)")
     args = parser.parse_args(argv)
+    bad = [f for f in args.f1_levels if not 0.0 < f <= 1.0]
+    if bad:
+        parser.error(f"--f1-levels {bad}: an onset F1 level lies in (0, 1]")
     try:
-        path = write_report(args.root, args.out, passenger=args.passenger, destination=args.destination)
+        path = write_report(args.root, args.out, passenger=args.passenger, destination=args.destination,
+                            f1_levels=tuple(args.f1_levels))
     except BlendError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

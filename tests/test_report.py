@@ -264,7 +264,7 @@ NEURAL_CURVES = {  # (seed, mode) -> eval returns at frames 2000, 4000, ..., 100
 
 
 def _write_neural_run(run_dir: Path, *, seed: int, mode: str, returns, subpolicies=None, subreward=None,
-                      frames: int = NEURAL_FRAMES) -> None:
+                      frames: int = NEURAL_FRAMES, f1=None) -> None:
     import yaml
 
     from blend_rl.curves import auc
@@ -273,6 +273,8 @@ def _write_neural_run(run_dir: Path, *, seed: int, mode: str, returns, subpolici
     step = frames // len(returns)
     evals = [{"frames": step * (i + 1), "return": float(r), "return_full": float(r) - 1.0, "length": 100.0}
              for i, r in enumerate(returns)]
+    for e, value in zip(evals, f1 or []):  # drumming runs: validation onset F1 per evaluation
+        e["f1"] = value
     x, y = [e["frames"] for e in evals], [e["return"] for e in evals]
     metrics = {
         "algo": "sac", "env": "pusher", "subreward": subreward, "seed": seed, "x_unit": "frames",
@@ -389,3 +391,32 @@ def test_taxi_threshold_free_metric(written, multirun):
         assert _row(q, mode, head)[4].endswith("(0, 1, 2)")
     assert _row(q, "none", head)[5] == "1 (reference)"
     assert set(g["to_none_final"]) == set(ALL_MODES)
+
+
+def test_drum_f1_levels_come_from_the_evaluations(tmp_path, capsys):
+    # F1 per evaluation (at 2k, 4k, ..., 10k frames); the summary keys in metrics.json are absent on purpose:
+    # any level the user asks for is read off the stored evaluations.
+    f1 = {(0, "none"): [0.5, 0.6, 0.72, 0.85, 0.91], (0, "value"): [0.6, 0.75, 0.9, 0.92, 0.95],
+          (1, "none"): [0.4, 0.5, 0.6, 0.65, 0.7], (1, "value"): [0.7, 0.8, 0.8, 0.85, 0.88]}
+    for (seed, mode), values in f1.items():
+        _write_neural_run(tmp_path / f"s{seed}" / mode, seed=seed, mode=mode, returns=[-9, -8, -7, -6, -5],
+                          f1=values)
+    g = next(x for x in report.aggregate(report.collect_runs(tmp_path), tmp_path, f1_levels=(0.7, 0.9)))
+    assert set(g["drum"]) == {"frames_to_f1_0.7", "frames_to_f1_0.9"}
+    at7, at9 = g["drum"]["frames_to_f1_0.7"], g["drum"]["frames_to_f1_0.9"]
+    assert at7["none"]["summary"]["values"] == [6_000, 10_000] and at7["value"]["summary"]["values"] == [4_000, 2_000]
+    assert at7["value"]["ratio"]["ratio"] == pytest.approx(6_000 / 16_000)
+    assert at9["none"]["summary"]["values"] == [10_000, None] and at9["value"]["summary"]["values"] == [6_000, None]
+    assert at9["value"]["ratio"]["per_seed"]["unknown"] == 1  # neither reached 0.9 in seed 1
+    curve = g["f1_curves"]["value"]
+    assert list(curve["x"]) == [2_000, 4_000, 6_000, 8_000, 10_000] and curve["runs"].shape == (2, 5)
+    assert curve["mean"] == pytest.approx([0.65, 0.775, 0.85, 0.885, 0.915])
+    md = report.write_report(tmp_path, tmp_path / "out", f1_levels=(0.7,)).read_text()
+    assert "| F1 0.7 | `value` | 2/2 |" in md and "| F1 0.9 |" not in md
+    assert "![validation F1](f1_sac_pusher.png)" in md
+    assert (tmp_path / "out" / "f1_sac_pusher.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert report.main([str(tmp_path), "--out", str(tmp_path / "cli"), "--f1-levels", "0.8"]) == 0
+    assert "| F1 0.8 | `none` | 1/2 |" in (tmp_path / "cli" / "report.md").read_text()
+    with pytest.raises(SystemExit) as err:
+        report.main([str(tmp_path), "--f1-levels", "90"])
+    assert err.value.code == 2 and "an onset F1 level lies in (0, 1]" in capsys.readouterr().err
