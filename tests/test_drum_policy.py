@@ -196,6 +196,32 @@ def test_planner_demos_round_trip_and_refuse_other_settings(tmp_path):
         merge_demos([path, tmp_path / "o.npz"])
 
 
+def test_subskill_demos_play_only_their_pad_and_keep_the_whole_score(tmp_path):
+    from omegaconf import OmegaConf
+
+    from blend_rl.drum.config import drumkit_options
+    from blend_rl.drum.planner_demos import DemoError, _one, make_planner_demos
+    from blend_rl.drum.policy import make_drum_env
+    from blend_rl.envs.drumkit.score import Note, Score
+
+    options = drumkit_options(compose_config(["experiment=drum_sac"]).env)
+    settings = OmegaConf.to_container(compose_config(["experiment=drum_trajopt", "algo.iterations=100",
+                                                      "algo.calibration_iterations=30"]).algo)
+    notes = [[0.5, "snare", 100], [1.0, "tom", 100], [1.5, "snare", 90]]
+    demo = _one((options, settings, notes, 0, ["snare"]))
+    assert [int(n[1]) for n in demo["notes"]] == [0, 1, 0]  # the stored score keeps the tom note
+    env = make_drum_env(options)
+    score = Score(tuple(Note(t, p, v) for t, p, v in notes))
+    env.reset(options={"score": score})
+    for a in demo["actions"]:
+        env.step(a)
+    assert {h.pad for h in env.hits} == {"snare"}  # the tom note is ignored, the snare notes are played
+    rest = _one((options, settings, [[0.5, "snare", 100]], 1, ["tom"]))  # nothing on the tom: rest throughout
+    assert np.ptp(rest["actions"], axis=0).max() == 0.0 and rest["timing_mean_abs_ms"] is None
+    with pytest.raises(DemoError, match=r"play_pads \['ride'\]: the kit's pads are \['snare', 'tom'\]"):
+        make_planner_demos(options, settings, n_scores=1, play_pads=["ride"])
+
+
 def test_demo_share_of_the_batch():
     from blend_rl.neural.demos import online_batch_size
 
@@ -288,10 +314,22 @@ def test_evaluate_without_run_plays_the_shipped_policy(tmp_path):
 
 
 def test_drum_blend_trains_subskills_then_every_mode(tmp_path):
+    from blend_rl.drum.planner_demos import load_demos, save_demos
+
+    # each pad's sub-policy imitates its own file (algo.subpolicy_demos=<prefix>): here the tom's holds 2 scores
+    demos = load_demos(DEMOS)
+    save_demos(tmp_path / "pd_snare.npz", demos)
+    save_demos(tmp_path / "pd_tom.npz", {**demos, "scores": demos["scores"][:2], "actions": demos["actions"][:2]})
     run_dir = tmp_path / "blend"
     out = cli("train.py", "experiment=drum_blend", *TINY, "env.eval_video_s=0", "shaping.modes=[none,value,q_sum]",
-              f"hydra.run.dir={run_dir}")
+              f"algo.subpolicy_demos={tmp_path / 'pd'}", f"hydra.run.dir={run_dir}")
     assert out.returncode == 0, out.stderr[-3000:]
+    used = {name: json.loads((run_dir / "subpolicies" / name / "metrics.json").read_text())["demos"]
+            for name in ("snare", "tom")}
+    assert [used[n]["file"] for n in ("snare", "tom")] == [str(tmp_path / f"pd_{n}.npz") for n in ("snare", "tom")]
+    assert used["tom"]["transitions"] < used["snare"]["transitions"]  # 2 performances against 8 (algo.demo_limit)
+    composite = json.loads((run_dir / "modes" / "none" / "metrics.json").read_text())["demos"]
+    assert composite["file"] == "data/drum/planner_demos.npz" and composite["pretrain_updates"] == 20
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["subpolicies"]["names"] == ["snare", "tom"]
     assert set(metrics["modes"]) == {"none", "value", "q_sum"}
@@ -305,3 +343,11 @@ def test_drum_blend_trains_subskills_then_every_mode(tmp_path):
     report_main([str(run_dir), "--out", str(tmp_path / "report")])
     text = (tmp_path / "report" / "report.md").read_text()
     assert "Frames to reach validation onset F1" in text and "| F1 0.9 | `value` |" in text
+
+
+def test_drum_blend_refuses_missing_subskill_demos_before_training(tmp_path):
+    out = cli("train.py", "experiment=drum_blend", *TINY, "shaping.modes=[value]",
+              f"algo.subpolicy_demos={tmp_path / 'none'}", f"hydra.run.dir={tmp_path / 'run'}")
+    assert out.returncode == 2 and not (tmp_path / "run" / "subpolicies").exists()
+    assert f"no demonstration file ['{tmp_path / 'none'}_snare.npz', '{tmp_path / 'none'}_tom.npz']" in out.stderr
+    assert "python -m blend_rl.drum.planner_demos --play-pads snare" in out.stderr

@@ -1,6 +1,7 @@
 """Planner demonstrations for the drumming policy: trajectory optimisation on random scores, as policy actions.
 
 ``python -m blend_rl.drum.planner_demos [--scores 24] [--seed 7] [--jobs 2] [--out data/drum/planner_demos.npz]``
+``python -m blend_rl.drum.planner_demos --play-pads snare --out data/drum/planner_demos_snare.npz`` (a subskill)
 ``python -m blend_rl.drum.planner_demos --merge a.npz b.npz --out data/drum/planner_demos.npz``
 
 Learning the score-conditioned policy from scratch needs far more SAC updates than two CPU cores give in an hour
@@ -12,6 +13,11 @@ target-rate bound, and stores what a policy in ``env.action_mode=absolute`` woul
 targets. ``experiment=drum_sac`` with ``algo.demos=<file>`` replays them through its own training env (so rewards,
 sub-rewards and observations are the run's own), pre-trains on them and keeps them in a second replay buffer
 (:mod:`blend_rl.neural.demos`).
+
+Subskill demonstrations (``--play-pads snare``): the planner plays only that pad's notes of each two-pad score and
+the file stores the whole score, so a per-pad sub-policy (``experiment=drum_blend``, ``algo.subpolicy_demos``) sees
+every note, as the composite does, and imitates a performance that ignores the other pad's notes: behaviour cloning
+on the two-pad demonstrations would teach it to play both pads whatever its reward.
 
 File format (``np.savez``): ``format`` = ``blend_rl.drum_planner_demos.v1``, ``meta`` (JSON: env options the actions
 are valid for, per-score F1 / timing of the planner), and per score ``i``: ``score_<i>`` ``(n_notes, 3)``
@@ -42,8 +48,11 @@ class DemoError(ValueError):
     """A demonstration file is missing, unreadable or made for other env settings (the message says the fix)."""
 
 
-def _one(args: tuple[dict, dict, list, int]) -> dict:
-    """Plan one score (worker process): ``{"notes", "actions", "f1", "timing_mean_abs_ms", "seconds"}``."""
+def _one(args: tuple[dict, dict, list, int, list | None]) -> dict:
+    """Plan one score (worker process): ``{"notes", "actions", "f1", "timing_mean_abs_ms", "seconds"}``.
+
+    With ``play_pads`` the planner plays (and F1 / timing score) only the notes on those pads; ``notes`` stays the
+    whole score."""
     import torch
 
     torch.set_num_threads(1)
@@ -51,26 +60,32 @@ def _one(args: tuple[dict, dict, list, int]) -> dict:
     from blend_rl.drum.trajopt import DrumSetup, TrajOptSettings, optimise_score
     from blend_rl.envs.drumkit.score import Note, Score
 
-    options, settings, notes, index = args
+    options, settings, notes, index, play_pads = args
     t0 = time.perf_counter()
     setup = DrumSetup({**options, "action_mode": "delta"})  # the planner plays delta actions; same rate bound
     try:
         score = Score(tuple(Note(t, p, v) for t, p, v in notes), name=f"demo_{index}")
-        result = optimise_score(setup, score, TrajOptSettings.from_mapping(settings))
-        ev = evaluate_performance(score, result.performance.hits, pads=setup.pads)
-        env = setup.env
-        # The targets the env actually played (rate-bounded), then the absolute action that reaches each of them.
-        played, prev = np.empty_like(result.targets), setup.ready.copy()
-        for k, goal in enumerate(result.targets):
-            prev = np.clip(prev + np.clip(goal - prev, -env.max_delta, env.max_delta), setup.q_lo, setup.q_hi)
-            played[k] = prev
+        played_score = score if play_pads is None else \
+            Score(tuple(n for n in score.notes if n.pad in play_pads), name=score.name)
         center, half = _box(options, setup)
+        if played_score.notes:
+            result = optimise_score(setup, played_score, TrajOptSettings.from_mapping(settings))
+            ev = evaluate_performance(played_score, result.performance.hits, pads=setup.pads)
+            env = setup.env
+            # The targets the env actually played (rate-bounded), then the absolute action that reaches each.
+            played, prev = np.empty_like(result.targets), setup.ready.copy()
+            for k, goal in enumerate(result.targets):
+                prev = np.clip(prev + np.clip(goal - prev, -env.max_delta, env.max_delta), setup.q_lo, setup.q_hi)
+                played[k] = prev
+            f1, timing = float(ev["f1"]), ev["timing_mean_abs_ms"]
+        else:  # nothing to play on these pads: rest at the ready posture for the whole performance
+            played = np.repeat(setup.ready[None], setup.n_steps(score), axis=0)
+            f1, timing = 1.0, None
         actions = np.clip((played - center) / half, -1.0, 1.0).astype(np.float32)
     finally:
         setup.close()
     return {"notes": [[n.time_s, setup.pads.index(n.pad), n.velocity] for n in score.notes], "actions": actions,
-            "f1": float(ev["f1"]), "timing_mean_abs_ms": ev["timing_mean_abs_ms"],
-            "seconds": time.perf_counter() - t0}
+            "f1": f1, "timing_mean_abs_ms": timing, "seconds": time.perf_counter() - t0}
 
 
 def _box(options: Mapping[str, Any], setup) -> tuple[np.ndarray, np.ndarray]:
@@ -85,8 +100,12 @@ def _box(options: Mapping[str, Any], setup) -> tuple[np.ndarray, np.ndarray]:
 
 
 def make_planner_demos(env_options: Mapping[str, Any], trajopt_settings: Mapping[str, Any], *, n_scores: int,
-                       seed: int = DEMO_SEED, jobs: int = 1, progress=None) -> dict:
-    """Plan ``n_scores`` random training scores; returns the arrays and meta :func:`save_demos` writes."""
+                       seed: int = DEMO_SEED, jobs: int = 1, play_pads: list[str] | None = None,
+                       progress=None) -> dict:
+    """Plan ``n_scores`` random training scores; returns the arrays and meta :func:`save_demos` writes.
+
+    ``play_pads``: plan only the notes on these pads (subskill demonstrations); the scores keep every note.
+    """
     from blend_rl.drum.policy import make_drum_env, validation_scores
 
     if env_options.get("action_mode") != "absolute":
@@ -94,10 +113,16 @@ def make_planner_demos(env_options: Mapping[str, Any], trajopt_settings: Mapping
                         f"got action_mode={env_options.get('action_mode')!r}")
     env = make_drum_env({**env_options, "skills": None})
     pads = env.pad_names
+    if play_pads is not None:
+        unknown = [p for p in play_pads if p not in pads]
+        if unknown or not play_pads:
+            env.close()
+            raise DemoError(f"play_pads {list(play_pads)}: the kit's pads are {list(pads)}; name one or more of them")
+        play_pads = list(play_pads)
     scores = validation_scores(env, n_scores, seed=seed)
     env.close()
-    work = [(dict(env_options), dict(trajopt_settings), [[n.time_s, n.pad, n.velocity] for n in s.notes], i)
-            for i, s in enumerate(scores)]
+    work = [(dict(env_options), dict(trajopt_settings), [[n.time_s, n.pad, n.velocity] for n in s.notes], i,
+             play_pads) for i, s in enumerate(scores)]
     results = []
     with contextlib.ExitStack() as stack:
         if jobs > 1:
@@ -115,6 +140,7 @@ def make_planner_demos(env_options: Mapping[str, Any], trajopt_settings: Mapping
     generator = {k: env_options.get(k) for k in ("random_duration_s", "random_bpm_range", "random_grid",
                                                   "random_off_grid_prob", "random_sustain_prob")}
     meta = {"format": FORMAT, "env": match, "pads": list(pads), "seed": int(seed), "generator": generator,
+            "play_pads": play_pads,  # null: every note played; else only these pads' notes (a subskill)
             "planner": {"f1": [r["f1"] for r in results],
                         "timing_mean_abs_ms": [r["timing_mean_abs_ms"] for r in results]}}
     return {"meta": meta, "scores": [np.asarray(r["notes"], dtype=np.float64) for r in results],
@@ -172,11 +198,13 @@ def merge_demos(paths: list[str | Path]) -> dict:
     for part in parts[1:]:
         meta = part["meta"]
         if json.dumps(meta["env"], sort_keys=True) != json.dumps(first["env"], sort_keys=True) \
-                or meta["pads"] != first["pads"]:
+                or meta["pads"] != first["pads"] or meta.get("play_pads") != first.get("play_pads"):
             raise DemoError(f"{part['path']} was planned for other env settings than {parts[0]['path']} "
-                            f"({meta['env']} / {meta['pads']} vs {first['env']} / {first['pads']}); plan both "
-                            f"with the same overrides")
+                            f"({meta['env']} / {meta['pads']} / play_pads {meta.get('play_pads')} vs {first['env']} "
+                            f"/ {first['pads']} / play_pads {first.get('play_pads')}); plan both with the same "
+                            f"overrides and --play-pads")
     meta = {"format": FORMAT, "env": first["env"], "pads": first["pads"], "seed": first["seed"],
+            "play_pads": first.get("play_pads"),
             "parts": [{"file": Path(p["path"]).name, "seed": p["meta"]["seed"], "scores": len(p["scores"]),
                        **({"generator": p["meta"]["generator"]} if "generator" in p["meta"] else {})}
                       for p in parts],
@@ -192,10 +220,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=DEMO_SEED, help="seed of the demonstration scores")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (one score each at a time)")
     parser.add_argument("--out", default=DEFAULT_OUT, help="output .npz")
+    parser.add_argument("--play-pads", nargs="+", default=None, metavar="PAD",
+                        help="subskill demonstrations: play only these pads' notes (the file keeps every note)")
     parser.add_argument("--merge", nargs="+", default=None, metavar="FILE",
                         help="instead of planning: concatenate these demonstration files into --out")
     parser.add_argument("overrides", nargs="*", help="Hydra overrides of experiment=drum_sac (e.g. env.control_hz=100)")
     args = parser.parse_args(argv)
+    try:
+        return _main(args)
+    except DemoError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _main(args) -> int:
     if args.merge:
         demos = merge_demos(args.merge)
         path = save_demos(args.out, demos)
@@ -214,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         tcfg = compose("config", overrides=["experiment=drum_trajopt"])
     t0 = time.perf_counter()
     demos = make_planner_demos(drumkit_options(cfg.env), OmegaConf.to_container(tcfg.algo, resolve=True),
-                               n_scores=args.scores, seed=args.seed, jobs=args.jobs,
+                               n_scores=args.scores, seed=args.seed, jobs=args.jobs, play_pads=args.play_pads,
                                progress=lambda m: print(f"[demos] {m}", file=sys.stderr, flush=True))
     path = save_demos(args.out, demos)
     f1 = demos["meta"]["planner"]["f1"]

@@ -116,6 +116,9 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
             state.pretrained += todo
         # mixed into online batches only when algo.demo_ratio gives them a share
         state.demo_rb = demo_rb if online_batch_size(cfg.algo) < int(cfg.algo.batch_size) else None
+        demos_used = {"file": str(cfg.algo.demos), "transitions": len(demo_rb), "pretrain_updates": state.pretrained}
+    else:
+        demos_used = None
     checkpointer = make_checkpointer(cfg, run_dir, signature)
     bar = tqdm(total=int(cfg.algo.frames), initial=min(state.frames, int(cfg.algo.frames)), unit="frame",
                disable=not cfg.progress, desc=f"{cfg.algo.name} {cfg.env.name}", dynamic_ncols=True)
@@ -164,6 +167,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         "updates_per_s": result.updates_per_s,
         "alpha": algo.alpha(),
         "checkpoint": result.checkpoint,
+        "demos": demos_used,  # the demonstrations this run imitated (file, transitions, pre-training updates)
         "evals": state.evals,
         "modes": {mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)}},
     }

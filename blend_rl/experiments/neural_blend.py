@@ -3,7 +3,8 @@
 One Hydra job (one seed) does what the Taxi experiment does, with the neural loop:
 
 1. one sub-policy per sub-reward of ``env.subrewards`` (``env.subreward=<name>``), plus one on the zero reward when
-   ``value_corrected`` is among the modes, each in ``<run>/subpolicies/<name>/``;
+   ``value_corrected`` is among the modes, each in ``<run>/subpolicies/<name>/`` (with demonstrations: the run's
+   ``algo.demos``, or ``<algo.subpolicy_demos>_<name>.npz`` of its own for each ``env.subrewards`` sub-policy);
 2. one composite learner per mode of ``shaping.modes`` in ``<run>/modes/<mode>/``, shaped by the frozen
    sub-policies (``value``, ``value_corrected``, ``log_policy``), from scratch (``none``), or zero-shot
    (``q_sum``, ``gpi``);
@@ -78,6 +79,16 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         raise ValueError(f"env {cfg.env.name} defines no env.subrewards to train sub-policies on")
     wanted = (names + (["zero"] if "value_corrected" in modes else [])) if needs_subs else []
     sub_frames = int(cfg.algo.get("subpolicy_frames") or cfg.algo.frames)
+    sub_demos = cfg.algo.get("subpolicy_demos")  # a path prefix: sub-policy <name> imitates <prefix>_<name>.npz
+    if sub_demos and needs_subs and not cfg.shaping.get("subpolicies"):  # fail before hours of training
+        from blend_rl.drum.trajopt import resolve_path
+
+        missing = [n for n in names if not resolve_path(f"{sub_demos}_{n}.npz").is_file()]
+        if missing:
+            raise ValueError(
+                f"algo.subpolicy_demos={sub_demos}: no demonstration file {[f'{sub_demos}_{n}.npz' for n in missing]} "
+                f"for sub-policies {missing}; plan them, e.g. for a drum pad: python -m blend_rl.drum.planner_demos "
+                f"--play-pads {missing[0]} --out {sub_demos}_{missing[0]}.npz (or set algo.subpolicy_demos=null)")
     source = cfg.shaping.get("subpolicies")
     if source is not None and not isinstance(source, str):
         raise ValueError(f"shaping.subpolicies={source!r}: a blend experiment takes one run folder of the same "
@@ -88,8 +99,11 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         if source:
             subs[name] = _finished_subpolicy(sub_root / name, cfg)
         else:
+            # a subskill imitates its own demonstrations (e.g. the planner playing one pad's notes only)
+            demos = {"algo.demos": f"{sub_demos}_{name}.npz"} if sub_demos and name != "zero" else {}
             subs[name] = _child(cfg, sub_root / name, **{"env.subreward": name, "shaping.modes": ["none"],
-                                                         "shaping.subpolicies": None, "algo.frames": sub_frames})
+                                                         "shaping.subpolicies": None, "algo.frames": sub_frames,
+                                                         **demos})
     sub_dirs = [str(sub_root / n) for n in names]
     results = {}
     for mode in modes:

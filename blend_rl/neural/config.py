@@ -61,6 +61,7 @@ class OffPolicyConfig:
     gamma: float = 0.99
     frames: int = 100_000
     subpolicy_frames: Optional[int] = None
+    subpolicy_demos: Optional[str] = None
     init_random_frames: int = 5_000
     batch_size: int = 256
     buffer_size: int = 1_000_000

@@ -11,6 +11,8 @@ min_alpha: null              # floor of the learned temperature (null = none)
 gamma: 0.99                  # discount factor
 frames: 100000               # env frames (steps) of the whole run: the x-axis of every curve
 subpolicy_frames: null       # blend experiments: frames of each sub-policy (null = frames; reported, never counted)
+subpolicy_demos: null        # blend experiments: each env.subrewards sub-policy imitates <this>_<name>.npz instead of
+                             # demos (data/drum/planner_demos: planner_demos_snare.npz ...); null = demos for all
 init_random_frames: 5000     # first frames drawn uniformly from the action space (no updates before them)
 batch_size: 256              # transitions per gradient update
 buffer_size: 1000000         # replay capacity in transitions (allocated up to min(buffer_size, frames))

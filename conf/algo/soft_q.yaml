@@ -9,6 +9,8 @@ explore_temperature: null    # Boltzmann temperature of the behaviour policy; nu
 gamma: 0.99                  # discount factor
 frames: 100000               # env frames (steps) of the whole run: the x-axis of every curve
 subpolicy_frames: null       # blend experiments: frames of each sub-policy (null = frames; reported, never counted)
+subpolicy_demos: null        # blend experiments: each env.subrewards sub-policy imitates <this>_<name>.npz instead of
+                             # demos (data/drum/planner_demos: planner_demos_snare.npz ...); null = demos for all
 init_random_frames: 2000     # first frames drawn uniformly from the action space (no updates before them)
 batch_size: 128              # transitions per gradient update
 buffer_size: 100000          # replay capacity in transitions (allocated up to min(buffer_size, frames))
