@@ -87,7 +87,10 @@ def main(argv=None) -> int:
 
         row = {"score": f.stem, "notes": len(score.notes), "f1": avg("f1"), "f1_min": min(e["f1"] for e in evs),
                "timing_ms": avg("timing_mean_abs_ms"), "timing_signed_ms": avg("timing_signed_mean_ms"),
-               "velocity_error": avg("velocity_error"), "seconds": secs}
+               "velocity_error": avg("velocity_error"), "seconds": secs,
+               # per pad (pads with notes in this score): tells a per-pad sub-policy's own pad from the other
+               "f1_per_pad": {pad: float(np.mean([e["per_pad"][pad]["f1"] for e in evs]))
+                              for pad in env.pad_names if any(n.pad == pad for n in score.notes)}}
         if planner:
             t0 = time.perf_counter()
             res = optimise_score(planner[0], score, planner[1])
@@ -111,12 +114,16 @@ def main(argv=None) -> int:
 
     summary = {k: mean(k) for k in ("f1", "timing_ms", "timing_signed_ms", "velocity_error", "seconds", "planner_f1",
                                     "planner_timing_ms", "planner_seconds")}
+    summary["f1_per_pad"] = {pad: float(np.mean([r["f1_per_pad"][pad] for r in rows if pad in r["f1_per_pad"]]))
+                             for pad in env.pad_names if any(pad in r["f1_per_pad"] for r in rows)}
     def fmt(v, spec=".1f"):
         return "n/a" if v is None else format(v, spec)
 
     print(f"\npolicy mean: F1 {summary['f1']:.3f}, |timing error| {fmt(summary['timing_ms'])} ms (signed "
           f"{fmt(summary['timing_signed_ms'])} ms), velocity error "
           f"{fmt(summary['velocity_error'])}, {summary['seconds']:.2f} s per score")
+    print("policy F1 per pad (scores with notes on it): "
+          + ", ".join(f"{pad} {v:.3f}" for pad, v in summary["f1_per_pad"].items()))
     if planner:
         print(f"planner mean: F1 {summary['planner_f1']:.3f}, |timing error| {fmt(summary['planner_timing_ms'])} ms, "
               f"{summary['planner_seconds']:.1f} s per score")
