@@ -1,6 +1,6 @@
 """Throughput of our SAC loop against Stable-Baselines3's SAC, same hyperparameters, HalfCheetah-v5, one core.
 
-    python bench/sac_throughput.py [--frames 20000] [--repeats 2] [--quick] [--shaping] [--n-samples 16]
+    python bench/sac_throughput.py [--frames 20000] [--repeats 2] [--quick] [--shaping] [--n-samples 4]
 
 Ours is the real ``blend_rl`` loop built from the Hydra config (``experiment=sac_gym env=halfcheetah``): the
 collector, replay buffer, ``SACLoss`` algorithm and :func:`blend_rl.neural.loop.train`. The peer is SB3's ``SAC``
@@ -157,7 +157,8 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=2, help="runs per side, alternated")
     p.add_argument("--quick", action="store_true", help="2000 timed frames per run (a smoke test)")
     p.add_argument("--shaping", action="store_true", help="also measure the ValueShaping overhead of our loop")
-    p.add_argument("--n-samples", type=int, nargs="+", default=[16], help="shaping.n_samples values to measure")
+    p.add_argument("--n-samples", type=int, nargs="+", default=[4],
+                   help="shaping.n_samples values to measure (the first is the headline)")
     p.add_argument("--no-sb3", action="store_true", help="skip the SB3 comparison (shaping only; no ratio line)")
     args = p.parse_args()
     frames = 2_000 if args.quick else args.frames
@@ -175,7 +176,7 @@ def main() -> None:
                                  "ours+shaping": lambda sh=shaped: ours(frames, args.warmup, sh)}, args.repeats)
                 overhead[k] = statistics.median(res["ours"]) / statistics.median(res["ours+shaping"]) - 1.0
                 print(f"shaping overhead (n_samples={k}): {100 * overhead[k]:.1f}%", flush=True)
-        # the first --n-samples value (default 16, the config default) is the headline number
+        # the first --n-samples value (default 4, conf/shaping/value.yaml's) is the headline number
         print(f"shaping overhead: {100 * overhead[args.n_samples[0]]:.1f}%", flush=True)
     if args.no_sb3:
         return

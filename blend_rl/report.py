@@ -458,13 +458,12 @@ def _f1_evals(run: dict, mode: str, root: Path | None = None) -> list[tuple[int,
     return [(int(e["frames"]), float(e["f1"])) for e in evals or [] if e.get("f1") is not None]
 
 
-def _frames_to_f1(run: dict, mode: str, level: float, root: Path | None = None):
+def _frames_to_f1(run: dict, mode: str, level: float, scored: list[tuple[int, float]]):
     """Frames at which ``mode``'s validation F1 in ``run`` first reached ``level`` (None: never).
 
-    Read off the stored evaluations (:func:`_f1_evals`); falls back to the ``frames_to_f1_<level>`` summary when
-    there are none, and returns :data:`_NO_F1` when neither holds F1 figures (not a drumming run).
+    Read off the stored evaluations ``scored`` (:func:`_f1_evals`); falls back to the ``frames_to_f1_<level>``
+    summary when there are none, and returns :data:`_NO_F1` when neither holds F1 figures (not a drumming run).
     """
-    scored = _f1_evals(run, mode, root)
     if scored:
         return next((x for x, f1 in scored if f1 >= level), None)
     key = f"frames_to_f1_{level:g}"
@@ -472,12 +471,14 @@ def _frames_to_f1(run: dict, mode: str, level: float, root: Path | None = None):
     return entry[key] if key in entry else _NO_F1
 
 
-def _f1_curves(rows: list[dict], modes: list[str], root: Path | None) -> dict:
+def _f1_curves(evals: dict, modes: list[str]) -> dict:
     """``{mode: {"x", "runs", "mean", "lo", "hi"}}``: validation F1 per evaluation over seeds (drumming runs).
 
-    A zero-shot mode (one evaluation) is drawn flat over the others' x range; seeds whose evaluation points differ
-    from the first seed's are left out rather than interpolated (F1 is not a smooth curve)."""
-    per_mode = {m: [_f1_evals(w["modes"][m], m, root) for w in rows if m in w["modes"]] for m in modes}
+    ``evals``: ``{(seed row, mode): [(frames, F1)]}`` (:func:`_f1_evals`). A zero-shot mode (one evaluation) is
+    drawn flat over the others' x range; seeds whose evaluation points differ from the first seed's are left out
+    rather than interpolated (F1 is not a smooth curve)."""
+    per_mode = {m: [c for (_, mode), c in sorted(evals.items(), key=lambda kv: kv[0][0]) if mode == m]
+                for m in modes}
     per_mode = {m: [c for c in cs if c] for m, cs in per_mode.items()}
     learned = [cs[0] for m, cs in per_mode.items() if cs and m not in ZERO_SHOT and len(cs[0]) > 1]
     if not learned:
@@ -589,9 +590,12 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
 
     # Drumming runs: frames to reach validation F1 levels (from each run's evaluations), paired vs none.
     drum = {}
+    # every (seed, mode)'s evaluations, read once (a blend folder's are in its nested runs' metrics.json)
+    evals = {(i, m): _f1_evals(w["modes"][m], m, root) for i, w in enumerate(rows) for m in w["modes"]}
     for level in f1_levels:
         key = f"frames_to_f1_{level:g}"
-        reach = {(i, m): _frames_to_f1(w["modes"][m], m, level, root) for i, w in enumerate(rows) for m in w["modes"]}
+        reach = {(i, m): _frames_to_f1(w["modes"][m], m, level, evals[i, m]) for i, w in enumerate(rows)
+                 for m in w["modes"]}
         reach = {k: v for k, v in reach.items() if v is not _NO_F1}
         if not reach:
             continue
@@ -653,7 +657,7 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
         "seeds": seeds, "n_seeds": len(set(seeds)), "optimal_return": optimum,
         "budgets": budgets, "modes": modes, "stats": per_mode, "ratios": ratios, "to_none_final": to_none,
         "drum": drum, "f1_levels": tuple(f1_levels) if drum else (),
-        "f1_curves": _f1_curves(rows, modes, root) if drum else {},
+        "f1_curves": _f1_curves(evals, modes) if drum else {},
         "curves": curves, "best_blend": best, "best_by": best_by, "notes": notes, "runs": runs, "rows": rows,
         "first_run": min(runs, key=lambda r: (not (r["run_dir"] / "subpolicies.pt").is_file(), r["seed"],
                                               str(r["run_dir"]))),
