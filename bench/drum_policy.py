@@ -27,6 +27,20 @@ sys.path.insert(0, str(REPO))
 torch.set_num_threads(1)
 
 
+def velocity_pairs(ev: dict) -> list[tuple[float, float]]:
+    """``(note velocity, hit velocity)`` of every matched note of one evaluation (``evaluate_performance``)."""
+    return [(float(r["velocity"]), float(r["hit_velocity"])) for r in ev["notes"] if r.get("status") == "hit"]
+
+
+def velocity_following(pairs: list[tuple[float, float]]) -> float | None:
+    """Pearson correlation of hit velocity with note velocity: ~1 when loudness follows the score, ~0 when the
+    performer plays every note alike (then a constant would err less than a wrong-scaled dynamic)."""
+    v = np.array(pairs, dtype=float).reshape(-1, 2)
+    if len(v) < 3 or v[:, 0].std() == 0 or v[:, 1].std() == 0:
+        return None
+    return float(np.corrcoef(v[:, 0], v[:, 1])[0, 1])
+
+
 def main(argv=None) -> int:
     from omegaconf import OmegaConf
 
@@ -68,6 +82,7 @@ def main(argv=None) -> int:
         planner = (DrumSetup({**options, "action_mode": "delta"}),
                    TrajOptSettings.from_mapping(OmegaConf.to_container(tcfg.algo, resolve=True)))
     rows = []
+    vel_pairs = {"policy": [], "planner": []}  # over every score (the scores' own velocities barely vary)
     print(f"policy: {run} {args.policy} ({policy.frames} training frames), {plays} plays per score")
     print(f"{'score':<30}{'notes':>6}{'F1':>7}{'min F1':>8}{'|dt| ms':>9}{'dt ms':>7}{'vel err':>9}{'s':>7}"
           + (f"{'plan F1':>9}{'plan ms':>9}{'plan s':>8}" if planner else ""))
@@ -80,6 +95,7 @@ def main(argv=None) -> int:
             perf = play_policy(env, policy, score)
             secs += (time.perf_counter() - t0) / plays
             evs.append(evaluate_performance(score, perf.hits, pads=env.pad_names))
+            vel_pairs["policy"] += velocity_pairs(evs[-1])
 
         def avg(key, evs=evs):
             vals = [e[key] for e in evs if e[key] is not None]
@@ -96,7 +112,8 @@ def main(argv=None) -> int:
             res = optimise_score(planner[0], score, planner[1])
             pev = evaluate_performance(score, res.performance.hits, pads=planner[0].pads)
             row.update(planner_f1=pev["f1"], planner_timing_ms=pev["timing_mean_abs_ms"],
-                       planner_seconds=time.perf_counter() - t0)
+                       planner_velocity_error=pev["velocity_error"], planner_seconds=time.perf_counter() - t0)
+            vel_pairs["planner"] += velocity_pairs(pev)
         rows.append(row)
 
         def ms(v):
@@ -113,7 +130,8 @@ def main(argv=None) -> int:
         return float(np.mean(vals)) if vals else None
 
     summary = {k: mean(k) for k in ("f1", "timing_ms", "timing_signed_ms", "velocity_error", "seconds", "planner_f1",
-                                    "planner_timing_ms", "planner_seconds")}
+                                    "planner_timing_ms", "planner_velocity_error", "planner_seconds")}
+    summary["velocity_following"] = {who: velocity_following(pairs) for who, pairs in vel_pairs.items() if pairs}
     summary["f1_per_pad"] = {pad: float(np.mean([r["f1_per_pad"][pad] for r in rows if pad in r["f1_per_pad"]]))
                              for pad in env.pad_names if any(pad in r["f1_per_pad"] for r in rows)}
     def fmt(v, spec=".1f"):
@@ -126,9 +144,11 @@ def main(argv=None) -> int:
           + ", ".join(f"{pad} {v:.3f}" for pad, v in summary["f1_per_pad"].items()))
     if planner:
         print(f"planner mean: F1 {summary['planner_f1']:.3f}, |timing error| {fmt(summary['planner_timing_ms'])} ms, "
-              f"{summary['planner_seconds']:.1f} s per score")
+              f"velocity error {fmt(summary['planner_velocity_error'])}, {summary['planner_seconds']:.1f} s per score")
         print(f"policy/planner F1 ratio: {summary['f1'] / max(summary['planner_f1'], 1e-9):.3f}")
         print(f"planner/policy seconds per score: {summary['planner_seconds'] / summary['seconds']:.1f}")
+    print("velocity following, correlation of hit with note velocity over all matched notes: "
+          + ", ".join(f"{who} {fmt(r, '.2f')}" for who, r in summary["velocity_following"].items()))
     if args.out:
         Path(args.out).write_text(json.dumps({"run": str(run), "rows": rows, "summary": summary}, indent=2) + "\n")
     return 0
