@@ -474,11 +474,10 @@ def _frames_to_f1(run: dict, mode: str, level: float, scored: list[tuple[int, fl
 def _f1_curves(evals: dict, modes: list[str]) -> dict:
     """``{mode: {"x", "runs", "mean", "lo", "hi"}}``: validation F1 per evaluation over seeds (drumming runs).
 
-    ``evals``: ``{(seed row, mode): [(frames, F1)]}`` (:func:`_f1_evals`). A zero-shot mode (one evaluation) is
-    drawn flat over the others' x range; seeds whose evaluation points differ from the first seed's are left out
-    rather than interpolated (F1 is not a smooth curve)."""
-    per_mode = {m: [c for (_, mode), c in sorted(evals.items(), key=lambda kv: kv[0][0]) if mode == m]
-                for m in modes}
+    ``evals``: ``{(seed row, mode): [(frames, F1)]}`` in row order (:func:`_f1_evals`). A zero-shot mode (one
+    evaluation) is drawn flat over the others' x range; seeds whose evaluation points differ from the first seed's
+    are left out rather than interpolated (F1 is not a smooth curve)."""
+    per_mode = {m: [c for (_, mode), c in evals.items() if mode == m] for m in modes}
     per_mode = {m: [c for c in cs if c] for m, cs in per_mode.items()}
     learned = [cs[0] for m, cs in per_mode.items() if cs and m not in ZERO_SHOT and len(cs[0]) > 1]
     if not learned:

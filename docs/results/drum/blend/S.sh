@@ -2,4 +2,3 @@
 S="experiment=drum_blend algo.frames=20000 algo.subpolicy_frames=15000 algo.pretrain_updates=10000 algo.eval_every=2000 algo.eval_episodes=8 progress=false threads=1 env.eval_video_s=0"
 O=outputs/drum_blend5
 ALL="shaping.modes=[none,value,value_corrected,log_policy,q_sum]"
-subs_done() { python -c "import json,sys; sys.exit(0 if json.load(open('$O/seed0/subpolicies/zero/metrics.json')).get('status')=='completed' else 1)" 2>/dev/null; }

@@ -6,7 +6,8 @@ for s in 1 2 3 4; do
   [ $s -ge 3 ] && TASKS="$TASKS $s:none"
   for m in value value_corrected log_policy q_sum; do [ "$s:$m" != 0:value_corrected ] && TASKS="$TASKS $s:$m"; done
 done
-ready() { [ "${1##*:}" = none ] || [ "$1" = 0:value_corrected ] || subs_done; }  # shaped tasks wait for the subs
+# shaped tasks wait for the sub-policies (zero is the last one task 0:value_corrected trains)
+ready() { [ "${1##*:}" = none ] || [ "$1" = 0:value_corrected ] || done_run $O/seed0/subpolicies/zero; }
 run_task() {  # seed, mode
   if [ "$1:$2" = 0:value_corrected ]; then src=""; else src="shaping.subpolicies=$O/seed0"; fi
   python train.py $S seed=$1 "shaping.modes=[$2]" $src hydra.run.dir=$O/seed$1 > $O/seed$1.$2.log 2>&1

@@ -3,5 +3,3 @@
 S="experiment=drum_blend algo.frames=20000 algo.subpolicy_frames=15000 algo.pretrain_updates=10000 algo.eval_every=2000 algo.eval_episodes=8 progress=false threads=1 env.eval_video_s=0 algo.subpolicy_demos=data/drum/subskill"
 O=outputs/drum_blend5_sub
 ALL="shaping.modes=[none,value,value_corrected,log_policy,q_sum]"
-done_run() { python -c "import json,sys; sys.exit(0 if json.load(open('$1/metrics.json')).get('status')=='completed' else 1)" 2>/dev/null; }
-subs_done() { done_run $O/seed0/subpolicies/snare && done_run $O/seed0/subpolicies/tom && done_run $O/seed0/subpolicies/zero; }

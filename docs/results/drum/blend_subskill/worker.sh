@@ -7,6 +7,7 @@
 cd "$(dirname "$0")/../../../.." && . docs/results/drum/blend_subskill/S.sh
 TASKS="sub:snare sub:tom"
 for m in value log_policy value_corrected q_sum; do for s in 0 1 2 3 4; do TASKS="$TASKS $s:$m"; done; done
+subs_done() { done_run $O/seed0/subpolicies/snare && done_run $O/seed0/subpolicies/tom && done_run $O/seed0/subpolicies/zero; }
 ready() { [ "${1%%:*}" = sub ] || subs_done; }  # composite learners wait for the sub-policies
 run_task() {  # seed or "sub", mode or pad
   if [ "$1" = sub ]; then
