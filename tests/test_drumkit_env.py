@@ -275,7 +275,8 @@ def test_config_errors_and_dof4():
 
 def test_hits_csv_and_velocity_map(tmp_path):
     assert speed_to_velocity(0.0) == 1 and speed_to_velocity(0.3) == 1
-    assert speed_to_velocity(4.0) == 127 and speed_to_velocity(10.0) == 127
+    assert speed_to_velocity(3.0) == 127 and speed_to_velocity(10.0) == 127
+    assert speed_to_velocity(velocity_to_speed(127)) == 127 and velocity_to_speed(127) == pytest.approx(3.0)
     vs = [speed_to_velocity(s) for s in np.linspace(0, 5, 200)]
     assert (np.diff(vs) >= 0).all()
     assert speed_to_velocity(velocity_to_speed(64)) == 64

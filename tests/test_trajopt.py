@@ -17,6 +17,7 @@ from blend_rl.drum.trajopt import (
     optimise_score,
     retime_plan,
     save_trajectory,
+    scale_strokes,
     tip_position_torch,
 )
 from blend_rl.envs.drumkit.kinematics import tip_position
@@ -97,6 +98,46 @@ def test_retime_plan_plays_a_note_earlier(setup):
     assert np.argmax(moved[:, 1]) == np.argmax(plan[:, 1]) - 2  # 20 ms earlier = 2 control steps
     np.testing.assert_array_equal(moved[0], plan[0])
     np.testing.assert_array_equal(retime_plan(plan, setup, score, np.zeros(1)), plan)
+
+
+def test_scale_strokes_scales_the_excursion_and_keeps_the_contact_posture(setup):
+    score = setup.load_score([[0.0, "snare", 90], [1.0, "snare", 40]])
+    n = setup.n_steps(score)
+    t = np.arange(n + 1) * setup.dt - setup.count_in_s
+    plan = np.tile(setup.ready, (n + 1, 1))
+    lift = np.exp(-(((t + 0.1) / 0.04) ** 2)) + np.exp(-(((t - 0.9) / 0.04) ** 2))  # a lift before each onset
+    plan[:, 1] += 0.1 * lift
+    onsets = np.array([0.0, 1.0])
+    louder = scale_strokes(plan, setup, onsets, [1.5, 0.5])
+    k0, k1 = (int(round((o + setup.count_in_s) / setup.dt)) for o in onsets)
+    np.testing.assert_allclose(louder[[k0, k1]], plan[[k0, k1]])  # the stick meets the pad where planned
+    top0, top1 = k0 - int(round(0.1 / setup.dt)), k1 - int(round(0.1 / setup.dt))
+    lift0, lift1 = (plan[top] - plan[k] for top, k in ((top0, k0), (top1, k1)))
+    np.testing.assert_allclose(louder[top0] - louder[k0], 1.5 * lift0, atol=1e-5)  # held over the downstroke
+    np.testing.assert_allclose(louder[top1] - louder[k1], 0.5 * lift1, atol=1e-5)
+    np.testing.assert_array_equal(louder[0], plan[0])
+    np.testing.assert_array_equal(scale_strokes(plan, setup, onsets, [1.0, 1.0]), plan)
+
+
+def test_follow_velocity_plays_soft_and_loud_notes(setup):
+    torch.set_num_threads(1)
+    # velocities between the stroke styles (calibrated at ~18 / 45 / 90): the nearest style alone is ~20 off
+    score = setup.load_score([[0.0, "snare", 30], [0.8, "snare", 68], [1.6, "tom", 30], [2.4, "tom", 68]])
+    errors = {}
+    for follow in (False, True):
+        result = optimise_score(setup, score, TrajOptSettings(**FAST, follow_velocity=follow))
+        assert result.evaluation["f1"] == 1.0, result.evaluation["notes"]
+        assert result.evaluation["timing_mean_abs_ms"] <= 3.0
+        errors[follow] = result.evaluation["velocity_error"]
+        assert (result.gains is not None) == follow
+    assert errors[True] <= 10.0 and errors[True] < errors[False] - 5.0, errors
+
+
+def test_bad_velocity_settings_are_refused():
+    with pytest.raises(ValueError, match="velocity_gain_range"):
+        TrajOptSettings(velocity_gain_range=[1.2, 2.0])
+    with pytest.raises(ValueError, match="velocity_tol"):
+        TrajOptSettings(velocity_tol=0)
 
 
 def test_short_inline_score_is_played_on_the_right_pads(short_run):

@@ -36,7 +36,7 @@ class DrumEnvConfig:
     drop_unknown: bool = False
     min_gap_s: float = 0.25
     refractory_s: float = 0.03
-    speed_range: List[float] = field(default_factory=lambda: [0.3, 4.0])
+    speed_range: List[float] = field(default_factory=lambda: [0.3, 3.0])
     vaj_alpha: float = 1.0e9
     hit_tolerance_s: float = 0.1
     render_width: int = 320
@@ -101,6 +101,9 @@ class TrajOptConfig:
     timing_iterations: int = 5
     timing_tol_ms: float = 1.0
     timing_window_s: float = 0.1
+    follow_velocity: bool = True
+    velocity_tol: float = 5.0
+    velocity_gain_range: List[float] = field(default_factory=lambda: [0.3, 2.0])
     linearise_every: int = 50
     log_every: int = 1
 

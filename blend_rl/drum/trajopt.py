@@ -70,6 +70,16 @@ pad a few ms off the planned onset, so:
    once every note is hit within ``timing_tol_ms``; the best round (most matched notes net of extra and wrong-pad
    hits, then lowest mean |error|) is kept. A time warp of a fixed plan moves its contact times almost exactly by
    the warp, which re-optimising with shifted windows does not (the optimum moves in other ways too).
+4. *Dynamics* (``follow_velocity=true``, in the same rounds): the ProMPs know three stroke styles, the score
+   asks for any velocity. Each note's stroke is scaled by a gain ``g_n`` (:func:`scale_strokes`: the plan's
+   excursion from a smooth path through the contact postures, ``x' = b + g (x - b)``, held at ``g_n`` over the
+   note's downstroke), which scales its impact speed almost in proportion (measured: a stroke at ``g`` 0.5 /
+   1 / 1.5 hits at 0.49 / 1.0 / 1.4x its speed, until the torque limits and the rate bound saturate it).
+   ``g_n`` starts at the target speed (:func:`~blend_rl.envs.drumkit.hits.velocity_to_speed` of the note's
+   velocity) over the calibrated speed of the note's style, and every round multiplies it by target over
+   measured speed (clipped to ``velocity_gain_range``). Re-timing stops once every note is also within
+   ``velocity_tol`` MIDI units; the best round is chosen on timing plus ``VELOCITY_MS`` ms per MIDI unit of
+   mean velocity error.
 
 Nothing here depends on a particular score: the same loop runs for any score the kit can play.
 
@@ -77,7 +87,7 @@ Files
 -----
 :func:`save_trajectory` writes ``trajectory.npz`` (arrays ``targets`` ``(n, dof)`` -- what is played --, ``plan``
 ``(n + 1, dof)``, ``shifts`` (effective onset shift per note [s]) and a JSON ``meta`` string with the score, kit,
-control period, count-in, tail, chosen styles and settings); :func:`load_trajectory` reads and checks it
+control period, count-in, tail, chosen styles, stroke gains and settings); :func:`load_trajectory` reads and checks it
 (:class:`TrajectoryError` otherwise).
 """
 
@@ -99,7 +109,7 @@ import torch
 from blend_rl.drum.config import TrajOptConfig
 from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance
 from blend_rl.drum.skills import StrokeSkills, stroke_phase, stroke_phases_by_pad
-from blend_rl.envs.drumkit.hits import Hit
+from blend_rl.envs.drumkit.hits import Hit, velocity_to_speed
 from blend_rl.envs.drumkit.kinematics import DH_ROWS, TOOL_D_4DOF, joint_limits
 from blend_rl.envs.drumkit.score import Note, Score, load_score
 from blend_rl.envs.drumkit.wam import TIP_RADIUS, ready_posture, tip_site_id
@@ -124,6 +134,7 @@ __all__ = [
     "play_targets",
     "retime_plan",
     "save_trajectory",
+    "scale_strokes",
     "servo_targets",
     "tip_position_torch",
 ]
@@ -132,6 +143,12 @@ FORMAT = "blend_rl.drum.trajectory.v1"
 TRAIN_HINT = "python train.py experiment=drum_trajopt score=<file.mid>"
 SKILLS_HINT = "python -m blend_rl.drum.fit_skills --demos data/drum/demos.npz --out data/drum/skills.pt"
 _REPO = Path(__file__).resolve().parents[2]
+#: When choosing the best re-timing round: one MIDI unit of mean velocity error weighs as much as this many ms of
+#: mean timing error (a note 10 units off is as bad as 1 ms late: timing decides whether a note counts at all).
+VELOCITY_MS = 0.1
+#: follow_velocity: a note takes the loudest stroke style at or below its velocity if scaling that style's impact
+#: speed up by at most this reaches it (see choose_styles).
+STYLE_SCALE_UP = 1.6
 
 
 class TrajectoryError(ValueError):
@@ -167,6 +184,12 @@ class TrajOptSettings(TrajOptConfig):
                     "strike_zone_s"):
             if not float(getattr(self, key)) >= 0:
                 raise ValueError(f"algo.{key} must be >= 0, got {getattr(self, key)!r}")
+        if not float(self.velocity_tol) > 0:
+            raise ValueError(f"algo.velocity_tol must be > 0 (MIDI units), got {self.velocity_tol!r}")
+        gr = list(self.velocity_gain_range)
+        if len(gr) != 2 or not 0 < float(gr[0]) <= 1.0 <= float(gr[1]):
+            raise ValueError(f"algo.velocity_gain_range must be [low, high] with 0 < low <= 1 <= high (1 = the "
+                             f"stroke as planned), got {self.velocity_gain_range!r}")
 
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any]) -> TrajOptSettings:
@@ -703,12 +726,6 @@ def _note_hits(score: Score, hits: Sequence[Hit], window: float) -> list[Hit | N
     return out
 
 
-def _note_errors(score: Score, hits: Sequence[Hit], window: float) -> list[float | None]:
-    """Per note: hit time minus onset of its :func:`_note_hits` hit (None where there is none)."""
-    found = _note_hits(score, hits, window)
-    return [None if h is None else h.time_s - nt.time_s for nt, h in zip(score.notes, found, strict=True)]
-
-
 # ------------------------------------------------------------------------------------------------ calibration
 
 
@@ -716,7 +733,7 @@ def calibrate_strokes(setup: DrumSetup, settings: TrajOptSettings) -> dict[str, 
     """Plan and play every (pad, ProMP) once, alone: ``{pad: [{"delay_ms", "velocity"}, ...]}``.
 
     ``delay_ms`` is the contact time minus the planned onset (None if the stroke missed), ``velocity`` the hit
-    velocity (None if missed).
+    velocity and ``speed`` the impact speed [m/s] (None if missed).
     """
     out: dict[str, list[dict[str, Any]]] = {}
     probe = dict(settings.__dict__)
@@ -733,22 +750,37 @@ def calibrate_strokes(setup: DrumSetup, settings: TrajOptSettings) -> dict[str, 
             perf = play_targets(setup, score, targets)
             hit = _note_hits(score, perf.hits, settings.timing_window_s)[0]
             out[pad].append({"style": setup.style_names[pad][i], "delay_ms": None if hit is None else hit.time_s * 1e3,
-                             "velocity": None if hit is None else int(hit.velocity)})  # fmt: skip
+                             "velocity": None if hit is None else int(hit.velocity),
+                             "speed": None if hit is None else float(hit.speed)})  # fmt: skip
     return out
 
 
-def choose_styles(score: Score, setup: DrumSetup, calibration: Mapping[str, Sequence[Mapping[str, Any]]] | None):
+def choose_styles(score: Score, setup: DrumSetup, calibration: Mapping[str, Sequence[Mapping[str, Any]]] | None,
+                  scale_up_to: float | None = None):
     """Per note, the index of the ProMP whose calibrated hit velocity is nearest the note's velocity.
 
+    ``scale_up_to`` (for ``follow_velocity``, whose gains then scale each stroke to its note): the loudest ProMP
+    whose calibrated velocity does not exceed the note's if at most this gain on its impact speed reaches the
+    note's, else the nearest. Scaling up is preferred because a stroke scaled *down* lifts less on its way
+    between the pads and can brush the other one (measured: an extra tom hit); but not too far up, because the
+    rate bound caps a big gain in fast passages (measured: alternating triplets at MIDI 88 came out at ~40 from a
+    medium stroke scaled 1.9x, at ~57 from the loud one).
     Without calibration, the pad's ProMPs are assumed ordered soft to loud and split the velocity range evenly.
     """
     styles = []
+    speed_range = tuple(setup.env.config.speed_range)
     for nt in score.notes:
         n_styles = len(setup.skills.promps[nt.pad])
         cal = calibration.get(nt.pad) if calibration else None
         if cal and any(c["velocity"] is not None for c in cal):
             cands = [(abs(c["velocity"] - nt.velocity), i) for i, c in enumerate(cal) if c["velocity"] is not None]
-            styles.append(min(cands)[1])
+            choice = min(cands)[1]
+            if scale_up_to is not None:
+                wanted = velocity_to_speed(nt.velocity, speed_range)
+                below = [(-c["speed"], i) for i, c in enumerate(cal) if c.get("speed") and c["speed"] <= wanted
+                         and wanted <= scale_up_to * c["speed"]]  # fmt: skip
+                choice = min(below)[1] if below else choice
+            styles.append(choice)
         else:
             styles.append(min(n_styles - 1, int((nt.velocity - 1) * n_styles / 127)))
     return styles
@@ -771,6 +803,7 @@ class TrajOptResult:
     rounds: list[dict[str, Any]] = field(default_factory=list)  # per timing round: figures
     calibration: dict[str, Any] | None = None
     history: list[dict[str, float]] = field(default_factory=list)  # every optimiser step, all rounds
+    gains: list[float] | None = None  # per note: the stroke gain of the kept round (follow_velocity), else None
     elapsed_s: float = 0.0
 
 
@@ -790,7 +823,7 @@ def optimise_score(
     if calibration is None and settings.calibrate:
         calibration = calibrate_strokes(setup, settings)
         say("stroke calibration: " + ", ".join(f"{pad}/{c['style']}: delay {c['delay_ms'] if c['delay_ms'] is None else round(c['delay_ms'], 1)} ms, velocity {c['velocity']}" for pad, lst in calibration.items() for c in lst))  # noqa: E501
-    styles = choose_styles(score, setup, calibration)
+    styles = choose_styles(score, setup, calibration, STYLE_SCALE_UP if settings.follow_velocity else None)
     shifts = np.zeros(len(score.notes))
     if calibration:
         for i, (nt, s) in enumerate(zip(score.notes, styles, strict=False)):
@@ -812,42 +845,164 @@ def optimise_score(
                          on_iteration)  # fmt: skip
     optimised = problem.full(torch.as_tensor(x)).numpy()
     deltas = np.zeros(len(score.notes))
+    follow = bool(settings.follow_velocity)
+    speed_range = tuple(setup.env.config.speed_range)
+    wanted = np.array([velocity_to_speed(nt.velocity, speed_range) for nt in score.notes])  # impact speeds [m/s]
+    g_lo, g_hi = (float(v) for v in settings.velocity_gain_range)
+    gains = np.ones(len(score.notes))
+    if follow and calibration:
+        for i, (nt, s) in enumerate(zip(score.notes, styles, strict=True)):
+            natural = calibration[nt.pad][s].get("speed")
+            if natural:  # the style's own impact speed: scale it to the note's
+                gains[i] = np.clip(wanted[i] / natural, g_lo, g_hi)
+    best_gain, best_off = gains.copy(), np.full(len(score.notes), np.inf)  # per note: its best gain so far
     rounds: list[dict[str, Any]] = []
     best: tuple[Any, ...] | None = None
-    for r in range(int(settings.timing_iterations) + 1):
-        plan = retime_plan(optimised, setup, score, deltas)
+
+    def build(g: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        scaled = optimised if g is None else scale_strokes(optimised, setup, problem.onsets, g)
+        plan = retime_plan(scaled, setup, score, deltas)
         planned = np.array([nt.time_s for nt in score.notes]) + shifts - deltas
-        targets = servo_targets(setup, plan, settings.feedforward, planned, settings.strike_zone_s)
+        return plan, planned, servo_targets(setup, plan, settings.feedforward, planned, settings.strike_zone_s)
+
+    for r in range(int(settings.timing_iterations) + 1):
+        plan, planned, targets = build(gains if follow else None)
+        if follow:  # no louder stroke than the rate bound lets the arm play (see _rate_limited_gains)
+            gains = _rate_limited_gains(setup, planned, gains, targets, build(None)[2], lambda g: build(g)[2])
+            plan, planned, targets = build(gains)
         perf = play_targets(setup, score, targets)
         ev = evaluate_performance(score, perf.hits, window_s=DEFAULT_WINDOW_S, pads=setup.pads)
-        errors = _note_errors(score, perf.hits, settings.timing_window_s)
-        found = [e for e in errors if e is not None]
+        found = _note_hits(score, perf.hits, settings.timing_window_s)
+        errors = [None if h is None else h.time_s - nt.time_s for nt, h in zip(score.notes, found, strict=True)]
+        timed = [e for e in errors if e is not None]
+        vel_off = [abs(h.velocity - nt.velocity) for nt, h in zip(score.notes, found, strict=True) if h is not None]
         info = {"round": r, "f1": ev["f1"], "tp": ev["tp"], "timing_mean_abs_ms": ev["timing_mean_abs_ms"],
                 "timing_max_abs_ms": ev["timing_max_abs_ms"], "missed": ev["missed"], "extra": ev["extra"],
-                "wrong_pad": ev["wrong_pad"], "retime_ms": [round(float(v) * 1e3, 3) for v in deltas]}  # fmt: skip
+                "wrong_pad": ev["wrong_pad"], "velocity_error": ev["velocity_error"],
+                "retime_ms": [round(float(v) * 1e3, 3) for v in deltas]}  # fmt: skip
+        if follow:
+            info["gains"] = [round(float(g), 4) for g in gains]
         rounds.append(info)
         mean_abs = ev["timing_mean_abs_ms"]
         shown = "n/a" if mean_abs is None else f"{mean_abs:.2f} ms"
-        say(f"timing round {r}: F1 {ev['f1']:.3f}, mean |error| {shown}")
+        vel = ev["velocity_error"]
+        say(f"timing round {r}: F1 {ev['f1']:.3f}, mean |error| {shown}, velocity error "
+            f"{'n/a' if vel is None else f'{vel:.1f}'}")
         if logger is not None:
             logger.scalar("train/timing/f1", ev["f1"], r)
             if mean_abs is not None:
                 logger.scalar("train/timing/mean_abs_ms", mean_abs, r)
                 logger.scalar("train/timing/max_abs_ms", ev["timing_max_abs_ms"], r)
-        key = (ev["tp"] - ev["extra"] - ev["wrong_pad"], -(mean_abs if mean_abs is not None else math.inf))
+            if vel is not None:
+                logger.scalar("train/timing/velocity_error", vel, r)
+        cost = math.inf if mean_abs is None else mean_abs + (VELOCITY_MS * vel if follow and vel is not None else 0.0)
+        key = (ev["tp"] - ev["extra"] - ev["wrong_pad"], -cost)
         if best is None or key > best[0]:
-            best = (key, plan, targets, shifts - deltas, perf, ev)
-        done = len(found) == len(errors) and max(abs(e) for e in found) * 1e3 <= settings.timing_tol_ms
+            best = (key, plan, targets, shifts - deltas, perf, ev, gains.copy())
+        done = len(timed) == len(errors) and max(abs(e) for e in timed) * 1e3 <= settings.timing_tol_ms
+        if follow:
+            done = done and max(vel_off) <= settings.velocity_tol
         if done or r == int(settings.timing_iterations):
             break
-        for i, e in enumerate(errors):
+        for i, (e, h) in enumerate(zip(errors, found, strict=True)):
             if e is not None:
                 deltas[i] += e  # late by e -> play this note's part of the plan e earlier
+            if not follow:
+                continue
+            if h is None:  # this gain lost the note: back to the best gain it had (1 if it never hit)
+                gains[i] = best_gain[i] if np.isfinite(best_off[i]) else 1.0
+                continue
+            off = abs(h.velocity - score.notes[i].velocity)
+            if off < best_off[i]:
+                best_gain[i], best_off[i] = gains[i], off
+            if h.speed > 0:
+                # Impact speed is about proportional to the gain (until it saturates): one multiplicative step,
+                # at most a factor 2 per round so that a saturated stroke does not throw the gain to the limit.
+                gains[i] = np.clip(gains[i] * np.clip(wanted[i] / h.speed, 0.5, 2.0), g_lo, g_hi)
     assert best is not None
-    _, plan, targets, kept_shifts, perf, ev = best
+    _, plan, targets, kept_shifts, perf, ev, kept_gains = best
     return TrajOptResult(score=score, plan=plan, targets=targets, shifts=kept_shifts, styles=list(styles),
                          performance=perf, evaluation=ev, rounds=rounds, calibration=calibration, history=history,
+                         gains=[float(g) for g in kept_gains] if follow else None,
                          elapsed_s=time.perf_counter() - t_start)  # fmt: skip
+
+
+def _rate_clipped(setup: DrumSetup, targets: np.ndarray) -> np.ndarray:
+    """Per control step: does playing ``targets`` from the ready posture exceed the env's rate bound there?"""
+    prev, bound = setup.ready.copy(), setup.env.max_delta
+    out = np.zeros(len(targets), dtype=bool)
+    for k, goal in enumerate(targets):
+        step = goal - prev
+        out[k] = bool(np.any(np.abs(step) > bound + 1e-9))
+        prev = np.clip(prev + np.clip(step, -bound, bound), setup.q_lo, setup.q_hi)
+    return out
+
+
+def _rate_limited_gains(setup: DrumSetup, planned: np.ndarray, gains: np.ndarray, targets: np.ndarray,
+                        unscaled: np.ndarray, targets_of: Callable[[np.ndarray], np.ndarray],
+                        tries: int = 8) -> np.ndarray:
+    """``gains`` with every louder-than-planned stroke (gain > 1) toned down until it does not make the servos'
+    targets outrun the rate bound (``env.max_delta`` per step) more often than the unscaled plan does between the
+    previous onset and its own. A clipped target leaves the stick late and slow: the stroke then misses its
+    onset (measured: the accents score lost 6 of 24 notes) instead of playing loud."""
+    gains = np.asarray(gains, dtype=np.float64).copy()
+    steps = np.rint((np.asarray(planned) + setup.count_in_s) / setup.dt).astype(np.int64)
+    starts = np.concatenate([[0], steps[:-1]])
+    base = np.cumsum(np.concatenate([[0], _rate_clipped(setup, unscaled)]))
+    for _ in range(tries):
+        now = np.cumsum(np.concatenate([[0], _rate_clipped(setup, targets)]))
+        n = len(now) - 1
+        lo, hi = np.clip(starts, 0, n), np.clip(steps + 1, 0, n)
+        over = (gains > 1.0) & ((now[hi] - now[lo]) > (base[hi] - base[lo]))
+        if not over.any():
+            break
+        gains[over] = 1.0 + 0.7 * (gains[over] - 1.0)
+        targets = targets_of(gains)
+    return gains
+
+
+def scale_strokes(plan: np.ndarray, setup: DrumSetup, onsets: Sequence[float], gains: Sequence[float]) -> np.ndarray:
+    """The full plan with note ``n``'s stroke scaled by ``gains[n]`` (louder above 1, softer below).
+
+    ``b(t)`` is a monotone cubic (PCHIP) through the plan's postures at the planned ``onsets`` (score time; the
+    contact postures) and its first and last posture; the excursion ``x - b`` (the lift and downstroke) is scaled
+    by ``g(t)``, which holds ``gains[n]`` over note ``n``'s downstroke (the ProMP window before its onset, at most
+    half the gap to the previous note) and moves monotonically between notes through at least 1 half-way (no
+    stroke is shrunk while the arm travels between pads; 1 before the first note and after the last). The
+    postures at the onsets are unchanged, so the stick still meets the pad where and when planned, at a speed
+    about ``gains[n]`` times the plan's. Clipped to the joint limits.
+    """
+    from scipy.interpolate import PchipInterpolator
+
+    plan = np.asarray(plan, dtype=np.float64)
+    gains = np.asarray(gains, dtype=np.float64)
+    if gains.size == 0 or np.all(gains == 1.0):
+        return plan.copy()
+    n = plan.shape[0]
+    t = np.arange(n) * setup.dt - setup.count_in_s
+    k = np.clip(np.rint((np.asarray(onsets, dtype=np.float64) + setup.count_in_s) / setup.dt).astype(np.int64),
+                1, n - 2)  # fmt: skip
+    k = np.maximum.accumulate(k)
+    keep = np.concatenate([[True], np.diff(k) > 0])  # two notes on one step (cannot happen above min_gap_s)
+    base = PchipInterpolator(np.concatenate([[t[0]], t[k[keep]], [t[-1]]]),
+                             np.concatenate([plan[:1], plan[k[keep]], plan[-1:]]), axis=0)(t)  # fmt: skip
+    knots, values, prev, prev_gain = [t[0]], [1.0], t[0], 1.0
+    for kn, g in zip(k[keep], gains[keep], strict=True):
+        hold = min(float(setup.skills.pre_s), 0.5 * (t[kn] - prev))
+        # Half-way through the move from the previous note, no softer than planned: b runs from one pad's
+        # contact posture to the next one's, and a shrunk excursion there skims the pad in between (measured:
+        # an extra tom hit on the way from a soft snare stroke to a soft tom stroke).
+        knots += [0.5 * (prev + t[kn] - hold), t[kn] - hold, t[kn]]
+        values += [max(1.0, prev_gain, g), g, g]
+        prev, prev_gain = t[kn], g
+    knots.append(t[-1] + setup.dt)
+    values.append(1.0)
+    knots_a, values_a = np.asarray(knots), np.asarray(values)
+    ok = np.concatenate([[True], np.diff(knots_a) > 0])  # drop a zero-length hold (a note right after the start)
+    gain = PchipInterpolator(knots_a[ok], values_a[ok])(t)
+    out = base + gain[:, None] * (plan - base)
+    out[0] = plan[0]
+    return np.clip(out, setup.q_lo, setup.q_hi)
 
 
 def retime_plan(plan: np.ndarray, setup: DrumSetup, score: Score, deltas: np.ndarray) -> np.ndarray:
@@ -897,6 +1052,7 @@ def save_trajectory(path: str | os.PathLike[str], setup: DrumSetup, result: Traj
         "settings": asdict(settings),
         "skills": None if setup.skills_path is None else str(setup.skills_path),
         "feedforward": settings.feedforward,
+        "stroke_gains": result.gains,
     }
     tmp = Path(f"{path}.tmp.npz")
     np.savez_compressed(tmp, targets=result.targets, plan=result.plan, shifts=result.shifts,

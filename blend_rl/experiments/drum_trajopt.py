@@ -162,6 +162,7 @@ def run_drum_trajopt(cfg: DictConfig, run_dir: str | Path) -> dict:
         "per_pad": ev["per_pad"],
         "styles": [setup.style_names[n.pad][s] for n, s in zip(score.notes, result.styles, strict=False)],
         "window_shift_ms": [float(s) * 1e3 for s in result.shifts],
+        "stroke_gains": result.gains,  # per note (algo.follow_velocity), else null
         "rounds": result.rounds,
         "calibration": result.calibration,
         "env_reward_terms": result.performance.reward_terms,

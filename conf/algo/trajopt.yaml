@@ -25,5 +25,8 @@ calibration_iterations: 60   # optimiser steps for each calibration stroke
 timing_iterations: 5         # re-timing rounds at most (play, measure each note's error, shift its part of the plan)
 timing_tol_ms: 1.0           # stop re-timing once every note is hit within this [ms] (the detector's step is 1 ms)
 timing_window_s: 0.1         # a note's error is measured from the nearest hit on its pad within this [s]
+follow_velocity: true        # in the same rounds, scale each note's stroke until its hit velocity matches the note's
+velocity_tol: 5.0            # ... and stop only once every note is also within this many MIDI velocity units
+velocity_gain_range: [0.3, 2.0]  # stroke gains allowed (1 = the ProMP style as planned; speed ~ proportional to it)
 linearise_every: 50          # refresh the torque model (inertia, bias forces along the plan) every this many steps
 log_every: 1                 # TensorBoard train/* scalars every this many optimiser steps

@@ -17,7 +17,8 @@ note_map: null               # MIDI note map {pad: [note numbers]}; null = Gener
 drop_unknown: false          # drop score notes on pads the kit lacks instead of refusing the score
 min_gap_s: 0.25              # scores with onsets closer than this (any pads) are refused: the fastest re-strike [s]
 refractory_s: 0.03           # hit detector: contact-free time on a pad before a new onset counts [s]
-speed_range: [0.3, 4.0]      # impact speeds [m/s] mapped to MIDI velocity 1 and 127 (linear in between)
+speed_range: [0.3, 3.0]      # impact speeds [m/s] mapped to MIDI velocity 1 and 127 (linear in between; 3 m/s:
+                             # the fastest stroke the arm plays cleanly, see blend_rl/envs/drumkit/hits.py)
 vaj_alpha: 1.0e9             # env reward's Eq. 6.2 alpha (reported as eval/env/vaj; the optimiser uses algo.vaj_alpha)
 hit_tolerance_s: 0.1         # env reward: a hit this close to a note's onset can be credited to it [s]
 render_width: 320            # video frame width [px]

@@ -36,8 +36,11 @@ __all__ = [
 ]
 
 #: Impact speeds [m/s] mapped to MIDI velocity 1 and 127 (clipped outside): 0.3 m/s is a barely audible
-#: ghost note, ~4 m/s a loud rim-shot-free stroke of a human drummer's stick tip.
-DEFAULT_SPEED_RANGE: tuple[float, float] = (0.3, 4.0)
+#: ghost note; 3 m/s is the fastest stroke the WAM plays cleanly under the drumming policy's rate bound (measured:
+#: the loud ProMP stroke scaled 1.5x hits at 3.0 m/s, faster ones saturate the servos and land late), so the
+#: kit's velocity curve spans what the arm can play, as an e-drum's is set to its drummer (it was 4 m/s, a human's
+#: loud stroke, which left MIDI 94-127 out of the arm's reach).
+DEFAULT_SPEED_RANGE: tuple[float, float] = (0.3, 3.0)
 
 _CSV_HEADER = ("time_s", "pad", "velocity")
 
