@@ -73,13 +73,17 @@ pad a few ms off the planned onset, so:
 4. *Dynamics* (``follow_velocity=true``, in the same rounds): the ProMPs know three stroke styles, the score
    asks for any velocity. Each note's stroke is scaled by a gain ``g_n`` (:func:`scale_strokes`: the plan's
    excursion from a smooth path through the contact postures, ``x' = b + g (x - b)``, held at ``g_n`` over the
-   note's downstroke), which scales its impact speed almost in proportion (measured: a stroke at ``g`` 0.5 /
-   1 / 1.5 hits at 0.49 / 1.0 / 1.4x its speed, until the torque limits and the rate bound saturate it).
-   ``g_n`` starts at the target speed (:func:`~blend_rl.envs.drumkit.hits.velocity_to_speed` of the note's
-   velocity) over the calibrated speed of the note's style, and every round multiplies it by target over
-   measured speed (clipped to ``velocity_gain_range``). Re-timing stops once every note is also within
-   ``velocity_tol`` MIDI units; the best round is chosen on timing plus ``VELOCITY_MS`` ms per MIDI unit of
-   mean velocity error.
+   note's downstroke), which scales its impact speed almost in proportion (measured on single strokes: ``g``
+   0.5 / 1 / 1.5 hit at 0.5 / 1 / 1.4-1.55x the style's speed, until the torque limits and the rate bound
+   saturate it). The note's style is the loudest at or below its velocity that a gain of at most
+   ``STYLE_SCALE_UP`` brings there (else the nearest, see :func:`choose_styles`); ``g_n`` starts at the target
+   speed (:func:`~blend_rl.envs.drumkit.hits.velocity_to_speed` of the note's velocity) over the style's
+   calibrated speed, and every round multiplies it by target over measured speed (clipped to
+   ``velocity_gain_range``; a note the gain lost goes back to its best gain). Before each play, gains above 1
+   are toned down wherever they make the targets outrun the rate bound (``env.max_delta``) more often than the
+   unscaled plan does: loud notes in fast passages stay as loud as the arm can play them on time. Re-timing
+   stops once every note is also within ``velocity_tol`` MIDI units; the best round is chosen on timing plus
+   ``VELOCITY_MS`` ms per MIDI unit of mean velocity error.
 
 Nothing here depends on a particular score: the same loop runs for any score the kit can play.
 
