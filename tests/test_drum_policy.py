@@ -196,6 +196,15 @@ def test_planner_demos_round_trip_and_refuse_other_settings(tmp_path):
         merge_demos([path, tmp_path / "o.npz"])
 
 
+def test_planner_demo_overrides_go_to_the_env_or_the_planner():
+    from blend_rl.drum.planner_demos import split_overrides
+
+    env, planner = split_overrides(["env.random_sustain_prob=1.0", "algo.follow_velocity=false", "seed=3",
+                                    "+algo.timing_iterations=2"])
+    assert env == ["env.random_sustain_prob=1.0", "seed=3"]
+    assert planner == ["algo.follow_velocity=false", "+algo.timing_iterations=2"]
+
+
 def test_subskill_demos_play_only_their_pad_and_keep_the_whole_score(tmp_path):
     from omegaconf import OmegaConf
 

@@ -3,6 +3,7 @@
 ``python -m blend_rl.drum.planner_demos [--scores 24] [--seed 7] [--jobs 2] [--out data/drum/planner_demos.npz]``
 ``python -m blend_rl.drum.planner_demos --play-pads snare --out data/drum/planner_demos_snare.npz`` (a subskill)
 ``python -m blend_rl.drum.planner_demos --merge a.npz b.npz --out data/drum/planner_demos.npz``
+(``env.*`` overrides set the policy's env and score generator, ``algo.*`` ones the planner's settings.)
 
 Learning the score-conditioned policy from scratch needs far more SAC updates than two CPU cores give in an hour
 (measured: validation F1 0.06 after 30k frames, docs in RESULTS.md). The trajectory optimiser
@@ -214,6 +215,13 @@ def merge_demos(paths: list[str | Path]) -> dict:
             "actions": [a for p in parts for a in p["actions"]]}
 
 
+def split_overrides(overrides: list[str]) -> tuple[list[str], list[str]]:
+    """``(for experiment=drum_sac, for the planner)``: ``algo.*`` configures the planner (experiment=drum_trajopt;
+    the policy's algo keys do not shape its demonstrations), everything else the policy's env and generator."""
+    planner = [o for o in overrides if o.lstrip("+~").startswith("algo.")]
+    return [o for o in overrides if o not in planner], planner
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scores", type=int, default=24, help="random training scores to plan")
@@ -224,7 +232,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="subskill demonstrations: play only these pads' notes (the file keeps every note)")
     parser.add_argument("--merge", nargs="+", default=None, metavar="FILE",
                         help="instead of planning: concatenate these demonstration files into --out")
-    parser.add_argument("overrides", nargs="*", help="Hydra overrides of experiment=drum_sac (e.g. env.control_hz=100)")
+    parser.add_argument("overrides", nargs="*",
+                        help="Hydra overrides: env.* of experiment=drum_sac (e.g. env.control_hz=100), algo.* of the "
+                             "planner, experiment=drum_trajopt (e.g. algo.follow_velocity=false)")
     args = parser.parse_args(argv)
     try:
         return _main(args)
@@ -247,9 +257,10 @@ def _main(args) -> int:
     from blend_rl.drum.trajopt import _REPO
 
     register_configs()
+    env_overrides, planner_overrides = split_overrides(args.overrides)
     with initialize_config_dir(config_dir=str(_REPO / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=["experiment=drum_sac", *args.overrides])
-        tcfg = compose("config", overrides=["experiment=drum_trajopt"])
+        cfg = compose("config", overrides=["experiment=drum_sac", *env_overrides])
+        tcfg = compose("config", overrides=["experiment=drum_trajopt", *planner_overrides])
     t0 = time.perf_counter()
     demos = make_planner_demos(drumkit_options(cfg.env), OmegaConf.to_container(tcfg.algo, resolve=True),
                                n_scores=args.scores, seed=args.seed, jobs=args.jobs, play_pads=args.play_pads,

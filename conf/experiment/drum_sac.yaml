@@ -25,6 +25,9 @@ env:
                              # scaled so that rest costs ~-0.3 per step and a clean stroke earns 10 per credited note
   random_sustain_prob: 0.3   # 30 % of training (and validation) scores hold one dense pattern end to end: phrases
                              # alone left long alternations rare (held-out alternating triplets F1 0.70 -> 0.96)
+  velocity_sigma: null       # the hit term ignores velocity: the dynamics come from the demonstrations (measured:
+                             # velocity_sigma=30 left held-out F1 0.94 / 10.8 ms against 0.96 / 7.4 ms, no better
+                             # at following velocity; RESULTS.md "Dynamics")
 algo:
   frames: 100000             # env frames of the run (~4 s of music per 200 frames at 50 Hz): ~30 min at 55 f/s
   alpha: 0.01                # fixed temperature: on this reward scale (rest ~-0.3 per step) entropy must not

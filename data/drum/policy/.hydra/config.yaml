@@ -14,7 +14,7 @@ env:
   refractory_s: 0.03
   speed_range:
   - 0.3
-  - 4.0
+  - 3.0
   vaj_alpha: 1000000000.0
   hit_tolerance_s: 0.1
   render_width: 320
@@ -73,6 +73,8 @@ algo:
   alpha: 0.01
   gamma: 0.99
   frames: 100000
+  subpolicy_frames: null
+  subpolicy_demos: null
   init_random_frames: 0
   batch_size: 256
   buffer_size: 1000000
@@ -89,6 +91,7 @@ algo:
   eval_episodes: 8
   log_every: 1000
   demos: data/drum/planner_demos.npz
+  demo_limit: null
   demo_ratio: 0.25
   pretrain_updates: 80000
   bc_weight: 1.0
