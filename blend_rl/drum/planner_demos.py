@@ -58,7 +58,7 @@ def _one(args: tuple[dict, dict, list, int, list | None]) -> dict:
 
     torch.set_num_threads(1)
     from blend_rl.drum.metrics import evaluate_performance
-    from blend_rl.drum.trajopt import DrumSetup, TrajOptSettings, optimise_score
+    from blend_rl.drum.trajopt import DrumSetup, TrajOptSettings, optimise_score, rate_bounded
     from blend_rl.envs.drumkit.score import Note, Score
 
     options, settings, notes, index, play_pads = args
@@ -72,12 +72,8 @@ def _one(args: tuple[dict, dict, list, int, list | None]) -> dict:
         if played_score.notes:
             result = optimise_score(setup, played_score, TrajOptSettings.from_mapping(settings))
             ev = evaluate_performance(played_score, result.performance.hits, pads=setup.pads)
-            env = setup.env
             # The targets the env actually played (rate-bounded), then the absolute action that reaches each.
-            played, prev = np.empty_like(result.targets), setup.ready.copy()
-            for k, goal in enumerate(result.targets):
-                prev = np.clip(prev + np.clip(goal - prev, -env.max_delta, env.max_delta), setup.q_lo, setup.q_hi)
-                played[k] = prev
+            played, _ = rate_bounded(setup, result.targets)
             f1, timing = float(ev["f1"]), ev["timing_mean_abs_ms"]
         else:  # nothing to play on these pads: rest at the ready posture for the whole performance
             played = np.repeat(setup.ready[None], setup.n_steps(score), axis=0)

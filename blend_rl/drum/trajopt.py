@@ -136,6 +136,7 @@ __all__ = [
     "optimise_plan",
     "optimise_score",
     "play_targets",
+    "rate_bounded",
     "retime_plan",
     "save_trajectory",
     "scale_strokes",
@@ -863,17 +864,17 @@ def optimise_score(
     rounds: list[dict[str, Any]] = []
     best: tuple[Any, ...] | None = None
 
-    def build(g: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def build(g: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """This round's plan (strokes scaled by ``g`` unless None, re-timed) and its servo targets."""
         scaled = optimised if g is None else scale_strokes(optimised, setup, problem.onsets, g)
         plan = retime_plan(scaled, setup, score, deltas)
-        planned = np.array([nt.time_s for nt in score.notes]) + shifts - deltas
-        return plan, planned, servo_targets(setup, plan, settings.feedforward, planned, settings.strike_zone_s)
+        return plan, servo_targets(setup, plan, settings.feedforward, planned, settings.strike_zone_s)
 
     for r in range(int(settings.timing_iterations) + 1):
-        plan, planned, targets = build(gains if follow else None)
+        planned = np.array([nt.time_s for nt in score.notes]) + shifts - deltas
         if follow:  # no louder stroke than the rate bound lets the arm play (see _rate_limited_gains)
-            gains = _rate_limited_gains(setup, planned, gains, targets, build(None)[2], lambda g: build(g)[2])
-            plan, planned, targets = build(gains)
+            gains = _rate_limited_gains(setup, planned, gains, build(None)[1], lambda g: build(g)[1])
+        plan, targets = build(gains if follow else None)
         perf = play_targets(setup, score, targets)
         ev = evaluate_performance(score, perf.hits, window_s=DEFAULT_WINDOW_S, pads=setup.pads)
         found = _note_hits(score, perf.hits, settings.timing_window_s)
@@ -931,20 +932,23 @@ def optimise_score(
                          elapsed_s=time.perf_counter() - t_start)  # fmt: skip
 
 
-def _rate_clipped(setup: DrumSetup, targets: np.ndarray) -> np.ndarray:
-    """Per control step: does playing ``targets`` from the ready posture exceed the env's rate bound there?"""
+def rate_bounded(setup: DrumSetup, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """What the env plays of ``targets`` (n, dof) from the ready posture: ``(played, clipped)``, the targets after
+    its rate bound (at most ``env.max_delta`` per step, within the joint limits) and, per step, whether the bound
+    cut the move there."""
     prev, bound = setup.ready.copy(), setup.env.max_delta
-    out = np.zeros(len(targets), dtype=bool)
+    played = np.empty_like(np.asarray(targets, dtype=np.float64))
+    clipped = np.zeros(len(targets), dtype=bool)
     for k, goal in enumerate(targets):
         step = goal - prev
-        out[k] = bool(np.any(np.abs(step) > bound + 1e-9))
+        clipped[k] = bool(np.any(np.abs(step) > bound + 1e-9))
         prev = np.clip(prev + np.clip(step, -bound, bound), setup.q_lo, setup.q_hi)
-    return out
+        played[k] = prev
+    return played, clipped
 
 
-def _rate_limited_gains(setup: DrumSetup, planned: np.ndarray, gains: np.ndarray, targets: np.ndarray,
-                        unscaled: np.ndarray, targets_of: Callable[[np.ndarray], np.ndarray],
-                        tries: int = 8) -> np.ndarray:
+def _rate_limited_gains(setup: DrumSetup, planned: np.ndarray, gains: np.ndarray, unscaled: np.ndarray,
+                        targets_of: Callable[[np.ndarray], np.ndarray], tries: int = 8) -> np.ndarray:
     """``gains`` with every louder-than-planned stroke (gain > 1) toned down until it does not make the servos'
     targets outrun the rate bound (``env.max_delta`` per step) more often than the unscaled plan does between the
     previous onset and its own. A clipped target leaves the stick late and slow: the stroke then misses its
@@ -952,9 +956,10 @@ def _rate_limited_gains(setup: DrumSetup, planned: np.ndarray, gains: np.ndarray
     gains = np.asarray(gains, dtype=np.float64).copy()
     steps = np.rint((np.asarray(planned) + setup.count_in_s) / setup.dt).astype(np.int64)
     starts = np.concatenate([[0], steps[:-1]])
-    base = np.cumsum(np.concatenate([[0], _rate_clipped(setup, unscaled)]))
+    base = np.cumsum(np.concatenate([[0], rate_bounded(setup, unscaled)[1]]))
+    targets = targets_of(gains)
     for _ in range(tries):
-        now = np.cumsum(np.concatenate([[0], _rate_clipped(setup, targets)]))
+        now = np.cumsum(np.concatenate([[0], rate_bounded(setup, targets)[1]]))
         n = len(now) - 1
         lo, hi = np.clip(starts, 0, n), np.clip(steps + 1, 0, n)
         over = (gains > 1.0) & ((now[hi] - now[lo]) > (base[hi] - base[lo]))
