@@ -1,7 +1,7 @@
 """A learned drumming policy on held-out scores, side by side with the trajectory optimiser (its peer).
 
     python bench/drum_policy.py [--run <policy run folder>] [--policy final|best] [--plays 3] [--no-planner]
-                                [--out results.json]
+                                [--generated 32] [--out results.json]
 
 Plays every score of ``data/drum/test_scores/`` (off-grid timing, one-drum runs, alternating triplets, accents,
 slow and fast tempi; written by ``data/drum/make_test_scores.py``, never seen in training or validation) and the
@@ -9,6 +9,11 @@ example scores in ``../shared/scores/`` with the policy (default: the shipped on
 the trajectory optimiser of ``experiment=drum_trajopt`` at the policy's control rate. Prints per score onset F1,
 mean |timing error|, velocity error and seconds, then the means and the ratios policy/planner. The policy reads
 the score as it plays (one forward pass per 20 ms step); the planner optimises each score for ~15 s first.
+
+``--generated N`` also plays N fresh scores of the training-score generator (drawn from the validation seed + 1:
+never a validation score, nor a training score, which come from the run-seeded env stream), one play each, and
+prints their means: the figures to choose between runs (seeds, settings) with, so that the held-out scores stay
+held out.
 """
 
 from __future__ import annotations
@@ -41,6 +46,26 @@ def velocity_following(pairs: list[tuple[float, float]]) -> float | None:
     return float(np.corrcoef(v[:, 0], v[:, 1])[0, 1])
 
 
+def generated_figures(env, policy, n: int) -> dict:
+    """Mean figures of one deterministic play each of ``n`` generator scores drawn from the validation seed + 1."""
+    from blend_rl.drum.metrics import evaluate_performance
+    from blend_rl.drum.policy import VALIDATION_SEED, play_policy, validation_scores
+
+    evs = []
+    for score in validation_scores(env, n, seed=VALIDATION_SEED + 1):
+        env.reset(seed=0)
+        evs.append(evaluate_performance(score, play_policy(env, policy, score).hits, pads=env.pad_names))
+    f1 = np.array([e["f1"] for e in evs], dtype=float)
+
+    def mean(key):
+        vals = [e[key] for e in evs if e[key] is not None]
+        return float(np.mean(vals)) if vals else None
+
+    return {"scores": len(evs), "seed": VALIDATION_SEED + 1, "f1": float(f1.mean()), "f1_min": float(f1.min()),
+            "below_095": int((f1 < 0.95).sum()), "timing_ms": mean("timing_mean_abs_ms"),
+            "velocity_error": mean("velocity_error")}
+
+
 def main(argv=None) -> int:
     from omegaconf import OmegaConf
 
@@ -57,6 +82,8 @@ def main(argv=None) -> int:
                    help="the run's final policy.pt or policy_best.pt (best validation F1 during training)")
     p.add_argument("--plays", type=int, default=3, help="performances per score from seeded start postures")
     p.add_argument("--no-planner", action="store_true", help="skip the trajectory-optimiser peer")
+    p.add_argument("--generated", type=int, default=0, metavar="N",
+                   help="also play N fresh generator scores (one play each): the figures to select runs on")
     p.add_argument("--out", default=None, help="also write the figures as JSON")
     args = p.parse_args(argv)
     plays = max(1, args.plays)
@@ -149,6 +176,12 @@ def main(argv=None) -> int:
         print(f"planner/policy seconds per score: {summary['planner_seconds'] / summary['seconds']:.1f}")
     print("velocity following, correlation of hit with note velocity over all matched notes: "
           + ", ".join(f"{who} {fmt(r, '.2f')}" for who, r in summary["velocity_following"].items()))
+    if args.generated > 0:
+        summary["generated"] = generated_figures(env, policy, args.generated)
+        g = summary["generated"]
+        print(f"{g['scores']} generated scores (seed {g['seed']}): F1 {g['f1']:.3f} (min {g['f1_min']:.2f}, "
+              f"{g['below_095']} below 0.95), |timing error| {fmt(g['timing_ms'])} ms, velocity error "
+              f"{fmt(g['velocity_error'])}")
     if args.out:
         Path(args.out).write_text(json.dumps({"run": str(run), "rows": rows, "summary": summary}, indent=2) + "\n")
     return 0

@@ -288,6 +288,23 @@ def test_evaluate_plays_a_policy_run(policy_run, tmp_path):
     assert json.loads((tmp_path / "best" / "eval.json").read_text())["policy_file"] == "policy_best.pt"
 
 
+def test_policy_bench_selects_on_fresh_generator_scores(policy_run, tmp_path):
+    from blend_rl.drum.policy import VALIDATION_SEED, validation_scores
+
+    figures = []
+    for i in range(2):
+        out = cli("bench/drum_policy.py", "--run", str(policy_run), "--no-planner", "--plays", "1", "--generated",
+                  "3", "--out", str(tmp_path / f"b{i}.json"))
+        assert out.returncode == 0, out.stderr[-3000:]
+        assert "3 generated scores" in out.stdout
+        figures.append(json.loads((tmp_path / f"b{i}.json").read_text())["summary"]["generated"])
+    g = figures[0]
+    assert figures[0] == figures[1]  # one seeded play each: the same figures every time
+    assert g["scores"] == 3 and 0.0 <= g["f1_min"] <= g["f1"] <= 1.0 and g["seed"] == VALIDATION_SEED + 1
+    env = DrumKitEnv(random_duration_s=8.0)  # not the validation scores
+    assert not {s.notes for s in validation_scores(env, 8)} & {s.notes for s in validation_scores(env, 3, g["seed"])}
+
+
 def test_evaluate_refuses_unfit_policy_folders(policy_run, tmp_path):
     from blend_rl.experiments.drum_trajopt import evaluate_run
 
