@@ -46,24 +46,25 @@ def velocity_following(pairs: list[tuple[float, float]]) -> float | None:
     return float(np.corrcoef(v[:, 0], v[:, 1])[0, 1])
 
 
+def mean_of(records: list[dict], key: str) -> float | None:
+    """Mean of ``record[key]`` over the records that have a value (None where none has)."""
+    vals = [r[key] for r in records if r.get(key) is not None]
+    return float(np.mean(vals)) if vals else None
+
+
 def generated_figures(env, policy, n: int) -> dict:
     """Mean figures of one deterministic play each of ``n`` generator scores drawn from the validation seed + 1."""
     from blend_rl.drum.metrics import evaluate_performance
     from blend_rl.drum.policy import VALIDATION_SEED, play_policy, validation_scores
 
-    evs = []
-    for score in validation_scores(env, n, seed=VALIDATION_SEED + 1):
+    seed, evs = VALIDATION_SEED + 1, []
+    for score in validation_scores(env, n, seed=seed):
         env.reset(seed=0)
         evs.append(evaluate_performance(score, play_policy(env, policy, score).hits, pads=env.pad_names))
     f1 = np.array([e["f1"] for e in evs], dtype=float)
-
-    def mean(key):
-        vals = [e[key] for e in evs if e[key] is not None]
-        return float(np.mean(vals)) if vals else None
-
-    return {"scores": len(evs), "seed": VALIDATION_SEED + 1, "f1": float(f1.mean()), "f1_min": float(f1.min()),
-            "below_095": int((f1 < 0.95).sum()), "timing_ms": mean("timing_mean_abs_ms"),
-            "velocity_error": mean("velocity_error")}
+    return {"scores": len(evs), "seed": seed, "f1": float(f1.mean()), "f1_min": float(f1.min()),
+            "below_095": int((f1 < 0.95).sum()), "timing_ms": mean_of(evs, "timing_mean_abs_ms"),
+            "velocity_error": mean_of(evs, "velocity_error")}
 
 
 def main(argv=None) -> int:
@@ -124,13 +125,10 @@ def main(argv=None) -> int:
             evs.append(evaluate_performance(score, perf.hits, pads=env.pad_names))
             vel_pairs["policy"] += velocity_pairs(evs[-1])
 
-        def avg(key, evs=evs):
-            vals = [e[key] for e in evs if e[key] is not None]
-            return float(np.mean(vals)) if vals else None
-
-        row = {"score": f.stem, "notes": len(score.notes), "f1": avg("f1"), "f1_min": min(e["f1"] for e in evs),
-               "timing_ms": avg("timing_mean_abs_ms"), "timing_signed_ms": avg("timing_signed_mean_ms"),
-               "velocity_error": avg("velocity_error"), "seconds": secs,
+        row = {"score": f.stem, "notes": len(score.notes), "f1": mean_of(evs, "f1"),
+               "f1_min": min(e["f1"] for e in evs), "timing_ms": mean_of(evs, "timing_mean_abs_ms"),
+               "timing_signed_ms": mean_of(evs, "timing_signed_mean_ms"),
+               "velocity_error": mean_of(evs, "velocity_error"), "seconds": secs,
                # per pad (pads with notes in this score): tells a per-pad sub-policy's own pad from the other
                "f1_per_pad": {pad: float(np.mean([e["per_pad"][pad]["f1"] for e in evs]))
                               for pad in env.pad_names if any(n.pad == pad for n in score.notes)}}
@@ -152,12 +150,9 @@ def main(argv=None) -> int:
             line += f"{row['planner_f1']:>9.3f}{ms(row['planner_timing_ms']):>9}{row['planner_seconds']:>8.1f}"
         print(line, flush=True)
 
-    def mean(key):
-        vals = [r[key] for r in rows if r.get(key) is not None]
-        return float(np.mean(vals)) if vals else None
-
-    summary = {k: mean(k) for k in ("f1", "timing_ms", "timing_signed_ms", "velocity_error", "seconds", "planner_f1",
-                                    "planner_timing_ms", "planner_velocity_error", "planner_seconds")}
+    summary = {k: mean_of(rows, k) for k in ("f1", "timing_ms", "timing_signed_ms", "velocity_error", "seconds",
+                                             "planner_f1", "planner_timing_ms", "planner_velocity_error",
+                                             "planner_seconds")}
     summary["velocity_following"] = {who: velocity_following(pairs) for who, pairs in vel_pairs.items() if pairs}
     summary["f1_per_pad"] = {pad: float(np.mean([r["f1_per_pad"][pad] for r in rows if pad in r["f1_per_pad"]]))
                              for pad in env.pad_names if any(pad in r["f1_per_pad"] for r in rows)}
