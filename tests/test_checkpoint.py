@@ -241,3 +241,72 @@ def test_sigterm_writes_a_checkpoint_and_exits_0(tmp_path):
     assert frames_of(list_checkpoints(run_dir)[-1]) == metrics["frames"]
     assert not (run_dir / "policy.pt").exists()  # only a finished run has a policy.pt
     assert "continue with resume=" in (tmp_path / "run.log").read_text()
+
+
+# ------------------------------------------------------------------------------ demonstration pre-training
+
+# A drumming run that pre-trains 60 updates on 4 planner demonstrations, with a checkpoint every 20 of them.
+PRETRAIN = ["experiment=drum_sac", "algo.frames=100", "algo.init_random_frames=100", "algo.eval_every=100",
+            "algo.eval_episodes=1", "algo.batch_size=32", "algo.pretrain_updates=60", "algo.demo_limit=4",
+            "algo.pretrain_log_every=20", "checkpoint.pretrain_every=20", "collector.frames_per_batch=50",
+            "env.random_duration_s=2.0", "env.eval_video_s=0", "progress=false"]
+
+
+class SimulatedCrash(Exception):
+    """What a kill does to a run: it stops between two updates, and only its checkpoints are left."""
+
+
+def interrupt_pretraining_at(monkeypatch, n: int, action) -> None:
+    """Make the ``n``-th pre-training update call ``action()`` first (a crash, or SIGTERM to this process)."""
+    import blend_rl.neural.loop as loop
+
+    real_update, calls = loop.update, []
+
+    def counting(algo, batch, **kwargs):
+        if kwargs.get("terms") == ("loss_qvalue", "loss_bc"):
+            calls.append(1)
+            if len(calls) == n:
+                action()
+        return real_update(algo, batch, **kwargs)
+
+    monkeypatch.setattr(loop, "update", counting)
+
+
+def final_weights(run_dir: Path) -> dict:
+    payload, _ = load_latest_checkpoint(run_dir)
+    return payload["state"]["loss"]
+
+
+def test_a_crash_during_pretraining_resumes_from_its_checkpoint_to_the_same_weights(tmp_path, monkeypatch):
+    whole = run(make_cfg(PRETRAIN), run_dir=tmp_path / "whole")
+    assert whole["demos"]["pretrain_updates"] == 60 and 0 < whole["pretrain_s"] <= whole["elapsed_s"]
+
+    def crash():
+        raise SimulatedCrash("killed")
+
+    interrupt_pretraining_at(monkeypatch, 31, crash)
+    with pytest.raises(SimulatedCrash):
+        run(make_cfg(PRETRAIN), run_dir=tmp_path / "crashed")
+    monkeypatch.undo()
+    payload, _ = load_latest_checkpoint(tmp_path / "crashed")  # written after update 20 (and not after 30: 40 is due)
+    assert payload["frames"] == 0 and payload["state"]["counters"]["pretrained"] == 20
+    resumed = run(make_cfg(PRETRAIN + [f"resume={tmp_path / 'crashed'}"]), run_dir=tmp_path / "unused")
+    assert resumed["status"] == "completed" and resumed["demos"]["pretrain_updates"] == 60
+    assert resumed["evals"] == whole["evals"]
+    expected, got = final_weights(tmp_path / "whole"), final_weights(tmp_path / "crashed")
+    assert expected.keys() == got.keys()
+    for key in expected:  # the same 60 pre-training updates on the same batches, then the same online updates
+        assert torch.equal(expected[key], got[key]), key
+    acc = __import__("tensorboard.backend.event_processing.event_accumulator", fromlist=["EventAccumulator"])
+    events = acc.EventAccumulator(str(tmp_path / "crashed")).Reload()
+    assert [e.step for e in events.Scalars("pretrain/bc")] == [20, 40, 60]  # the crashed session's 20, then 40, 60
+
+
+def test_sigterm_during_pretraining_checkpoints_the_updates_done(tmp_path, monkeypatch):
+    interrupt_pretraining_at(monkeypatch, 30, lambda: os.kill(os.getpid(), signal.SIGTERM))
+    metrics = run(make_cfg(PRETRAIN), run_dir=tmp_path)
+    assert metrics["status"] == "preempted" and metrics["frames"] == 0 and metrics["evals"] == []
+    assert metrics["demos"]["pretrain_updates"] == 30  # the update under way when SIGTERM came is finished
+    payload, _ = load_latest_checkpoint(tmp_path)
+    assert payload["state"]["counters"]["pretrained"] == 30
+    assert not (tmp_path / "policy.pt").exists()

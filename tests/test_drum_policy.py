@@ -264,7 +264,7 @@ def test_drum_sac_logs_validation_figures_and_video(policy_run):
     assert best["frames"] == max(metrics["evals"], key=lambda e: e["f1"])["frames"]
     acc = EventAccumulator(str(policy_run), size_guidance={"scalars": 0, "images": 0})
     acc.Reload()
-    assert {"eval/drum/f1", "eval/drum/missed", "eval/return", "train/pretrain_bc"} <= set(acc.Tags()["scalars"])
+    assert {"eval/drum/f1", "eval/drum/missed", "eval/return", "pretrain/bc"} <= set(acc.Tags()["scalars"])
     videos = acc.Images("eval/video")  # TensorBoard stores videos as animated GIF "images"
     assert len(videos) == len(metrics["evals"]) and videos[0].encoded_image_string[:3] == b"GIF"
 

@@ -49,6 +49,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         load_buffer_file,
         load_latest_checkpoint,
         make_checkpointer,
+        restore_rng,
         run_signature,
         save_policy,
     )
@@ -71,7 +72,8 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     if cfg.get("resume"):
         payload, ckpt_path = load_latest_checkpoint(cfg.resume, signature)
         run_dir = Path(cfg.resume)  # a resumed run goes on in its own folder: checkpoints and curves continue
-        log.info("resuming %s from %s (frame %d)", run_dir, ckpt_path.name, payload["frames"])
+        log.info("resuming %s from %s (frame %d, %d pre-training updates)", run_dir, ckpt_path.name,
+                 payload["frames"], int(payload["state"]["counters"].get("pretrained", 0)))
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     hydra_cfg = run_dir / ".hydra" / "config.yaml"
@@ -103,22 +105,21 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
                                seed=train_seed)
     eval_env = make_env(cfg.env, seed=eval_seed)
     evaluator = make_evaluator(cfg)
-    logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs, purge_step=resumed_from or None)
+    # TensorBoard hides what the interrupted session logged after its checkpoint: past its frame, or during the
+    # pre-training (whose scalars are indexed by update) past its updates. What was logged at that step came before
+    # the checkpoint and stays.
+    purge = None if payload is None else (resumed_from or state.pretrained) + 1
+    logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs, purge_step=purge)
+    demo_rb = None
     if cfg.algo.get("demos"):  # demonstrations: a buffer of their own, pre-training once (blend_rl/neural/demos.py)
-        from blend_rl.neural.demos import demo_buffer, online_batch_size, pretrain
+        from blend_rl.neural.demos import demo_buffer, online_batch_size
 
         demo_rb = demo_buffer(cfg, transforms=env_transforms, rb_transform=rb_transform)
         todo = int(cfg.algo.pretrain_updates) - state.pretrained
-        if todo > 0 and state.frames == 0:
+        if todo > 0 and state.frames == 0:  # the loop does them first (and checkpoints them)
             log.info("pre-training on %d demonstration transitions: %d updates", len(demo_rb), todo)
-            pretrain(algo, demo_rb, todo, batch_size=int(cfg.algo.batch_size), device=device, logger=logger,
-                     grad_clip=cfg.algo.grad_clip)
-            state.pretrained += todo
         # mixed into online batches only when algo.demo_ratio gives them a share
         state.demo_rb = demo_rb if online_batch_size(cfg.algo) < int(cfg.algo.batch_size) else None
-        demos_used = {"file": str(cfg.algo.demos), "transitions": len(demo_rb), "pretrain_updates": state.pretrained}
-    else:
-        demos_used = None
     checkpointer = make_checkpointer(cfg, run_dir, signature)
     bar = tqdm(total=int(cfg.algo.frames), initial=min(state.frames, int(cfg.algo.frames)), unit="frame",
                disable=not cfg.progress, desc=f"{cfg.algo.name} {cfg.env.name}", dynamic_ncols=True)
@@ -131,10 +132,12 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
                 best[0] = entry["f1"]
                 save_policy(run_dir, algo, cfg, sig, st.frames, filename=BEST_POLICY_FILE)
 
+    if payload is not None:  # building the envs and the demonstration buffer may have drawn random numbers: go
+        restore_rng(payload["state"]["rng"])  # on from the checkpoint's (a pre-training resume is then exact)
     t_start = time.perf_counter()
     try:
         result = train(cfg, state, collector=collector, eval_env=eval_env, logger=logger,
-                       checkpointer=checkpointer, bar=bar, evaluator=evaluator, on_eval=on_eval)
+                       checkpointer=checkpointer, bar=bar, evaluator=evaluator, on_eval=on_eval, pretrain_rb=demo_rb)
     finally:
         bar.close()
         collector.shutdown()
@@ -145,6 +148,8 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     # 4. outputs
     if result.status == "completed":
         save_policy(run_dir, algo, cfg, sig, state.frames)
+    demos_used = None if demo_rb is None else {"file": str(cfg.algo.demos), "transitions": len(demo_rb),
+                                                "pretrain_updates": state.pretrained}
     x = [e["frames"] for e in state.evals]
     y = [e["return"] for e in state.evals]
     # ``mode``: the shaping mode of this learner (one per neural run; the report pairs runs of a sweep by seed).
@@ -161,7 +166,8 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         "updates": state.updates,
         "episodes": state.episodes,
         "resumed_from": resumed_from,
-        "elapsed_s": state.elapsed_s,
+        "elapsed_s": state.elapsed_s,  # wall clock of the run over all its sessions, pre-training included
+        "pretrain_s": state.pretrain_s,  # of which the demonstration pre-training updates
         "session_s": time.perf_counter() - t_start,
         "frames_per_s": result.frames_per_s,
         "updates_per_s": result.updates_per_s,
@@ -169,7 +175,9 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         "checkpoint": result.checkpoint,
         "demos": demos_used,  # the demonstrations this run imitated (file, transitions, pre-training updates)
         "evals": state.evals,
-        "modes": {mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)}},
+        # none yet when SIGTERM came during the demonstration pre-training
+        "modes": {mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)} if y else
+                  {"auc": None, "final_return": None, "best_return": None}},
     }
     if evaluator is not None:  # drumming: the validation figures of the last evaluation and the F1 milestones
         metrics["modes"][mode].update(drum_summary(state.evals))
@@ -288,6 +296,9 @@ def summary_table(metrics: dict) -> str:
     if metrics["status"] == "preempted":
         head += f"\ncheckpoint written; continue with resume=<run folder> ({metrics['checkpoint']})"
     evals = metrics["evals"]
+    if not evals:  # stopped during the demonstration pre-training
+        demos = metrics.get("demos") or {}
+        return head + f"\n{demos.get('pretrain_updates', 0)} pre-training updates done, no evaluation yet"
     step = max(1, -(-len(evals) // 12))
     shown = evals[::step] if evals[-1] in evals[::step] else evals[::step] + [evals[-1]]
     drum = "f1" in evals[-1]

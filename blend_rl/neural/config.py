@@ -79,6 +79,7 @@ class OffPolicyConfig:
     demo_limit: Optional[int] = None
     demo_ratio: float = 0.25
     pretrain_updates: int = 0
+    pretrain_log_every: int = 1_000
     bc_weight: float = 0.0
 
 
@@ -118,6 +119,7 @@ class CollectorConfig:
 @dataclass
 class CheckpointConfig:
     every: int = 10_000
+    pretrain_every: int = 5_000
     keep: int = 3
     save_buffer: bool = False
 

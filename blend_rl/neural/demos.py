@@ -5,23 +5,26 @@
 1. replay every demonstration's actions through the run's *training* env (same transform stack, same sub-reward,
    same env-side shaping), so the stored transitions carry the run's own observations and rewards, into a second
    replay buffer that is never overwritten;
-2. before the first frame of a fresh run, do ``algo.pretrain_updates`` updates on demonstration batches: the
-   critic's ordinary SAC loss (it learns the demonstrated behaviour's soft Q-values) and, for the actor,
-   behaviour cloning (negative log-likelihood of the demonstrated action under the TanhNormal policy) instead of the
-   SAC actor loss, which needs a trained critic;
+2. before the first frame, do ``algo.pretrain_updates`` updates on demonstration batches (:func:`pretrain`, run by
+   the loop, with a checkpoint every ``checkpoint.pretrain_every`` updates): the critic's ordinary SAC loss (it
+   learns the demonstrated behaviour's soft Q-values) and, for the actor, behaviour cloning (negative
+   log-likelihood of the demonstrated action under the TanhNormal policy) instead of the SAC actor loss, which
+   needs a trained critic;
 3. draw ``algo.demo_ratio`` of every online batch from it, the rest from the ordinary buffer (the symmetric
    sampling of RLPD, Ball et al. 2023, with a configurable share); with ``algo.bc_weight > 0`` the actor also keeps
    a behaviour-cloning term on those rows (``loss_bc``, as in Nair et al. 2018), so that a critic still learning
    cannot pull it far from the demonstrations.
 
 Only the loss's keys are kept from both buffers, so the two kinds of batches concatenate. A resumed run rebuilds
-the demonstration buffer (deterministic) and skips the pre-training it already did.
+the demonstration buffer (deterministic) and does only the pre-training updates it had not done: from a checkpoint
+written during pre-training it continues exactly where that one stopped (same weights as an uninterrupted run).
 """
 
 from __future__ import annotations
 
 import time
 import warnings
+from typing import Callable
 
 import torch
 from omegaconf import DictConfig
@@ -121,29 +124,70 @@ def behaviour_cloning_loss(algo, batch: TensorDictBase, clip: float = 0.999) -> 
     return -dist.log_prob(action).mean()
 
 
-def pretrain(algo, demo_rb: TensorDictReplayBuffer, n_updates: int, *, batch_size: int, device, logger=None,
-             grad_clip: float | None = None) -> dict:
-    """``n_updates`` of critic SAC loss + actor behaviour cloning on demonstration batches; returns the means.
+def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: int, device,
+             grad_clip: float | None = None, logger=None, log_every: int = 1000,
+             checkpoint: Callable[[], None] | None = None, checkpoint_every: int = 0,
+             stop: Callable[[], bool] | None = None, progress: bool = False) -> dict:
+    """Pre-training updates on demonstration batches, from ``state.pretrained`` up to ``total``.
 
-    Each one is an ordinary :func:`blend_rl.neural.loop.update` that sums only ``loss_qvalue`` and ``loss_bc``."""
+    Each one is an ordinary :func:`blend_rl.neural.loop.update` that sums only ``loss_qvalue`` (the critic's SAC
+    loss) and ``loss_bc`` (behaviour cloning of the actor), and counts in ``state.pretrained``; ``state.pretrain_s``
+    adds their wall-clock time.
+
+    Args:
+        state: the :class:`~blend_rl.neural.loop.TrainingState` (its ``algo`` is trained, its counters advance).
+        log_every: updates between the ``pretrain/`` scalars (interval means; x-axis: pre-training updates).
+        checkpoint: called every ``checkpoint_every`` updates (not after the last one: the loop goes on), so that a
+            kill loses at most that many updates; a resume continues from ``state.pretrained``.
+        stop: polled before every update; True (SIGTERM) ends the pre-training early, for the caller to checkpoint.
+        progress: show a tqdm bar of the updates.
+
+    Returns:
+        ``{"bc", "qvalue"}``: the mean losses of this call's updates, ``"updates"`` and ``"seconds"``.
+    """
+    from tqdm.auto import tqdm
+
     from blend_rl.neural.loop import update
 
+    algo = state.algo
     if "critic" not in algo.optimizers or "actor" not in algo.optimizers:
         raise ValueError("algo.pretrain_updates needs an actor-critic algorithm (algo=sac)")
+    if log_every < 1:
+        raise ValueError(f"algo.pretrain_log_every={log_every} must be >= 1")
     t0 = time.perf_counter()
-    sums = {"bc": 0.0, "qvalue": 0.0}
+    first = state.pretrained
+    total_sums, sums = {"bc": 0.0, "qvalue": 0.0}, {"bc": 0.0, "qvalue": 0.0}
+    window = [t0, state.pretrained]  # start of the current logging interval
     extra = {"loss_bc": lambda b: behaviour_cloning_loss(algo, b)}
-    for _ in range(int(n_updates)):
-        with warnings.catch_warnings():  # the buffer's own batch size is the online share; here it is the whole batch
-            warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")
-            batch = demo_rb.sample(batch_size).to(device)
-        out = update(algo, batch, grad_clip=grad_clip, frames=0, extra=extra, terms=("loss_qvalue", "loss_bc"))
-        sums["bc"] += float(out.get("loss_bc"))
-        sums["qvalue"] += float(out.get("loss_qvalue"))
-    n = max(1, int(n_updates))
-    result = {"bc": sums["bc"] / n, "qvalue": sums["qvalue"] / n, "seconds": time.perf_counter() - t0}
-    if logger is not None:
-        logger.scalar("train/pretrain_bc", result["bc"], 0)
-        logger.scalar("train/pretrain_loss_qvalue", result["qvalue"], 0)
-        logger.scalar("time/pretrain_s", result["seconds"], 0)
+    bar = tqdm(total=int(total), initial=state.pretrained, unit="update", desc="pre-training", disable=not progress,
+               dynamic_ncols=True, leave=False)
+    try:
+        while state.pretrained < total and not (stop is not None and stop()):
+            with warnings.catch_warnings():  # the buffer's batch size is the online share; here it is the whole batch
+                warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")
+                batch = demo_rb.sample(batch_size).to(device)
+            out = update(algo, batch, grad_clip=grad_clip, frames=0, extra=extra, terms=("loss_qvalue", "loss_bc"))
+            state.pretrained += 1
+            bar.update(1)
+            for key, name in (("bc", "loss_bc"), ("qvalue", "loss_qvalue")):
+                value = float(out.get(name))
+                sums[key] += value
+                total_sums[key] += value
+            if logger is not None and (state.pretrained % log_every == 0 or state.pretrained == total):
+                now, n = time.perf_counter(), state.pretrained - window[1]
+                logger.scalar("pretrain/bc", sums["bc"] / n, state.pretrained)
+                logger.scalar("pretrain/loss_qvalue", sums["qvalue"] / n, state.pretrained)
+                logger.scalar("pretrain/updates_per_s", n / max(now - window[0], 1e-9), state.pretrained)
+                sums, window[:] = {"bc": 0.0, "qvalue": 0.0}, [now, state.pretrained]
+            if checkpoint is not None and checkpoint_every > 0 and state.pretrained % checkpoint_every == 0 \
+                    and state.pretrained < total:
+                checkpoint()
+    finally:
+        bar.close()
+        state.pretrain_s += time.perf_counter() - t0
+    n = max(1, state.pretrained - first)
+    result = {"bc": total_sums["bc"] / n, "qvalue": total_sums["qvalue"] / n, "updates": state.pretrained - first,
+              "seconds": time.perf_counter() - t0}
+    if logger is not None and state.pretrained >= total:
+        logger.scalar("time/pretrain_s", state.pretrain_s, 0)
     return result

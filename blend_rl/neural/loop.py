@@ -1,6 +1,8 @@
 """The one off-policy training loop, and :class:`TrainingState`, everything in it that changes while it runs.
 
-Read :func:`train` top to bottom: a TorchRL collector yields ``collector.frames_per_batch`` frames at a time (the
+Read :func:`train` top to bottom: a run with demonstrations first does its pre-training updates on them
+(:func:`blend_rl.neural.demos.pretrain`, checkpointed every ``checkpoint.pretrain_every`` updates); then a TorchRL
+collector yields ``collector.frames_per_batch`` frames at a time (the
 first ``algo.init_random_frames`` drawn uniformly from the action space); they are logged per finished episode and
 stored in a ``TensorDictReplayBuffer`` on ``LazyTensorStorage``; then ``utd_ratio`` gradient updates per collected
 frame each sample a batch (through the optional replay-buffer transform: shaping on sample), sum the loss module's
@@ -30,7 +32,7 @@ from torchrl.envs import EnvBase, Transform
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from blend_rl.neural.checkpoint import Checkpointer, capture_rng, restore_rng
-from blend_rl.neural.demos import behaviour_cloning_loss, online_batch_size, select_loss_keys
+from blend_rl.neural.demos import behaviour_cloning_loss, online_batch_size, pretrain, select_loss_keys
 from blend_rl.neural.envs import RAW_REWARD_KEY, TERMS_KEY, env_factory, time_limit
 from blend_rl.neural.losses import Algorithm
 
@@ -62,6 +64,7 @@ class TrainingState:
     elapsed_s: float = 0.0  # wall-clock training time over all sessions of this run
     evals: list = field(default_factory=list)  # [{"frames", "return", "return_full", "length"}]
     pretrained: int = 0  # demonstration pre-training updates done (blend_rl.neural.demos)
+    pretrain_s: float = 0.0  # wall-clock time of those updates (also counted in elapsed_s)
     demo_rb: TensorDictReplayBuffer | None = None  # demonstrations (rebuilt on resume, never checkpointed)
 
     def state_dict(self) -> dict:
@@ -72,7 +75,7 @@ class TrainingState:
             "counters": {"frames": self.frames, "updates": self.updates, "episodes": self.episodes,
                          "update_credit": self.update_credit, "last_eval": self.last_eval, "last_log": self.last_log,
                          "last_checkpoint": self.last_checkpoint, "elapsed_s": self.elapsed_s,
-                         "pretrained": self.pretrained},
+                         "pretrained": self.pretrained, "pretrain_s": self.pretrain_s},
             "evals": [dict(e) for e in self.evals],
             "rng": capture_rng(),
         }
@@ -91,6 +94,7 @@ class TrainingState:
         self.last_eval, self.last_log, self.last_checkpoint = int(c["last_eval"]), int(c["last_log"]), int(
             c["last_checkpoint"])
         self.pretrained = int(c.get("pretrained", 0))
+        self.pretrain_s = float(c.get("pretrain_s", 0.0))
         self.evals = [dict(e) for e in sd["evals"]]
         restore_rng(sd["rng"])
 
@@ -356,7 +360,8 @@ class TrainResult:
 def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase, logger, checkpointer: Checkpointer,
           bar=None, on_update: Callable[[TrainingState, TensorDictBase], None] | None = None,
           evaluator: Callable | None = None,
-          on_eval: Callable[[TrainingState, dict], None] | None = None) -> TrainResult:
+          on_eval: Callable[[TrainingState, dict], None] | None = None,
+          pretrain_rb: TensorDictReplayBuffer | None = None) -> TrainResult:
     """Run the loop until ``algo.frames`` frames or SIGTERM (see the module docstring).
 
     Args:
@@ -373,6 +378,9 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             figures go to ``eval/<env kind>/<name>`` and into the evaluation history, the video (``(T, H, W, 3)``
             uint8 or None) to ``eval/video``.
         on_eval: called after every evaluation with the state and its ``evals`` entry.
+        pretrain_rb: the demonstrations (:func:`blend_rl.neural.demos.demo_buffer`): before the first frame, the
+            loop does what is left of ``algo.pretrain_updates`` pre-training updates on them, writing a checkpoint
+            every ``checkpoint.pretrain_every`` updates (a resume goes on from the last one) and stopping at SIGTERM.
     """
     a = cfg.algo
     algo, rb = state.algo, state.replay_buffer
@@ -381,9 +389,13 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
     # collector sends the weights itself before each batch.
     multi = int(cfg.collector.num_workers) > 1 and cfg.collector.get("backend", "local") == "local"
     tracker, stats = EpisodeTracker(), LossStats()
-    session = (state.frames, state.updates, time.perf_counter())
-    t0 = session[2]  # start of the wall-clock slice not yet added to state.elapsed_s
-    interval = [t0, state.frames, state.updates]  # start of the current logging interval
+    t0 = time.perf_counter()  # start of the wall-clock slice not yet added to state.elapsed_s
+
+    def checkpoint_now() -> None:
+        nonlocal t0
+        now = time.perf_counter()
+        state.elapsed_s, t0 = state.elapsed_s + now - t0, now
+        checkpointer.save(state)
 
     def run_eval() -> None:
         result = evaluate(algo.policy, eval_env, a.eval_episodes)
@@ -448,7 +460,15 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             collector.update_policy_weights_()  # worker processes act with copies of the policy
 
     with Preemption() as preemption:
-        if state.last_eval < 0:
+        if pretrain_rb is not None and state.frames == 0 and state.pretrained < int(a.pretrain_updates):
+            pretrain(state, pretrain_rb, int(a.pretrain_updates), batch_size=int(a.batch_size), device=device,
+                     grad_clip=a.grad_clip, logger=logger, log_every=int(a.get("pretrain_log_every", 1000)),
+                     checkpoint=checkpoint_now, checkpoint_every=int(cfg.checkpoint.get("pretrain_every", 0)),
+                     stop=lambda: preemption.requested, progress=bool(cfg.get("progress", False)))
+        # frames/s and updates/s of this session count the online phase only (pre-training has its own scalars)
+        session = (state.frames, state.updates, time.perf_counter())
+        interval = [session[2], state.frames, state.updates]  # start of the current logging interval
+        if state.last_eval < 0 and not preemption.requested:
             run_eval()  # the untrained policy: every curve starts at frame 0
         if state.frames < a.frames and not preemption.requested:
             for batch in collector:
@@ -468,9 +488,7 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
                 if preemption.requested or state.frames >= a.frames:
                     break
                 if checkpointer.due(state.frames, state.last_checkpoint):
-                    now = time.perf_counter()
-                    state.elapsed_s, t0 = state.elapsed_s + now - t0, now
-                    checkpointer.save(state)
+                    checkpoint_now()
         state.elapsed_s += time.perf_counter() - t0
         checkpointer.save(state)  # at the end, and on SIGTERM: what resume continues from
     wall = max(time.perf_counter() - session[2], 1e-9)

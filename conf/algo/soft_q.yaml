@@ -29,4 +29,5 @@ demos: null                  # demonstration file replayed into a second buffer 
 demo_limit: null             # use only the first N demonstrations of the file (quick runs, tests); null = all
 demo_ratio: 0.25             # share of every batch drawn from the demonstrations (when demos is set)
 pretrain_updates: 0          # updates on demonstrations before the first frame: critic loss + behaviour cloning (SAC)
+pretrain_log_every: 1000     # pre-training updates between pretrain/ scalars (TensorBoard x-axis: updates)
 bc_weight: 0.0               # online: + bc_weight * behaviour-cloning loss on the demonstration rows of every batch
