@@ -305,6 +305,17 @@ def test_policy_bench_selects_on_fresh_generator_scores(policy_run, tmp_path):
     assert not {s.notes for s in validation_scores(env, 8)} & {s.notes for s in validation_scores(env, 3, g["seed"])}
 
 
+def test_training_bench_projects_a_run_from_its_phases():
+    out = cli("bench/drum_training.py", "--threads", "1", "--repeats", "1", "--updates", "5", "--frames", "20",
+              "--demos", "1", "--no-eval")
+    assert out.returncode == 0, out.stderr[-3000:]
+    lines = out.stdout.strip().splitlines()
+    assert "80000 pre-training updates, 100000 frames" in out.stdout  # the run's own config
+    projection = next(line for line in lines if line.startswith("1 thread(s):"))
+    assert "updates/s" in projection and "projected run" in projection and "pre-training" in projection
+    assert lines[-1] == "projected run time, 1 / 1 thread(s): 1.00"
+
+
 def test_evaluate_refuses_unfit_policy_folders(policy_run, tmp_path):
     from blend_rl.experiments.drum_trajopt import evaluate_run
 
