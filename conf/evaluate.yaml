@@ -17,6 +17,7 @@ video: false                 # also render performance.mp4 (MuJoCo, headless EGL
 video_fps: 25                # video frame rate (frames are the simulated state at those times)
 audio_rate: 22050            # audio sample rate of the video's sound track [Hz]
 window_s: 0.05               # onset matching window (+-) for F1 and the timing statistics [s]
+seed: 0                      # policy runs: seeds the start-posture noise (env.init_noise), so a performance repeats
 threads: 1                   # torch intra-op threads
 progress: true               # print progress lines
 

@@ -118,6 +118,7 @@ class EvaluateConfig:
     video_fps: int = 25
     audio_rate: int = 22050
     window_s: float = 0.05
+    seed: int = 0
     threads: int = 1
     progress: bool = True
 

@@ -122,9 +122,13 @@ class DrumEvaluator:
 
     def __call__(self, policy: Any) -> tuple[dict[str, float | None], np.ndarray | None]:
         """``(figures, video)``: the means of :data:`DRUM_FIGURES` over the validation scores (None where no note was
-        matched) and the video frames ``(T, H, W, 3)`` uint8 (None without video)."""
+        matched) and the video frames ``(T, H, W, 3)`` uint8 (None without video).
+
+        Validation score ``i`` is played from the start posture of seed ``i`` (``env.init_noise``), at every
+        evaluation and in every run: the figures change only with the policy, and a re-run repeats them."""
         evs = []
-        for score in self.scores:
+        for i, score in enumerate(self.scores):
+            self.env.reset(seed=i)  # seeds the start-posture noise of the play's own reset (as bench/drum_policy.py)
             perf = play_policy(self.env, policy, score, device=self.device)
             evs.append(evaluate_performance(score, perf.hits, window_s=self.window_s, pads=self.env.pad_names))
         figures = {k: _mean([ev.get(k) for ev in evs]) for k in DRUM_FIGURES}
@@ -137,6 +141,7 @@ class DrumEvaluator:
         from blend_rl.drum.media import FrameGrabber
 
         grab = FrameGrabber(self.fps, until_s=self.video_s)
+        self._render_env.reset(seed=0)  # the start posture of validation score 0's scored play
         play_policy(self._render_env, policy, self.scores[0], device=self.device, on_step=grab)
         return np.stack(grab.frames)
 
@@ -232,6 +237,9 @@ def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: boo
         files = ["hits.csv", "eval.json", "timeline.png"]
         say(f"playing {score.name!r} ({len(score.notes)} notes, {score.duration_s:.2f} s) with the policy of "
             f"{run_dir} ({policy.frames} training frames)")
+        # the start-posture noise (env.init_noise) of this performance: the same seed, the same performance (seed
+        # s plays as bench/drum_policy.py's play s)
+        env.reset(seed=int(cfg.get("seed", 0)))
         if cfg.video:
             perf = record_policy_video(out_dir / "performance.mp4", env, policy, score, fps=int(cfg.video_fps),
                                        rate=int(cfg.audio_rate))
