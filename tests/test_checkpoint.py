@@ -310,3 +310,18 @@ def test_sigterm_during_pretraining_checkpoints_the_updates_done(tmp_path, monke
     payload, _ = load_latest_checkpoint(tmp_path)
     assert payload["state"]["counters"]["pretrained"] == 30
     assert not (tmp_path / "policy.pt").exists()
+
+
+def test_saving_a_policy_draws_no_random_numbers(tmp_path):
+    from blend_rl.neural.checkpoint import save_policy
+
+    cfg, state = small_state()
+    sig = {"observation_key": "observation", "observation_dim": 3, "action_kind": "continuous", "action_dim": 2,
+           "action_low": [-1.0, -1.0], "action_high": [1.0, 1.0]}
+    before = torch.get_rng_state()
+    save_policy(tmp_path, state.algo, cfg, sig, 0)  # a mid-run save (policy_best.pt) must not shift the training
+    assert torch.equal(torch.get_rng_state(), before)
+    saved = torch.load(tmp_path / "policy.pt", weights_only=True)
+    stacked = state.algo.loss.qvalue_network_params
+    assert len(saved["q"]) == stacked.shape[0]
+    assert all(torch.equal(a, b) for a, b in zip(saved["q"][0].values(), stacked[0].flatten_keys().values()))

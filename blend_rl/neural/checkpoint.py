@@ -288,12 +288,30 @@ def load_buffer_file(checkpoint_path: Path, name: str) -> dict:
 
 def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frames: int,
                 filename: str = POLICY_FILE) -> Path:
-    """Write ``<run>/policy.pt`` (or ``filename``): the actor and Q-net weights, alpha, and what rebuilds them."""
+    """Write ``<run>/policy.pt`` (or ``filename``): the actor and Q-net weights, alpha, and what rebuilds them.
+
+    Draws no random numbers (the run goes on as if nothing had been saved)."""
+    a = cfg.algo
+    # The fresh modules below only carry the weights out, but building them draws their initial weights from the
+    # global generator: without the fork, a mid-run save (policy_best.pt, whenever validation F1 improves) shifted
+    # every later random number, and the training depended on when it saved.
+    with torch.random.fork_rng(devices=[]):
+        actor, q = _policy_weights(algo, a, env_sig)
+    payload = {"format": POLICY_FORMAT, "algo": algo.name, "alpha": algo.alpha(), "gamma": float(a.gamma),
+               "frames": int(frames), "signature": dict(env_sig),
+               "network": {"hidden": [int(h) for h in a.hidden], "activation": str(a.activation),
+                           "critic_layer_norm": bool(a.get("critic_layer_norm", False))},
+               "env": OmegaConf.to_container(cfg.env, resolve=True), "subreward": cfg.env.get("subreward"),
+               "actor": actor, "q": q}
+    return atomic_save(payload, Path(run_dir) / filename)
+
+
+def _policy_weights(algo, a: DictConfig, env_sig: dict) -> tuple[dict | None, list[dict]]:
+    """The actor's state dict (SAC) and one plain Q-net state dict per critic, unstacked from the loss module."""
     from tensordict import TensorDict
 
     from blend_rl.neural.networks import make_discrete_q, make_qvalue
 
-    a = cfg.algo
     if algo.name == "sac":
         actor = {k: v.detach().cpu().clone() for k, v in algo.policy.state_dict().items()}
         stacked = algo.loss.qvalue_network_params.detach()
@@ -309,13 +327,7 @@ def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frame
         with torch.no_grad():
             TensorDict.from_module(fresh).update_(algo.loss.qvalue_network_params.detach().cpu())
         q = [{n: t.detach().clone() for n, t in fresh.state_dict().items()}]
-    payload = {"format": POLICY_FORMAT, "algo": algo.name, "alpha": algo.alpha(), "gamma": float(a.gamma),
-               "frames": int(frames), "signature": dict(env_sig),
-               "network": {"hidden": [int(h) for h in a.hidden], "activation": str(a.activation),
-                           "critic_layer_norm": bool(a.get("critic_layer_norm", False))},
-               "env": OmegaConf.to_container(cfg.env, resolve=True), "subreward": cfg.env.get("subreward"),
-               "actor": actor, "q": q}
-    return atomic_save(payload, Path(run_dir) / filename)
+    return actor, q
 
 
 @dataclass
