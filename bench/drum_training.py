@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import torch
+import torchrl  # noqa: F401  (imported before its logger is quietened below: importing it sets the level)
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))

@@ -115,7 +115,7 @@ logger:
   - tensorboard
   flush_secs: 10
 experiment_name: neural
-seed: 1
+seed: 2
 device: cpu
 threads: 1
 progress: true
