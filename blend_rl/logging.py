@@ -5,7 +5,8 @@ Tag scheme (stable: scripts and dashboards may rely on it):
 * ``eval/...``     exact evaluation of the current greedy policy, e.g. ``eval/return/<mode>``;
 * ``train/...``    learner statistics, e.g. ``train/td_abs/<mode>``, ``train/sub/<name>/return``;
 * ``shaping/...``  potential diagnostics, e.g. ``shaping/potential_gap/<mode>``;
-* ``time/...``     throughput and wall-clock, e.g. ``time/steps_per_s``.
+* ``time/...``     throughput and wall-clock, e.g. ``time/steps_per_s``;
+* ``pretrain/...`` demonstration pre-training of neural runs (x-axis: pre-training updates).
 
 The step axis is env steps per learner (Q-learning) or iterations (soft value iteration).
 """
@@ -13,6 +14,7 @@ The step axis is env steps per learner (Q-learning) or iterations (soft value it
 from __future__ import annotations
 
 import csv
+import time
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -36,6 +38,24 @@ def flatten_config(cfg: DictConfig | Mapping, prefix: str = "") -> dict[str, Any
     return out
 
 
+def _after_existing_event_files(run_dir: Path) -> None:
+    """Wait (at most a second) until a new events file's name sorts after those already in ``run_dir``.
+
+    TensorBoard reads a folder's event files in name order, and a resumed session's purge applies to what it read
+    before. The name is ``events.out.tfevents.<whole seconds>.<host>.<pid>.<counter>``: a session started within
+    the same second as an earlier one (an in-process resume) could sort before it (counter 10 < 9 as text), and
+    TensorBoard would then purge the wrong stretch.
+    """
+    stamps = []
+    for path in run_dir.glob("events.out.tfevents.*"):
+        try:
+            stamps.append(int(path.name.split(".")[3]))
+        except (IndexError, ValueError):
+            continue
+    while stamps and int(time.time()) <= max(stamps):
+        time.sleep(0.05)
+
+
 class Logger:
     """Writes scalars to the configured backends in ``run_dir``.
 
@@ -57,6 +77,8 @@ class Logger:
         self._csv = None
         if "tensorboard" in backends:
             from torch.utils.tensorboard import SummaryWriter
+
+            _after_existing_event_files(self.run_dir)
 
             self._tb = SummaryWriter(log_dir=str(self.run_dir), flush_secs=flush_secs, purge_step=purge_step)
         if "csv" in backends:
