@@ -36,29 +36,12 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from hydra import compose, initialize_config_dir  # noqa: E402
+from loop_timing import timed_train  # noqa: E402  (bench/loop_timing.py)
 
 from blend_rl.config import register_configs  # noqa: E402
 
 register_configs()
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storage allocation) clutter the table
-
-
-class _NullLogger:
-    def scalar(self, *args, **kwargs):
-        pass
-
-    def video(self, *args, **kwargs):
-        pass
-
-
-class _NullCheckpointer:
-    last_path = None
-
-    def due(self, frames, last):
-        return False
-
-    def save(self, state):
-        return None
 
 
 def make_cfg(overrides: list[str]):
@@ -113,7 +96,7 @@ class Phases:
     def online(self, frames: int) -> float:
         """Online frames per second of the real loop, first update to last (no evaluation inside)."""
         from blend_rl.neural.envs import make_env
-        from blend_rl.neural.loop import make_collector, train
+        from blend_rl.neural.loop import make_collector
 
         batch, fpb = int(self.cfg.algo.batch_size), int(self.cfg.collector.frames_per_batch)
         # the first updates wait for a batch of online frames; the timed stretch starts at the first update
@@ -123,20 +106,7 @@ class Phases:
         state.demo_rb, state.last_eval = self.demo_rb, 0  # mixed batches as in the run; no evaluation at frame 0
         collector = make_collector(cfg, self.algo.policy, transforms=None, frames_done=0, seed=0)
         eval_env = make_env(cfg.env, seed=1)
-        marks = {}
-
-        def on_update(st, out):
-            marks.setdefault("start", (time.perf_counter(), st.frames))
-            marks["end"] = (time.perf_counter(), st.frames)
-
-        try:
-            train(cfg, state, collector=collector, eval_env=eval_env, logger=_NullLogger(),
-                  checkpointer=_NullCheckpointer(), on_update=on_update)
-        finally:
-            collector.shutdown()
-            eval_env.close()
-        (t0, f0), (t1, f1) = marks["start"], marks["end"]
-        return (f1 - f0) / (t1 - t0)
+        return timed_train(cfg, state, collector, eval_env)[0]
 
     def evaluation(self) -> float:
         """Seconds of one evaluation as the run does it: the return episode, then the validation scores + video."""

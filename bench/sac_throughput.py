@@ -30,6 +30,7 @@ sys.path.insert(0, str(REPO))
 torch.set_num_threads(1)
 
 from hydra import compose, initialize_config_dir  # noqa: E402
+from loop_timing import timed_train  # noqa: E402  (bench/loop_timing.py)
 
 from blend_rl.config import register_configs  # noqa: E402
 
@@ -48,25 +49,10 @@ def base_overrides(frames_total: int, warmup: int) -> list[str]:
             "algo.log_every=1000", "checkpoint.every=0", "progress=false", "logger.backends=[]"]
 
 
-class _NullLogger:
-    def scalar(self, *args, **kwargs):
-        pass
-
-
-class _NullCheckpointer:
-    last_path = None
-
-    def due(self, frames, last):
-        return False
-
-    def save(self, state):
-        return None
-
-
 def ours(frames: int, warmup: int, extra: list[str] | None = None) -> float:
     """Frames per second of our loop over ``frames`` frames after the warm-up (eval and final save not timed)."""
     from blend_rl.neural.envs import env_signature, make_env, make_shaping
-    from blend_rl.neural.loop import TrainingState, make_collector, make_replay_buffer, train
+    from blend_rl.neural.loop import TrainingState, make_collector, make_replay_buffer
     from blend_rl.neural.losses import make_algorithm
 
     torch.manual_seed(0)
@@ -80,22 +66,8 @@ def ours(frames: int, warmup: int, extra: list[str] | None = None) -> float:
     state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform))
     collector = make_collector(cfg, algo.policy, transforms=env_transforms, frames_done=0, seed=0)
     eval_env = make_env(cfg.env, seed=1)
-    marks: dict[str, tuple[float, int]] = {}
-
-    def on_update(st, out):
-        now = (time.perf_counter(), time.process_time(), st.frames)
-        if "start" not in marks and st.frames >= start:
-            marks["start"] = now  # first update of the first batch past the warm-up
-        marks["end"] = now
-
-    try:
-        train(cfg, state, collector=collector, eval_env=eval_env, logger=_NullLogger(),
-              checkpointer=_NullCheckpointer(), on_update=on_update)
-    finally:
-        collector.shutdown()
-        eval_env.close()
-    (t0, c0, f0), (t1, c1, f1) = marks["start"], marks["end"]
-    return (f1 - f0) / (t1 - t0), (f1 - f0) / (c1 - c0)
+    # timed from the first update of the first batch past the warm-up
+    return timed_train(cfg, state, collector, eval_env, start_frame=start)
 
 
 def sb3(frames: int, warmup: int) -> float:
