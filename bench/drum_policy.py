@@ -59,8 +59,7 @@ def generated_figures(env, policy, n: int) -> dict:
 
     seed, evs = VALIDATION_SEED + 1, []
     for score in validation_scores(env, n, seed=seed):
-        env.reset(seed=0)
-        evs.append(evaluate_performance(score, play_policy(env, policy, score).hits, pads=env.pad_names))
+        evs.append(evaluate_performance(score, play_policy(env, policy, score, seed=0).hits, pads=env.pad_names))
     f1 = np.array([e["f1"] for e in evs], dtype=float)
     return {"scores": len(evs), "seed": seed, "f1": float(f1.mean()), "f1_min": float(f1.min()),
             "below_095": int((f1 < 0.95).sum()), "timing_ms": mean_of(evs, "timing_mean_abs_ms"),
@@ -118,9 +117,8 @@ def main(argv=None) -> int:
         score = load_score(f, note_map=options.get("note_map"), kit_pads=env.pad_names, min_gap_s=options["min_gap_s"])
         evs, secs = [], 0.0
         for seed in range(plays):
-            env.reset(seed=seed)  # seeds the start-posture noise of the performance's own reset
             t0 = time.perf_counter()
-            perf = play_policy(env, policy, score)
+            perf = play_policy(env, policy, score, seed=seed)  # seeded start posture: play s repeats exactly
             secs += (time.perf_counter() - t0) / plays
             evs.append(evaluate_performance(score, perf.hits, pads=env.pad_names))
             vel_pairs["policy"] += velocity_pairs(evs[-1])

@@ -81,12 +81,16 @@ class _Actor:
 
 
 def play_policy(env, policy: Any, score: Score, *, device: str | torch.device = "cpu",
-                on_step: Callable[[int, Any], None] | None = None) -> Performance:
+                on_step: Callable[[int, Any], None] | None = None, seed: int | None = None) -> Performance:
     """One deterministic performance of ``score`` by ``policy`` in ``env`` (a DrumKit-v0 from :func:`make_drum_env`).
 
-    ``on_step(k, env)`` is called after the reset (``k = -1``) and after every control step (video frames).
-    ``clipped_steps`` counts steps where the policy asked for the largest target change on some joint.
+    ``seed`` fixes the start posture (the noise ``env.init_noise`` of the play's reset): the same seed, the same
+    performance (None: the env's own stream goes on). ``on_step(k, env)`` is called after the reset (``k = -1``)
+    and after every control step (video frames). ``clipped_steps`` counts steps where the policy asked for the
+    largest target change on some joint.
     """
+    if seed is not None:
+        env.reset(seed=int(seed))  # seeds the env's stream, which the play's own reset then draws the posture from
     actor = _Actor(policy, device)
 
     def act(_: int, obs: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -128,8 +132,7 @@ class DrumEvaluator:
         evaluation and in every run: the figures change only with the policy, and a re-run repeats them."""
         evs = []
         for i, score in enumerate(self.scores):
-            self.env.reset(seed=i)  # seeds the start-posture noise of the play's own reset (as bench/drum_policy.py)
-            perf = play_policy(self.env, policy, score, device=self.device)
+            perf = play_policy(self.env, policy, score, device=self.device, seed=i)
             evs.append(evaluate_performance(score, perf.hits, window_s=self.window_s, pads=self.env.pad_names))
         figures = {k: _mean([ev.get(k) for ev in evs]) for k in DRUM_FIGURES}
         for k in ("wrong_pad", "extra", "missed"):  # counts: totals over the set read better than means
@@ -141,8 +144,8 @@ class DrumEvaluator:
         from blend_rl.drum.media import FrameGrabber
 
         grab = FrameGrabber(self.fps, until_s=self.video_s)
-        self._render_env.reset(seed=0)  # the start posture of validation score 0's scored play
-        play_policy(self._render_env, policy, self.scores[0], device=self.device, on_step=grab)
+        # seed 0: the start posture of validation score 0's scored play
+        play_policy(self._render_env, policy, self.scores[0], device=self.device, on_step=grab, seed=0)
         return np.stack(grab.frames)
 
     def close(self) -> None:
@@ -155,13 +158,13 @@ class DrumEvaluator:
 
 
 def record_policy_video(path: Path, env, policy: Any, score: Score, *, fps: int = 25, rate: int = 22050,
-                        device: str | torch.device = "cpu") -> Performance:
-    """Play ``score`` with ``policy`` in a rendering ``env``; write ``path`` (MP4 + synthesized hits); return the
-    play."""
+                        device: str | torch.device = "cpu", seed: int | None = None) -> Performance:
+    """Play ``score`` with ``policy`` in a rendering ``env`` (start posture of ``seed``, as :func:`play_policy`);
+    write ``path`` (MP4 + synthesized hits); return the play."""
     from blend_rl.drum.media import FrameGrabber, synthesize_hits, write_video
 
     grab = FrameGrabber(fps)
-    perf = play_policy(env, policy, score, device=device, on_step=grab)
+    perf = play_policy(env, policy, score, device=device, on_step=grab, seed=seed)
     audio = synthesize_hits(perf.hits, len(grab.frames) / fps, rate=rate, offset_s=float(env.config.count_in_s),
                             pads=env.pad_names)
     write_video(path, grab.frames, fps, audio, rate)
@@ -237,15 +240,13 @@ def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: boo
         files = ["hits.csv", "eval.json", "timeline.png"]
         say(f"playing {score.name!r} ({len(score.notes)} notes, {score.duration_s:.2f} s) with the policy of "
             f"{run_dir} ({policy.frames} training frames)")
-        # the start-posture noise (env.init_noise) of this performance: the same seed, the same performance (seed
-        # s plays as bench/drum_policy.py's play s)
-        env.reset(seed=int(cfg.get("seed", 0)))
+        seed = int(cfg.get("seed", 0))  # the start posture: seed s plays as bench/drum_policy.py's play s
         if cfg.video:
             perf = record_policy_video(out_dir / "performance.mp4", env, policy, score, fps=int(cfg.video_fps),
-                                       rate=int(cfg.audio_rate))
+                                       rate=int(cfg.audio_rate), seed=seed)
             files.append("performance.mp4")
         else:
-            perf = play_policy(env, policy, score)
+            perf = play_policy(env, policy, score, seed=seed)
         ev = write_evaluation(out_dir, env.pad_names, score, perf, window_s=float(cfg.window_s),
                               extra={"run": str(run_dir), "source": "policy", "policy_frames": int(policy.frames),
                                      "policy_file": policy_file,

@@ -127,7 +127,7 @@ def behaviour_cloning_loss(algo, batch: TensorDictBase, clip: float = 0.999) -> 
 def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: int, device,
              grad_clip: float | None = None, logger=None, log_every: int = 1000,
              checkpoint: Callable[[], None] | None = None, checkpoint_every: int = 0,
-             stop: Callable[[], bool] | None = None, progress: bool = False) -> dict:
+             stop: Callable[[], bool] | None = None, progress: bool = False) -> None:
     """Pre-training updates on demonstration batches, from ``state.pretrained`` up to ``total``.
 
     Each one is an ordinary :func:`blend_rl.neural.loop.update` that sums only ``loss_qvalue`` (the critic's SAC
@@ -141,13 +141,10 @@ def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: 
             kill loses at most that many updates; a resume continues from ``state.pretrained``.
         stop: polled before every update; True (SIGTERM) ends the pre-training early, for the caller to checkpoint.
         progress: show a tqdm bar of the updates.
-
-    Returns:
-        ``{"bc", "qvalue"}``: the mean losses of this call's updates, ``"updates"`` and ``"seconds"``.
     """
     from tqdm.auto import tqdm
 
-    from blend_rl.neural.loop import update
+    from blend_rl.neural.loop import LossStats, update
 
     algo = state.algo
     if "critic" not in algo.optimizers or "actor" not in algo.optimizers:
@@ -155,9 +152,7 @@ def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: 
     if log_every < 1:
         raise ValueError(f"algo.pretrain_log_every={log_every} must be >= 1")
     t0 = time.perf_counter()
-    first = state.pretrained
-    total_sums, sums = {"bc": 0.0, "qvalue": 0.0}, {"bc": 0.0, "qvalue": 0.0}
-    window = [t0, state.pretrained]  # start of the current logging interval
+    stats, window = LossStats(), [t0, state.pretrained]  # the current logging interval: its means, start, updates
     extra = {"loss_bc": lambda b: behaviour_cloning_loss(algo, b)}
     bar = tqdm(total=int(total), initial=state.pretrained, unit="update", desc="pre-training", disable=not progress,
                dynamic_ncols=True, leave=False)
@@ -169,25 +164,19 @@ def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: 
             out = update(algo, batch, grad_clip=grad_clip, frames=0, extra=extra, terms=("loss_qvalue", "loss_bc"))
             state.pretrained += 1
             bar.update(1)
-            for key, name in (("bc", "loss_bc"), ("qvalue", "loss_qvalue")):
-                value = float(out.get(name))
-                sums[key] += value
-                total_sums[key] += value
+            stats.add(out.select("loss_bc", "loss_qvalue"))
             if logger is not None and (state.pretrained % log_every == 0 or state.pretrained == total):
-                now, n = time.perf_counter(), state.pretrained - window[1]
-                logger.scalar("pretrain/bc", sums["bc"] / n, state.pretrained)
-                logger.scalar("pretrain/loss_qvalue", sums["qvalue"] / n, state.pretrained)
-                logger.scalar("pretrain/updates_per_s", n / max(now - window[0], 1e-9), state.pretrained)
-                sums, window[:] = {"bc": 0.0, "qvalue": 0.0}, [now, state.pretrained]
+                now, means = time.perf_counter(), stats.pop()
+                logger.scalar("pretrain/bc", means["loss_bc"], state.pretrained)
+                logger.scalar("pretrain/loss_qvalue", means["loss_qvalue"], state.pretrained)
+                logger.scalar("pretrain/updates_per_s", (state.pretrained - window[1]) / max(now - window[0], 1e-9),
+                              state.pretrained)
+                window[:] = [now, state.pretrained]
             if checkpoint is not None and checkpoint_every > 0 and state.pretrained % checkpoint_every == 0 \
                     and state.pretrained < total:
                 checkpoint()
     finally:
         bar.close()
         state.pretrain_s += time.perf_counter() - t0
-    n = max(1, state.pretrained - first)
-    result = {"bc": total_sums["bc"] / n, "qvalue": total_sums["qvalue"] / n, "updates": state.pretrained - first,
-              "seconds": time.perf_counter() - t0}
     if logger is not None and state.pretrained >= total:
         logger.scalar("time/pretrain_s", state.pretrain_s, 0)
-    return result
