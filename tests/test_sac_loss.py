@@ -80,3 +80,32 @@ def test_lean_sac_loss_keeps_the_parents_state_dict_and_masks_termination_only()
     torch.manual_seed(3)
     b = lean(batch.clone())["loss_qvalue"]
     assert not torch.allclose(a, b)
+
+
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_critic_loss_is_forwards_loss_qvalue_with_its_gradient(layer_norm):
+    """The pre-training's critic-only loss: the same number and critic gradient as the full forward's term."""
+    _, lean = _losses(True, "l2", layer_norm)
+    batch = _batch()
+    torch.manual_seed(7)
+    full = lean(batch.clone())["loss_qvalue"]
+    torch.manual_seed(7)
+    alone = lean.critic_loss(batch.clone())
+    assert list(alone.keys()) == ["loss_qvalue"]
+    torch.testing.assert_close(alone["loss_qvalue"], full, rtol=0, atol=0)
+    params = list(lean.qvalue_network_params.values(True, True))
+    for g_full, g_alone in zip(torch.autograd.grad(full, params), torch.autograd.grad(alone["loss_qvalue"], params),
+                               strict=True):
+        torch.testing.assert_close(g_alone, g_full, rtol=0, atol=0)
+
+
+def test_log_prob_is_the_actors_distribution_log_prob():
+    """Behaviour cloning reads LeanSACLoss.log_prob: the TorchRL actor's own distribution, without the tensordict."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    _, lean = _losses(True, "l2")
+    batch = _batch()
+    action = batch["action"].clamp(-0.999, 0.999)
+    with set_exploration_type(ExplorationType.RANDOM):
+        dist = lean.actor_network.get_dist(batch.select("observation").clone(False))
+    torch.testing.assert_close(lean.log_prob(batch["observation"], action), dist.log_prob(action), rtol=0, atol=0)

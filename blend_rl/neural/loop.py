@@ -212,17 +212,19 @@ def random_frames_left(cfg: DictConfig, frames_done: int) -> int:
 
 def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, frames: int,
            extra: dict[str, Callable[[TensorDictBase], torch.Tensor]] | None = None,
-           terms: Sequence[str] | None = None) -> TensorDictBase:
+           terms: Sequence[str] | None = None,
+           loss: Callable[[TensorDictBase], TensorDictBase] | None = None) -> TensorDictBase:
     """One gradient step on the sum of the ``loss_*`` terms, then the target-network update.
 
     ``extra``: additional loss terms ``{name: fn(batch) -> scalar}`` (e.g. ``loss_bc``, behaviour cloning on the
     demonstration rows), added to the loss module's outputs before the sum. ``terms``: sum only these (e.g. the
-    demonstration pre-training's ``loss_qvalue`` + ``loss_bc``); default every ``loss_*`` output.
+    demonstration pre-training's ``loss_qvalue`` + ``loss_bc``); default every ``loss_*`` output. ``loss``: computes
+    the terms instead of ``algo.loss`` (e.g. ``LeanSACLoss.critic_loss``, which skips the actor loss nobody sums).
 
     Raises:
         NonFiniteLossError: before touching any weight, naming the term and the frame.
     """
-    out = algo.loss(batch)
+    out = (algo.loss if loss is None else loss)(batch)
     for name, fn in (extra or {}).items():
         out.set(name, fn(batch))
     terms = [k for k in out.keys() if k.startswith("loss_")] if terms is None else list(terms)

@@ -209,7 +209,16 @@ class LeanSACLoss(SACLoss):
         dist = TanhNormal(loc, scale, **self._dist_kwargs)
         return compute_rsample_log_prob(dist)
 
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+    def log_prob(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``log pi(action | observation)`` of the TanhNormal actor, per row (behaviour cloning reads this).
+
+        The same numbers as ``actor.get_dist(td).log_prob(action)`` without the tensordict round trip.
+        """
+        loc, scale = self._actor_net[0](observation)
+        return TanhNormal(loc, scale, **self._dist_kwargs).log_prob(action)
+
+    def _critic_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(loss_qvalue, pred, target)``; draws ``a' ~ pi(.|s')`` first, as ``SACLoss`` does."""
         keys = self.tensor_keys
         obs = tensordict.get("observation")
         action = tensordict.get(keys.action)
@@ -226,13 +235,28 @@ class LeanSACLoss(SACLoss):
             target = reward + gamma * not_terminated * (next_q - alpha * next_log_prob.reshape(-1))
         pred = self._q_all(self.qvalue_network_params, obs, action)
         loss_qvalue = distance_loss(pred, target.expand_as(pred), loss_function=self.loss_function).sum(0).mean()
+        return loss_qvalue, pred, target
 
+    def critic_loss(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Only ``loss_qvalue`` (the same number as :meth:`forward`'s for the same seed).
+
+        For updates that train the critic alone, such as the demonstration pre-training (critic loss + behaviour
+        cloning): :meth:`forward` would also run the actor loss's actor sample and twin Q-net forward, ~a third of
+        the forward work, only for the sum to drop it.
+        """
+        loss_qvalue, _, _ = self._critic_loss(tensordict)
+        return TensorDict({"loss_qvalue": loss_qvalue}, [])
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        loss_qvalue, pred, target = self._critic_loss(tensordict)
+        alpha = self._alpha
+        obs = tensordict.get("observation")
         new_action, log_prob = self._sample(obs)
         log_prob = log_prob.reshape(-1)
         min_q = self._q_all(self._cached_detached_qvalue_params, obs, new_action).min(0)[0]
         loss_actor = (alpha * log_prob - min_q).mean()
         loss_alpha = self._alpha_loss(log_prob.detach()).mean()
-        tensordict.set(keys.priority, (pred.detach() - target).abs().max(0)[0])
+        tensordict.set(self.tensor_keys.priority, (pred.detach() - target).abs().max(0)[0])
         return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_alpha": loss_alpha,
                            "alpha": alpha, "entropy": -log_prob.detach().mean()}, [])
 
