@@ -110,7 +110,8 @@ def main(argv=None) -> int:
                    TrajOptSettings.from_mapping(OmegaConf.to_container(tcfg.algo, resolve=True)))
     rows = []
     vel_pairs = {"policy": [], "planner": []}  # pooled: most scores hold one velocity (no correlation of their own)
-    print(f"policy: {run} {args.policy} ({policy.frames} training frames), {plays} plays per score")
+    file = BEST_POLICY_FILE if args.policy == "best" else POLICY_FILE
+    print(f"policy: {run}/{file} ({policy.frames} training frames), {plays} plays per score")
     print(f"{'score':<30}{'notes':>6}{'F1':>7}{'min F1':>8}{'|dt| ms':>9}{'dt ms':>7}{'vel err':>9}{'s':>7}"
           + (f"{'plan F1':>9}{'plan ms':>9}{'plan s':>8}" if planner else ""))
     for f in files:

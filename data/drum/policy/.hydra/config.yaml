@@ -94,6 +94,7 @@ algo:
   demo_limit: null
   demo_ratio: 0.25
   pretrain_updates: 80000
+  pretrain_log_every: 1000
   bc_weight: 1.0
   learn_alpha: false
   target_entropy: null
@@ -128,6 +129,7 @@ collector:
   slurm: {}
 checkpoint:
   every: 10000
+  pretrain_every: 5000
   keep: 3
   save_buffer: false
 resume: null
