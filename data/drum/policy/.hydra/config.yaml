@@ -116,7 +116,7 @@ logger:
   - tensorboard
   flush_secs: 10
 experiment_name: neural
-seed: 2
+seed: 4
 device: cpu
 threads: 1
 progress: true
