@@ -93,7 +93,8 @@ def main(argv=None) -> int:
     options = drumkit_options(train_cfg.env)
     from blend_rl.neural.checkpoint import BEST_POLICY_FILE, POLICY_FILE
 
-    policy = load_policy(run, filename=BEST_POLICY_FILE if args.policy == "best" else POLICY_FILE)
+    file = BEST_POLICY_FILE if args.policy == "best" else POLICY_FILE
+    policy = load_policy(run, filename=file)
     env = make_drum_env(options)
     files = sorted((REPO / "data" / "drum" / "test_scores").glob("*.mid"))
     files += sorted((REPO.parent / "shared" / "scores").glob("*.mid"))
@@ -110,7 +111,6 @@ def main(argv=None) -> int:
                    TrajOptSettings.from_mapping(OmegaConf.to_container(tcfg.algo, resolve=True)))
     rows = []
     vel_pairs = {"policy": [], "planner": []}  # pooled: most scores hold one velocity (no correlation of their own)
-    file = BEST_POLICY_FILE if args.policy == "best" else POLICY_FILE
     print(f"policy: {run}/{file} ({policy.frames} training frames), {plays} plays per score")
     print(f"{'score':<30}{'notes':>6}{'F1':>7}{'min F1':>8}{'|dt| ms':>9}{'dt ms':>7}{'vel err':>9}{'s':>7}"
           + (f"{'plan F1':>9}{'plan ms':>9}{'plan s':>8}" if planner else ""))

@@ -113,17 +113,12 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
 
 
 def behaviour_cloning_loss(algo, batch: TensorDictBase, clip: float = 0.999) -> torch.Tensor:
-    """``-mean log pi(a_demo | s)`` of the TanhNormal actor (actions clipped inside the open box)."""
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    """``-mean log pi(a_demo | s)`` of the TanhNormal actor (actions clipped inside the open box).
 
+    Reads ``LeanSACLoss.log_prob``: the actor's own distribution on plain tensors (demonstrations exist for the drum
+    kit only, whose continuous actions take ``algo=sac``); ~0.6 ms less per update than ``actor.get_dist``."""
     action = batch.get("action").clamp(-clip, clip)
-    log_prob = getattr(algo.loss, "log_prob", None)
-    if log_prob is not None:  # LeanSACLoss: the same numbers on plain tensors (~0.6 ms less per update, measured)
-        return -log_prob(batch.get("observation"), action).mean()
-    td = batch.select("observation").clone(False)
-    with set_exploration_type(ExplorationType.RANDOM):
-        dist = algo.policy.get_dist(td)
-    return -dist.log_prob(action).mean()
+    return -algo.loss.log_prob(batch.get("observation"), action).mean()
 
 
 def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: int, device,
@@ -156,7 +151,6 @@ def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: 
     t0 = time.perf_counter()
     stats, window = LossStats(), [t0, state.pretrained]  # the current logging interval: its means, start, updates
     extra = {"loss_bc": lambda b: behaviour_cloning_loss(algo, b)}
-    critic_loss = getattr(algo.loss, "critic_loss", None)  # skip the actor loss that the sum would drop
     bar = tqdm(total=int(total), initial=state.pretrained, unit="update", desc="pre-training", disable=not progress,
                dynamic_ncols=True, leave=False)
     try:
@@ -165,7 +159,7 @@ def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: 
                 warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")
                 batch = demo_rb.sample(batch_size).to(device)
             out = update(algo, batch, grad_clip=grad_clip, frames=0, extra=extra, terms=("loss_qvalue", "loss_bc"),
-                         loss=critic_loss)
+                         loss=algo.loss.critic_loss)  # not forward: its actor loss would be dropped
             state.pretrained += 1
             bar.update(1)
             stats.add(out.select("loss_bc", "loss_qvalue"))
