@@ -67,6 +67,30 @@ def test_composite_learns_through_value_shaping(subpolicies, tmp_path, mode, whe
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "completed"
 
 
+def test_loading_subpolicies_leaves_the_random_stream_alone(subpolicies, tmp_path):
+    """The modes of a seed share their random numbers: a shaped learner draws the same exploration (here the
+    random-action phase) as the unshaped one, so a paired comparison measures the shaping, not another draw."""
+    from blend_rl.neural.checkpoint import load_policy
+
+    torch.manual_seed(7)
+    expected = torch.rand(4)
+    torch.manual_seed(7)
+    load_policy(subpolicies / "reach")
+    assert torch.equal(torch.rand(4), expected)
+
+    def first_returns(folder):  # the two episodes of the random phase (init_random_frames=80, 40 steps each)
+        acc = EventAccumulator(str(folder), size_guidance={"scalars": 0})
+        acc.Reload()
+        return [e.value for e in acc.Scalars("train/episode_return")][:2]
+
+    subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
+    common = TINY + ["algo.frames=80", "algo.eval_every=0"]
+    run(make_cfg(common), run_dir=tmp_path / "none")
+    run(make_cfg(common + ["shaping=value", f"shaping.subpolicies={subs}"]), run_dir=tmp_path / "value")
+    none, value = first_returns(tmp_path / "none"), first_returns(tmp_path / "value")
+    assert len(none) == 2 and value == none
+
+
 @pytest.mark.parametrize("mode", ["value", "value_corrected"])
 def test_fused_potential_equals_the_per_network_sum(subpolicies, mode):
     """The batched Phi (what make_value_shaping uses for SAC sub-policies) is the same function as the sum of the

@@ -415,6 +415,7 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
 
     The optional arguments are checked against what the folder holds (the algorithm, the env signature of
     :func:`blend_rl.neural.envs.env_signature`, the temperature and the discount); a mismatch is refused.
+    Draws no random numbers (a run that loads sub-policies goes on as the same seed's run without them).
 
     Raises:
         PolicyError: naming the folder and the command that produces a compatible one.
@@ -457,19 +458,23 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
     sig, net = data["signature"], data["network"]
     device = torch.device(device)
     actor = None
-    if data["algo"] == "sac":
-        actor = make_actor(sig, net["hidden"], net["activation"])
-        actor.load_state_dict(data["actor"])
-        q_nets = []
-        for state in data["q"]:
-            q = StateActionMLP(sig["observation_dim"], sig["action_dim"], net["hidden"], net["activation"],
-                               bool(net.get("critic_layer_norm", False)))  # absent in files older than the key
-            q.load_state_dict({k.removeprefix("module."): v for k, v in state.items()})
-            q_nets.append(q)
-    else:
-        module = make_discrete_q(sig, net["hidden"], net["activation"])
-        module.load_state_dict(data["q"][0])
-        q_nets = [module.module]
+    # The modules are built on the CPU, whose initial weights (overwritten next) draw from the global generator:
+    # without the fork, a shaped learner (which loads its sub-policies) drew other replay batches and exploration
+    # noise than the unshaped learner of the same seed, so a paired comparison of the modes compared two draws.
+    with torch.random.fork_rng(devices=[]):
+        if data["algo"] == "sac":
+            actor = make_actor(sig, net["hidden"], net["activation"])
+            actor.load_state_dict(data["actor"])
+            q_nets = []
+            for state in data["q"]:
+                q = StateActionMLP(sig["observation_dim"], sig["action_dim"], net["hidden"], net["activation"],
+                                   bool(net.get("critic_layer_norm", False)))  # absent in files older than the key
+                q.load_state_dict({k.removeprefix("module."): v for k, v in state.items()})
+                q_nets.append(q)
+        else:
+            module = make_discrete_q(sig, net["hidden"], net["activation"])
+            module.load_state_dict(data["q"][0])
+            q_nets = [module.module]
     q_nets = torch.nn.ModuleList(q_nets).to(device).eval().requires_grad_(False)
     if actor is not None:
         actor = actor.to(device).eval().requires_grad_(False)
