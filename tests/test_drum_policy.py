@@ -251,6 +251,38 @@ def test_demo_limit_takes_the_first_demonstrations():
     with pytest.raises(ValueError, match="demo_limit=0"):
         demo_buffer(compose_config(["experiment=drum_sac", "algo.demo_limit=0"]))
 
+class _LinearValue:
+    """A SoftValue with a known potential, Phi(s) = 0.1 * sum(s) (what ValueShaping reads of a sub-policy)."""
+
+    alpha = 0.01
+
+    def value(self, obs):
+        return 0.1 * obs.sum(-1)
+
+    def log_prob(self, obs, action):
+        return torch.zeros(obs.shape[:-1])
+
+
+def test_demonstrations_are_shaped_in_one_pass():
+    """Env-side value shaping reaches the demonstrations too, applied to the whole replayed batch at once: every
+    transition gets r + gamma (1 - terminated) Phi(s') - Phi(s) of its own raw reward, which it keeps."""
+    from blend_rl.neural.demos import demo_buffer
+    from blend_rl.shaping.transform import ValueShaping
+
+    cfg = compose_config(["experiment=drum_sac", "algo.demo_limit=1"])
+    plain = demo_buffer(cfg)
+    shaped = demo_buffer(cfg, transforms=[ValueShaping([_LinearValue()], gamma=float(cfg.algo.gamma))])
+    p, s = plain.storage[: len(plain)], shaped.storage[: len(shaped)]
+    assert torch.equal(s["observation"], p["observation"]) and torch.equal(s["action"], p["action"])
+    assert torch.equal(s["next", "reward_raw"], p["next", "reward"])
+    phi = 0.1 * p["observation"].sum(-1, keepdim=True)
+    phi_next = 0.1 * p["next", "observation"].sum(-1, keepdim=True)
+    not_done = (~p["next", "terminated"]).float()
+    expected = p["next", "reward"] + float(cfg.algo.gamma) * not_done * phi_next - phi
+    torch.testing.assert_close(s["next", "reward"], expected)
+    assert not torch.equal(s["next", "reward"], p["next", "reward"])
+
+
 def test_drum_sac_logs_validation_figures_and_video(policy_run):
     metrics = json.loads((policy_run / "metrics.json").read_text())
     assert metrics["status"] == "completed" and metrics["env"] == "drumkit"

@@ -3,8 +3,8 @@
 ``algo.demos=<file>`` (drum kit: :mod:`blend_rl.drum.planner_demos`) makes a run
 
 1. replay every demonstration's actions through the run's *training* env (same transform stack, same sub-reward,
-   same env-side shaping), so the stored transitions carry the run's own observations and rewards, into a second
-   replay buffer that is never overwritten;
+   same env-side shaping, which is applied to the replayed batch in one pass), so the stored transitions carry the
+   run's own observations and rewards, into a second replay buffer that is never overwritten;
 2. before the first frame, do ``algo.pretrain_updates`` updates on demonstration batches (:func:`pretrain`, run by
    the loop, with a checkpoint every ``checkpoint.pretrain_every`` updates): the critic's ordinary SAC loss (it
    learns the demonstrated behaviour's soft Q-values) and, for the actor, behaviour cloning (negative
@@ -32,6 +32,7 @@ from tensordict import TensorDictBase
 from torchrl.data import LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
 
 from blend_rl.neural.envs import RAW_REWARD_KEY
+from blend_rl.shaping.transform import ValueShaping
 
 #: What the losses (and the shaping statistics) read from a transition.
 LOSS_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "terminated"),
@@ -90,10 +91,16 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
     if limit is not None and int(limit) < 1:
         raise ValueError(f"algo.demo_limit={limit}: use a positive number of demonstrations, or null for all")
     pairs = list(zip(demos["scores"], demos["actions"], strict=True))[: None if limit is None else int(limit)]
+    # Env-side value shaping last in the stack is a function of (s, a, s', r, terminated) only: replay without it
+    # and shape all transitions in one batched pass (the same numbers up to float summation order). Per step it
+    # cost ~1.2 ms, i.e. ~1.8 min of start-up for the 87 k transitions of the drum demonstrations.
+    transforms = list(transforms or [])
+    shaping = transforms.pop() if transforms and isinstance(transforms[-1], ValueShaping) else None
     rows = []
     for i, (score, actions) in enumerate(pairs):
         notes = [[float(t), pads[int(p)], int(v)] for t, p, v in score]
-        env = make_env(cfg.env, seed=int(cfg.seed) + 50_000 + i, transforms=transforms, options={"score": notes})
+        env = make_env(cfg.env, seed=int(cfg.seed) + 50_000 + i, transforms=transforms or None,
+                       options={"score": notes})
         try:
             acts = torch.as_tensor(actions, dtype=torch.float32)
             td = env.rollout(len(acts), _Replay(acts), break_when_any_done=True)
@@ -105,6 +112,8 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
                              f"`python -m blend_rl.drum.planner_demos --out {cfg.algo.demos}`")
         rows.append(select_loss_keys(td))
     data = torch.cat(rows)
+    if shaping is not None:  # ValueShaping.forward (the replay-side path): keeps the raw reward as RAW_REWARD_KEY
+        data = select_loss_keys(shaping(data))
     share = int(cfg.algo.batch_size) - online_batch_size(cfg.algo)
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(data.shape[0]), sampler=RandomSampler(),
                                 batch_size=max(1, share))

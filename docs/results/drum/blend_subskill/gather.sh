@@ -1,3 +1,12 @@
-# After both workers: one invocation per seed with every mode (all finished: reused) writes the seed's metrics.json.
+# After the workers: one invocation per seed with every mode that seed finished (all reused, nothing trains)
+# writes the seed's metrics.json and curves.csv over those modes (the report pairs the modes by seed).
 cd "$(dirname "$0")/../../../.." && . docs/results/drum/blend_subskill/S.sh
-for s in 0 1 2 3 4; do python train.py $S seed=$s "$ALL" shaping.subpolicies=$O/seed0 hydra.run.dir=$O/seed$s > $O/seed$s.gather.log 2>&1; echo "seed $s rc=$?"; done
+done_run() { python -c "import json,sys; sys.exit(0 if json.load(open('$1/metrics.json')).get('status')=='completed' else 1)" 2>/dev/null; }
+for s in 0 1 2 3 4; do
+  modes=""
+  for m in none value value_corrected log_policy q_sum; do done_run $O/seed$s/modes/$m && modes="$modes,$m"; done
+  [ -z "$modes" ] && { echo "seed $s: no finished mode"; continue; }
+  python train.py $S seed=$s "shaping.modes=[${modes#,}]" shaping.subpolicies=$O/seed0 hydra.run.dir=$O/seed$s \
+    > $O/seed$s.gather.log 2>&1
+  echo "seed $s [${modes#,}] rc=$?"
+done
