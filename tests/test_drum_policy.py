@@ -263,12 +263,14 @@ class _LinearValue:
         return torch.zeros(obs.shape[:-1])
 
 
-def test_demonstrations_are_shaped_in_one_pass():
-    """Env-side value shaping reaches the demonstrations too, applied to the whole replayed batch at once: every
+def test_demonstrations_are_shaped_in_batched_passes(monkeypatch):
+    """Env-side value shaping reaches the demonstrations too, applied to the replayed batch in chunks: every
     transition gets r + gamma (1 - terminated) Phi(s') - Phi(s) of its own raw reward, which it keeps."""
+    import blend_rl.neural.demos as demos_module
     from blend_rl.neural.demos import demo_buffer
     from blend_rl.shaping.transform import ValueShaping
 
+    monkeypatch.setattr(demos_module, "SHAPING_CHUNK", 100)  # several chunks, the last one partial
     cfg = compose_config(["experiment=drum_sac", "algo.demo_limit=1"])
     plain = demo_buffer(cfg)
     shaped = demo_buffer(cfg, transforms=[ValueShaping([_LinearValue()], gamma=float(cfg.algo.gamma))])

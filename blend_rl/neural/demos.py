@@ -39,6 +39,11 @@ LOSS_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"
              ("next", "done"))
 
 
+#: Demonstration transitions per batched shaping pass (its memory: the critics' activations of
+#: ``2 x n_samples x sub-policies x Q-nets`` rows per transition, ~0.5 GB at 4096 for two 2x256 SAC sub-policies).
+SHAPING_CHUNK = 4096
+
+
 def online_batch_size(algo_cfg: DictConfig) -> int:
     """Transitions per update drawn from the online buffer: all of ``batch_size`` unless demonstrations take a share."""
     batch = int(algo_cfg.batch_size)
@@ -113,7 +118,8 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
         rows.append(select_loss_keys(td))
     data = torch.cat(rows)
     if shaping is not None:  # ValueShaping.forward (the replay-side path): keeps the raw reward as RAW_REWARD_KEY
-        data = select_loss_keys(shaping(data))
+        # in chunks: the 87 k drum demonstration transitions at once would hold ~10 GB of critic activations
+        data = torch.cat([select_loss_keys(shaping(chunk)) for chunk in data.split(SHAPING_CHUNK)])
     share = int(cfg.algo.batch_size) - online_batch_size(cfg.algo)
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(data.shape[0]), sampler=RandomSampler(),
                                 batch_size=max(1, share))
