@@ -3,7 +3,7 @@
 ``algo.demos=<file>`` (drum kit: :mod:`blend_rl.drum.planner_demos`) makes a run
 
 1. replay every demonstration's actions through the run's *training* env (same transform stack, same sub-reward,
-   same env-side shaping, which is applied to the replayed batch in one pass), so the stored transitions carry the
+   same env-side shaping, which is applied to the replayed transitions in batched passes), so the stored transitions carry the
    run's own observations and rewards, into a second replay buffer that is never overwritten;
 2. before the first frame, do ``algo.pretrain_updates`` updates on demonstration batches (:func:`pretrain`, run by
    the loop, with a checkpoint every ``checkpoint.pretrain_every`` updates): the critic's ordinary SAC loss (it
@@ -97,8 +97,8 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
         raise ValueError(f"algo.demo_limit={limit}: use a positive number of demonstrations, or null for all")
     pairs = list(zip(demos["scores"], demos["actions"], strict=True))[: None if limit is None else int(limit)]
     # Env-side value shaping last in the stack is a function of (s, a, s', r, terminated) only: replay without it
-    # and shape all transitions in one batched pass (the same numbers up to float summation order). Per step it
-    # cost ~1.2 ms, i.e. ~1.8 min of start-up for the 87 k transitions of the drum demonstrations.
+    # and shape the transitions in batched passes (the same numbers up to float summation order). Per step it cost
+    # ~1.9 ms, ~2.7 min of start-up for the 87 k transitions of the drum demonstrations (two sub-policies).
     transforms = list(transforms or [])
     shaping = transforms.pop() if transforms and isinstance(transforms[-1], ValueShaping) else None
     rows = []
