@@ -3,8 +3,8 @@
 ``algo.demos=<file>`` (drum kit: :mod:`blend_rl.drum.planner_demos`) makes a run
 
 1. replay every demonstration's actions through the run's *training* env (same transform stack, same sub-reward,
-   same env-side shaping, which is applied to the replayed transitions in batched passes), so the stored transitions carry the
-   run's own observations and rewards, into a second replay buffer that is never overwritten;
+   same env-side shaping, applied to the replayed transitions in batched passes), so the stored transitions carry
+   the run's own observations and rewards, into a second replay buffer that is never overwritten;
 2. before the first frame, do ``algo.pretrain_updates`` updates on demonstration batches (:func:`pretrain`, run by
    the loop, with a checkpoint every ``checkpoint.pretrain_every`` updates): the critic's ordinary SAC loss (it
    learns the demonstrated behaviour's soft Q-values) and, for the actor, behaviour cloning (negative
