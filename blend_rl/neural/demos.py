@@ -118,7 +118,7 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
         rows.append(select_loss_keys(td))
     data = torch.cat(rows)
     if shaping is not None:  # ValueShaping.forward (the replay-side path): keeps the raw reward as RAW_REWARD_KEY
-        # in chunks: the 87 k drum demonstration transitions at once would hold ~10 GB of critic activations
+        # in chunks: the 87 k drum demonstration transitions at once would hold ~9 GB of critic activations
         data = torch.cat([select_loss_keys(shaping(chunk)) for chunk in data.split(SHAPING_CHUNK)])
     share = int(cfg.algo.batch_size) - online_batch_size(cfg.algo)
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(data.shape[0]), sampler=RandomSampler(),

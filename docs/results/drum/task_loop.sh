@@ -2,8 +2,8 @@
 # setting O (the output folder) and TASKS ("<a>:<b> ...", taken in order) and defining `ready <task>` (fails while
 # the task must wait, e.g. for the sub-policies) and `run_task <a> <b>`. Each task runs at most once over all
 # workers: mkdir of $O/locks/<task> is the lock. Returns when every task has been taken.
-# done_run <run folder>: succeeds when that run's metrics.json says it completed (for `ready`).
-done_run() { python -c "import json,sys; sys.exit(0 if json.load(open('$1/metrics.json')).get('status')=='completed' else 1)" 2>/dev/null; }
+# done_run <run folder> (for `ready`): done_run.sh.
+. docs/results/drum/done_run.sh
 mkdir -p $O/locks
 while :; do
   picked=""

@@ -1,7 +1,7 @@
 # After the workers: one invocation per seed with every mode that seed finished (all reused, nothing trains)
 # writes the seed's metrics.json and curves.csv over those modes (the report pairs the modes by seed).
 cd "$(dirname "$0")/../../../.." && . docs/results/drum/blend_subskill/S.sh
-done_run() { python -c "import json,sys; sys.exit(0 if json.load(open('$1/metrics.json')).get('status')=='completed' else 1)" 2>/dev/null; }
+. docs/results/drum/done_run.sh
 for s in 0 1 2 3 4; do
   modes=""
   for m in none value value_corrected log_policy q_sum; do done_run $O/seed$s/modes/$m && modes="$modes,$m"; done

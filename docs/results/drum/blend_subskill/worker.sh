@@ -6,11 +6,12 @@
 cd "$(dirname "$0")/../../../.." && . docs/results/drum/blend_subskill/S.sh
 TASKS="sub:snare sub:tom sub:zero"
 for s in 0 1 2 3 4; do for m in none value log_policy value_corrected q_sum; do TASKS="$TASKS $s:$m"; done; done
+pads_done() { done_run $O/seed0/subpolicies/snare && done_run $O/seed0/subpolicies/tom; }
 ready() {  # composite learners wait for the sub-policies they read
   case $1 in
     sub:*|*:none) true ;;
-    *:value_corrected) done_run $O/seed0/subpolicies/snare && done_run $O/seed0/subpolicies/tom && done_run $O/seed0/subpolicies/zero ;;
-    *) done_run $O/seed0/subpolicies/snare && done_run $O/seed0/subpolicies/tom ;;
+    *:value_corrected) pads_done && done_run $O/seed0/subpolicies/zero ;;
+    *) pads_done ;;
   esac
 }
 run_task() {  # seed or "sub", mode or sub-policy name
