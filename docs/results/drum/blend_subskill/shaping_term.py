@@ -7,6 +7,13 @@ shaping.modes=[value]`` with those sub-policies' ``ValueShaping`` (the same fact
 episodes (random scores, env seed 3) with the shipped policy (``data/drum/policy``, deterministic), and prints the
 per-step raw reward, ``Phi`` and the shaping term ``gamma Phi(s') - Phi(s)``: mean, standard deviation, their
 correlation and the standard deviation of the shaped reward the composite learner would see.
+
+It also measures how much of the composite task's soft value ``Phi`` explains, which is what decides whether the
+shaping helps: the shaped critic learns ``Q - Phi`` (Ng et al.; the MaxEnt proof), an easier target than ``Q`` only
+where ``Phi`` follows ``V*``. The shipped policy's own soft value ``V(s)`` (its critics, the estimator ``Phi`` uses)
+stands in for ``V*``; printed: the standard deviation of ``V`` and of ``V - Phi`` over the visited states, their
+correlation, the fraction of ``V``'s variance that the best scaled potential ``b Phi`` removes, and each
+sub-policy's ``V_i``: its standard deviation and correlation with ``V``.
 """
 
 import sys
@@ -20,7 +27,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from blend_rl.config import register_configs
 from blend_rl.neural.checkpoint import load_policy
 from blend_rl.neural.envs import env_signature, make_env
-from blend_rl.shaping.factory import make_value_shaping
+from blend_rl.shaping.factory import make_value_shaping, soft_value_of
 
 REPO = Path(__file__).resolve().parents[4]
 
@@ -28,8 +35,11 @@ REPO = Path(__file__).resolve().parents[4]
 def main(roots: list[str]) -> None:
     register_configs()
     policy = load_policy(REPO / "data" / "drum" / "policy")
+    v_ship = soft_value_of(policy, 4)  # shaping.n_samples's default, as Phi
     for root in roots:
-        subs = f"[{root}/seed0/subpolicies/snare,{root}/seed0/subpolicies/tom]"
+        pads = ("snare", "tom")
+        subs = "[" + ",".join(f"{root}/seed0/subpolicies/{pad}" for pad in pads) + "]"
+        v_subs = [soft_value_of(load_policy(f"{root}/seed0/subpolicies/{pad}"), 4) for pad in pads]
         with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
             cfg = compose("config", overrides=["experiment=drum_blend", "shaping.modes=[value]",
                                                f"shaping.subpolicies={subs}", "env.eval_video_s=0"])
@@ -38,18 +48,31 @@ def main(roots: list[str]) -> None:
         probe.close()
         transforms, _ = make_value_shaping(cfg, env_signature=sig)
         env = make_env(cfg.env, seed=3, transforms=transforms)
-        raw, term, phi = [], [], []
+        raw, term, phi, v, vi = [], [], [], [], []
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             for _ in range(3):
-                nxt = env.rollout(2000, policy.actor, break_when_any_done=True)["next"]
+                td = env.rollout(2000, policy.actor, break_when_any_done=True)
+                nxt = td["next"]
+                # on the states s themselves, as "phi" is Phi(s) ("phi_next", Phi(s'), is 0 at a terminal state)
+                v.append(v_ship.value(td["observation"]).flatten())
+                vi.append(torch.stack([f.value(td["observation"]).flatten() for f in v_subs]))
                 raw.append(nxt["reward_raw"].flatten())
                 term.append(nxt["shaping", "term"].flatten())
                 phi.append(nxt["shaping", "phi"].flatten())
         env.close()
-        r, t, p = (torch.cat(x).numpy() for x in (raw, term, phi))
+        r, t, p, w = (torch.cat(x).numpy() for x in (raw, term, phi, v))
+        vi = torch.cat(vi, dim=1).numpy()
+        assert np.allclose(vi.sum(0), p, atol=1e-3), "Phi is not V_snare + V_tom: the shaping factory changed?"
+        b = np.cov(w, p)[0, 1] / p.var(ddof=1)  # least-squares scale of Phi against V (with an intercept)
         print(f"{root}: {len(r)} steps; raw reward mean {r.mean():.2f} std {r.std():.2f} | Phi mean {p.mean():.1f} "
               f"std {p.std():.1f} | shaping term mean {t.mean():.2f} std {t.std():.2f} | corr(term, raw) "
               f"{np.corrcoef(t, r)[0, 1]:.2f} | shaped reward std {(r + t).std():.2f}")
+        print(f"  composite soft value V (shipped policy's critics) std {w.std():.1f} | V - Phi std "
+              f"{(w - p).std():.1f} "
+              f"| corr(V, Phi) {np.corrcoef(w, p)[0, 1]:.2f} | best scale b {b:.2f} removes "
+              f"{1 - (w - b * p).var() / w.var():.0%} of V's variance (b = 1: {1 - (w - p).var() / w.var():.0%})")
+        print("  " + " | ".join(f"V_{pad} std {x.std():.1f}, corr(V, V_{pad}) {np.corrcoef(w, x)[0, 1]:.2f}"
+                                for pad, x in zip(pads, vi, strict=True)))
 
 
 if __name__ == "__main__":
