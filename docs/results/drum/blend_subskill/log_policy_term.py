@@ -1,0 +1,61 @@
+"""Why ``shaping=log_policy`` stops striking (RESULTS.md, drum blending): its reward against its own premise.
+
+    python docs/results/drum/blend_subskill/log_policy_term.py outputs/drum_blend5_sub
+
+``log_policy`` replaces the reward by ``sum_i alpha log pi_i(a|s)``, which equals the value-shaped reward only where
+each sub-policy is the Boltzmann policy of its own critic, ``alpha log pi_i(a|s) = Q_i(s,a) - V_i(s)``. On the
+composite learner's demonstration transitions (the first 16 of ``algo.demos``, replayed through the training env of
+``experiment=drum_blend shaping.modes=[log_policy]`` exactly as a run replays them) this prints the reward the
+learner pre-trains on next to the raw reward, and per sub-policy both sides of that identity: ``alpha log pi_i`` of
+the demonstrated action and its own critics' soft advantage ``Q_i - V_i`` (``V_i`` by the estimator ``Phi`` uses).
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from hydra import compose, initialize_config_dir
+
+from blend_rl.config import register_configs
+from blend_rl.neural.checkpoint import load_policy
+from blend_rl.neural.demos import demo_buffer
+from blend_rl.neural.envs import env_signature, make_env
+from blend_rl.shaping.factory import make_value_shaping, soft_value_of
+
+REPO = Path(__file__).resolve().parents[4]
+PADS = ("snare", "tom")
+
+
+def stats(x: np.ndarray) -> str:
+    return f"median {np.median(x):.2f} mean {x.mean():.2f} 1st percentile {np.percentile(x, 1):.1f}"
+
+
+def main(root: str) -> None:
+    register_configs()
+    runs = [f"{root}/seed0/subpolicies/{pad}" for pad in PADS]
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["experiment=drum_blend", "experiment_name=neural",
+                                           "shaping.modes=[log_policy]", f"shaping.subpolicies=[{','.join(runs)}]",
+                                           "env.eval_video_s=0", "algo.demo_limit=16"])
+    probe = make_env(cfg.env)
+    sig = env_signature(probe)
+    probe.close()
+    transforms, _ = make_value_shaping(cfg, env_signature=sig)
+    rb = demo_buffer(cfg, transforms=transforms)
+    data = rb.storage.get(slice(0, len(rb)))
+    obs, act = data["observation"], data["action"]
+    shaped, raw = data["next", "reward"].flatten().numpy(), data["next", "reward_raw"].flatten().numpy()
+    print(f"{root}: {len(shaped)} demonstration transitions; raw reward mean {raw.mean():.2f} std {raw.std():.2f} | "
+          f"log_policy reward {stats(shaped)} (min {shaped.min():.0f})")
+    for pad, run in zip(PADS, runs, strict=True):
+        policy = load_policy(run)
+        with torch.no_grad():
+            alpha_logp = (policy.alpha * policy.log_prob(obs, act)).flatten().numpy()
+            adv = (policy.q(obs, act) - soft_value_of(policy, 4).value(obs)).flatten().numpy()
+        print(f"  {pad}: alpha log pi {stats(alpha_logp)} | Q - V {stats(adv)} | "
+              f"corr {np.corrcoef(alpha_logp, adv)[0, 1]:.2f}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else "outputs/drum_blend5_sub")
