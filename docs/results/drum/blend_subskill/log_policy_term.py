@@ -11,20 +11,15 @@ the demonstrated action and its own critics' soft advantage ``Q_i - V_i`` (``V_i
 """
 
 import sys
-from pathlib import Path
 
 import numpy as np
 import torch
-from hydra import compose, initialize_config_dir
+from shaping_term import PADS, blend_shaping  # this folder (a script's folder is on sys.path)
 
 from blend_rl.config import register_configs
 from blend_rl.neural.checkpoint import load_policy
 from blend_rl.neural.demos import demo_buffer
-from blend_rl.neural.envs import env_signature, make_env
-from blend_rl.shaping.factory import make_value_shaping, soft_value_of
-
-REPO = Path(__file__).resolve().parents[4]
-PADS = ("snare", "tom")
+from blend_rl.shaping.factory import soft_value_of
 
 
 def stats(x: np.ndarray) -> str:
@@ -33,15 +28,7 @@ def stats(x: np.ndarray) -> str:
 
 def main(root: str) -> None:
     register_configs()
-    runs = [f"{root}/seed0/subpolicies/{pad}" for pad in PADS]
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=["experiment=drum_blend", "experiment_name=neural",
-                                           "shaping.modes=[log_policy]", f"shaping.subpolicies=[{','.join(runs)}]",
-                                           "env.eval_video_s=0", "algo.demo_limit=16"])
-    probe = make_env(cfg.env)
-    sig = env_signature(probe)
-    probe.close()
-    transforms, _ = make_value_shaping(cfg, env_signature=sig)
+    cfg, transforms, runs = blend_shaping(root, "log_policy", "experiment_name=neural", "algo.demo_limit=16")
     rb = demo_buffer(cfg, transforms=transforms)
     data = rb.storage.get(slice(0, len(rb)))
     obs, act = data["observation"], data["action"]
@@ -52,7 +39,7 @@ def main(root: str) -> None:
         policy = load_policy(run)
         with torch.no_grad():
             alpha_logp = (policy.alpha * policy.log_prob(obs, act)).flatten().numpy()
-            adv = (policy.q(obs, act) - soft_value_of(policy, 4).value(obs)).flatten().numpy()
+            adv = (policy.q(obs, act) - soft_value_of(policy, int(cfg.shaping.n_samples)).value(obs)).flatten().numpy()
         print(f"  {pad}: alpha log pi {stats(alpha_logp)} | Q - V {stats(adv)} | "
               f"corr {np.corrcoef(alpha_logp, adv)[0, 1]:.2f}")
 

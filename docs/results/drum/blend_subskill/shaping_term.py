@@ -32,21 +32,32 @@ from blend_rl.shaping.factory import make_value_shaping, soft_value_of
 REPO = Path(__file__).resolve().parents[4]
 
 
+PADS = ("snare", "tom")
+
+
+def blend_shaping(root: str, mode: str, *overrides: str):
+    """``(cfg, train-env transforms, sub-policy run folders)`` of ``experiment=drum_blend shaping.modes=[<mode>]``
+    with ``root``'s seed-0 sub-policies, built by the factory the runs use (also for log_policy_term.py)."""
+    runs = [f"{root}/seed0/subpolicies/{pad}" for pad in PADS]
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["experiment=drum_blend", f"shaping.modes=[{mode}]",
+                                           f"shaping.subpolicies=[{','.join(runs)}]", "env.eval_video_s=0",
+                                           *overrides])
+    probe = make_env(cfg.env)
+    sig = env_signature(probe)
+    probe.close()
+    transforms, _ = make_value_shaping(cfg, env_signature=sig)
+    return cfg, transforms, runs
+
+
 def main(roots: list[str]) -> None:
     register_configs()
     policy = load_policy(REPO / "data" / "drum" / "policy")
-    v_ship = soft_value_of(policy, 4)  # shaping.n_samples's default, as Phi
     for root in roots:
-        pads = ("snare", "tom")
-        subs = "[" + ",".join(f"{root}/seed0/subpolicies/{pad}" for pad in pads) + "]"
-        v_subs = [soft_value_of(load_policy(f"{root}/seed0/subpolicies/{pad}"), 4) for pad in pads]
-        with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-            cfg = compose("config", overrides=["experiment=drum_blend", "shaping.modes=[value]",
-                                               f"shaping.subpolicies={subs}", "env.eval_video_s=0"])
-        probe = make_env(cfg.env)
-        sig = env_signature(probe)
-        probe.close()
-        transforms, _ = make_value_shaping(cfg, env_signature=sig)
+        cfg, transforms, runs = blend_shaping(root, "value")
+        k = int(cfg.shaping.n_samples)  # the estimator Phi uses, for V and each V_i too
+        v_ship = soft_value_of(policy, k)
+        v_subs = [soft_value_of(load_policy(run), k) for run in runs]
         env = make_env(cfg.env, seed=3, transforms=transforms)
         raw, term, phi, v, vi = [], [], [], [], []
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -68,11 +79,10 @@ def main(roots: list[str]) -> None:
               f"std {p.std():.1f} | shaping term mean {t.mean():.2f} std {t.std():.2f} | corr(term, raw) "
               f"{np.corrcoef(t, r)[0, 1]:.2f} | shaped reward std {(r + t).std():.2f}")
         print(f"  composite soft value V (shipped policy's critics) std {w.std():.1f} | V - Phi std "
-              f"{(w - p).std():.1f} "
-              f"| corr(V, Phi) {np.corrcoef(w, p)[0, 1]:.2f} | best scale b {b:.2f} removes "
+              f"{(w - p).std():.1f} | corr(V, Phi) {np.corrcoef(w, p)[0, 1]:.2f} | best scale b {b:.2f} removes "
               f"{1 - (w - b * p).var() / w.var():.0%} of V's variance (b = 1: {1 - (w - p).var() / w.var():.0%})")
         print("  " + " | ".join(f"V_{pad} std {x.std():.1f}, corr(V, V_{pad}) {np.corrcoef(w, x)[0, 1]:.2f}"
-                                for pad, x in zip(pads, vi, strict=True)))
+                                for pad, x in zip(PADS, vi, strict=True)))
 
 
 if __name__ == "__main__":
