@@ -44,10 +44,10 @@ from scipy import stats
 from blend_rl.curves import steps_to, threshold
 from blend_rl.run import BlendError
 
-MODE_ORDER = ("none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "gpi")
+MODE_ORDER = ("none", "value", "value_corrected", "log_policy", "advantage", "q_init", "q_sum", "gpi")
 ZERO_SHOT = ("q_sum", "gpi")
 F1_LEVELS = (0.9, 0.95)  # drumming runs: validation F1 milestones reported by default (the 0.9 and 0.95)
-BLEND_MODES = ("value", "value_corrected", "log_policy")
+BLEND_MODES = ("value", "value_corrected", "log_policy", "advantage")
 THRESHOLDS = (("steps_to_99pct", 0.99, "99 %"), ("steps_to_95pct", 0.95, "95 %"))
 CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
@@ -696,7 +696,7 @@ def aggregate(runs: list[dict], root=None, f1_levels=F1_LEVELS) -> list[dict]:
 # --------------------------------------------------------------------------------------------------------------
 
 _COLORS = {"none": "tab:gray", "value": "tab:blue", "value_corrected": "tab:orange", "log_policy": "tab:green",
-           "q_init": "tab:red", "q_sum": "tab:purple", "gpi": "tab:brown"}
+           "advantage": "tab:olive", "q_init": "tab:red", "q_sum": "tab:purple", "gpi": "tab:brown"}
 
 
 def _safe(name: str) -> str:
@@ -1101,7 +1101,7 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
                     f"{what} in any seed")
         lines.append(text)
     else:
-        lines.append("- no blending mode (value, value_corrected, log_policy) in these runs")
+        lines.append(f"- no blending mode ({', '.join(BLEND_MODES)}) in these runs")
     for note in g["notes"]:
         lines.append(f"- note: {note}")
     lines.append("")

@@ -52,6 +52,11 @@ def test_unknown_shaping_mode(tmp_path):
         run(cfg, run_dir=tmp_path)
 
 
+def test_neural_only_mode_on_taxi_names_its_tabular_equal(tmp_path):
+    with pytest.raises(BlendError, match=r"'advantage' is for neural .* use shaping=log_policy"):
+        run(make_cfg(TINY + ["shaping=advantage"]), run_dir=tmp_path)
+
+
 def test_unknown_shaping_mode_on_the_command_line_exits_with_a_clean_message(tmp_path):
     out = subprocess.run([sys.executable, "train.py", "shaping.modes=[bogus]", f"hydra.run.dir={tmp_path}"] + TINY,
                          cwd=REPO, capture_output=True, text=True)

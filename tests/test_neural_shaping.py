@@ -32,7 +32,8 @@ def subpolicies(tmp_path_factory):
     return root
 
 
-@pytest.mark.parametrize("mode,where", [("value", "env"), ("value_corrected", "replay"), ("log_policy", "env")])
+@pytest.mark.parametrize("mode,where", [("value", "env"), ("value_corrected", "replay"), ("log_policy", "env"),
+                                       ("advantage", "replay")])
 def test_composite_learns_through_value_shaping(subpolicies, tmp_path, mode, where):
     subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
     extra = [f"shaping.zero_reward={subpolicies / 'zero'}"] if mode == "value_corrected" else []

@@ -100,8 +100,41 @@ def test_value_corrected_and_log_policy():
     assert torch.allclose(out["next", "reward"][:, 0], bonus)
     with pytest.raises(ValueError, match="valid modes"):
         ValueShaping([sac_value(1)], gamma=0.9, mode="valu")
+    with pytest.raises(ValueError, match="valid modes"):
+        ValueShaping([sac_value(1)], gamma=0.9, mode="q_advantage")
     with pytest.raises(ValueError, match="zero_value"):
         ValueShaping([sac_value(1)], gamma=0.9, mode="value_corrected")
+
+
+def test_advantage_is_the_critics_soft_advantage_and_ignores_the_reward():
+    t = shaping("advantage")
+    td = transitions()
+    out = t(td.clone())
+    obs, act = td["observation"], td["action"]
+    want = sum(p.q_fn(obs, act) - p.value(obs) for p in t._subpolicies)
+    assert torch.allclose(out["next", "reward"][:, 0], want, atol=1e-6)
+    assert torch.equal(out["next", "shaping", "advantage"], out["next", "reward"])
+    assert torch.equal(out["next", "reward_raw"], td["next", "reward"])
+    other = td.clone()
+    other["next", "reward"] = other["next", "reward"] + 5.0  # the reward is replaced, not shaped
+    assert torch.allclose(t(other)["next", "reward"], out["next", "reward"])
+
+
+def test_advantage_equals_log_policy_for_boltzmann_subpolicies():
+    # A discrete soft-Q sub-policy is the Boltzmann policy of its Q: Q - V = alpha log pi to rounding, which is the
+    # identity the mode relies on and which SAC actors only approximate.
+    tables = [torch.randn(4, 6, generator=torch.Generator().manual_seed(s)) for s in (1, 2)]
+    subs = [DiscreteSoftQValue(lambda o, w=w: o @ w, alpha=0.3) for w in tables]
+    td = TensorDict({"observation": torch.randn(7, 4, generator=torch.Generator().manual_seed(3)),
+                     "action": torch.tensor([0, 5, 2, 3, 1, 4, 0]),
+                     "next": {"observation": torch.randn(7, 4), "reward": torch.zeros(7, 1),
+                              "terminated": torch.zeros(7, 1, dtype=torch.bool)}}, batch_size=[7])
+    adv = ValueShaping(subs, gamma=GAMMA, mode="advantage")(td.clone())["next", "reward"]
+    lp = ValueShaping(subs, gamma=GAMMA, mode="log_policy")(td.clone())["next", "reward"]
+    assert torch.allclose(adv, lp, atol=1e-5)
+    one_hot = td.clone()
+    one_hot["action"] = torch.nn.functional.one_hot(td["action"], 6)
+    assert torch.allclose(ValueShaping(subs, gamma=GAMMA, mode="advantage")(one_hot)["next", "reward"], adv)
 
 
 @pytest.mark.parametrize("high", [1.0, 2.0])

@@ -2,7 +2,8 @@
 
 Used by the neural loop's seam :func:`blend_rl.neural.envs.make_shaping`. Config (``conf/shaping/*.yaml``):
 
-* ``shaping.modes``: exactly one of ``none``, ``value``, ``value_corrected``, ``log_policy`` for a neural run;
+* ``shaping.modes``: exactly one of ``none``, ``value``, ``value_corrected``, ``log_policy``, ``advantage`` for a
+  neural run;
 * ``shaping.subpolicies``: the run folders of the sub-policies (each a finished ``experiment=sac_gym`` run,
   typically with ``env.subreward=<name>``);
 * ``shaping.zero_reward``: for ``value_corrected``, a run trained on the zero reward (all weights 0) on the same env;
@@ -84,7 +85,7 @@ def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
         return None, None
     if len(modes) != 1:
         raise ValueError(f"shaping.modes={modes}: a neural run trains one learner; pick one mode (e.g. shaping=value) "
-                         "and sweep modes with -m shaping=none,value,value_corrected,log_policy")
+                         "and sweep modes with -m shaping=none,value,value_corrected,log_policy,advantage")
     mode = modes[0]
     if mode not in SHAPING_MODES:
         raise ValueError(f"shaping mode {mode!r} is not available for neural runs yet; use one of "
@@ -109,7 +110,7 @@ def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
         zero_policy = load_policy(sh.zero_reward, device, signature=env_signature)
         zero = soft_value_of(zero_policy, k)
     fused = None
-    if mode != "log_policy":  # the same Phi in one batched pass (SAC sub-policies of one architecture)
+    if mode != "log_policy":  # Phi (advantage: sum_i V_i) in one batched pass (SAC sub-policies of one architecture)
         extra = [zero_policy] if zero_policy is not None else []
         coefs = [1.0] * len(policies) + [-(len(policies) - 1.0)] * len(extra)
         fused = fused_potential(policies + extra, coefs, k)

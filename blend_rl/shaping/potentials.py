@@ -41,6 +41,10 @@ ZERO_SHOT_MODES = ("q_sum", "gpi")
 def check_modes(modes: Sequence[str]) -> list[str]:
     """Validate mode names; raise a ValueError listing the valid ones."""
     modes = list(modes)
+    if "advantage" in modes:
+        raise ValueError("shaping mode 'advantage' is for neural (SAC) sub-policies: a tabular soft-Q sub-policy is "
+                         "the Boltzmann policy of its own Q, so sum_i (Q_i - V_i) is log_policy exactly; use "
+                         "shaping=log_policy")
     bad = [m for m in modes if m not in MODES]
     if bad or not modes:
         raise ValueError(f"unknown shaping mode(s) {bad or '(none given)'}; valid modes are {list(MODES)}")

@@ -5,7 +5,11 @@ Given frozen sub-policies with soft values ``V_i`` and log-policies ``log pi_i``
 * ``value``:           ``r + gamma (1 - terminated) Phi(s') - Phi(s)``,  ``Phi = sum_i V_i``;
 * ``value_corrected``: the same with ``Phi = sum_i V_i - (n - 1) V_0``, ``V_0`` the soft value of the zero reward
   (each ``V_i`` carries its own entropy bonus; ``n - 1`` copies too many are removed);
-* ``log_policy``:      ``sum_i alpha_i log pi_i(a|s)`` in place of ``r`` (thesis Eq. 4.4).
+* ``log_policy``:      ``sum_i alpha_i log pi_i(a|s)`` in place of ``r`` (thesis Eq. 4.4);
+* ``advantage``:       ``sum_i (Q_i(s,a) - V_i(s))`` in place of ``r``: Eq. 4.4 through the sub-policies' critics
+  instead of their actors. The two are equal where each sub-policy is the Boltzmann policy of its own critic
+  (always for soft Q-learning); a SAC actor is only an approximation of it, whose tails can be far narrower than
+  ``exp(Q_i / alpha)`` (RESULTS.md, drum blending), and this mode does not read them.
 
 ``Phi`` is 0 at terminal states and bootstrapped through time-limit truncation (only ``terminated`` masks it).
 
@@ -36,7 +40,7 @@ from torch import Tensor
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
-SHAPING_MODES = ("value", "value_corrected", "log_policy")
+SHAPING_MODES = ("value", "value_corrected", "log_policy", "advantage")
 
 
 class SoftValue(Protocol):
@@ -49,6 +53,9 @@ class SoftValue(Protocol):
 
     def log_prob(self, obs: Tensor, action: Tensor) -> Tensor:
         """``log pi(a|s)``, shape ``obs.shape[:-1]``."""
+
+    def q(self, obs: Tensor, action: Tensor) -> Tensor:
+        """``Q(s, a)``, shape ``obs.shape[:-1]`` (the critic ``value`` is the soft maximum of)."""
 
 
 class DiscreteSoftQValue:
@@ -65,13 +72,21 @@ class DiscreteSoftQValue:
         return self.alpha * torch.logsumexp(self.q_fn(obs) / self.alpha, dim=-1)
 
     def log_prob(self, obs, action):
-        logp = torch.log_softmax(self.q_fn(obs) / self.alpha, dim=-1)  # never log(softmax): it underflows
-        if action.shape == logp.shape:  # one-hot
-            return (logp * action.to(logp.dtype)).sum(-1)
+        # never log(softmax): it underflows
+        return self._at(torch.log_softmax(self.q_fn(obs) / self.alpha, dim=-1), action)
+
+    def q(self, obs, action):
+        return self._at(self.q_fn(obs), action)
+
+    @staticmethod
+    def _at(table: Tensor, action: Tensor) -> Tensor:
+        """``table[..., a]`` for index or one-hot actions."""
+        if action.shape == table.shape:  # one-hot
+            return (table * action.to(table.dtype)).sum(-1)
         index = action.long()
-        if index.shape != logp.shape[:-1]:
-            index = index.reshape(logp.shape[:-1])
-        return logp.gather(-1, index[..., None])[..., 0]
+        if index.shape != table.shape[:-1]:
+            index = index.reshape(table.shape[:-1])
+        return table.gather(-1, index[..., None])[..., 0]
 
 
 def fixed_noise(n_samples: int, action_dim: int, seed: int = 0) -> Tensor:
@@ -134,6 +149,9 @@ class SACSoftValue:
         obs_k = obs.unsqueeze(0).expand(K, *obs.shape)
         q = self.q_fn(obs_k, actions)
         return (q - self.alpha * logp).mean(0)
+
+    def q(self, obs, action):
+        return self.q_fn(obs, action)
 
     def log_prob(self, obs, action):
         dist = self.dist_fn(obs)
@@ -274,7 +292,8 @@ class ValueShaping(Transform):
         observation_key, action_key, reward_key, terminated_key: TensorDict keys.
         raw_reward_key: where the unshaped reward is kept.
         potential_fn: optional faster computation of the same ``Phi(s)`` (:class:`FusedSACPotential`); the
-            sub-policies are still used for ``log_policy`` and by :meth:`potential` without it.
+            sub-policies are still used for ``log_policy``, for the ``Q_i`` of ``advantage`` and by
+            :meth:`potential` without it.
     """
 
     def __init__(self, subpolicies: Sequence[SoftValue], *, gamma: float, mode: str = "value",
@@ -300,7 +319,7 @@ class ValueShaping(Transform):
     # ---------------------------------------------------------------- the numbers
     @torch.no_grad()
     def potential(self, obs: Tensor) -> Tensor:
-        """``Phi(s)`` for a batch of observations (``value`` / ``value_corrected``)."""
+        """``Phi(s)`` for a batch of observations (``value`` / ``value_corrected``; ``sum_i V_i`` for ``advantage``)."""
         if self._potential_fn is not None:
             return self._potential_fn(obs)
         phi = sum(p.value(obs) for p in self._subpolicies)
@@ -315,6 +334,10 @@ class ValueShaping(Transform):
             bonus = sum(p.alpha * p.log_prob(obs, action) for p in self._subpolicies)
             bonus = bonus.reshape(reward.shape).to(reward.dtype)
             return bonus, {"log_policy": bonus}
+        if self.mode == "advantage":
+            bonus = sum(p.q(obs, action) for p in self._subpolicies) - self.potential(obs)
+            bonus = bonus.reshape(reward.shape).to(reward.dtype)
+            return bonus, {"advantage": bonus}
         # One network pass for s and s' together: half the calls, which is what a one-env step pays for.
         both = self.potential(torch.stack([obs, next_obs]))
         phi = both[0].reshape(reward.shape).to(reward.dtype)
@@ -347,7 +370,9 @@ class ValueShaping(Transform):
         return tensordict_reset
 
     def _extra_names(self) -> tuple[str, ...]:
-        return ("log_policy",) if self.mode == "log_policy" else ("phi", "phi_next", "term")
+        if self.mode in ("log_policy", "advantage"):
+            return (self.mode,)
+        return ("phi", "phi_next", "term")
 
     # ---------------------------------------------------------------- on replay-buffer samples
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
