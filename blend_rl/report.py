@@ -314,6 +314,28 @@ def _to_none_final(row: dict, mode: str):
     return steps_to(x, y, target), run["budget"]
 
 
+def _final_f1(run: dict, mode: str, scored: list[tuple[int, float]]) -> float:
+    """The run's final validation F1: its ``metrics.json`` summary, else its last scored evaluation (nan: none)."""
+    value = run["modes"][mode].get("final_f1")
+    if value is None:
+        value = scored[-1][1] if scored else math.nan
+    return float(value)
+
+
+def _best_by_f1(drum: dict, cands: list[str]) -> tuple[str, str]:
+    """``(mode, key)``: the blending mode with the lowest (censored) mean frames to the highest validation-F1 level
+    any of them reached (ties: more seeds reaching it, then the higher final F1); by final F1 when none reached any
+    level (``key`` ``"final_f1"``)."""
+    levels = sorted(drum, key=lambda k: float(k.removeprefix("frames_to_f1_")), reverse=True)
+    for key in levels:
+        summ = {m: drum[key][m]["summary"] for m in cands if m in drum[key]}
+        reached = [m for m in summ if summ[m]["n_reached"] > 0]
+        if reached:
+            return min(reached, key=lambda m: (summ[m]["mean"], -summ[m]["n_reached"], -drum[key][m]["final_f1"])), key
+    final = {m: drum[levels[0]][m]["final_f1"] for m in cands if m in drum[levels[0]]}
+    return max(final, key=lambda m: (final[m], m == cands[0])), "final_f1"
+
+
 def collect_runs(root) -> list[dict]:
     """Every run below ``root``: one dict per folder holding a ``metrics.json``, sorted by (algo, env, seed).
 
@@ -365,6 +387,14 @@ def _resolve_run_folder(p, run: dict, root: Path | None):
         if root is not None:
             cands.append(root / p)
     return next((c for c in cands if (c / "metrics.json").is_file()), None)
+
+
+def _shown(path: Path) -> str:
+    """``path`` as the report prints it: relative to the working directory when below it."""
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
 
 
 def _hydra_cwd(run_dir: Path):
@@ -427,7 +457,7 @@ def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 reasons.append(f"`{found}/metrics.json` has no readable budget ({exc})")
                 continue
-            folders.append({"path": str(found), "name": m.get("subreward") or found.name, "budget": budget,
+            folders.append({"path": _shown(found), "name": m.get("subreward") or found.name, "budget": budget,
                             "x_unit": m.get("x_unit", "frames")})
     known = not reasons and bool(folders)
     units = sorted({f["x_unit"] for f in folders})
@@ -585,6 +615,9 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
             if mode != "none":
                 base = [_to_none_final(w, "none") for w, _ in pairs]
                 entry["ratio"] = paired_ratio(vals, [v for v, _ in base], budg, [b for _, b in base])
+            else:  # seeds whose return is already at its final value at the first evaluation (e.g. an idle arm)
+                entry["at_first_eval"] = sum(v is not None and v <= w["modes"]["none"]["curves"]["none"][0][0]
+                                             for w, (v, _) in pairs)
             to_none[mode] = entry
 
     # Drumming runs: frames to reach validation F1 levels (from each run's evaluations), paired vs none.
@@ -606,8 +639,7 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
             vals = [reach[i, mode] for i, _ in ws]
             budg = [w["modes"][mode]["budget"] for _, w in ws]
             entry = {"summary": summarize_values(vals, budg),
-                     "final_f1": float(np.mean([w["modes"][mode]["modes"][mode].get("final_f1", math.nan)
-                                                for _, w in ws]))}
+                     "final_f1": float(np.mean([_final_f1(w["modes"][mode], mode, evals[i, mode]) for i, w in ws]))}
             base = [(i, w) for i, w in ws if (i, "none") in reach]
             if mode != "none" and base:
                 entry["ratio"] = paired_ratio([reach[i, mode] for i, _ in base], [reach[i, "none"] for i, _ in base],
@@ -634,10 +666,14 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
                      f"samples.")
 
     # Best blending mode: lowest (censored) mean steps to 99 %, ties broken by more seeds reaching it, then AUC.
-    # Without an optimum: lowest (censored) mean x to reach none's final return, same tie-breaks.
+    # Without an optimum: lowest (censored) mean x to reach none's final return, same tie-breaks. Drumming runs are
+    # judged by their task's own measure instead (frames to validation F1): their return can be highest at frame 0,
+    # where an untrained arm stays still and pays no effort cost, so frames to a return level say little there.
     cands = [m for m in BLEND_MODES if m in per_mode]
     best = best_by = None
-    if cands:
+    if cands and drum:
+        best, best_by = _best_by_f1(drum, cands)
+    elif cands:
         if optimum is not None:
             key, summ = "steps_to_99pct", {m: per_mode[m]["steps_to_99pct"] for m in cands}
         else:
@@ -1049,6 +1085,13 @@ def _to_none_markdown(g: dict) -> list[str]:
             continue
         lines.append(f"{head} {_ratio_cells(r)}")
     lines.append("")
+    first = tn.get("none", {}).get("at_first_eval", 0)
+    if first:
+        lines += [f"Note: in {first} of {tn['none']['summary']['n']} seeds `none`'s first evaluation already has a "
+                  f"return at least its final one (the return did not rise while it learned), so {unit} to reach "
+                  f"it say little about learning speed there" + ("; the best blending mode of a drumming group is "
+                                                                 "chosen by validation F1 instead." if g.get("drum")
+                                                                 else "."), ""]
     return lines
 
 
@@ -1095,6 +1138,22 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
             r = e.get("ratio")
             if r:
                 text += f"; vs `none`: ratio {_ratio_text(r)}, {r['verdict']}"
+        elif g["best_by"].startswith("frames_to_f1_"):
+            e = g["drum"][g["best_by"]][b]
+            s = e["summary"]
+            level = g["best_by"].removeprefix("frames_to_f1_")
+            text = (f"- **best blending mode: `{b}`** (lowest mean {unit} to validation F1 {level}, the highest "
+                    f"F1 level of the report that a blending mode reached, among {cands}: {_stat(s, 'mean')} {unit}, "
+                    f"reached in {s['n_reached']}/{s['n']} seeds; final F1 {_num(e['final_f1'])})")
+            r = e.get("ratio")
+            if r:
+                text += f"; vs `none`: ratio {_ratio_text(r)}, {r['verdict']}"
+        elif g["best_by"] == "final_f1":
+            levels = ", ".join(k.removeprefix("frames_to_f1_") for k in g["drum"])
+            final = next(iter(g["drum"].values()))
+            text = (f"- **best blending mode: `{b}`** by mean final validation F1 ({_num(final[b]['final_f1'])}"
+                    f"; `none`: {_num(final['none']['final_f1']) if 'none' in final else 'not run'}); no blending "
+                    f"mode reached any F1 level of the report ({levels}) in any seed")
         else:
             what = "reached 99 % within the budget" if opt is not None else "reached `none`'s final return"
             text = (f"- **best blending mode: `{b}`** by mean AUC ({_num(st[b]['auc']['mean'])}); no blending mode "

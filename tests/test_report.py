@@ -408,11 +408,14 @@ def test_drum_f1_levels_come_from_the_evaluations(tmp_path, capsys):
     assert at7["value"]["ratio"]["ratio"] == pytest.approx(6_000 / 16_000)
     assert at9["none"]["summary"]["values"] == [10_000, None] and at9["value"]["summary"]["values"] == [6_000, None]
     assert at9["value"]["ratio"]["per_seed"]["unknown"] == 1  # neither reached 0.9 in seed 1
+    # the best blending mode is judged by F1: the highest level a blending mode reached (0.9, seed 0 at 6 k)
+    assert (g["best_blend"], g["best_by"]) == ("value", "frames_to_f1_0.9")
     curve = g["f1_curves"]["value"]
     assert list(curve["x"]) == [2_000, 4_000, 6_000, 8_000, 10_000] and curve["runs"].shape == (2, 5)
     assert curve["mean"] == pytest.approx([0.65, 0.775, 0.85, 0.885, 0.915])
     md = report.write_report(tmp_path, tmp_path / "out", f1_levels=(0.7,)).read_text()
     assert "| F1 0.7 | `value` | 2/2 |" in md and "| F1 0.9 |" not in md
+    assert "best blending mode: `value`** (lowest mean frames to validation F1 0.7," in md
     assert "![validation F1](f1_sac_pusher.png)" in md
     assert (tmp_path / "out" / "f1_sac_pusher.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert report.main([str(tmp_path), "--out", str(tmp_path / "cli"), "--f1-levels", "0.8"]) == 0
@@ -420,3 +423,22 @@ def test_drum_f1_levels_come_from_the_evaluations(tmp_path, capsys):
     with pytest.raises(SystemExit) as err:
         report.main([str(tmp_path), "--f1-levels", "90"])
     assert err.value.code == 2 and "an onset F1 level lies in (0, 1]" in capsys.readouterr().err
+
+
+def test_drum_best_mode_by_final_f1_and_the_idle_return_note(tmp_path):
+    # Learners from scratch: `none`'s return is highest at its first evaluation (an idle arm pays no effort cost),
+    # so "frames to none's final return" is 2 k for every mode; the best mode must come from F1, and with no F1 level
+    # reached by a blending mode, from the final F1.
+    runs = {"none": ([-5, -9, -8, -7, -6], [0.0, 0.1, 0.1, 0.2, 0.2]),
+            "value": ([-4, -9, -9, -9, -9], [0.0, 0.05, 0.1, 0.1, 0.1]),
+            "value_corrected": ([-4, -9, -9, -9, -9], [0.0, 0.1, 0.1, 0.15, 0.15])}
+    for seed in (0, 1):
+        for mode, (returns, f1) in runs.items():
+            _write_neural_run(tmp_path / f"s{seed}" / mode, seed=seed, mode=mode, returns=returns, f1=f1)
+    g = next(x for x in report.aggregate(report.collect_runs(tmp_path), tmp_path, f1_levels=(0.5,)))
+    assert g["to_none_final"]["value"]["summary"]["values"] == [2_000, 2_000]  # what misled the old choice
+    assert (g["best_blend"], g["best_by"]) == ("value_corrected", "final_f1")
+    assert g["to_none_final"]["none"]["at_first_eval"] == 2
+    md = report.write_report(tmp_path, tmp_path / "out", f1_levels=(0.5,)).read_text()
+    assert "best blending mode: `value_corrected`** by mean final validation F1 (0.150; `none`: 0.200)" in md
+    assert "Note: in 2 of 2 seeds `none`'s first evaluation already has a return at least its final one" in md

@@ -8,6 +8,10 @@ composite learner's demonstration transitions (the first 16 of ``algo.demos``, r
 ``experiment=drum_blend shaping.modes=[log_policy]`` exactly as a run replays them) this prints the reward the
 learner pre-trains on next to the raw reward, and per sub-policy both sides of that identity: ``alpha log pi_i`` of
 the demonstrated action and its own critics' soft advantage ``Q_i - V_i`` (``V_i`` by the estimator ``Phi`` uses).
+
+Last, the reward of ``shaping=advantage``, ``sum_i (Q_i - V_i)``, against what it stands for: with exact soft
+values in this deterministic simulator it equals the value-shaped reward ``r + gamma Phi(s') - Phi(s)``, ``Phi =
+sum_i V_i`` (printed: their correlation, and with the raw reward ``r``).
 """
 
 import sys
@@ -35,13 +39,24 @@ def main(root: str) -> None:
     shaped, raw = data["next", "reward"].flatten().numpy(), data["next", "reward_raw"].flatten().numpy()
     print(f"{root}: {len(shaped)} demonstration transitions; raw reward mean {raw.mean():.2f} std {raw.std():.2f} | "
           f"log_policy reward {stats(shaped)} (min {shaped.min():.0f})")
+    adv_sum = phi = phi_next = 0
     for pad, run in zip(PADS, runs, strict=True):
         policy = load_policy(run)
+        value = soft_value_of(policy, int(cfg.shaping.n_samples))
         with torch.no_grad():
             alpha_logp = (policy.alpha * policy.log_prob(obs, act)).flatten().numpy()
-            adv = (policy.q(obs, act) - soft_value_of(policy, int(cfg.shaping.n_samples)).value(obs)).flatten().numpy()
+            v = value.value(obs).flatten().numpy()
+            adv = policy.q(obs, act).flatten().numpy() - v
+            phi, phi_next = phi + v, phi_next + value.value(data["next", "observation"]).flatten().numpy()
+        adv_sum = adv_sum + adv
         print(f"  {pad}: alpha log pi {stats(alpha_logp)} | Q - V {stats(adv)} | "
               f"corr {np.corrcoef(alpha_logp, adv)[0, 1]:.2f}")
+    not_done = 1.0 - data["next", "terminated"].flatten().float().numpy()
+    value_shaped = raw + float(cfg.algo.gamma) * not_done * phi_next - phi
+    print(f"  advantage reward sum_i (Q_i - V_i): {stats(adv_sum)}, std {adv_sum.std():.2f} | value-shaped reward "
+          f"{stats(value_shaped)}, std {value_shaped.std():.2f} | corr(advantage, value-shaped) "
+          f"{np.corrcoef(adv_sum, value_shaped)[0, 1]:.2f} | corr(advantage, raw) "
+          f"{np.corrcoef(adv_sum, raw)[0, 1]:.2f}")
 
 
 if __name__ == "__main__":
