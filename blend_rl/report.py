@@ -333,7 +333,7 @@ def _best_by_f1(drum: dict, cands: list[str]) -> tuple[str, str]:
         if reached:
             return min(reached, key=lambda m: (summ[m]["mean"], -summ[m]["n_reached"], -drum[key][m]["final_f1"])), key
     final = {m: drum[levels[0]][m]["final_f1"] for m in cands if m in drum[levels[0]]}
-    return max(final, key=lambda m: (final[m], m == cands[0])), "final_f1"
+    return max(final, key=lambda m: final[m] if math.isfinite(final[m]) else -math.inf), "final_f1"  # ties: first
 
 
 def collect_runs(root) -> list[dict]:
