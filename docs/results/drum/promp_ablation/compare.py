@@ -5,14 +5,16 @@
 Both folders are read by the report tool (``blend_rl.report``, its ``none`` group each: validation F1 per
 evaluation, frames to each F1 level, final F1); printed per level: both learners' frames per seed, the mean
 (censored at the budget, ``>=``) and the paired ratio of means without / with the ProMP term with its bootstrap CI
-and verdict (``paired_ratio``: < 1 means the learner without the ProMP term gets there in fewer frames).
+and verdict (``paired_ratio``: < 1 means the learner without the ProMP term gets there in fewer frames); and the
+paired difference of the per-seed mean F1 over the online evaluations (an area under the F1 curve) and of the final
+F1, with paired percentile-bootstrap CIs over seeds (``bootstrap_ci``).
 """
 
 import sys
 
 import numpy as np
 
-from blend_rl.report import F1_LEVELS, aggregate, collect_runs, paired_ratio
+from blend_rl.report import F1_LEVELS, aggregate, bootstrap_ci, collect_runs, paired_ratio
 
 LEVELS = (0.5, 0.7, 0.8, *F1_LEVELS)
 
@@ -37,6 +39,11 @@ def main(with_promp: str, without: str) -> None:
         print(f"  {name:8s} F1 after pre-training {f1[:, 0].mean():.3f} ({', '.join(f'{x:.2f}' for x in f1[:, 0])}) | "
               f"final {f1[:, -1].mean():.3f} ({', '.join(f'{x:.2f}' for x in f1[:, -1])}) | mean over the "
               f"evaluations after 0 {f1[:, 1:].mean():.3f}")
+    fa, fb = np.array([a[s][2] for s in seeds]), np.array([b[s][2] for s in seeds])
+    for name, x, y in (("mean F1 over the online evaluations", fa[:, 1:].mean(1), fb[:, 1:].mean(1)),
+                       ("final F1", fa[:, -1], fb[:, -1])):
+        lo, hi = bootstrap_ci((y, x), lambda u, v, axis=-1: u.mean(axis) - v.mean(axis), paired=True)
+        print(f"  {name}, without - with: {(y - x).mean():+.3f} [{lo:+.3f}, {hi:+.3f}] (paired, over seeds)")
     for level in LEVELS:
         num, den = [b[s][1][level] for s in seeds], [a[s][1][level] for s in seeds]
         r = paired_ratio(num, den, [b[s][0] for s in seeds], [a[s][0] for s in seeds])
