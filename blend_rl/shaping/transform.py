@@ -41,6 +41,8 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 SHAPING_MODES = ("value", "value_corrected", "log_policy", "advantage")
+#: The modes whose state-action reward replaces ``r`` (the others add a potential term to it).
+REPLACING_MODES = ("log_policy", "advantage")
 
 
 class SoftValue(Protocol):
@@ -330,14 +332,13 @@ class ValueShaping(Transform):
     @torch.no_grad()
     def shape(self, obs, action, next_obs, reward, terminated) -> tuple[Tensor, dict]:
         """Shaped reward (shaped like ``reward``) and the diagnostic terms."""
-        if self.mode == "log_policy":
-            bonus = sum(p.alpha * p.log_prob(obs, action) for p in self._subpolicies)
+        if self.mode in REPLACING_MODES:
+            if self.mode == "log_policy":
+                bonus = sum(p.alpha * p.log_prob(obs, action) for p in self._subpolicies)
+            else:  # advantage
+                bonus = sum(p.q(obs, action) for p in self._subpolicies) - self.potential(obs)
             bonus = bonus.reshape(reward.shape).to(reward.dtype)
-            return bonus, {"log_policy": bonus}
-        if self.mode == "advantage":
-            bonus = sum(p.q(obs, action) for p in self._subpolicies) - self.potential(obs)
-            bonus = bonus.reshape(reward.shape).to(reward.dtype)
-            return bonus, {"advantage": bonus}
+            return bonus, {self.mode: bonus}
         # One network pass for s and s' together: half the calls, which is what a one-env step pays for.
         both = self.potential(torch.stack([obs, next_obs]))
         phi = both[0].reshape(reward.shape).to(reward.dtype)
@@ -370,9 +371,7 @@ class ValueShaping(Transform):
         return tensordict_reset
 
     def _extra_names(self) -> tuple[str, ...]:
-        if self.mode in ("log_policy", "advantage"):
-            return (self.mode,)
-        return ("phi", "phi_next", "term")
+        return (self.mode,) if self.mode in REPLACING_MODES else ("phi", "phi_next", "term")
 
     # ---------------------------------------------------------------- on replay-buffer samples
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -20,7 +20,9 @@ from pathlib import Path
 import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-MODES = ("none", "value", "value_corrected", "log_policy", "advantage")
+from blend_rl.report import BLEND_MODES
+
+MODES = ("none", *BLEND_MODES)
 
 
 def scalars(folder: Path) -> dict[str, list[float]]:
