@@ -164,7 +164,7 @@ def test_taxi_blend_neural_runs_every_mode_and_resumes(tmp_path):
             "algo.init_random_frames=40", "algo.eval_every=60", "algo.eval_episodes=1", "algo.log_every=40",
             "env.time_limit=30", "checkpoint.every=60", "collector.frames_per_batch=20", "progress=false"]
     metrics = run(make_cfg(tiny), run_dir=tmp_path)
-    assert list(metrics["modes"]) == ["none", "value", "value_corrected", "log_policy", "q_sum", "gpi"]
+    assert list(metrics["modes"]) == ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "gpi"]
     assert sorted(p.name for p in (tmp_path / "subpolicies").iterdir()) == ["task", "walls", "zero"]
     header, *rows = (tmp_path / "curves.csv").read_text().splitlines()
     assert header == "mode,frame,return" and {r.split(",")[0] for r in rows} == set(metrics["modes"])

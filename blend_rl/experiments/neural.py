@@ -56,6 +56,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     from blend_rl.neural.envs import EVAL_SEED_OFFSET, env_signature, make_env, make_shaping
     from blend_rl.neural.loop import TrainingState, make_collector, make_replay_buffer, train
     from blend_rl.neural.losses import make_algorithm
+    from blend_rl.shaping.factory import make_q_prior
 
     _check_groups(cfg)
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storage allocation) clutter stdout
@@ -88,7 +89,8 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
 
     # 2. algorithm, shaping seam, replay buffer, training state
     device = torch.device(cfg.device)
-    algo = make_algorithm(cfg.algo, sig, device)
+    # shaping=q_init: the critic is a residual over the sub-policies' sum_i Q_i (None for every other mode)
+    algo = make_algorithm(cfg.algo, sig, device, q_prior=make_q_prior(cfg, env_signature=sig, device=cfg.device))
     env_transforms, rb_transform = make_shaping(cfg, env_signature=sig, device=cfg.device)
     state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform))
     resumed_from = None

@@ -6,8 +6,8 @@ One Hydra job (one seed) does what the Taxi experiment does, with the neural loo
    ``value_corrected`` is among the modes, each in ``<run>/subpolicies/<name>/`` (with demonstrations: the run's
    ``algo.demos``, or ``<algo.subpolicy_demos>_<name>.npz`` of its own for each ``env.subrewards`` sub-policy);
 2. one composite learner per mode of ``shaping.modes`` in ``<run>/modes/<mode>/``, shaped by the frozen
-   sub-policies (``value``, ``value_corrected``, ``log_policy``, ``advantage``), from scratch (``none``), or zero-shot
-   (``q_sum``, ``gpi``);
+   sub-policies (``value``, ``value_corrected``, ``log_policy``, ``advantage``), warm-started from their summed
+   critics (``q_init``), from scratch (``none``), or zero-shot (``q_sum``, ``gpi``);
 3. ``<run>/metrics.json`` gathers every mode (the report reads it like a Taxi run) plus each nested run's folder;
    ``<run>/curves.csv`` holds every mode's evaluation curve.
 
@@ -26,7 +26,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from blend_rl.experiments.neural import run_neural
-from blend_rl.shaping.transform import SHAPING_MODES as POTENTIAL_MODES
+from blend_rl.shaping.factory import NEURAL_MODES
 
 log = logging.getLogger(__name__)
 
@@ -69,10 +69,10 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     """Sub-policies, then every mode, for one seed; returns the combined ``metrics.json``."""
     run_dir = Path(cfg.resume) if cfg.get("resume") else Path(run_dir)
     modes = list(cfg.shaping.modes)
-    unsupported = [m for m in modes if m not in ("none", "q_sum", "gpi", *POTENTIAL_MODES)]
+    unsupported = [m for m in modes if m not in ("none", *NEURAL_MODES, "q_sum", "gpi")]
     if unsupported:
         raise ValueError(f"shaping.modes {unsupported} are not available for neural blending; use any of "
-                         f"{['none', *POTENTIAL_MODES, 'q_sum', 'gpi']}")
+                         f"{['none', *NEURAL_MODES, 'q_sum', 'gpi']}")
     names = list(cfg.env.subrewards or {})
     needs_subs = any(m != "none" for m in modes)
     if needs_subs and not names:

@@ -303,6 +303,8 @@ def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frame
                            "critic_layer_norm": bool(a.get("critic_layer_norm", False))},
                "env": OmegaConf.to_container(cfg.env, resolve=True), "subreward": cfg.env.get("subreward"),
                "actor": actor, "q": q}
+    if getattr(algo, "q_prior", None) is not None:  # shaping=q_init: the critic is a residual over these
+        payload["q_prior"] = algo.q_prior.payloads()
     return atomic_save(payload, Path(run_dir) / filename)
 
 
@@ -338,6 +340,10 @@ class LoadedPolicy:
     ``log_prob`` / ``sample`` come from the TanhNormal actor; ``value(obs, n)`` estimates the soft value
     ``E_a[Q(s, a) - alpha log pi(a|s)]`` from ``n`` actions. Soft-Q (``algo == "soft_q"``): ``q_all(obs)`` is
     ``(..., A)``; the policy is ``softmax(Q / alpha)`` and ``value`` is exact, ``alpha logsumexp(Q / alpha)``.
+
+    A warm-started run (``shaping=q_init``) learned its critic as a residual over its sub-policies' summed
+    Q-functions; ``prior`` holds those sub-policies (rebuilt from copies inside ``policy.pt``, so the file stands
+    alone), and ``q`` / ``q_all`` include them. ``source`` is the file's payload the policy was rebuilt from.
     """
 
     algo: str
@@ -351,6 +357,8 @@ class LoadedPolicy:
     device: torch.device
     actor: Any
     q_nets: torch.nn.ModuleList
+    prior: tuple = ()
+    source: dict | None = None
 
     @property
     def discrete(self) -> bool:
@@ -361,7 +369,8 @@ class LoadedPolicy:
         if not self.discrete:
             raise PolicyError(f"q_all needs a discrete-action policy; {self.path} holds a {self.algo} policy "
                               f"(use q(obs, action))")
-        return self.q_nets[0](obs.to(self.device))
+        obs = obs.to(self.device)
+        return sum((p.q_all(obs) for p in self.prior), self.q_nets[0](obs))
 
     @torch.no_grad()
     def q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -369,8 +378,15 @@ class LoadedPolicy:
         obs, action = obs.to(self.device), action.to(self.device)
         if self.discrete:
             return self.q_all(obs).gather(-1, action.long().unsqueeze(-1)).squeeze(-1)
+        return self.q_differentiable(obs, action)
+
+    def q_differentiable(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """SAC's ``q`` with gradients to ``obs`` and ``action`` (the weights stay frozen): what a critic that
+        builds on this one (``shaping=q_init``) needs for its actor's gradient."""
+        obs, action = obs.to(self.device), action.to(self.device)
         obs = obs.expand(*action.shape[:-1], obs.shape[-1])
-        return torch.stack([net(obs, action) for net in self.q_nets]).min(0).values.squeeze(-1)
+        own = torch.stack([net(obs, action) for net in self.q_nets]).min(0).values.squeeze(-1)
+        return sum((p.q_differentiable(obs, action) for p in self.prior), own)
 
     def _dist(self, obs: torch.Tensor):
         from tensordict import TensorDict
@@ -420,8 +436,6 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
     Raises:
         PolicyError: naming the folder and the command that produces a compatible one.
     """
-    from blend_rl.neural.networks import StateActionMLP, make_actor, make_discrete_q
-
     run_dir = Path(run_dir)
     hint = (f"Produce one with `{PRODUCE_HINT} env=<env> [algo=soft_q] [env.subreward=<name>]` (its run folder "
             f"holds {POLICY_FILE} once the run has finished).")
@@ -455,8 +469,14 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
         problems.append(f"it was trained with gamma={data['gamma']:g}, this run uses gamma={gamma:g}")
     if problems:
         raise PolicyError(f"the policy in {run_dir} does not fit: " + "; ".join(problems) + f". {hint}")
+    return _rebuild(data, run_dir, torch.device(device))
+
+
+def _rebuild(data: dict, run_dir: Path, device: torch.device) -> LoadedPolicy:
+    """The frozen modules of a checked ``policy.pt`` payload, with its warm-start prior (``q_prior``), if any."""
+    from blend_rl.neural.networks import StateActionMLP, make_actor, make_discrete_q
+
     sig, net = data["signature"], data["network"]
-    device = torch.device(device)
     actor = None
     # The modules are built on the CPU, whose initial weights (overwritten next) draw from the global generator:
     # without the fork, a shaped learner (which loads its sub-policies) drew other replay batches and exploration
@@ -478,6 +498,7 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
     q_nets = torch.nn.ModuleList(q_nets).to(device).eval().requires_grad_(False)
     if actor is not None:
         actor = actor.to(device).eval().requires_grad_(False)
+    prior = tuple(_rebuild(d, run_dir, device) for d in data.get("q_prior", ()))  # absent: no warm start
     return LoadedPolicy(algo=data["algo"], alpha=float(data["alpha"]), gamma=float(data["gamma"]), signature=sig,
                         env=data["env"], subreward=data["subreward"], frames=int(data["frames"]), path=run_dir,
-                        device=device, actor=actor, q_nets=q_nets)
+                        device=device, actor=actor, q_nets=q_nets, prior=prior, source=data)

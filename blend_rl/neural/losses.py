@@ -71,6 +71,9 @@ class SoftQLoss(LossModule):
         gamma: discount factor.
         loss_function: ``"l2"``, ``"l1"`` or ``"smooth_l1"``.
 
+        q_prior: the warm start ``shaping=q_init``: a frozen ``observation -> (B, A)`` function added to the net's
+            output (``Q = prior + delta``, the net learns ``delta``), in the prediction and the target alike.
+
     Outputs: ``loss_qvalue`` and the diagnostics ``alpha``, ``entropy`` (of the Boltzmann policy
     ``softmax(Q / alpha)`` at the batch states), ``q_mean`` and ``td_abs``. Writes ``td_error`` into the input.
     """
@@ -91,7 +94,8 @@ class SoftQLoss(LossModule):
     qvalue_network_params: TensorDictParams
     target_qvalue_network_params: TensorDictParams
 
-    def __init__(self, qvalue_network: TensorDictModule, *, alpha: float, gamma: float, loss_function: str = "l2"):
+    def __init__(self, qvalue_network: TensorDictModule, *, alpha: float, gamma: float, loss_function: str = "l2",
+                 q_prior=None):
         super().__init__()
         if loss_function not in LOSS_FUNCTIONS:
             raise ValueError(f"unknown loss_function {loss_function!r}; choose from {list(LOSS_FUNCTIONS)}")
@@ -101,6 +105,7 @@ class SoftQLoss(LossModule):
         self.register_buffer("alpha", torch.tensor(float(alpha)))
         self.register_buffer("gamma", torch.tensor(float(gamma)))
         self.loss_function = loss_function
+        self._q_prior = (q_prior,) if q_prior is not None else ()  # a tuple: not registered as a submodule
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass  # the soft Bellman target is computed here, not by a TorchRL value estimator
@@ -118,7 +123,10 @@ class SoftQLoss(LossModule):
     def _q(self, tensordict: TensorDictBase, params) -> torch.Tensor:
         td = tensordict.select(*self.qvalue_network.in_keys)
         with params.to_module(self.qvalue_network):
-            return self.qvalue_network(td).get(self.tensor_keys.action_value)
+            q = self.qvalue_network(td).get(self.tensor_keys.action_value)
+        if self._q_prior:
+            q = q + self._q_prior[0](td.get(self.qvalue_network.in_keys[0]))
+        return q
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         q = self._q(tensordict, self.qvalue_network_params)  # (B, A)
@@ -159,12 +167,18 @@ class LeanSACLoss(SACLoss):
     * ``loss_qvalue = mean_batch sum_k (Q_k(s, a) - y)^2`` (or the configured distance);
     * ``loss_actor = mean(alpha log pi(a~|s) - min_k Q_k(s, a~))`` with the Q-net parameters detached;
     * ``loss_alpha = mean(-log_alpha (log pi(a~|s) + target_entropy))``.
+
+    ``q_prior`` (the warm start ``shaping=q_init``): a frozen ``(observation, action) -> (B,)`` function added to
+    every Q-net's output, so the critic is ``Q_k = prior + delta_k`` and the nets learn the residual ``delta_k``. It
+    enters the TD target, the prediction and the actor loss alike, and the actor's gradient flows through it (it
+    must be differentiable in the action). It holds no parameters of this loss: the state dict stays SACLoss's.
     """
 
-    def __init__(self, actor_network, qvalue_network, **kwargs):
+    def __init__(self, actor_network, qvalue_network, *, q_prior=None, **kwargs):
         super().__init__(actor_network, qvalue_network, **kwargs)
         if self._version != 2:
             raise ValueError("LeanSACLoss implements SAC v2 (no V-net)")
+        self._q_prior = (q_prior,) if q_prior is not None else ()  # a tuple: not registered as a submodule
         # The actor's parameters *are* actor_network_params (shared storage), so its own modules run as they are.
         # obs -> (loc, scale); held in a tuple so that it is not registered twice (the state dict stays SACLoss's)
         self._actor_net = (actor_network.module[0].module,)
@@ -201,7 +215,10 @@ class LeanSACLoss(SACLoss):
                     x = torch.nn.functional.layer_norm(x, layer[3].normalized_shape, layer[1][k], layer[2][k],
                                                        layer[3].eps)
             out.append(x.squeeze(-1))
-        return torch.stack(out)
+        q = torch.stack(out)
+        if self._q_prior:  # the same frozen prior under every net: min_k (prior + delta_k) = prior + min_k delta_k
+            q = q + self._q_prior[0](observation, action).reshape(-1)
+        return q
 
     def _sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """A reparameterised action of the TanhNormal policy and its log-probability (as ``SACLoss`` draws it)."""
@@ -265,10 +282,12 @@ class BoltzmannPolicy(TensorDictModuleBase):
     """Acts with ``softmax(Q(s, .) / temperature)``; greedy (argmax) under a deterministic exploration type.
 
     Collectors run policies under ``ExplorationType.RANDOM`` (sampling); evaluation sets ``DETERMINISTIC``. Draws
-    come from torch's global generator, so a seeded run is reproducible.
+    come from torch's global generator, so a seeded run is reproducible. ``q_prior`` (the warm start
+    ``shaping=q_init``): a frozen ``observation -> (..., A)`` function added to the net's Q-values.
     """
 
-    def __init__(self, qvalue_network: TensorDictModule, temperature: float, action_key: NestedKey = "action"):
+    def __init__(self, qvalue_network: TensorDictModule, temperature: float, action_key: NestedKey = "action",
+                 q_prior=None):
         super().__init__()
         if temperature <= 0:
             raise ValueError(f"explore_temperature must be > 0 (got {temperature})")
@@ -276,10 +295,13 @@ class BoltzmannPolicy(TensorDictModuleBase):
         self.temperature = float(temperature)
         self.in_keys = list(qvalue_network.in_keys)
         self.out_keys = [action_key]
+        self._q_prior = (q_prior,) if q_prior is not None else ()
 
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         q = self.qvalue_network(tensordict.select(*self.in_keys)).get("action_value")
+        if self._q_prior:
+            q = q + self._q_prior[0](tensordict.get(self.in_keys[0]))
         if exploration_type() in DETERMINISTIC_TYPES:
             action = q.argmax(-1)
         else:
@@ -301,6 +323,7 @@ class Algorithm:
     policy: TensorDictModuleBase
     optimizers: dict[str, torch.optim.Optimizer]
     target_updater: SoftUpdate
+    q_prior: object = None  # the frozen warm-start Q (shaping=q_init), saved into policy.pt with the critic
 
     def alpha(self) -> float:
         """Current entropy temperature."""
@@ -319,8 +342,23 @@ def _check_common(algo_cfg: DictConfig) -> None:
         raise ValueError(f"algo.tau must be in (0, 1] (got {algo_cfg.tau})")
 
 
-def make_sac(algo_cfg: DictConfig, sig: dict, device: torch.device) -> Algorithm:
-    """TorchRL ``SACLoss`` with TanhNormal actor, ``num_qvalue_nets`` Q-nets, fixed or learned temperature."""
+def _zero_output_layer(module: torch.nn.Module) -> None:
+    """Zero the last Linear layer, so that ``prior + net`` starts at the prior exactly (a warm start).
+
+    Draws no random numbers (the weights were drawn already), so a warm-started learner draws the same random
+    numbers as the unshaped learner of its seed. Its gradient is not zero (it is ``(Q - y) h``), so the net learns.
+    """
+    last = [m for m in module.modules() if isinstance(m, torch.nn.Linear)][-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()
+
+
+def make_sac(algo_cfg: DictConfig, sig: dict, device: torch.device, q_prior=None) -> Algorithm:
+    """TorchRL ``SACLoss`` with TanhNormal actor, ``num_qvalue_nets`` Q-nets, fixed or learned temperature.
+
+    ``q_prior``: the warm start (see :class:`LeanSACLoss`); the Q-nets' output layers start at zero.
+    """
     if sig["action_kind"] != "continuous":
         raise ValueError("algo=sac needs a continuous action space; for a discrete env (env=taxi_onehot) use "
                          "algo=soft_q")
@@ -328,7 +366,9 @@ def make_sac(algo_cfg: DictConfig, sig: dict, device: torch.device) -> Algorithm
     actor = make_actor(sig, algo_cfg.hidden, algo_cfg.activation).to(device)
     qvalue = make_qvalue(sig, algo_cfg.hidden, algo_cfg.activation,
                          bool(algo_cfg.get("critic_layer_norm", False))).to(device)
-    loss = LeanSACLoss(actor, qvalue, num_qvalue_nets=int(algo_cfg.num_qvalue_nets),
+    if q_prior is not None:
+        _zero_output_layer(qvalue)  # SACLoss copies this net's weights to each of its Q-nets and targets
+    loss = LeanSACLoss(actor, qvalue, q_prior=q_prior, num_qvalue_nets=int(algo_cfg.num_qvalue_nets),
                    loss_function=algo_cfg.loss_function, alpha_init=float(algo_cfg.alpha),
                    min_alpha=algo_cfg.min_alpha, fixed_alpha=not algo_cfg.learn_alpha,
                    deactivate_vmap=SAC_DEACTIVATE_VMAP,
@@ -343,29 +383,38 @@ def make_sac(algo_cfg: DictConfig, sig: dict, device: torch.device) -> Algorithm
     }
     if algo_cfg.learn_alpha:
         optimizers["alpha"] = torch.optim.Adam([loss.log_alpha], lr=algo_cfg.alpha_lr, **ADAM_KWARGS)
-    return Algorithm("sac", loss, actor, optimizers, SoftUpdate(loss, tau=float(algo_cfg.tau)))
+    return Algorithm("sac", loss, actor, optimizers, SoftUpdate(loss, tau=float(algo_cfg.tau)), q_prior)
 
 
-def make_soft_q(algo_cfg: DictConfig, sig: dict, device: torch.device) -> Algorithm:
-    """:class:`SoftQLoss` with an MLP Q-net and a Boltzmann behaviour policy at ``explore_temperature``."""
+def make_soft_q(algo_cfg: DictConfig, sig: dict, device: torch.device, q_prior=None) -> Algorithm:
+    """:class:`SoftQLoss` with an MLP Q-net and a Boltzmann behaviour policy at ``explore_temperature``.
+
+    ``q_prior``: the warm start (see :class:`SoftQLoss`); the net's output layer starts at zero.
+    """
     if sig["action_kind"] != "discrete":
         raise ValueError("algo=soft_q needs a discrete action space; for a continuous env use algo=sac")
     qnet = make_discrete_q(sig, algo_cfg.hidden, algo_cfg.activation).to(device)
+    if q_prior is not None:
+        _zero_output_layer(qnet)
     loss = SoftQLoss(qnet, alpha=float(algo_cfg.alpha), gamma=float(algo_cfg.gamma),
-                     loss_function=algo_cfg.loss_function)
+                     loss_function=algo_cfg.loss_function, q_prior=q_prior)
     temperature = algo_cfg.alpha if algo_cfg.explore_temperature is None else algo_cfg.explore_temperature
     optimizers = {"qvalue": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.lr,
                                              **ADAM_KWARGS)}
-    return Algorithm("soft_q", loss, BoltzmannPolicy(qnet, float(temperature)), optimizers,
-                     SoftUpdate(loss, tau=float(algo_cfg.tau)))
+    return Algorithm("soft_q", loss, BoltzmannPolicy(qnet, float(temperature), q_prior=q_prior), optimizers,
+                     SoftUpdate(loss, tau=float(algo_cfg.tau)), q_prior)
 
 
 ALGORITHMS = {"sac": make_sac, "soft_q": make_soft_q}
 
 
-def make_algorithm(algo_cfg: DictConfig, sig: dict, device: str | torch.device = "cpu") -> Algorithm:
-    """The :class:`Algorithm` named by ``algo.name`` for an env with signature ``sig`` (modules on ``device``)."""
+def make_algorithm(algo_cfg: DictConfig, sig: dict, device: str | torch.device = "cpu", q_prior=None) -> Algorithm:
+    """The :class:`Algorithm` named by ``algo.name`` for an env with signature ``sig`` (modules on ``device``).
+
+    ``q_prior``: a frozen Q-function added to the critic's output (the warm start ``shaping=q_init``, built by
+    :func:`blend_rl.shaping.factory.make_q_prior`), or None.
+    """
     if algo_cfg.name not in ALGORITHMS:
         raise ValueError(f"algo.name={algo_cfg.name!r} has no neural loss; neural runs take algo=sac or algo=soft_q")
     _check_common(algo_cfg)
-    return ALGORITHMS[algo_cfg.name](algo_cfg, sig, torch.device(device))
+    return ALGORITHMS[algo_cfg.name](algo_cfg, sig, torch.device(device), q_prior)

@@ -1,4 +1,5 @@
-"""Zero-shot composition baselines for neural sub-policies: act on ``sum_i Q_i`` or on ``max_i Q_i``.
+"""Composition baselines for neural sub-policies: act on ``sum_i Q_i`` or on ``max_i Q_i``, or warm-start from
+``sum_i Q_i``.
 
 * ``q_sum`` (Haarnoja et al. 2018): the composed policy ``pi ~ exp(sum_i Q_i / alpha)``; evaluated greedily, its
   action is ``argmax_a sum_i Q_i(s, a)``;
@@ -7,6 +8,11 @@
 Discrete actions are maximised exactly. For continuous actions the argmax runs over candidates: ``n_candidates``
 samples from every sub-policy plus each sub-policy's own deterministic action, scored by the combined critics (the
 standard practical form of both rules). No learning happens: the baseline is evaluated as it stands.
+
+``q_init`` (:class:`SumQPrior`) is the warm start: the composite learns on the task's reward with its critic
+``Q = sum_i Q_i + delta``, where ``delta`` is the learner's own network, whose output layer starts at zero, so
+learning starts from the summed sub-critics (and, for SAC, an actor that follows their gradient) and corrects them.
+Unlike a potential (a function of the state only), the warm start hands the learner an action ranking.
 """
 
 from __future__ import annotations
@@ -60,3 +66,33 @@ class ComposedPolicy:
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict.set(self.action_key, self.act(tensordict.get(self.observation_key)))
         return tensordict
+
+
+class SumQPrior:
+    """``sum_i Q_i`` of frozen sub-policies, the critic prior of the warm start ``shaping=q_init``.
+
+    Called as ``prior(obs, action) -> (B,)`` for SAC sub-policies (differentiable in ``action``: the composite's
+    actor follows ``grad_a (prior + delta)``) or ``prior(obs) -> (B, A)`` for soft-Q ones. Each ``Q_i`` is what its
+    sub-policy's critic used (SAC: the minimum over its twin Q-nets).
+
+    Args:
+        policies: :class:`~blend_rl.neural.checkpoint.LoadedPolicy` objects, all SAC or all soft-Q.
+    """
+
+    def __init__(self, policies):
+        policies = list(policies)
+        if not policies:
+            raise ValueError("shaping=q_init needs at least one sub-policy (shaping.subpolicies)")
+        kinds = {p.discrete for p in policies}
+        if len(kinds) != 1:
+            raise ValueError("shaping=q_init sums sub-policies of one kind (all SAC or all soft-Q)")
+        self.policies, self.discrete = policies, kinds.pop()
+
+    def __call__(self, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        if self.discrete:
+            return sum(p.q_all(obs) for p in self.policies)
+        return sum(p.q_differentiable(obs, action) for p in self.policies)
+
+    def payloads(self) -> list[dict]:
+        """The sub-policies' ``policy.pt`` payloads, which the composite's ``policy.pt`` embeds (it stands alone)."""
+        return [p.source for p in self.policies]

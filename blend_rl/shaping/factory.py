@@ -3,7 +3,8 @@
 Used by the neural loop's seam :func:`blend_rl.neural.envs.make_shaping`. Config (``conf/shaping/*.yaml``):
 
 * ``shaping.modes``: exactly one of ``none``, ``value``, ``value_corrected``, ``log_policy``, ``advantage`` for a
-  neural run;
+  neural run, or ``q_init`` (no reward transform: the critic is warm-started from ``sum_i Q_i``,
+  :func:`make_q_prior`);
 * ``shaping.subpolicies``: the run folders of the sub-policies (each a finished ``experiment=sac_gym`` run,
   typically with ``env.subreward=<name>``);
 * ``shaping.zero_reward``: for ``value_corrected``, a run trained on the zero reward (all weights 0) on the same env;
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 from omegaconf import ListConfig
 
+from blend_rl.shaping.baselines import SumQPrior
 from blend_rl.shaping.transform import (
     SHAPING_MODES,
     DiscreteSoftQValue,
@@ -54,7 +56,7 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
     Uses the same fixed noise as :func:`soft_value_of` (:func:`~blend_rl.shaping.transform.fixed_noise`, seed 0), so
     the numbers are the same.
     """
-    if not policies or any(p.discrete for p in policies):
+    if not policies or any(p.discrete or p.prior for p in policies):  # a warm-started policy's Q has a prior
         return None
     first = policies[0]
 
@@ -75,6 +77,33 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
                              dist_kwargs, fixed_noise(n_samples, first.signature["action_dim"]).to(first.device))
 
 
+NEURAL_MODES = (*SHAPING_MODES, "q_init")  # the zero-shot q_sum / gpi are run by blend_rl.experiments.neural
+
+
+def _subpolicy_runs(sh) -> list:
+    runs = sh.get("subpolicies")
+    if runs is None or isinstance(runs, str) or not isinstance(runs, (list, tuple, ListConfig)) or not runs:
+        raise ValueError("shaping.subpolicies must list the sub-policies' run folders for a neural run, e.g. "
+                         "shaping.subpolicies=[outputs/reach_run,outputs/push_run] (produce each with "
+                         "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)")
+    return list(runs)
+
+
+def make_q_prior(cfg, *, env_signature: dict | None, device: str = "cpu") -> SumQPrior | None:
+    """The warm start's critic prior ``sum_i Q_i`` for ``shaping=q_init``, else None.
+
+    Each sub-policy must fit the env (signature), the learner's algorithm and its discount (``Q_i`` is a sum of
+    discounted rewards: at another ``gamma`` it is on another scale).
+    """
+    from blend_rl.neural.checkpoint import load_policy
+
+    sh = cfg.get("shaping")
+    if sh is None or sh.get("modes") is None or list(sh.modes) != ["q_init"]:
+        return None
+    return SumQPrior([load_policy(r, device, algo=cfg.algo.name, signature=env_signature, gamma=float(cfg.algo.gamma))
+                      for r in _subpolicy_runs(sh)])
+
+
 def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
     """``(train-env transforms, replay-buffer transform)`` for ``cfg.shaping``; ``(None, None)`` for ``none``."""
     from blend_rl.neural.checkpoint import load_policy
@@ -85,16 +114,14 @@ def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
         return None, None
     if len(modes) != 1:
         raise ValueError(f"shaping.modes={modes}: a neural run trains one learner; pick one mode (e.g. shaping=value) "
-                         "and sweep modes with -m shaping=none,value,value_corrected,log_policy,advantage")
+                         "and sweep modes with -m shaping=none,value,value_corrected,log_policy,advantage,q_init")
     mode = modes[0]
-    if mode not in SHAPING_MODES:
+    if mode not in NEURAL_MODES:
         raise ValueError(f"shaping mode {mode!r} is not available for neural runs yet; use one of "
-                         f"{['none', *SHAPING_MODES]}")
-    runs = sh.get("subpolicies")
-    if runs is None or isinstance(runs, str) or not isinstance(runs, (list, tuple, ListConfig)) or not runs:
-        raise ValueError("shaping.subpolicies must list the sub-policies' run folders for a neural run, e.g. "
-                         "shaping.subpolicies=[outputs/reach_run,outputs/push_run] (produce each with "
-                         "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)")
+                         f"{['none', *NEURAL_MODES]}")
+    runs = _subpolicy_runs(sh)
+    if mode == "q_init":  # a warm start, not a reward transform: make_q_prior builds it
+        return None, None
     where = sh.get("where", "env")
     if where not in WHERE:
         raise ValueError(f"shaping.where={where!r}; choose one of {list(WHERE)}")

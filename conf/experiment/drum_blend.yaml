@@ -10,4 +10,4 @@ defaults:
 
 experiment_name: neural_blend  # runner: blend_rl/experiments/neural_blend.py (nested runs, resumable)
 shaping:
-  modes: [none, value, value_corrected, log_policy, q_sum]  # composite learners; gpi and advantage are available too
+  modes: [none, value, value_corrected, log_policy, q_sum]  # composite learners; gpi, advantage, q_init too

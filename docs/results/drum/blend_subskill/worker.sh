@@ -5,7 +5,7 @@
 # and reuses seed 0's sub-policies. Seed-major order: an interrupted comparison leaves whole seeds.
 cd "$(dirname "$0")/../../../.." && . docs/results/drum/blend_subskill/S.sh
 TASKS="sub:snare sub:tom sub:zero"
-for s in 0 1 2 3 4; do for m in none value log_policy value_corrected q_sum advantage; do TASKS="$TASKS $s:$m"; done; done
+for s in 0 1 2 3 4; do for m in none value log_policy value_corrected q_sum advantage q_init; do TASKS="$TASKS $s:$m"; done; done
 pads_done() { done_run $O/seed0/subpolicies/snare && done_run $O/seed0/subpolicies/tom; }
 ready() {  # composite learners wait for the sub-policies they read
   case $1 in
