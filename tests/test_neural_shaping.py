@@ -213,3 +213,118 @@ def test_blend_seeds_can_share_subpolicies_and_skip_them_for_none(tmp_path):
     with pytest.raises(BlendError, match=r"holds no finished sub-policy run .*python train.py experiment="):
         run(make_cfg(tiny + ["seed=2", "shaping.modes=[value]", f"shaping.subpolicies={tmp_path / 's1'}"]),
             run_dir=tmp_path / "s2")
+
+
+def _copy_subs(subpolicies, dest):
+    import shutil
+
+    for name in ("reach", "push"):
+        shutil.copytree(subpolicies / name, dest / name)
+    return [dest / "reach", dest / "push"]
+
+
+def test_warm_start_critic_starts_at_the_summed_subcritics(subpolicies):
+    """shaping=q_init: every Q-net of the composite starts at sum_i Q_i exactly, and the actor's gradient flows
+    through the prior (without it a zero-output critic would give the actor no action gradient at all)."""
+    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.neural.losses import make_algorithm
+    from blend_rl.shaping.baselines import SumQPrior
+
+    cfg = make_cfg(TINY)
+    pols = [load_policy(subpolicies / n) for n in ("reach", "push")]
+    sig = pols[0].signature
+    algo = make_algorithm(cfg.algo, sig, q_prior=SumQPrior(pols))
+    assert algo.q_prior is not None
+    torch.manual_seed(1)
+    obs, act = torch.randn(5, sig["observation_dim"]), torch.rand(5, sig["action_dim"]) * 4 - 2
+    expected = pols[0].q(obs, act) + pols[1].q(obs, act)
+    for params in (algo.loss.qvalue_network_params, algo.loss.target_qvalue_network_params):
+        q = algo.loss._q_all(params, obs, act)
+        assert q.shape == (2, 5)
+        torch.testing.assert_close(q, expected.expand(2, 5))
+    act = act.requires_grad_(True)
+    algo.loss._q_all(algo.loss._cached_detached_qvalue_params, obs, act).min(0)[0].sum().backward()
+    ref = act.detach().clone().requires_grad_(True)
+    (pols[0].q_differentiable(obs, ref) + pols[1].q_differentiable(obs, ref)).sum().backward()
+    assert act.grad.abs().sum() > 0
+    torch.testing.assert_close(act.grad, ref.grad)
+    # without the prior the same config gives a plain critic (random output layer)
+    plain = make_algorithm(cfg.algo, sig)
+    assert plain.q_prior is None and not torch.allclose(plain.loss._q_all(plain.loss.qvalue_network_params, obs,
+                                                                          act.detach()), expected.expand(2, 5))
+
+
+def test_warm_started_run_learns_and_its_policy_file_stands_alone(subpolicies, tmp_path):
+    """A q_init run trains the residual only (the sub-critics stay as they were), and its policy.pt carries the
+    prior: it loads, with Q = prior + residual, after the sub-policy folders are gone."""
+    import shutil
+
+    from blend_rl.neural.checkpoint import load_policy
+
+    subs = _copy_subs(subpolicies, tmp_path / "subs")
+    before = [load_policy(s) for s in subs]
+    metrics = run(make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies=[{subs[0]},{subs[1]}]"]),
+                  run_dir=tmp_path / "run")
+    assert metrics["status"] == "completed" and list(metrics["modes"]) == ["q_init"]
+    # the checkpoints hold the composite's own state only (the prior is rebuilt from shaping.subpolicies on resume)
+    ckpt = sorted((tmp_path / "run" / "checkpoints").glob("ckpt_*.pt"))[-1]
+    sub_ckpt = sorted((subs[0] / "checkpoints").glob("ckpt_*.pt"))[-1]
+    assert set(torch.load(ckpt, weights_only=True)["state"]) == set(torch.load(sub_ckpt, weights_only=True)["state"])
+    assert (torch.load(ckpt, weights_only=True)["state"]["loss"].keys()
+            == torch.load(sub_ckpt, weights_only=True)["state"]["loss"].keys())
+    shutil.rmtree(tmp_path / "subs")
+    loaded = load_policy(tmp_path / "run")
+    assert len(loaded.prior) == 2
+    torch.manual_seed(2)
+    obs = torch.randn(6, loaded.signature["observation_dim"])
+    act = torch.rand(6, loaded.signature["action_dim"]) * 4 - 2
+    for p, b in zip(loaded.prior, before):  # the embedded sub-critics are the sub-policies' own, untouched
+        torch.testing.assert_close(p.q(obs, act), b.q(obs, act))
+    residual = torch.stack([net(obs, act) for net in loaded.q_nets]).min(0).values.squeeze(-1)
+    torch.testing.assert_close(loaded.q(obs, act), residual + before[0].q(obs, act) + before[1].q(obs, act))
+    assert residual.abs().max() > 0  # the residual learned something (it starts at exactly 0)
+    # a warm-started policy used as a sub-policy itself: its soft value includes the prior (no fused shortcut)
+    from blend_rl.shaping.factory import fused_potential
+
+    assert fused_potential([loaded, before[0]], [1.0, 1.0], 4) is None
+
+
+def test_warm_start_with_discrete_subpolicies_acts_on_the_summed_q(tmp_path):
+    """Soft-Q (Taxi): the composite's Boltzmann policy and loss include the prior; at init its greedy action is
+    argmax_a sum_i Q_i."""
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.neural.losses import make_algorithm
+    from blend_rl.shaping.baselines import SumQPrior
+
+    tiny = ["experiment=sac_gym", "env=taxi_onehot", "algo=soft_q", "algo.hidden=[16]", "algo.batch_size=16",
+            "algo.frames=80", "algo.init_random_frames=40", "algo.eval_every=40", "algo.eval_episodes=1",
+            "algo.log_every=40", "env.time_limit=30", "checkpoint.every=40", "collector.frames_per_batch=20",
+            "progress=false"]
+    for name in ("walls", "task"):
+        run(make_cfg(tiny + [f"env.subreward={name}"]), run_dir=tmp_path / name)
+    pols = [load_policy(tmp_path / n) for n in ("walls", "task")]
+    sig = pols[0].signature
+    algo = make_algorithm(make_cfg(tiny).algo, sig, q_prior=SumQPrior(pols))
+    obs = torch.eye(sig["observation_dim"])[:40]
+    summed = pols[0].q_all(obs) + pols[1].q_all(obs)
+    torch.testing.assert_close(algo.loss._q(TensorDict({sig["observation_key"]: obs}, [40]),
+                                            algo.loss.qvalue_network_params), summed)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        acted = algo.policy(TensorDict({sig["observation_key"]: obs}, [40])).get("action")
+    assert acted.tolist() == summed.argmax(-1).tolist()
+    subs = f"[{tmp_path / 'walls'},{tmp_path / 'task'}]"
+    metrics = run(make_cfg(tiny + ["shaping=q_init", f"shaping.subpolicies={subs}"]), run_dir=tmp_path / "comp")
+    assert metrics["status"] == "completed"
+    assert len(load_policy(tmp_path / "comp").prior) == 2
+
+
+def test_warm_start_refuses_subpolicies_that_do_not_fit(subpolicies, tmp_path):
+    """Q_i is a discounted sum: a sub-policy trained at another gamma is on another scale, and is refused."""
+    with pytest.raises(BlendError, match="gamma"):
+        run(make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies=[{subpolicies / 'reach'}]", "algo.gamma=0.9"]),
+            run_dir=tmp_path / "a")
+    with pytest.raises(BlendError, match="subpolicies must list"):
+        run(make_cfg(TINY + ["shaping=q_init"]), run_dir=tmp_path / "b")
