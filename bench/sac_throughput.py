@@ -1,6 +1,6 @@
 """Throughput of our SAC loop against Stable-Baselines3's SAC, same hyperparameters, HalfCheetah-v5, one core.
 
-    python bench/sac_throughput.py [--frames 20000] [--repeats 2] [--quick] [--shaping] [--n-samples 4]
+    python bench/sac_throughput.py [--frames 20000] [--repeats 2] [--quick] [--shaping] [--n-samples 4] [--q-init]
 
 Ours is the real ``blend_rl`` loop built from the Hydra config (``experiment=sac_gym env=halfcheetah``): the
 collector, replay buffer, ``SACLoss`` algorithm and :func:`blend_rl.neural.loop.train`. The peer is SB3's ``SAC``
@@ -11,7 +11,9 @@ alternate (A B A B ...) so that drift of a shared machine cancels; the medians a
 
 ``--shaping`` adds a second comparison (ours with ``shaping=value`` on two frozen SAC sub-policies of fresh 2x256
 networks, saved as ``policy.pt`` run folders and loaded through the real ``shaping.subpolicies`` path, against ours
-without shaping) and prints ``shaping overhead: <percent>%``. The last line is always the ours/SB3 ratio.
+without shaping) and prints ``shaping overhead: <percent>%``. ``--q-init`` does the same for the warm start
+``shaping=q_init`` on those sub-policies (its critic adds their Q-nets to every Q evaluation) and prints ``q_init
+overhead: <percent>%``. The last line is always the ours/SB3 ratio.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ def ours(frames: int, warmup: int, extra: list[str] | None = None) -> float:
     from blend_rl.neural.envs import env_signature, make_env, make_shaping
     from blend_rl.neural.loop import TrainingState, make_collector, make_replay_buffer
     from blend_rl.neural.losses import make_algorithm
+    from blend_rl.shaping.factory import make_q_prior
 
     torch.manual_seed(0)
     start = warmup + WARMUP_UPDATES
@@ -61,7 +64,7 @@ def ours(frames: int, warmup: int, extra: list[str] | None = None) -> float:
     probe = make_env(cfg.env)
     sig = env_signature(probe)
     probe.close()
-    algo = make_algorithm(cfg.algo, sig, cfg.device)
+    algo = make_algorithm(cfg.algo, sig, cfg.device, q_prior=make_q_prior(cfg, env_signature=sig, device=cfg.device))
     env_transforms, rb_transform = make_shaping(cfg, env_signature=sig, device=cfg.device)
     state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform))
     collector = make_collector(cfg, algo.policy, transforms=env_transforms, frames_done=0, seed=0)
@@ -131,12 +134,21 @@ def main() -> None:
     p.add_argument("--shaping", action="store_true", help="also measure the ValueShaping overhead of our loop")
     p.add_argument("--n-samples", type=int, nargs="+", default=[4],
                    help="shaping.n_samples values to measure (the first is the headline)")
+    p.add_argument("--q-init", action="store_true", help="also measure the warm start shaping=q_init's overhead")
     p.add_argument("--no-sb3", action="store_true", help="skip the SB3 comparison (shaping only; no ratio line)")
     args = p.parse_args()
     frames = 2_000 if args.quick else args.frames
     print(f"SAC HalfCheetah-v5, {frames} timed frames after {args.warmup} random + {WARMUP_UPDATES} warm-up frames, "
           f"torch threads {torch.get_num_threads()}", flush=True)
 
+    if args.q_init:
+        with tempfile.TemporaryDirectory() as tmp:
+            warm = ["shaping=q_init", f"shaping.subpolicies=[{','.join(make_subpolicies(Path(tmp)))}]"]
+            print("shaping=q_init, 2 SAC sub-policies:", flush=True)
+            res = alternate({"ours": lambda: ours(frames, args.warmup),
+                             "ours+q_init": lambda: ours(frames, args.warmup, warm)}, args.repeats)
+            slower = statistics.median(res["ours"]) / statistics.median(res["ours+q_init"]) - 1.0
+            print(f"q_init overhead: {100 * slower:.1f}%", flush=True)
     if args.shaping:
         with tempfile.TemporaryDirectory() as tmp:
             subs = make_subpolicies(Path(tmp))
