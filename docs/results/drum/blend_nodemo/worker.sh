@@ -6,6 +6,7 @@ TASKS=""
 for s in 0 1 2 3 4; do for m in none value; do TASKS="$TASKS $s:$m"; done; done
 for s in 0 1 2 3 4; do TASKS="$TASKS $s:oracle"; done
 for s in 0 1 2 3 4; do TASKS="$TASKS $s:value_corrected"; done
+for s in 0 1 2 3 4; do TASKS="$TASKS $s:q_init"; done
 ready() { true; }
 run_task() {  # seed, mode
   case $2 in

@@ -22,7 +22,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 from blend_rl.report import BLEND_MODES
 
-MODES = ("none", *BLEND_MODES)
+MODES = ("none", *BLEND_MODES, "q_init")  # q_init: a warm start, not a blend (its critic learns Q - sum_i Q_i)
 
 
 def scalars(folder: Path) -> dict[str, list[float]]:
