@@ -70,7 +70,6 @@ class SoftQLoss(LossModule):
         alpha: entropy temperature (fixed).
         gamma: discount factor.
         loss_function: ``"l2"``, ``"l1"`` or ``"smooth_l1"``.
-
         q_prior: the warm start ``shaping=q_init``: a frozen ``observation -> (B, A)`` function added to the net's
             output (``Q = prior + delta``, the net learns ``delta``), in the prediction and the target alike.
 
