@@ -303,7 +303,7 @@ def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frame
                            "critic_layer_norm": bool(a.get("critic_layer_norm", False))},
                "env": OmegaConf.to_container(cfg.env, resolve=True), "subreward": cfg.env.get("subreward"),
                "actor": actor, "q": q}
-    if getattr(algo, "q_prior", None) is not None:  # shaping=q_init: the critic is a residual over these
+    if algo.q_prior is not None:  # shaping=q_init: the critic is a residual over these
         payload["q_prior"] = algo.q_prior.payloads()
     return atomic_save(payload, Path(run_dir) / filename)
 
