@@ -58,6 +58,7 @@ class ShapingConfig:
     zero_reward: Optional[str] = None
     where: str = "env"
     n_samples: int = 4
+    prior_fade: Optional[List[int]] = None  # neural q_init: [start, end] frames over which the warm start fades out
 
 
 @dataclass

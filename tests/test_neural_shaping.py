@@ -328,3 +328,75 @@ def test_warm_start_refuses_subpolicies_that_do_not_fit(subpolicies, tmp_path):
             run_dir=tmp_path / "a")
     with pytest.raises(BlendError, match="subpolicies must list"):
         run(make_cfg(TINY + ["shaping=q_init"]), run_dir=tmp_path / "b")
+
+
+def test_faded_warm_start_weight_follows_the_schedule(subpolicies):
+    """shaping.prior_fade=[start, end]: weight 1 up to start, linear to 0 at end; the critic is residual + weight *
+    prior, and a prior faded to 0 is not evaluated at all (it then costs nothing)."""
+    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.neural.losses import make_algorithm
+    from blend_rl.shaping.baselines import SumQPrior, check_fade
+
+    pols = [load_policy(subpolicies / n) for n in ("reach", "push")]
+    prior = SumQPrior(pols, fade=[10, 30])
+    assert [prior.at_frames(f) for f in (0, 10, 20, 25, 30, 40)] == [1.0, 1.0, 0.5, 0.25, 0.0, 0.0]
+    step = SumQPrior(pols, fade=(5, 5))
+    assert [step.at_frames(f) for f in (5, 6)] == [1.0, 0.0]
+    assert SumQPrior(pols).at_frames(10 ** 9) == 1.0  # no fade: the warm start stays
+    for bad in ([10, 5], [1], "soon", [-1, 3]):
+        with pytest.raises(ValueError, match="prior_fade"):
+            check_fade(bad)
+    sig = pols[0].signature
+    algo = make_algorithm(make_cfg(TINY).algo, sig, q_prior=prior)
+    torch.manual_seed(3)
+    obs, act = torch.randn(4, sig["observation_dim"]), torch.rand(4, sig["action_dim"]) * 4 - 2
+    summed = pols[0].q(obs, act) + pols[1].q(obs, act)
+    prior.at_frames(20)
+    torch.testing.assert_close(algo.loss._q_all(algo.loss.qvalue_network_params, obs, act), 0.5 * summed.expand(2, 4))
+    prior.at_frames(30)
+
+    class Untouchable:
+        def q_differentiable(self, *args):
+            raise AssertionError("a prior at weight 0 was evaluated")
+
+    prior.policies = [Untouchable()]
+    q = algo.loss._q_all(algo.loss.qvalue_network_params, obs, act)
+    assert torch.equal(q, torch.zeros(2, 4))  # the residual's output layer starts at zero
+
+
+def test_faded_warm_start_run_saves_its_weight_and_drops_a_spent_prior(subpolicies, tmp_path):
+    """Mid-fade, policy.pt records the prior's weight and load_policy's Q uses it; faded out, the file holds no
+    prior. The weight is logged to TensorBoard."""
+    from blend_rl.neural.checkpoint import load_policy
+
+    subs = _copy_subs(subpolicies, tmp_path / "subs")
+    before = [load_policy(s) for s in subs]
+    shaping = ["shaping=q_init", f"shaping.subpolicies=[{subs[0]},{subs[1]}]"]
+    metrics = run(make_cfg(TINY + shaping + ["shaping.prior_fade=[80,240]"]), run_dir=tmp_path / "half")
+    assert metrics["status"] == "completed"
+    data = torch.load(tmp_path / "half" / "policy.pt", weights_only=True)
+    assert data["q_prior_weight"] == 0.5  # 160 frames into a fade from 80 to 240
+    loaded = load_policy(tmp_path / "half")
+    torch.manual_seed(4)
+    obs = torch.randn(6, loaded.signature["observation_dim"])
+    act = torch.rand(6, loaded.signature["action_dim"]) * 4 - 2
+    residual = torch.stack([net(obs, act) for net in loaded.q_nets]).min(0).values.squeeze(-1)
+    torch.testing.assert_close(loaded.q(obs, act), residual + 0.5 * (before[0].q(obs, act) + before[1].q(obs, act)))
+    acc = EventAccumulator(str(tmp_path / "half"), size_guidance={"scalars": 0})
+    acc.Reload()
+    weights = [e.value for e in acc.Scalars("shaping/prior_weight")]
+    assert weights[0] == 1.0 and weights[-1] < 1.0
+
+    metrics = run(make_cfg(TINY + shaping + ["shaping.prior_fade=[0,100]"]), run_dir=tmp_path / "spent")
+    assert metrics["status"] == "completed"
+    assert "q_prior" not in torch.load(tmp_path / "spent" / "policy.pt", weights_only=True)
+    assert load_policy(tmp_path / "spent").prior == ()
+
+
+def test_prior_fade_is_refused_where_there_is_no_warm_start(subpolicies, tmp_path):
+    """The key fades q_init only: set with another mode (or a tabular run) it would do nothing, so it is refused."""
+    with pytest.raises(BlendError, match="prior_fade"):
+        run(make_cfg(TINY + ["shaping=value", f"shaping.subpolicies=[{subpolicies / 'reach'}]",
+                             "shaping.prior_fade=[0,100]"]), run_dir=tmp_path / "a")
+    with pytest.raises(BlendError, match="prior_fade"):
+        run(make_cfg(["experiment=taxi_blend", "shaping.prior_fade=[0,100]"]), run_dir=tmp_path / "b")

@@ -73,6 +73,10 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     if unsupported:
         raise ValueError(f"shaping.modes {unsupported} are not available for neural blending; use any of "
                          f"{['none', *NEURAL_MODES, 'q_sum', 'gpi']}")
+    fade = cfg.shaping.get("prior_fade")
+    if fade is not None and "q_init" not in modes:
+        raise ValueError(f"shaping.prior_fade={list(fade)} fades the warm start q_init, which shaping.modes={modes} "
+                         f"does not run: add q_init, or drop shaping.prior_fade (null)")
     names = list(cfg.env.subrewards or {})
     needs_subs = any(m != "none" for m in modes)
     if needs_subs and not names:
@@ -102,12 +106,14 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
             # a subskill imitates its own demonstrations (e.g. the planner playing one pad's notes only)
             demos = {"algo.demos": f"{sub_demos}_{name}.npz"} if sub_demos and name != "zero" else {}
             subs[name] = _child(cfg, sub_root / name, **{"env.subreward": name, "shaping.modes": ["none"],
-                                                         "shaping.subpolicies": None, "algo.frames": sub_frames,
+                                                         "shaping.subpolicies": None, "shaping.prior_fade": None,
+                                                         "algo.frames": sub_frames,
                                                          **demos})
     sub_dirs = [str(sub_root / n) for n in names]
     results = {}
     for mode in modes:
-        changes = {"env.subreward": None, "shaping.modes": [mode], "shaping.subpolicies": sub_dirs}
+        changes = {"env.subreward": None, "shaping.modes": [mode], "shaping.subpolicies": sub_dirs,
+                   "shaping.prior_fade": fade if mode == "q_init" else None}  # it fades the warm start only
         if mode == "value_corrected":
             changes["shaping.zero_reward"] = str(sub_root / "zero")
         results[mode] = _child(cfg, run_dir / "modes" / mode, **changes)

@@ -135,6 +135,9 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
 def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     """Run the experiment described by ``cfg`` into ``run_dir``; returns the ``metrics.json`` content."""
     modes = check_modes(cfg.shaping.modes)
+    if cfg.shaping.get("prior_fade") is not None:
+        raise ValueError("shaping.prior_fade fades a neural warm start (experiment_name=neural); the tabular q_init "
+                         "initialises the table from sum_i Q_i once, so there is nothing to fade: drop the key")
     model = make_model(cfg.env, cfg.device)
     split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
     algo = make_tabular_algo(cfg.algo, model)

@@ -303,8 +303,9 @@ def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frame
                            "critic_layer_norm": bool(a.get("critic_layer_norm", False))},
                "env": OmegaConf.to_container(cfg.env, resolve=True), "subreward": cfg.env.get("subreward"),
                "actor": actor, "q": q}
-    if algo.q_prior is not None:  # shaping=q_init: the critic is a residual over these
+    if algo.q_prior is not None and algo.q_prior.weight:  # shaping=q_init: the critic is a residual over these
         payload["q_prior"] = algo.q_prior.payloads()
+        payload["q_prior_weight"] = float(algo.q_prior.weight)  # < 1 while shaping.prior_fade fades it
     return atomic_save(payload, Path(run_dir) / filename)
 
 
@@ -343,7 +344,9 @@ class LoadedPolicy:
 
     A warm-started run (``shaping=q_init``) learned its critic as a residual over its sub-policies' summed
     Q-functions; ``prior`` holds those sub-policies (rebuilt from copies inside ``policy.pt``, so the file stands
-    alone), and ``q`` / ``q_all`` include them. ``source`` is the file's payload the policy was rebuilt from.
+    alone), and ``q`` / ``q_all`` include them, scaled by ``prior_weight`` (below 1 where ``shaping.prior_fade``
+    was fading it when the file was written; a prior faded to 0 is not in the file). ``source`` is the file's
+    payload the policy was rebuilt from.
     """
 
     algo: str
@@ -358,6 +361,7 @@ class LoadedPolicy:
     actor: Any
     q_nets: torch.nn.ModuleList
     prior: tuple = ()
+    prior_weight: float = 1.0
     source: dict | None = None
 
     @property
@@ -370,7 +374,8 @@ class LoadedPolicy:
             raise PolicyError(f"q_all needs a discrete-action policy; {self.path} holds a {self.algo} policy "
                               f"(use q(obs, action))")
         obs = obs.to(self.device)
-        return sum((p.q_all(obs) for p in self.prior), self.q_nets[0](obs))
+        own = self.q_nets[0](obs)
+        return own + self.prior_weight * sum(p.q_all(obs) for p in self.prior) if self.prior else own
 
     @torch.no_grad()
     def q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -386,7 +391,9 @@ class LoadedPolicy:
         obs, action = obs.to(self.device), action.to(self.device)
         obs = obs.expand(*action.shape[:-1], obs.shape[-1])
         own = torch.stack([net(obs, action) for net in self.q_nets]).min(0).values.squeeze(-1)
-        return sum((p.q_differentiable(obs, action) for p in self.prior), own)
+        if not self.prior:
+            return own
+        return own + self.prior_weight * sum(p.q_differentiable(obs, action) for p in self.prior)
 
     def _dist(self, obs: torch.Tensor):
         from tensordict import TensorDict
@@ -501,4 +508,5 @@ def _rebuild(data: dict, run_dir: Path, device: torch.device) -> LoadedPolicy:
     prior = tuple(_rebuild(d, run_dir, device) for d in data.get("q_prior", ()))  # absent: no warm start
     return LoadedPolicy(algo=data["algo"], alpha=float(data["alpha"]), gamma=float(data["gamma"]), signature=sig,
                         env=data["env"], subreward=data["subreward"], frames=int(data["frames"]), path=run_dir,
-                        device=device, actor=actor, q_nets=q_nets, prior=prior, source=data)
+                        device=device, actor=actor, q_nets=q_nets, prior=prior,
+                        prior_weight=float(data.get("q_prior_weight", 1.0)), source=data)

@@ -425,12 +425,20 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             logger.scalar(f"shaping/{key[len('shaping_'):]}_mean" if key.startswith("shaping_") else f"train/{key}",
                           value, state.frames)
         logger.scalar("train/alpha", algo.alpha(), state.frames)
+        if algo.q_prior is not None:
+            logger.scalar("shaping/prior_weight", algo.q_prior.weight, state.frames)
         logger.scalar("train/buffer_size", len(rb), state.frames)
         logger.scalar("time/frames_per_s", (state.frames - interval[1]) / (now - interval[0]), state.frames)
         logger.scalar("time/updates_per_s", (state.updates - interval[2]) / (now - interval[0]), state.frames)
         logger.scalar("time/elapsed_s", state.elapsed_s + now - t0, state.frames)
         interval[:] = [now, state.frames, state.updates]
         state.last_log = state.frames
+
+    def sync_prior() -> None:
+        """The warm start's weight at this frame count (``shaping.prior_fade``): a function of the counters, so
+        checkpoints carry nothing for it."""
+        if algo.q_prior is not None:
+            algo.q_prior.at_frames(state.frames)
 
     def learn(n_new: int) -> None:
         """``utd_ratio`` updates per new frame, once the random frames are in and a batch can be drawn."""
@@ -462,6 +470,7 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             collector.update_policy_weights_()  # worker processes act with copies of the policy
 
     with Preemption() as preemption:
+        sync_prior()
         if pretrain_rb is not None and state.frames == 0 and state.pretrained < int(a.pretrain_updates):
             pretrain(state, pretrain_rb, int(a.pretrain_updates), batch_size=int(a.batch_size), device=device,
                      grad_clip=a.grad_clip, logger=logger, log_every=int(a.get("pretrain_log_every", 1000)),
@@ -475,6 +484,7 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
         if state.frames < a.frames and not preemption.requested:
             for batch in collector:
                 state.frames += batch.numel()
+                sync_prior()
                 for ep in tracker.add(batch):
                     state.episodes += 1
                     for key, value in ep.items():

@@ -123,7 +123,7 @@ class SoftQLoss(LossModule):
         td = tensordict.select(*self.qvalue_network.in_keys)
         with params.to_module(self.qvalue_network):
             q = self.qvalue_network(td).get(self.tensor_keys.action_value)
-        if self._q_prior:
+        if self._q_prior and self._q_prior[0].weight:  # weight 0: faded out (shaping.prior_fade)
             q = q + self._q_prior[0](td.get(self.qvalue_network.in_keys[0]))
         return q
 
@@ -171,6 +171,7 @@ class LeanSACLoss(SACLoss):
     every Q-net's output, so the critic is ``Q_k = prior + delta_k`` and the nets learn the residual ``delta_k``. It
     enters the TD target, the prediction and the actor loss alike, and the actor's gradient flows through it (it
     must be differentiable in the action). It holds no parameters of this loss: the state dict stays SACLoss's.
+    The prior's ``weight`` scales it (``shaping.prior_fade``); at 0 it is not evaluated at all.
     """
 
     def __init__(self, actor_network, qvalue_network, *, q_prior=None, **kwargs):
@@ -215,7 +216,8 @@ class LeanSACLoss(SACLoss):
                                                        layer[3].eps)
             out.append(x.squeeze(-1))
         q = torch.stack(out)
-        if self._q_prior:  # the same frozen prior under every net: min_k (prior + delta_k) = prior + min_k delta_k
+        # the same frozen prior under every net: min_k (prior + delta_k) = prior + min_k delta_k (weight 0: faded out)
+        if self._q_prior and self._q_prior[0].weight:
             q = q + self._q_prior[0](observation, action).reshape(-1)
         return q
 
@@ -299,7 +301,7 @@ class BoltzmannPolicy(TensorDictModuleBase):
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         q = self.qvalue_network(tensordict.select(*self.in_keys)).get("action_value")
-        if self._q_prior:
+        if self._q_prior and self._q_prior[0].weight:
             q = q + self._q_prior[0](tensordict.get(self.in_keys[0]))
         if exploration_type() in DETERMINISTIC_TYPES:
             action = q.argmax(-1)

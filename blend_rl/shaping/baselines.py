@@ -13,6 +13,9 @@ standard practical form of both rules). No learning happens: the baseline is eva
 ``Q = sum_i Q_i + delta``, where ``delta`` is the learner's own network, whose output layer starts at zero, so
 learning starts from the summed sub-critics (and, for SAC, an actor that follows their gradient) and corrects them.
 Unlike a potential (a function of the state only), the warm start hands the learner an action ranking.
+``shaping.prior_fade=[start, end]`` fades it out: the prior's weight is 1 up to ``start`` online frames and falls
+linearly to 0 at ``end``, so the learner's own network takes the critic over (and, from ``end`` on, the sub-critics
+cost nothing).
 """
 
 from __future__ import annotations
@@ -75,11 +78,15 @@ class SumQPrior:
     actor follows ``grad_a (prior + delta)``) or ``prior(obs) -> (B, A)`` for soft-Q ones. Each ``Q_i`` is what its
     sub-policy's critic used (SAC: the minimum over its twin Q-nets).
 
+    The prior is scaled by :attr:`weight` (1 unless ``fade`` is set; :meth:`at_frames` moves it). The weight is a
+    function of the run's frame count, so a checkpoint needs nothing more to resume it.
+
     Args:
         policies: :class:`~blend_rl.neural.checkpoint.LoadedPolicy` objects, all SAC or all soft-Q.
+        fade: ``(start, end)`` online frames: weight 1 up to ``start``, linear to 0 at ``end`` (None: always 1).
     """
 
-    def __init__(self, policies):
+    def __init__(self, policies, fade=None):
         policies = list(policies)
         if not policies:
             raise ValueError("shaping=q_init needs at least one sub-policy (shaping.subpolicies)")
@@ -87,12 +94,39 @@ class SumQPrior:
         if len(kinds) != 1:
             raise ValueError("shaping=q_init sums sub-policies of one kind (all SAC or all soft-Q)")
         self.policies, self.discrete = policies, kinds.pop()
+        self.fade = check_fade(fade)
+        self.weight = 1.0
+
+    def at_frames(self, frames: int) -> float:
+        """Set (and return) :attr:`weight` for a run at ``frames`` online frames."""
+        if self.fade is not None:
+            start, end = self.fade
+            self.weight = 1.0 if frames <= start else 0.0 if frames >= end else (end - frames) / (end - start)
+        return self.weight
 
     def __call__(self, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        """``weight * sum_i Q_i``; callers skip the call while the weight is 0 (a faded prior costs nothing)."""
         if self.discrete:
-            return sum(p.q_all(obs) for p in self.policies)
-        return sum(p.q_differentiable(obs, action) for p in self.policies)
+            q = sum(p.q_all(obs) for p in self.policies)
+        else:
+            q = sum(p.q_differentiable(obs, action) for p in self.policies)
+        return q if self.weight == 1.0 else self.weight * q
 
     def payloads(self) -> list[dict]:
         """The sub-policies' ``policy.pt`` payloads, which the composite's ``policy.pt`` embeds (it stands alone)."""
         return [p.source for p in self.policies]
+
+
+def check_fade(fade) -> tuple[int, int] | None:
+    """``shaping.prior_fade`` as ``(start, end)`` frames, or None; a clear error for anything else."""
+    if fade is None:
+        return None
+    try:
+        start, end = (int(x) for x in fade)
+    except (TypeError, ValueError):
+        raise ValueError(f"shaping.prior_fade={fade!r}: give two frame counts [start, end] (the warm start's weight "
+                         "is 1 up to start and falls linearly to 0 at end), e.g. shaping.prior_fade=[2000,10000], "
+                         "or null to keep it") from None
+    if not 0 <= start <= end:
+        raise ValueError(f"shaping.prior_fade={[start, end]}: need 0 <= start <= end frames")
+    return start, end

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from omegaconf import ListConfig
 
-from blend_rl.shaping.baselines import SumQPrior
+from blend_rl.shaping.baselines import SumQPrior, check_fade
 from blend_rl.shaping.transform import (
     SHAPING_MODES,
     DiscreteSoftQValue,
@@ -98,10 +98,24 @@ def make_q_prior(cfg, *, env_signature: dict | None, device: str = "cpu") -> Sum
     from blend_rl.neural.checkpoint import load_policy
 
     sh = cfg.get("shaping")
-    if sh is None or sh.get("modes") is None or list(sh.modes) != ["q_init"]:
+    if sh is None:
         return None
+    modes = list(sh.modes) if sh.get("modes") is not None else ["none"]
+    fade = sh.get("prior_fade")
+    if modes != ["q_init"]:
+        if fade is not None:
+            raise ValueError(f"shaping.prior_fade={list(fade)} fades the warm start, but shaping.modes={modes}: use "
+                             f"shaping=q_init, or drop shaping.prior_fade (null)")
+        return None
+    fade = check_fade(fade)
+    collector = cfg.get("collector")
+    if fade is not None and cfg.algo.name == "soft_q" and collector is not None and (
+            int(collector.num_workers) > 1 or collector.get("backend", "local") != "local"):
+        # soft-Q acts through the prior; collector worker processes hold copies whose weight would not follow
+        raise ValueError("shaping.prior_fade with algo=soft_q needs the single-process collector (collector=single): "
+                         "worker processes act with copies of the prior whose weight would not fade")
     return SumQPrior([load_policy(r, device, algo=cfg.algo.name, signature=env_signature, gamma=float(cfg.algo.gamma))
-                      for r in _subpolicy_runs(sh)])
+                      for r in _subpolicy_runs(sh)], fade=fade)
 
 
 def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):

@@ -9,3 +9,5 @@ subpolicies: null            # tabular: run folder with subpolicies.pt (null = t
 zero_reward: null            # neural value_corrected: run folder of a policy trained on the zero reward (same env)
 where: env                   # neural: shape in the env (collector side) or on replay samples (replay)
 n_samples: 4                 # neural SAC: action samples per state in V(s) = E[Q - alpha log pi] (16: +32 % time)
+prior_fade: null             # neural q_init: [start, end] online frames; the warm start's weight is 1 up to start, falls
+                             # linearly to 0 at end (then the learner's own critic alone); null = keep it throughout
