@@ -75,7 +75,7 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
                          f"{['none', *NEURAL_MODES, 'q_sum', 'gpi']}")
     fade = cfg.shaping.get("prior_fade")
     if fade is not None and "q_init" not in modes:
-        raise ValueError(f"shaping.prior_fade={list(fade)} fades the warm start q_init, which shaping.modes={modes} "
+        raise ValueError(f"shaping.prior_fade={fade} fades the warm start q_init, which shaping.modes={modes} "
                          f"does not run: add q_init, or drop shaping.prior_fade (null)")
     names = list(cfg.env.subrewards or {})
     needs_subs = any(m != "none" for m in modes)

@@ -93,7 +93,8 @@ def make_q_prior(cfg, *, env_signature: dict | None, device: str = "cpu") -> Sum
     """The warm start's critic prior ``sum_i Q_i`` for ``shaping=q_init``, else None.
 
     Each sub-policy must fit the env (signature), the learner's algorithm and its discount (``Q_i`` is a sum of
-    discounted rewards: at another ``gamma`` it is on another scale).
+    discounted rewards: at another ``gamma`` it is on another scale). ``shaping.prior_fade`` sets its fade
+    (:class:`SumQPrior`); it is refused for every other mode, where it would do nothing.
     """
     from blend_rl.neural.checkpoint import load_policy
 
@@ -104,7 +105,7 @@ def make_q_prior(cfg, *, env_signature: dict | None, device: str = "cpu") -> Sum
     fade = sh.get("prior_fade")
     if modes != ["q_init"]:
         if fade is not None:
-            raise ValueError(f"shaping.prior_fade={list(fade)} fades the warm start, but shaping.modes={modes}: use "
+            raise ValueError(f"shaping.prior_fade={fade} fades the warm start, but shaping.modes={modes}: use "
                              f"shaping=q_init, or drop shaping.prior_fade (null)")
         return None
     fade = check_fade(fade)
