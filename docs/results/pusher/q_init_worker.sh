@@ -6,8 +6,9 @@ cd "$(dirname "$0")/../../.." || exit 1
 S="experiment=pusher_blend algo.frames=20000 algo.subpolicy_frames=30000 algo.init_random_frames=2000 algo.eval_every=1000 algo.eval_episodes=5 progress=false threads=1"
 O=outputs/pusher_qinit
 TASKS="sub:reach sub:push"
-for s in 0 1 2; do TASKS="$TASKS $s:none"; done  # three seeds: what fitted the session
-for s in 0 1 2; do TASKS="$TASKS $s:q_init"; done
+SEEDS=${SEEDS:-"0 1 2"}  # the first session ran seeds 0-2; the next SEEDS="3 4 5 6 7 8 9" (README.md)
+for s in $SEEDS; do TASKS="$TASKS $s:none"; done
+for s in $SEEDS; do TASKS="$TASKS $s:q_init"; done
 . docs/results/drum/done_run.sh
 ready() {
   case $1 in
