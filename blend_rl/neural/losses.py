@@ -70,8 +70,9 @@ class SoftQLoss(LossModule):
         alpha: entropy temperature (fixed).
         gamma: discount factor.
         loss_function: ``"l2"``, ``"l1"`` or ``"smooth_l1"``.
-        q_prior: the warm start ``shaping=q_init``: a frozen ``observation -> (B, A)`` function added to the net's
-            output (``Q = prior + delta``, the net learns ``delta``), in the prediction and the target alike.
+        q_prior: the warm start ``shaping=q_init``: a frozen :class:`~blend_rl.shaping.baselines.SumQPrior` of
+            soft-Q sub-policies, whose ``add_to`` adds its ``(B, A)`` values to the net's output (``Q = prior +
+            delta``, the net learns ``delta``), in the prediction and the target alike.
 
     Outputs: ``loss_qvalue`` and the diagnostics ``alpha``, ``entropy`` (of the Boltzmann policy
     ``softmax(Q / alpha)`` at the batch states), ``q_mean`` and ``td_abs``. Writes ``td_error`` into the input.
@@ -123,8 +124,8 @@ class SoftQLoss(LossModule):
         td = tensordict.select(*self.qvalue_network.in_keys)
         with params.to_module(self.qvalue_network):
             q = self.qvalue_network(td).get(self.tensor_keys.action_value)
-        if self._q_prior and self._q_prior[0].weight:  # weight 0: faded out (shaping.prior_fade)
-            q = q + self._q_prior[0](td.get(self.qvalue_network.in_keys[0]))
+        if self._q_prior:
+            q = self._q_prior[0].add_to(q, td.get(self.qvalue_network.in_keys[0]))
         return q
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -167,11 +168,12 @@ class LeanSACLoss(SACLoss):
     * ``loss_actor = mean(alpha log pi(a~|s) - min_k Q_k(s, a~))`` with the Q-net parameters detached;
     * ``loss_alpha = mean(-log_alpha (log pi(a~|s) + target_entropy))``.
 
-    ``q_prior`` (the warm start ``shaping=q_init``): a frozen ``(observation, action) -> (B,)`` function added to
-    every Q-net's output, so the critic is ``Q_k = prior + delta_k`` and the nets learn the residual ``delta_k``. It
-    enters the TD target, the prediction and the actor loss alike, and the actor's gradient flows through it (it
-    must be differentiable in the action). It holds no parameters of this loss: the state dict stays SACLoss's.
-    The prior's ``weight`` scales it (``shaping.prior_fade``); at 0 it is not evaluated at all.
+    ``q_prior`` (the warm start ``shaping=q_init``): a frozen :class:`~blend_rl.shaping.baselines.SumQPrior` of
+    SAC sub-policies, whose ``add_to`` adds its value at ``(observation, action)`` to every Q-net's output, so the
+    critic is ``Q_k = prior + delta_k`` and the nets learn the residual ``delta_k``. It enters the TD target, the
+    prediction and the actor loss alike, and the actor's gradient flows through it (it must be differentiable in the
+    action). It holds no parameters of this loss: the state dict stays SACLoss's. The prior's ``weight`` scales it
+    (``shaping.prior_fade``); at 0 it is not evaluated at all.
     """
 
     def __init__(self, actor_network, qvalue_network, *, q_prior=None, **kwargs):
@@ -216,9 +218,8 @@ class LeanSACLoss(SACLoss):
                                                        layer[3].eps)
             out.append(x.squeeze(-1))
         q = torch.stack(out)
-        # the same frozen prior under every net: min_k (prior + delta_k) = prior + min_k delta_k (weight 0: faded out)
-        if self._q_prior and self._q_prior[0].weight:
-            q = q + self._q_prior[0](observation, action).reshape(-1)
+        if self._q_prior:  # the same frozen prior under every net: min_k (prior + delta_k) = prior + min_k delta_k
+            q = self._q_prior[0].add_to(q, observation, action)
         return q
 
     def _sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -284,7 +285,8 @@ class BoltzmannPolicy(TensorDictModuleBase):
 
     Collectors run policies under ``ExplorationType.RANDOM`` (sampling); evaluation sets ``DETERMINISTIC``. Draws
     come from torch's global generator, so a seeded run is reproducible. ``q_prior`` (the warm start
-    ``shaping=q_init``): a frozen ``observation -> (..., A)`` function added to the net's Q-values.
+    ``shaping=q_init``): a frozen :class:`~blend_rl.shaping.baselines.SumQPrior` whose ``add_to`` adds its
+    ``(..., A)`` values to the net's Q-values.
     """
 
     def __init__(self, qvalue_network: TensorDictModule, temperature: float, action_key: NestedKey = "action",
@@ -301,8 +303,8 @@ class BoltzmannPolicy(TensorDictModuleBase):
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         q = self.qvalue_network(tensordict.select(*self.in_keys)).get("action_value")
-        if self._q_prior and self._q_prior[0].weight:
-            q = q + self._q_prior[0](tensordict.get(self.in_keys[0]))
+        if self._q_prior:
+            q = self._q_prior[0].add_to(q, tensordict.get(self.in_keys[0]))
         if exploration_type() in DETERMINISTIC_TYPES:
             action = q.argmax(-1)
         else:

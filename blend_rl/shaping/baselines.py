@@ -74,8 +74,9 @@ class ComposedPolicy:
 class SumQPrior:
     """``sum_i Q_i`` of frozen sub-policies, the critic prior of the warm start ``shaping=q_init``.
 
-    Called as ``prior(obs, action) -> (B,)`` for SAC sub-policies (differentiable in ``action``: the composite's
-    actor follows ``grad_a (prior + delta)``) or ``prior(obs) -> (B, A)`` for soft-Q ones. Each ``Q_i`` is what its
+    Added to the composite's own values by :meth:`add_to`: at ``(obs, action)`` for SAC sub-policies
+    (differentiable in ``action``: the composite's actor follows ``grad_a (prior + delta)``), or as ``(B, A)``
+    values of ``obs`` for soft-Q ones. Each ``Q_i`` is what its
     sub-policy's critic used (SAC: the minimum over its twin Q-nets).
 
     The prior is scaled by :attr:`weight` (1 unless ``fade`` is set; :meth:`at_frames` moves it). The weight is a
@@ -104,13 +105,16 @@ class SumQPrior:
             self.weight = 1.0 if frames <= start else 0.0 if frames >= end else (end - frames) / (end - start)
         return self.weight
 
-    def __call__(self, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
-        """``weight * sum_i Q_i``; callers skip the call while the weight is 0 (a faded prior costs nothing)."""
+    def add_to(self, q: torch.Tensor, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        """``q + weight * sum_i Q_i``: soft-Q ``(..., A)`` values of ``obs``, or SAC values ``(K, B)`` at
+        ``(obs, action)``; at weight 0 (faded out) ``q`` itself, without evaluating the sub-critics."""
+        if not self.weight:
+            return q
         if self.discrete:
-            q = sum(p.q_all(obs) for p in self.policies)
+            prior = sum(p.q_all(obs) for p in self.policies)
         else:
-            q = sum(p.q_differentiable(obs, action) for p in self.policies)
-        return q if self.weight == 1.0 else self.weight * q
+            prior = sum(p.q_differentiable(obs, action) for p in self.policies).reshape(-1)
+        return q + (prior if self.weight == 1.0 else self.weight * prior)
 
     def payloads(self) -> list[dict]:
         """The sub-policies' ``policy.pt`` payloads, which the composite's ``policy.pt`` embeds (it stands alone)."""
