@@ -15,7 +15,7 @@ from blend_rl.drum.metrics import EVAL_KEYS
 from blend_rl.run import BlendError
 
 REPO = Path(__file__).resolve().parents[1]
-SCORES = Path(__file__).resolve().parents[1].parent / "shared" / "scores"
+SCORES = Path(__file__).resolve().parents[1] / "data" / "scores"
 TINY_SCORE = "score=[[0.0,snare,90],[0.6,tom,70]]"
 TINY = ["experiment=drum_trajopt", "algo.iterations=150", "algo.calibration_iterations=30", "progress=false"]
 register_configs()

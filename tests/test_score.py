@@ -24,8 +24,8 @@ from blend_rl.envs.drumkit.score import (
     with_count_in,
 )
 
-# CI checks out shared/ beside the repository clone: <parent>/shared/scores.
-SCORES_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "scores"
+# The example scores live in the repository (data/scores/make_example_scores.py writes them).
+SCORES_DIR = Path(__file__).resolve().parents[1] / "data" / "scores"
 KIT = ("snare", "tom")
 TPB = 480
 
@@ -33,7 +33,7 @@ TPB = 480
 @pytest.fixture(scope="module")
 def scores_dir() -> Path:
     if not SCORES_DIR.is_dir():
-        pytest.fail(f"example scores directory missing: {SCORES_DIR} (shared/ must sit beside the repo clone)")
+        pytest.fail(f"example scores directory missing: {SCORES_DIR} (run python data/scores/make_example_scores.py)")
     return SCORES_DIR
 
 

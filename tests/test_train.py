@@ -75,7 +75,10 @@ def test_later_run_loads_subpolicies_by_path(default_run, tmp_path):
     assert second_m["subpolicies"]["returns"] == first_m["subpolicies"]["returns"]
     assert list(second_m["modes"]) == ["value_corrected"]
     # same seed, same sub-policies: the composite learner repeats the first run's curve exactly
-    assert second_m["modes"]["value_corrected"] == pytest.approx(first_m["modes"]["value_corrected"], rel=1e-12)
+    first, again = first_m["modes"]["value_corrected"], second_m["modes"]["value_corrected"]
+    assert again.keys() == first.keys()
+    for key, value in first.items():  # null (never reached) must stay null; numbers agree to rounding
+        assert again[key] == (value if value is None else pytest.approx(value, rel=1e-12)), key
 
 
 def test_soft_vi_end_to_end(tmp_path):

@@ -24,7 +24,7 @@ from blend_rl.envs.drumkit.kinematics import tip_position
 from blend_rl.envs.drumkit.score import ScoreError
 
 REPO = Path(__file__).resolve().parents[1]
-SCORES = Path(__file__).resolve().parents[1].parent / "shared" / "scores"
+SCORES = Path(__file__).resolve().parents[1] / "data" / "scores"
 FAST = {"iterations": 150, "calibration_iterations": 30}
 
 

@@ -1,7 +1,7 @@
 # @package _global_
 # Robot drumming by trajectory optimisation (thesis Ch. 6): optimise the joint trajectory for a whole score on the
 # ProMP log-density reward minus the velocity/acceleration/jerk penalty, play it in MuJoCo, re-time, evaluate.
-# python train.py experiment=drum_trajopt score=../shared/scores/alternate_quarters_100bpm.mid
+# python train.py experiment=drum_trajopt score=data/scores/alternate_quarters_100bpm.mid
 # python evaluate.py run=<run folder> score=<file.mid> [video=true]
 defaults:
   - override /env: drumkit

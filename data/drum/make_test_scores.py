@@ -47,8 +47,8 @@ def main() -> None:
     # accents: eighths at 90 bpm (333 ms), accent on every beat, soft in between
     write("accents_90bpm", 90, [(i * 0.5, SNARE if i % 4 < 2 else TOM, 120 if i % 2 == 0 else 50) for i in range(24)])
     # slow and sparse, with rests: 60 bpm quarters and halves
-    write("sparse_60bpm", 60, [(b, p, v) for b, p, v in [(0, SNARE, 100), (1, TOM, 80), (3, SNARE, 110), (4, SNARE, 70),
-                                                           (6, TOM, 100), (7, SNARE, 90), (9, TOM, 120), (10, TOM, 60)]])
+    write("sparse_60bpm", 60, [(0, SNARE, 100), (1, TOM, 80), (3, SNARE, 110), (4, SNARE, 70),
+                               (6, TOM, 100), (7, SNARE, 90), (9, TOM, 120), (10, TOM, 60)])
     # fast: 140 bpm quarters and eighths (eighths 214 ms would be too close; quarters 429 ms) alternating
     write("quarters_140bpm", 140, [(i, SNARE if i % 2 == 0 else TOM, 80 + (i % 3) * 15) for i in range(20)])
 
