@@ -14,3 +14,16 @@ Modules, in the order a run uses them:
 
 Nothing here is imported by ``import blend_rl``: the tabular experiments never pay for TorchRL's import time.
 """
+
+from importlib import import_module
+
+# The public names, imported on first use (so the line above stays true).
+_PUBLIC = {"load_policy": "blend_rl.neural.checkpoint", "LoadedPolicy": "blend_rl.neural.checkpoint",
+           "make_env": "blend_rl.neural.envs"}
+__all__ = sorted(_PUBLIC)
+
+
+def __getattr__(name):
+    if name in _PUBLIC:
+        return getattr(import_module(_PUBLIC[name]), name)
+    raise AttributeError(f"module 'blend_rl.neural' has no attribute {name!r}")

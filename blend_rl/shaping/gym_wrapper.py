@@ -1,0 +1,100 @@
+"""Potential-based shaping as a plain ``gymnasium.Wrapper``: blend sub-policies without blend_rl's training loop.
+
+For a Stable-Baselines3, CleanRL or any other gymnasium user::
+
+    env = PotentialShaping.from_runs(gym.make("Pusher-v5"), ["outputs/reach", "outputs/push"], gamma=0.99)
+
+Each step's reward becomes ``r + gamma (1 - terminated) Phi(s') - Phi(s)`` with ``Phi = sum_i w_i V_i`` (minus
+``(sum_i w_i - 1) V_0`` when a zero-reward policy is given: the entropy correction of ``shaping=value_corrected``).
+These are the numbers of :class:`~blend_rl.shaping.transform.ValueShaping` in blend_rl's own loop (the same soft
+values, :func:`~blend_rl.shaping.factory.soft_value_of`): ``Phi`` is 0 at terminal states and is kept through a
+time-limit truncation, which the learner bootstraps. Potential-based shaping with a fixed ``Phi`` leaves the
+optimal policy unchanged (Ng, Harada and Russell 1999; the maximum-entropy case: the thesis *Will it Blend?
+Learning to Coexecute Subskills*, Atashak, TU Darmstadt, 2022), so the learner can use any discount, but the
+shaping terms cancel along a trajectory only at the sub-policies' ``gamma``: pass the learner's.
+
+``info`` gains ``reward_raw`` (the env's reward) and ``shaping_phi`` (``Phi(s)`` before the step).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Sequence
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from blend_rl.shaping.transform import SoftValue
+
+
+def _as_tensor(obs) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(obs), dtype=torch.float32)
+
+
+class PotentialShaping(gym.Wrapper):
+    """Shape a gymnasium env's reward with the soft values of frozen sub-policies.
+
+    Args:
+        env: the env to wrap (one env; for a vector env wrap each sub-env).
+        values: soft values of the sub-policies (:class:`~blend_rl.shaping.transform.SoftValue`).
+        gamma: the learner's discount.
+        weights: ``w_i`` per sub-policy (default 1 each).
+        zero_value: the zero-reward soft value ``V_0``; with it ``Phi`` is entropy corrected.
+        obs_fn: the observation as the sub-policies saw it in training (default: a float32 tensor of the
+            gymnasium observation, which is what blend_rl's gym envs feed their networks).
+    """
+
+    def __init__(self, env: gym.Env, values: Sequence[SoftValue], *, gamma: float,
+                 weights: Sequence[float] | None = None, zero_value: SoftValue | None = None,
+                 obs_fn: Callable[[object], torch.Tensor] = _as_tensor):
+        super().__init__(env)
+        if not values:
+            raise ValueError("PotentialShaping needs at least one sub-policy value")
+        if not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma={gamma} is outside (0, 1]")
+        self.values = list(values)
+        self.weights = [1.0] * len(self.values) if weights is None else [float(w) for w in weights]
+        if len(self.weights) != len(self.values):
+            raise ValueError(f"{len(self.weights)} weights for {len(self.values)} sub-policies")
+        self.zero_value, self.gamma, self.obs_fn = zero_value, float(gamma), obs_fn
+        self._phi = 0.0
+
+    @classmethod
+    def from_runs(cls, env: gym.Env, runs: Sequence[str | Path], *, gamma: float, zero_reward: str | Path | None = None,
+                  weights: Sequence[float] | None = None, n_samples: int = 4, device: str = "cpu",
+                  obs_fn: Callable[[object], torch.Tensor] = _as_tensor) -> PotentialShaping:
+        """Load the sub-policies from blend_rl run folders (``policy.pt``) and wrap ``env``.
+
+        ``n_samples`` is the number of fixed-noise action samples in a SAC sub-policy's soft value (so that
+        ``Phi`` is a deterministic function of the state). A folder that holds no finished policy, or one of
+        another discount than ``gamma``, is refused naming the folder.
+        """
+        from blend_rl.neural.checkpoint import load_policy
+        from blend_rl.shaping.factory import soft_value_of
+
+        values = [soft_value_of(load_policy(r, device, gamma=gamma), n_samples) for r in runs]
+        zero = None if zero_reward is None else soft_value_of(load_policy(zero_reward, device, gamma=gamma), n_samples)
+        return cls(env, values, gamma=gamma, weights=weights, zero_value=zero, obs_fn=obs_fn)
+
+    @torch.no_grad()
+    def potential(self, obs) -> float:
+        """``Phi(s) = sum_i w_i V_i(s) - (sum_i w_i - 1) V_0(s)`` (the last term only with a zero-reward value)."""
+        x = self.obs_fn(obs)
+        phi = sum(w * float(v.value(x)) for w, v in zip(self.weights, self.values))
+        if self.zero_value is not None:
+            phi -= (sum(self.weights) - 1.0) * float(self.zero_value.value(x))
+        return phi
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._phi = self.potential(obs)
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        phi_next = 0.0 if terminated else self.potential(obs)
+        shaped = float(reward) + self.gamma * phi_next - self._phi
+        info = {**info, "reward_raw": float(reward), "shaping_phi": self._phi}
+        self._phi = phi_next
+        return obs, shaped, terminated, truncated, info
