@@ -158,6 +158,7 @@ def finished_run(tmp_path_factory):
     return run_dir
 
 
+@pytest.mark.slow
 def test_corrupt_latest_checkpoint_resumes_from_the_previous_one(finished_run, tmp_path):
     run_dir = tmp_path / "run"
     shutil.copytree(finished_run, run_dir)
@@ -206,6 +207,7 @@ def test_non_finite_loss_stops_with_the_term_and_frame_and_keeps_the_last_checkp
 # -------------------------------------------------------------------------------------- processes: kill, SIGTERM
 
 
+@pytest.mark.slow
 def test_kill_9_then_resume_continues_from_the_last_checkpoint(tmp_path):
     run_dir = tmp_path / "run"
     proc = start(run_dir, "algo.frames=3000")
@@ -226,6 +228,7 @@ def test_kill_9_then_resume_continues_from_the_last_checkpoint(tmp_path):
     assert frames == sorted(frames) and frames[-1] == 3000
 
 
+@pytest.mark.slow
 def test_sigterm_writes_a_checkpoint_and_exits_0(tmp_path):
     run_dir = tmp_path / "run"
     proc = start(run_dir, "algo.frames=100000")
@@ -277,6 +280,7 @@ def final_weights(run_dir: Path) -> dict:
     return payload["state"]["loss"]
 
 
+@pytest.mark.slow
 def test_a_crash_during_pretraining_resumes_from_its_checkpoint_to_the_same_weights(tmp_path, monkeypatch):
     whole = run(make_cfg(PRETRAIN), run_dir=tmp_path / "whole")
     assert whole["demos"]["pretrain_updates"] == 60 and 0 < whole["pretrain_s"] <= whole["elapsed_s"]
@@ -302,6 +306,7 @@ def test_a_crash_during_pretraining_resumes_from_its_checkpoint_to_the_same_weig
     assert [e.step for e in events.Scalars("pretrain/bc")] == [20, 40, 60]  # the crashed session's 20, then 40, 60
 
 
+@pytest.mark.slow
 def test_sigterm_during_pretraining_checkpoints_the_updates_done(tmp_path, monkeypatch):
     interrupt_pretraining_at(monkeypatch, 30, lambda: os.kill(os.getpid(), signal.SIGTERM))
     metrics = run(make_cfg(PRETRAIN), run_dir=tmp_path)

@@ -39,6 +39,7 @@ def test_misspelt_key_is_rejected():
         make_cfg(["algo.alfa=0.1"])
 
 
+@pytest.mark.slow
 def test_unknown_group_option_lists_valid_choices():
     out = subprocess.run([sys.executable, "train.py", "algo=foo"], cwd=REPO, capture_output=True, text=True)
     assert out.returncode != 0
@@ -57,6 +58,7 @@ def test_neural_only_mode_on_taxi_names_its_tabular_equal(tmp_path):
         run(make_cfg(TINY + ["shaping=advantage"]), run_dir=tmp_path)
 
 
+@pytest.mark.slow
 def test_unknown_shaping_mode_on_the_command_line_exits_with_a_clean_message(tmp_path):
     out = subprocess.run([sys.executable, "train.py", "shaping.modes=[bogus]", f"hydra.run.dir={tmp_path}"] + TINY,
                          cwd=REPO, capture_output=True, text=True)

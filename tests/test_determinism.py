@@ -39,6 +39,7 @@ def losses_of(overrides, run_dir, monkeypatch) -> torch.Tensor:
     return torch.stack(rows)
 
 
+@pytest.mark.slow
 def test_sac_same_seed_gives_identical_losses_for_1000_updates(tmp_path, monkeypatch):
     first = losses_of(["algo.frames=1080", "seed=3"], tmp_path / "a", monkeypatch)
     second = losses_of(["algo.frames=1080", "seed=3"], tmp_path / "b", monkeypatch)

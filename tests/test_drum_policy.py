@@ -159,6 +159,7 @@ def test_shipped_planner_demos_replay_to_the_planners_performance():
         assert evaluate_performance(score, env.hits, pads=pads)["f1"] >= 0.9
 
 
+@pytest.mark.slow
 def test_planner_demos_round_trip_and_refuse_other_settings(tmp_path):
     from blend_rl.drum.config import drumkit_options
     from blend_rl.drum.planner_demos import DemoError, load_demos, make_planner_demos, save_demos
@@ -205,6 +206,7 @@ def test_planner_demo_overrides_go_to_the_env_or_the_planner():
     assert planner == ["algo.follow_velocity=false", "+algo.timing_iterations=2"]
 
 
+@pytest.mark.slow
 def test_subskill_demos_play_only_their_pad_and_keep_the_whole_score(tmp_path):
     from omegaconf import OmegaConf
 
@@ -285,6 +287,7 @@ def test_demonstrations_are_shaped_in_batched_passes(monkeypatch):
     assert not torch.equal(s["next", "reward"], p["next", "reward"])
 
 
+@pytest.mark.slow
 def test_drum_sac_logs_validation_figures_and_video(policy_run):
     metrics = json.loads((policy_run / "metrics.json").read_text())
     assert metrics["status"] == "completed" and metrics["env"] == "drumkit"
@@ -303,6 +306,7 @@ def test_drum_sac_logs_validation_figures_and_video(policy_run):
     assert len(videos) == len(metrics["evals"]) and videos[0].encoded_image_string[:3] == b"GIF"
 
 
+@pytest.mark.slow
 def test_evaluate_plays_a_policy_run(policy_run, tmp_path):
     from blend_rl.drum.media import video_has_audio
 
@@ -322,6 +326,7 @@ def test_evaluate_plays_a_policy_run(policy_run, tmp_path):
     assert json.loads((tmp_path / "best" / "eval.json").read_text())["policy_file"] == "policy_best.pt"
 
 
+@pytest.mark.slow
 def test_policy_bench_selects_on_fresh_generator_scores(policy_run, tmp_path):
     from blend_rl.drum.policy import VALIDATION_SEED, validation_scores
 
@@ -339,6 +344,7 @@ def test_policy_bench_selects_on_fresh_generator_scores(policy_run, tmp_path):
     assert not {s.notes for s in validation_scores(env, 8)} & {s.notes for s in validation_scores(env, 3, g["seed"])}
 
 
+@pytest.mark.slow
 def test_training_bench_projects_a_run_from_its_phases():
     out = cli("bench/drum_training.py", "--threads", "1", "--repeats", "1", "--updates", "5", "--frames", "20",
               "--demos", "1", "--no-eval")
@@ -372,6 +378,7 @@ def test_evaluate_refuses_unfit_policy_folders(policy_run, tmp_path):
         evaluate_run(eval_cfg([f"run={other_kit}"]))
 
 
+@pytest.mark.slow
 def test_evaluate_without_run_plays_the_shipped_policy(tmp_path):
     from blend_rl.drum.policy import shipped_policy_dir
 
@@ -389,6 +396,7 @@ def test_evaluate_without_run_plays_the_shipped_policy(tmp_path):
     assert (tmp_path / "again" / "hits.csv").read_text() == hits  # seeded start posture: the same performance
 
 
+@pytest.mark.slow
 def test_validation_figures_repeat_for_the_same_policy():
     from omegaconf import OmegaConf
 
@@ -409,6 +417,7 @@ def test_validation_figures_repeat_for_the_same_policy():
         second.close()
 
 
+@pytest.mark.slow
 def test_drum_blend_trains_subskills_then_every_mode(tmp_path):
     from blend_rl.drum.planner_demos import load_demos, save_demos
 
@@ -441,6 +450,7 @@ def test_drum_blend_trains_subskills_then_every_mode(tmp_path):
     assert "Frames to reach validation onset F1" in text and "| F1 0.9 | `value` |" in text
 
 
+@pytest.mark.slow
 def test_drum_blend_refuses_missing_subskill_demos_before_training(tmp_path):
     out = cli("train.py", "experiment=drum_blend", *TINY, "shaping.modes=[value]",
               f"algo.subpolicy_demos={tmp_path / 'none'}", f"hydra.run.dir={tmp_path / 'run'}")

@@ -288,6 +288,7 @@ def test_hits_csv_and_velocity_map(tmp_path):
     assert [(h.time_s, h.pad, h.velocity) for h in back] == [(0.5, "snare", 100), (1.25, "tom", 3)]
 
 
+@pytest.mark.slow
 def test_render_rgb_array_headless():
     code = textwrap.dedent(
         """

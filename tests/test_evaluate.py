@@ -39,6 +39,7 @@ def tiny_run(tmp_path_factory):
     return run_dir
 
 
+@pytest.mark.slow
 def test_train_writes_the_run_folder(tiny_run):
     for name in (".hydra/config.yaml", "trajectory.npz", "metrics.json", "hits.csv", "eval.json", "timeline.png"):
         assert (tiny_run / name).is_file(), name
@@ -52,6 +53,7 @@ def test_train_writes_the_run_folder(tiny_run):
     assert len(acc.Scalars("train/loss")) == metrics["iterations"]
 
 
+@pytest.mark.slow
 def test_evaluate_plays_the_stored_trajectory_and_writes_video(tiny_run, tmp_path):
     from blend_rl.drum.media import video_has_audio
 
@@ -72,6 +74,7 @@ def test_evaluate_plays_the_stored_trajectory_and_writes_video(tiny_run, tmp_pat
     assert not (tmp_path / ".hydra").exists()
 
 
+@pytest.mark.slow
 def test_evaluate_reoptimises_for_another_score(tiny_run, tmp_path):
     from blend_rl.experiments.drum_trajopt import evaluate_run
 
@@ -81,6 +84,7 @@ def test_evaluate_reoptimises_for_another_score(tiny_run, tmp_path):
     assert (tmp_path / "eval_trajectory.npz").is_file() and (tmp_path / "hits.csv").is_file()
 
 
+@pytest.mark.slow
 def test_missing_run_folder_names_path_and_command(tmp_path):
     missing = tmp_path / "no_such_run"
     out = cli("evaluate.py", f"run={missing}", "score=x.mid")
@@ -90,6 +94,7 @@ def test_missing_run_folder_names_path_and_command(tmp_path):
     assert not missing.exists()
 
 
+@pytest.mark.slow
 def test_bad_score_is_refused_cleanly(tiny_run, tmp_path):
     out = cli("evaluate.py", f"run={tiny_run}", "score=[[0.0,snare,90],[0.1,tom,90]]", f"out={tmp_path}")
     assert out.returncode == 2 and "Traceback" not in out.stderr
@@ -102,6 +107,7 @@ def test_bad_score_is_refused_cleanly(tiny_run, tmp_path):
         evaluate_run(eval_cfg([f"run={tiny_run}", f"score={garbage}", f"out={tmp_path}"]))
 
 
+@pytest.mark.slow
 def test_folders_that_are_not_trajopt_runs(tiny_run, tmp_path):
     from blend_rl.experiments.drum_trajopt import evaluate_run
 

@@ -41,6 +41,7 @@ def env_cfg(name, **extra):
     return OmegaConf.merge(make_cfg(["experiment=sac_gym", f"env={name}"]).env, extra)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["halfcheetah", "pusher"])
 def test_reward_terms_sum_to_the_reward(name):
     from blend_rl.neural.envs import make_env
@@ -64,6 +65,7 @@ def test_subreward_override_replaces_the_reward_by_its_weighted_terms():
     assert torch.allclose(td["next", "reward"], t["reward_near"] + 0.5 * t["reward_ctrl"], atol=1e-6)
 
 
+@pytest.mark.slow
 def test_bad_splits_and_term_lists_are_refused():
     from blend_rl.neural.envs import make_env
 
@@ -80,6 +82,7 @@ def test_bad_splits_and_term_lists_are_refused():
         make_env(cfg, seed=0).rollout(3)
 
 
+@pytest.mark.slow
 def test_taxi_is_one_hot_with_integer_actions_and_truncates_at_its_limit():
     from blend_rl.neural.envs import env_signature, make_env
 
@@ -103,6 +106,7 @@ def sac_run(tmp_path_factory):
     return run_dir, metrics
 
 
+@pytest.mark.slow
 def test_sac_run_folder(sac_run):
     run_dir, metrics = sac_run
     for name in (".hydra/config.yaml", "policy.pt", "metrics.json", "curves.csv"):
@@ -150,6 +154,7 @@ def test_policy_pt_rebuilds_the_trained_sac_policy(sac_run):
 
 
 
+@pytest.mark.slow
 def test_layer_norm_critics_train_save_resume_and_reload(tmp_path):
     """algo.critic_layer_norm: the Q-nets get LayerNorm; policy.pt rebuilds them (the loaded critic is the trained
     one), and a checkpoint refuses to resume without the key."""
@@ -188,6 +193,7 @@ def test_load_policy_refuses_missing_and_incompatible_folders(sac_run, tmp_path)
         load_policy(tmp_path)
 
 
+@pytest.mark.slow
 def test_soft_q_on_one_hot_taxi(tmp_path):
     from blend_rl.neural.checkpoint import load_policy
 
@@ -204,6 +210,7 @@ def test_soft_q_on_one_hot_taxi(tmp_path):
     assert policy.sample(obs, 3).shape == (3, 7)
 
 
+@pytest.mark.slow
 def test_wrong_algorithm_for_the_action_space_and_prioritized_replay_are_refused(tmp_path):
     with pytest.raises(BlendError, match="algo=sac needs a continuous action space"):
         run(make_cfg(TINY + ["env=taxi_onehot"]), run_dir=tmp_path / "a")
@@ -247,6 +254,7 @@ class DoubleOnSample(Transform):
         return tensordict
 
 
+@pytest.mark.slow
 def test_shaping_seam_applies_both_transforms_and_logs_raw_and_shaped(tmp_path, monkeypatch):
     import blend_rl.neural.envs as envs
 
@@ -274,6 +282,7 @@ def test_shaping_seam_applies_both_transforms_and_logs_raw_and_shaped(tmp_path, 
 # --------------------------------------------------------------------------------------------- several workers
 
 
+@pytest.mark.slow
 def test_multi_sync_collector(tmp_path):
     metrics = run(make_cfg(TINY + ["collector=multi_sync", "collector.frames_per_batch=20", "algo.frames=200"]),
                   run_dir=tmp_path)
@@ -282,6 +291,7 @@ def test_multi_sync_collector(tmp_path):
 
 
 
+@pytest.mark.slow
 def test_distributed_collector_nodes(tmp_path):
     """collector=distributed: two TorchRL DistributedSyncCollector nodes (local processes, gloo) feed the learner;
     the frame budget is met, also when a finished run is resumed with a larger one."""
@@ -297,6 +307,7 @@ def test_distributed_collector_nodes(tmp_path):
     with pytest.raises(BlendError, match="collector.launcher"):
         run(make_cfg(over + ["collector.launcher=slurm"]), run_dir=tmp_path / "bad2")
 
+@pytest.mark.slow
 def test_pusher_trains_on_one_sub_reward_with_one_override(tmp_path):
     metrics = run(make_cfg(TINY + ["env=pusher", "env.subreward=reach", "algo.frames=200"]), run_dir=tmp_path)
     assert metrics["env"] == "pusher" and metrics["subreward"] == "reach" and metrics["status"] == "completed"

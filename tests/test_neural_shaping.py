@@ -34,6 +34,7 @@ def subpolicies(tmp_path_factory):
 
 @pytest.mark.parametrize("mode,where", [("value", "env"), ("value_corrected", "replay"), ("log_policy", "env"),
                                        ("advantage", "replay")])
+@pytest.mark.slow
 def test_composite_learns_through_value_shaping(subpolicies, tmp_path, mode, where):
     subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
     extra = [f"shaping.zero_reward={subpolicies / 'zero'}"] if mode == "value_corrected" else []
@@ -68,6 +69,7 @@ def test_composite_learns_through_value_shaping(subpolicies, tmp_path, mode, whe
     assert json.loads((tmp_path / "metrics.json").read_text())["status"] == "completed"
 
 
+@pytest.mark.slow
 def test_loading_subpolicies_leaves_the_random_stream_alone(subpolicies, tmp_path):
     """The modes of a seed share their random numbers: a shaped learner draws the same exploration (here the
     random-action phase) as the unshaped one, so a paired comparison measures the shaping, not another draw."""
@@ -119,6 +121,7 @@ def test_fused_potential_equals_the_per_network_sum(subpolicies, mode):
     assert fused_potential([], [], 4) is None  # nothing to fuse: the per-network path is used
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["q_sum", "gpi"])
 def test_zero_shot_baselines_are_evaluated_without_training(subpolicies, tmp_path, mode):
     subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
@@ -149,6 +152,7 @@ def test_composed_policy_rules():
     assert ComposedPolicy([a, b], "gpi").act(obs).tolist() == [0, 0]  # max 1.0, first index
 
 
+@pytest.mark.slow
 def test_bad_subpolicy_folders_are_refused(subpolicies, tmp_path):
     with pytest.raises(BlendError, match="does not exist"):
         run(make_cfg(TINY + ["shaping=value", f"shaping.subpolicies=[{tmp_path / 'nope'}]"]), run_dir=tmp_path / "a")
@@ -159,6 +163,7 @@ def test_bad_subpolicy_folders_are_refused(subpolicies, tmp_path):
         run(make_cfg(TINY + ["shaping=all"]), run_dir=tmp_path / "c")
 
 
+@pytest.mark.slow
 def test_taxi_blend_neural_runs_every_mode_and_resumes(tmp_path):
     tiny = ["experiment=taxi_blend_neural", "algo.hidden=[16]", "algo.batch_size=16", "algo.frames=120",
             "algo.init_random_frames=40", "algo.eval_every=60", "algo.eval_episodes=1", "algo.log_every=40",
@@ -180,6 +185,7 @@ def test_taxi_blend_neural_runs_every_mode_and_resumes(tmp_path):
     assert (tmp_path / "modes" / "value" / "metrics.json").stat().st_mtime_ns == stamp
 
 
+@pytest.mark.slow
 def test_blend_seeds_can_share_subpolicies_and_skip_them_for_none(tmp_path):
     tiny = ["experiment=taxi_blend_neural", "algo.hidden=[16]", "algo.batch_size=16", "algo.frames=80",
             "algo.subpolicy_frames=60", "algo.init_random_frames=40", "algo.eval_every=40", "algo.eval_episodes=1",
@@ -254,6 +260,7 @@ def test_warm_start_critic_starts_at_the_summed_subcritics(subpolicies):
                                                                           act.detach()), expected.expand(2, 5))
 
 
+@pytest.mark.slow
 def test_warm_started_run_learns_and_its_policy_file_stands_alone(subpolicies, tmp_path):
     """A q_init run trains the residual only (the sub-critics stay as they were), and its policy.pt carries the
     prior: it loads, with Q = prior + residual, after the sub-policy folders are gone."""
@@ -289,6 +296,7 @@ def test_warm_started_run_learns_and_its_policy_file_stands_alone(subpolicies, t
     assert fused_potential([loaded, before[0]], [1.0, 1.0], 4) is None
 
 
+@pytest.mark.slow
 def test_warm_start_with_discrete_subpolicies_acts_on_the_summed_q(tmp_path):
     """Soft-Q (Taxi): the composite's Boltzmann policy and loss include the prior; at init its greedy action is
     argmax_a sum_i Q_i."""
@@ -364,6 +372,7 @@ def test_faded_warm_start_weight_follows_the_schedule(subpolicies):
     assert torch.equal(q, torch.zeros(2, 4))  # the residual's output layer starts at zero
 
 
+@pytest.mark.slow
 def test_faded_warm_start_run_saves_its_weight_and_drops_a_spent_prior(subpolicies, tmp_path):
     """Mid-fade, policy.pt records the prior's weight and load_policy's Q uses it; faded out, the file holds no
     prior. The weight is logged to TensorBoard."""

@@ -129,6 +129,7 @@ def test_map_walls_agree_with_the_exact_model():
 # ---------------------------------------------------------------------------------------------------- real runs
 
 
+@pytest.mark.slow
 def test_collect_and_aggregate_groups(multirun):
     runs = report.collect_runs(multirun)
     assert [(r["algo"], r["seed"]) for r in runs] == [("soft_vi", 0)] + [("tabular_soft_q", s) for s in range(3)]
@@ -144,6 +145,7 @@ def test_collect_and_aggregate_groups(multirun):
     assert q["stats"]["none"]["auc"]["mean"] == pytest.approx(np.mean(auc))
 
 
+@pytest.mark.slow
 def test_report_contents_and_stdout(written, multirun):
     path, stdout = written
     md = path.read_text()
@@ -229,6 +231,7 @@ def test_no_runs_exit_code_2(tmp_path, capsys):
         report.write_report(tmp_path)
 
 
+@pytest.mark.slow
 def test_module_cli_exit_code(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "blend_rl.report", str(tmp_path)], capture_output=True, text=True,
                           cwd=REPO, timeout=120, check=False)

@@ -34,6 +34,7 @@ def test_soft_value_and_log_policy_are_stable_at_low_temperature():
     assert soft_value(q, 0.0).item() == 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model_name", ["taxi_model", "noisy_taxi_model"])
 def test_shaping_keeps_the_optimal_soft_policy(model_name, request, thesis_split):
     model = request.getfixturevalue(model_name)

@@ -27,6 +27,7 @@ def default_run(tmp_path_factory):
     return run_dir, out
 
 
+@pytest.mark.slow
 def test_default_experiment_prints_folder_and_summary(default_run):
     run_dir, out = default_run
     assert f"run folder: {run_dir}" in out.stdout
@@ -64,6 +65,7 @@ def test_tensorboard_scalars_and_hparams(default_run):
     assert steps[0] == 0 and steps[-1] == 3000 and len(steps) == 7
 
 
+@pytest.mark.slow
 def test_later_run_loads_subpolicies_by_path(default_run, tmp_path):
     run_dir, _ = default_run
     second = tmp_path / "second"
@@ -81,6 +83,7 @@ def test_later_run_loads_subpolicies_by_path(default_run, tmp_path):
         assert again[key] == (value if value is None else pytest.approx(value, rel=1e-12)), key
 
 
+@pytest.mark.slow
 def test_soft_vi_end_to_end(tmp_path):
     train("algo=soft_vi", "algo.iterations=5", f"hydra.run.dir={tmp_path}", "progress=false")
     metrics = json.loads((tmp_path / "metrics.json").read_text())
@@ -88,6 +91,7 @@ def test_soft_vi_end_to_end(tmp_path):
     assert metrics["modes"]["value_corrected"]["steps_to_99pct"] == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("launcher", ["basic", "joblib"])
 def test_multirun_sweeps_seeds(launcher, tmp_path):
     args = ["-m", "experiment=taxi_blend", "seed=0,1", "shaping=none,value", *TINY, "progress=false",
@@ -102,6 +106,7 @@ def test_multirun_sweeps_seeds(launcher, tmp_path):
     assert seen == {(0, "none"), (1, "none"), (0, "value"), (1, "value")}
 
 
+@pytest.mark.slow
 def test_multirun_with_submitit_local(tmp_path):
     """The Slurm launcher's local twin (same submitit code path, processes on this machine)."""
     train("-m", "seed=0,1", "shaping=none", *TINY, "progress=false", "hydra/launcher=submitit_local",
@@ -109,6 +114,7 @@ def test_multirun_with_submitit_local(tmp_path):
     assert len(list(tmp_path.glob("*/metrics.json"))) == 2
 
 
+@pytest.mark.slow
 def test_slurm_launcher_config_composes():
     out = subprocess.run([sys.executable, "train.py", "hydra/launcher=slurm", "--cfg", "hydra",
                           "-p", "hydra.launcher"], cwd=REPO, capture_output=True, text=True, timeout=120)

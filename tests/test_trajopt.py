@@ -119,6 +119,7 @@ def test_scale_strokes_scales_the_excursion_and_keeps_the_contact_posture(setup)
     np.testing.assert_array_equal(scale_strokes(plan, setup, onsets, [1.0, 1.0]), plan)
 
 
+@pytest.mark.slow
 def test_follow_velocity_plays_soft_and_loud_notes(setup):
     torch.set_num_threads(1)
     # velocities between the stroke styles (calibrated at ~18 / 45 / 90): the nearest style alone is ~20 off
@@ -140,6 +141,7 @@ def test_bad_velocity_settings_are_refused():
         TrajOptSettings(velocity_tol=0)
 
 
+@pytest.mark.slow
 def test_short_inline_score_is_played_on_the_right_pads(short_run):
     settings, result = short_run
     ev = result.evaluation

@@ -191,6 +191,7 @@ def make_env():
     return GymEnv("Pendulum-v1")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["single", "serial", "parallel"])
 def test_in_env_check_specs_and_numbers(kind):
     if kind == "single":
