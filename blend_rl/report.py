@@ -20,6 +20,9 @@ Statistics:
   equals the mean.
 * CIs are 95 % percentile bootstraps (``scipy.stats.bootstrap``, 10 000 resamples, fixed seed) over seeds; with a
   handful of seeds they are too narrow, and with fewer than 2 seeds none is given.
+* A paired ratio gets a verdict (``faster`` / ``slower`` / ``no clear difference``, "CI excludes 1") only from at
+  least :data:`MIN_VERDICT_SEEDS` (5) paired seeds; with fewer, its ratio and CI are shown and the verdict says how
+  many seeds there are and that they are too few.
 * A threshold never reached within the run's ``budget`` (``null`` in ``metrics.json``) is *censored* at the budget:
   it counts as ``budget`` in means and ratios and every number it enters is marked as a bound (``≥``), never
   dropped. The IQM stays exact while the censored seeds are all among the trimmed top quarter.
@@ -53,6 +56,8 @@ CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
 IQM_TRIM = 0.25
 BOOT_SEED = 0
+#: Paired seeds a ratio needs before the report draws a verdict from it (faster / slower, "CI excludes 1").
+MIN_VERDICT_SEEDS = 5
 ZOOM_BELOW, ZOOM_ABOVE = 250.0, 10.0  # zoomed curve panel: y in [optimal - 250, optimal + 10]
 LOCATIONS = {"R": 0, "G": 1, "Y": 2, "B": 3}
 LOCATION_CELLS = ((0, 0), (0, 4), (4, 0), (4, 3))
@@ -146,9 +151,11 @@ def paired_ratio(num, den, num_budgets, den_budgets) -> dict:
     ``None`` entries are censored at their budget. With censored numerators the ratio is a lower bound
     (``kind="lower"``), with censored denominators an upper bound (``"upper"``), with both it is ``"unknown"``.
     ``verdict`` is what can honestly be concluded: ``faster`` / ``slower`` / ``no clear difference`` /
-    ``inconclusive`` / ``no CI``. ``per_seed`` counts the seeds where the mode reached the threshold strictly
-    earlier (``faster``, including seeds where only the mode reached it), later (``slower``), at the same point
-    (``tie``), or where neither reached it (``unknown``).
+    ``inconclusive`` / ``no CI``, and none of these from fewer than :data:`MIN_VERDICT_SEEDS` paired seeds:
+    then the verdict says ``too few seeds`` with their number, and ``excludes_one`` is None. ``per_seed``
+    counts the seeds where the mode reached the threshold strictly earlier (``faster``, including seeds where only
+    the mode reached it), later (``slower``), at the same point (``tie``), or where neither reached it
+    (``unknown``).
     """
     a = np.array([b if v is None else v for v, b in zip(num, num_budgets, strict=True)], dtype=float)
     b = np.array([bb if v is None else v for v, bb in zip(den, den_budgets, strict=True)], dtype=float)
@@ -160,9 +167,12 @@ def paired_ratio(num, den, num_budgets, den_budgets) -> dict:
     kind = {(False, False): "exact", (True, False): "lower", (False, True): "upper"}.get((c_num > 0, c_den > 0),
                                                                                        "unknown")
     has_ci = n >= 2 and np.isfinite(lo) and np.isfinite(hi)
-    excludes = bool(lo > 1 or hi < 1) if has_ci else None
+    excludes = bool(lo > 1 or hi < 1) if has_ci and n >= MIN_VERDICT_SEEDS else None
     if c_num == n and c_den == n:
         verdict = "no information (neither reached it in any seed)"
+    elif n < MIN_VERDICT_SEEDS:
+        verdict = (f"too few seeds for a verdict: {n} paired seed{'' if n == 1 else 's'} (at least "
+                   f"{MIN_VERDICT_SEEDS} needed){'' if has_ci else '; no CI (< 2 seeds)'}")
     elif not has_ci:
         verdict = "no CI (< 2 seeds)"
     elif kind == "exact":

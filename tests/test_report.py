@@ -103,18 +103,38 @@ def test_summarize_values_censors_never_reached():
 
 
 def test_paired_ratio_kinds_and_verdicts():
-    budget = [100] * 4
-    r = report.paired_ratio([10, 20, 10, 20], [40, 60, 50, 50], budget, budget)
-    assert r["kind"] == "exact" and r["ratio"] == pytest.approx(60 / 200)
-    assert r["excludes_one"] and r["verdict"] == "faster" and r["per_seed"]["faster"] == 4
-    r = report.paired_ratio([None, None, 90, None], [40, 60, 50, 50], budget, budget)
+    budget = [100] * 5
+    r = report.paired_ratio([10, 20, 10, 20, 15], [40, 60, 50, 50, 45], budget, budget)
+    assert r["kind"] == "exact" and r["ratio"] == pytest.approx(75 / 245)
+    assert r["excludes_one"] and r["verdict"] == "faster" and r["per_seed"]["faster"] == 5
+    r = report.paired_ratio([40, 60, 50, 50, 45], [10, 20, 10, 20, 15], budget, budget)
+    assert r["excludes_one"] and r["verdict"] == "slower"
+    r = report.paired_ratio([10, 60, 30, 50, 45], [40, 20, 50, 30, 40], budget, budget)
+    assert r["excludes_one"] is False and r["verdict"] == "no clear difference"
+    r = report.paired_ratio([None, None, 90, None, None], [40, 60, 50, 50, 45], budget, budget)
     assert r["kind"] == "lower" and r["verdict"] == "slower"  # censoring only makes the mode look faster
-    r = report.paired_ratio([10, 20, 30, 40], [None, 60, None, 50], budget, budget)
-    assert r["kind"] == "upper" and r["per_seed"] == {"faster": 4, "slower": 0, "tie": 0, "unknown": 0}
-    r = report.paired_ratio([None] * 4, [None] * 4, budget, budget)
+    r = report.paired_ratio([10, 20, 30, 40, 20], [None, 60, None, 50, 60], budget, budget)
+    assert r["kind"] == "upper" and r["verdict"] == "faster"
+    assert r["per_seed"] == {"faster": 5, "slower": 0, "tie": 0, "unknown": 0}
+    r = report.paired_ratio([None] * 5, [None] * 5, budget, budget)
     assert r["kind"] == "unknown" and r["verdict"].startswith("no information")
     r = report.paired_ratio([10], [20], [100], [100])
     assert r["ratio"] == pytest.approx(0.5) and r["excludes_one"] is None and "no CI" in r["verdict"]
+
+
+def test_no_verdict_from_fewer_than_five_paired_seeds():
+    """Four seeds that would be a clear "faster" with five: the ratio and its CI stay, the verdict does not."""
+    assert report.MIN_VERDICT_SEEDS == 5
+    budget = [100] * 4
+    r = report.paired_ratio([10, 20, 10, 20], [40, 60, 50, 50], budget, budget)
+    assert r["ratio"] == pytest.approx(60 / 200) and r["ci"][1] < 1  # the CI alone would exclude 1
+    assert r["excludes_one"] is None and r["per_seed"]["faster"] == 4
+    assert r["verdict"] == "too few seeds for a verdict: 4 paired seeds (at least 5 needed)"
+    assert "faster" not in r["verdict"] and "slower" not in r["verdict"]
+    cells = report._ratio_cells(r)
+    assert "| n/a |" in cells and cells.rstrip(" |").endswith("(at least 5 needed)")
+    r = report.paired_ratio([None, None, 90, None], [40, 60, 50, 50], budget, budget)
+    assert r["kind"] == "lower" and r["verdict"].startswith("too few seeds for a verdict: 4 paired seeds")
 
 
 def test_map_walls_agree_with_the_exact_model():

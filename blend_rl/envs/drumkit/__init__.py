@@ -1,13 +1,13 @@
 """Simulated robot drumming: WAM arm + drum kit (MuJoCo), scores, hit detection and the ``blend_rl/DrumKit-v0`` env.
 
-Importing this package registers ``blend_rl/DrumKit-v0`` with gymnasium (the env module itself, and with it
-MuJoCo, is only imported by ``gym.make`` or on first access of a re-exported name)::
+``import blend_rl`` (and so importing this package) registers ``blend_rl/DrumKit-v0`` with gymnasium (the env
+module itself, and with it MuJoCo, is only imported by ``gym.make`` or on first access of a re-exported name)::
 
     import gymnasium as gym
-    import blend_rl.envs.drumkit  # noqa: F401  (registration)
+    import blend_rl  # noqa: F401  (registration)
     env = gym.make("blend_rl/DrumKit-v0", dof=4, score=[[0.0, "snare", 100], [0.5, "tom", 90]])
 
-or, without the import, ``gym.make("blend_rl.envs.drumkit:blend_rl/DrumKit-v0")``.
+The options (reward terms and their weights, scores) are documented on :class:`~blend_rl.envs.drumkit.env.DrumKitEnv`.
 """
 
 from __future__ import annotations
@@ -15,13 +15,10 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-import gymnasium as gym
+from blend_rl.envs import DRUMKIT_ID, register_envs
 
-ENV_ID = "blend_rl/DrumKit-v0"
-
-if ENV_ID not in gym.registry:
-    # No max_episode_steps: the env truncates itself at score end + tail (score lengths vary).
-    gym.register(id=ENV_ID, entry_point="blend_rl.envs.drumkit.env:DrumKitEnv")
+ENV_ID = DRUMKIT_ID
+register_envs()  # done by ``import blend_rl`` already; kept for code that reloads this module alone
 
 _EXPORTS = {
     "DrumKitEnv": "env",

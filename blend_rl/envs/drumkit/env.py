@@ -91,7 +91,7 @@ from blend_rl.envs.drumkit.wam import (
     tip_site_id,
 )
 
-__all__ = ["DEFAULT_REWARD_WEIGHTS", "REWARD_TERMS", "DrumKitConfig", "DrumKitEnv"]
+__all__ = ["DEFAULT_REWARD_WEIGHTS", "PLAYER_CAMERA", "REWARD_TERMS", "DrumKitConfig", "DrumKitEnv", "player_camera"]
 
 REWARD_TERMS: tuple[str, ...] = ("promp", "vaj", "hit", "wrong")
 DEFAULT_REWARD_WEIGHTS: dict[str, float] = {"promp": 1.0, "vaj": 1.0, "hit": 10.0, "wrong": 10.0}
@@ -144,7 +144,7 @@ class DrumKitConfig:
     render_width: int = 480  # rgb_array width [px]
     render_height: int = 360  # rgb_array height [px]
     shadow_size: int = 256  # shadow map size (small keeps CPU/EGL rendering fast)
-    camera: str = "side"  # model camera used for rendering
+    camera: str = "player"  # "player" (free camera behind and above the arm: pads apart) or a model camera ("side")
 
 
 def _make_config(config: DrumKitConfig | Mapping[str, Any] | None, overrides: Mapping[str, Any]) -> DrumKitConfig:
@@ -189,6 +189,24 @@ def _headless_linux() -> bool:
         and not os.environ.get("DISPLAY")
         and not os.environ.get("WAYLAND_DISPLAY")
     )
+
+
+#: The free camera of ``camera="player"`` (:func:`player_camera`).
+PLAYER_CAMERA = "player"
+
+
+def player_camera(kit: KitSpec) -> mujoco.MjvCamera:
+    """A free camera behind the arm (-x) and to its left, 45 degrees above the pads, aimed between the pads and
+    the shoulder: every pad apart from the others and from the arm, the stick tip in view (480x360 frames)."""
+    pads = np.array([p.pos for p in kit.pads], dtype=np.float64)
+    centre = pads.mean(axis=0)
+    spread = float(np.ptp(pads[:, :2], axis=0).max()) if len(pads) > 1 else 0.0
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = (0.75 * centre[0], centre[1], centre[2] + 0.05)
+    cam.azimuth, cam.elevation = -45.0, -45.0
+    cam.distance = 1.65 + 0.7 * spread  # 1.9 m for the two default pads; wider kits step back
+    return cam
 
 
 def _make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
@@ -259,8 +277,40 @@ class DrumKitEnv(gym.Env):
     """Barrett WAM drumming env; see the module docstring for clocks, spaces, reward and episodes.
 
     Construct with ``DrumKitEnv(config=DrumKitConfig(...), render_mode=None, **overrides)`` or
-    ``gym.make("blend_rl/DrumKit-v0", **options)`` (after ``import blend_rl.envs.drumkit``). ``reset``
-    accepts ``options={"score": spec}`` to play ``spec`` (anything :func:`load_score` takes) this episode.
+    ``gym.make("blend_rl/DrumKit-v0", **options)`` (after ``import blend_rl``). Every option is a field of
+    :class:`DrumKitConfig` (defaults there); the ones that shape the reward and the score:
+
+    Reward terms (``info["reward_terms"]``; ``reward = sum_k reward_weights[k] * term_k``):
+
+    * ``reward_weights``: ``{"promp": 1, "vaj": 1, "hit": 10, "wrong": 10}`` by default; a term left out weighs 0.
+    * ``promp`` (Eq. 6.1, stroke-skill log-density): ``skills`` (a saved ``StrokeSkills`` path, e.g.
+      ``data/drum/skills.pt``; None: the term is 0), ``promp_outside`` (a pad outside its stroke windows),
+      ``promp_floor`` (clip each pad's log-density from below), ``promp_grid`` (phase grid of the tabulation).
+    * ``vaj`` (Eq. 6.2, smoothness): ``vaj_alpha`` (divisor), ``vaj_source`` (``"target"``: the commanded joint
+      targets, ``"qpos"``: the measured joints).
+    * ``hit``: ``hit_tolerance_s`` (a hit this close to a note's onset can be credited to it), ``hit_sigma_s``
+      (timing width of ``exp(-(dt / hit_sigma_s)^2)``), ``velocity_sigma`` (None, or also reward the MIDI velocity).
+    * ``wrong`` (<= 0): ``wrong_pad_penalty`` (a hit on another pad while a note is open), ``extra_hit_penalty``
+      (any other uncredited hit), ``miss_penalty`` (a note whose window passed without a credited hit).
+    * hit detection: ``refractory_s`` (contact-free time before a new onset), ``speed_range`` (impact speeds
+      mapped to velocity 1 and 127).
+
+    Scores:
+
+    * ``score``: a fixed score for every episode (a ``Score``, an inline ``[[time_s, pad, velocity], ...]`` list,
+      or a ``.mid`` / ``.json`` path), or None: a fresh random score at every reset, drawn with ``random_duration_s``,
+      ``random_bpm_range``, ``random_velocity_range``, ``random_grid`` (subdivisions per beat),
+      ``random_off_grid_prob``, ``random_sustain_prob`` and ``random_pads`` (None: every kit pad).
+    * ``reset(options={"score": spec})`` plays ``spec`` (anything :func:`load_score` takes) for that episode.
+    * reading scores: ``note_map`` (MIDI note -> pad), ``drop_unknown`` (drop notes on pads the kit lacks instead
+      of refusing the score), ``min_gap_s`` (the closest two onsets may be; also the random generator's).
+    * the kit and timing: ``kit`` / ``dof`` (pads and arm), ``control_hz``, ``count_in_s``, ``tail_s``,
+      ``n_upcoming`` and ``horizon_s`` (the notes the observation shows).
+
+    Rendering (``render_mode="rgb_array"``): ``render_width`` x ``render_height`` frames from ``camera``
+    (``"player"``: a free camera behind the arm and above it that shows every pad apart; ``"side"``: the model's
+    camera from the robot's right, where pads in a row hide each other), ``shadow_size`` (the shadow map, kept low:
+    headless EGL renders on the CPU).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
@@ -322,6 +372,12 @@ class DrumKitEnv(gym.Env):
         self.model.vis.quality.shadowsize = int(cfg.shadow_size)
         self.model.vis.global_.offwidth = max(int(self.model.vis.global_.offwidth), int(cfg.render_width))
         self.model.vis.global_.offheight = max(int(self.model.vis.global_.offheight), int(cfg.render_height))
+        # The directional light's shadow map covers shadowclip x the model extent: a tighter frustum spends the
+        # (small) map on the kit, which takes the speckles (shadow acne) off the floor.
+        self.model.vis.map.shadowclip = 0.3
+        cameras = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self.model.ncam)]
+        if cfg.camera != PLAYER_CAMERA and cfg.camera not in cameras:
+            raise ValueError(f"camera must be {PLAYER_CAMERA!r} or a model camera {cameras}, got {cfg.camera!r}")
         self.data = mujoco.MjData(self.model)
         self._tip_site = tip_site_id(self.model)
         self._tip_geom = tip_geom_id(self.model)
@@ -344,6 +400,7 @@ class DrumKitEnv(gym.Env):
             lo, hi = np.maximum(self._ready - half, self._q_lo), np.minimum(self._ready + half, self._q_hi)
         self._abs_center, self._abs_half = (lo + hi) / 2.0, (hi - lo) / 2.0
         self._renderer: mujoco.Renderer | None = None
+        self._player: mujoco.MjvCamera | None = None
 
         # --- skills (promp term) ---
         self.skills = self._load_skills(cfg.skills)
@@ -783,7 +840,12 @@ class DrumKitEnv(gym.Env):
         if self._renderer is None:
             cfg = self.config
             self._renderer = _make_renderer(self.model, int(cfg.render_height), int(cfg.render_width))
-        self._renderer.update_scene(self.data, camera=self.config.camera)
+        camera = self.config.camera
+        if camera == PLAYER_CAMERA:
+            if self._player is None:
+                self._player = player_camera(self.kit)
+            camera = self._player
+        self._renderer.update_scene(self.data, camera=camera)
         return self._renderer.render()
 
     def close(self) -> None:
