@@ -5,7 +5,7 @@
 
 Plays every score of ``data/drum/test_scores/`` (off-grid timing, one-drum runs, alternating triplets, accents,
 slow and fast tempi; written by ``data/drum/make_test_scores.py``, never seen in training or validation) and the
-example scores in ``../shared/scores/`` with the policy (default: the shipped one, ``data/drum/policy``) and with
+example scores in ``data/scores/`` with the policy (default: the shipped one, ``data/drum/policy``) and with
 the trajectory optimiser of ``experiment=drum_trajopt`` at the policy's control rate. Prints per score onset F1,
 mean |timing error|, velocity error and seconds, then the means and the ratios policy/planner. The policy reads
 the score as it plays (one forward pass per 20 ms step); the planner optimises each score for ~15 s first.
@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     policy = load_policy(run, filename=file)
     env = make_drum_env(options)
     files = sorted((REPO / "data" / "drum" / "test_scores").glob("*.mid"))
-    files += sorted((REPO.parent / "shared" / "scores").glob("*.mid"))
+    files += sorted((REPO / "data" / "scores").glob("*.mid"))  # the README's example scores
     planner = None
     if not args.no_planner:
         from hydra import compose, initialize_config_dir

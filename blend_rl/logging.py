@@ -100,15 +100,14 @@ class Logger:
         for tag, value in values.items():
             self.scalar(tag, value, step)
 
-    def video(self, tag: str, frames, step: int, fps: int = 25) -> None:
-        """A ``(T, H, W, 3)`` uint8 clip as a TensorBoard video (IMAGES tab; needs ``moviepy<2``, a dependency)."""
+    def video(self, tag: str, frames, step: int, fps: float = 25) -> None:
+        """A ``(T, H, W, 3)`` uint8 clip as a TensorBoard video (IMAGES tab): an animated GIF whose frames last
+        ``1 / fps`` s, so it plays at the rate it was rendered at (:func:`blend_rl.video.gif_summary`)."""
         if self._tb is None:
             return
-        import numpy as np
-        import torch
+        from blend_rl.video import gif_summary
 
-        clip = torch.from_numpy(np.ascontiguousarray(np.asarray(frames, dtype=np.uint8).transpose(0, 3, 1, 2)))
-        self._tb.add_video(tag, clip[None], step, fps=int(fps))
+        self._tb._get_file_writer().add_summary(gif_summary(tag, frames, fps), step)
 
     def hparams(self, cfg: DictConfig | Mapping, metrics: Mapping[str, float]) -> None:
         """Log the flattened config with summary metrics (TensorBoard's HPARAMS tab), in this run's own event file."""

@@ -380,12 +380,12 @@ def test_evaluate_without_run_plays_the_shipped_policy(tmp_path):
     assert (shipped / "policy.pt").stat().st_size < 5_000_000  # small enough to live in the repository
     out = cli("evaluate.py", "score=[[0.0,snare,90],[0.6,tom,70],[1.2,snare,110]]", "progress=false", cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-3000:]
-    ev = json.loads((tmp_path / "outputs" / "evaluate" / "inline" / "eval.json").read_text())
+    ev = json.loads((tmp_path / "outputs" / "evaluate" / "inline_0" / "eval.json").read_text())
     assert ev["source"] == "policy" and Path(ev["run"]).resolve() == shipped.resolve() and ev["n_notes"] == 3
     again = cli("evaluate.py", "score=[[0.0,snare,90],[0.6,tom,70],[1.2,snare,110]]", "progress=false", "out=again",
                 cwd=tmp_path)
     assert again.returncode == 0, again.stderr[-3000:]
-    hits = (tmp_path / "outputs" / "evaluate" / "inline" / "hits.csv").read_text()
+    hits = (tmp_path / "outputs" / "evaluate" / "inline_0" / "hits.csv").read_text()
     assert (tmp_path / "again" / "hits.csv").read_text() == hits  # seeded start posture: the same performance
 
 

@@ -113,9 +113,14 @@ class EvaluateConfig:
     run: Optional[str] = None
     policy: str = "final"
     score: Any = None
+    drop_unknown: Optional[bool] = None
+    episodes: int = 10
     out: Optional[str] = None
     video: bool = False
     video_fps: int = 25
+    video_width: int = 480
+    video_height: int = 360
+    camera: str = "player"
     audio_rate: int = 22050
     window_s: float = 0.05
     seed: int = 0

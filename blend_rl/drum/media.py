@@ -6,8 +6,9 @@
 * :func:`synthesize_hits`: one sound per pad, loudness from the hit velocity -- a snare is a filtered noise
   burst with a short 180 Hz body, a tom a decaying sine with a small pitch drop (its pitch rises with the pad's
   position in the kit order), other pads a short click; amplitude ``(velocity / 127) ** 1.5``.
-* :func:`write_video`: frames (RGB ``uint8``) + a mono track muxed by imageio-ffmpeg's bundled ffmpeg
-  (H.264 + AAC); :func:`video_has_audio` checks a file for an audio stream with the same binary.
+* :func:`write_video` (from :mod:`blend_rl.video`, re-exported): frames (RGB ``uint8``) + a mono track muxed by
+  imageio-ffmpeg's bundled ffmpeg (H.264 + AAC), written atomically; :func:`video_has_audio` checks a file for an
+  audio stream with the same binary.
 
 Frames come from MuJoCo's offscreen renderer (headless: ``MUJOCO_GL=egl``; the env falls back to EGL itself
 when nothing is set and there is no display), see :func:`blend_rl.experiments.drum_trajopt.record_video`.
@@ -16,20 +17,17 @@ when nothing is set and there is no display), see :func:`blend_rl.experiments.dr
 from __future__ import annotations
 
 import os
-import re
-import subprocess
-import tempfile
-import wave
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from blend_rl.envs.drumkit.hits import Hit
 from blend_rl.envs.drumkit.score import Score
+from blend_rl.video import ffmpeg_exe, video_has_audio, write_video, write_wav
 
-__all__ = ["ffmpeg_exe", "plot_timeline", "synthesize_hits", "video_has_audio", "write_video", "write_wav"]
+__all__ = ["FrameGrabber", "ffmpeg_exe", "plot_timeline", "synthesize_hits", "video_has_audio", "write_video",
+           "write_wav"]
 
 
 def plot_timeline(
@@ -141,57 +139,3 @@ def synthesize_hits(
         end = min(n, start + sound.size)
         out[start:end] += gain * sound[: end - start]
     return np.tanh(out).astype(np.float32)  # soft limiter: loud overlaps saturate instead of wrapping
-
-
-def write_wav(path: str | os.PathLike[str], audio: np.ndarray, rate: int) -> None:
-    """16-bit mono WAV."""
-    pcm = (np.clip(audio, -1.0, 1.0) * 32767).astype("<i2")
-    with wave.open(str(path), "wb") as w:
-        w.setnchannels(1)
-        w.setsampwidth(2)
-        w.setframerate(int(rate))
-        w.writeframes(pcm.tobytes())
-
-
-def ffmpeg_exe() -> str:
-    """imageio-ffmpeg's bundled ffmpeg binary (clear error if the package is missing)."""
-    try:
-        import imageio_ffmpeg
-    except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise RuntimeError("video=true needs imageio-ffmpeg: python -m pip install imageio-ffmpeg") from exc
-    return imageio_ffmpeg.get_ffmpeg_exe()
-
-
-def write_video(
-    path: str | os.PathLike[str],
-    frames: Sequence[np.ndarray],
-    fps: int,
-    audio: np.ndarray | None = None,
-    rate: int = 22050,
-) -> None:
-    """Write RGB frames (H, W, 3 ``uint8``) as H.264 MP4, muxed with ``audio`` (mono float) as AAC."""
-    import imageio_ffmpeg
-
-    if not frames:
-        raise ValueError("no frames to write")
-    h, w = frames[0].shape[:2]
-    with tempfile.TemporaryDirectory() as tmp:
-        audio_path = None
-        if audio is not None:
-            audio_path = str(Path(tmp) / "audio.wav")
-            write_wav(audio_path, audio, rate)
-        writer = imageio_ffmpeg.write_frames(
-            str(path), (w, h), fps=fps, codec="libx264", pix_fmt_out="yuv420p", quality=6,
-            macro_block_size=2, audio_path=audio_path, audio_codec="aac" if audio_path else None,
-            ffmpeg_log_level="error", output_params=["-shortest"] if audio_path else None,
-        )  # fmt: skip
-        writer.send(None)
-        for frame in frames:
-            writer.send(np.ascontiguousarray(frame[..., :3], dtype=np.uint8))
-        writer.close()
-
-
-def video_has_audio(path: str | os.PathLike[str]) -> bool:
-    """Whether ``ffmpeg -i path`` lists an audio stream."""
-    out = subprocess.run([ffmpeg_exe(), "-hide_banner", "-i", str(path)], capture_output=True, text=True)
-    return re.search(r"Stream #\S+.*Audio:", out.stderr) is not None

@@ -26,8 +26,9 @@ from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance
 from blend_rl.drum.trajopt import Performance, play_episode, resolve_path
 from blend_rl.envs.drumkit.score import Score
 
-__all__ = ["DRUM_FIGURES", "VALIDATION_SEED", "DrumEvaluator", "evaluate_policy_run", "make_drum_env",
-           "play_policy", "record_policy_video", "shipped_policy_dir", "validation_scores"]
+__all__ = ["DRUM_FIGURES", "VALIDATION_SEED", "DrumEvaluator", "check_out", "evaluate_folder", "evaluate_policy_run",
+           "folder_name", "make_drum_env", "play_policy", "record_policy_video", "shipped_policy_dir",
+           "validation_scores", "video_options"]
 
 #: Seed of the validation-score generator (training scores come from the env's own, run-seeded stream).
 VALIDATION_SEED = 20_261_213
@@ -171,18 +172,52 @@ def record_policy_video(path: Path, env, policy: Any, score: Score, *, fps: int 
     return perf
 
 
-def _folder_name(name: str) -> str:
+def folder_name(name: str) -> str:
+    """A score (or env) name as a folder name: letters, digits, ``-_.``; the file extension dropped."""
     keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in Path(name).stem)
     return keep.strip("._") or "score"
+
+
+def check_out(cfg: Any, run_dir: Path) -> None:
+    """Refuse ``out`` = the run folder, whose training-time evaluation files would be overwritten."""
+    from blend_rl.run import BlendError
+
+    if cfg.out is not None and Path(cfg.out).resolve() == run_dir.resolve():
+        raise BlendError(f"out={cfg.out} is the run folder itself: its training-time eval.json, hits.csv and "
+                         f"timeline.png would be overwritten; leave out= unset (the evaluation then goes to "
+                         f"{run_dir / 'evaluate'}/...) or choose another folder")
+
+
+def evaluate_folder(cfg: Any, run_dir: Path, label: str, *, default: bool = False) -> Path:
+    """Where an evaluation writes: ``out``, else ``<run>/evaluate/<label>_<seed>[_best]/`` (``outputs/evaluate/...``
+    for the shipped policy); refuses ``out`` = the run folder, whose training-time files would be overwritten."""
+    check_out(cfg, run_dir)
+    if cfg.out is not None:
+        return Path(cfg.out)
+    name = f"{folder_name(label)}_{int(cfg.seed)}" + ("_best" if str(cfg.policy) == "best" else "")
+    return (Path("outputs") / "evaluate" if default else run_dir / "evaluate") / name
+
+
+def video_options(cfg: Any, env_options: dict[str, Any]) -> dict[str, Any]:
+    """``env_options`` with evaluate's ``drop_unknown`` (when set) and its video keys (camera, frame size): how a
+    performance is filmed is evaluate's choice, not the run's (its training config may predate the player camera)."""
+    opts = dict(env_options)
+    if cfg.get("drop_unknown") is not None:
+        opts["drop_unknown"] = bool(cfg.drop_unknown)
+    opts.update(camera=str(cfg.camera), render_width=int(cfg.video_width), render_height=int(cfg.video_height))
+    return opts
 
 
 def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: bool,
                         say: Callable[[str], None]) -> dict:
     """``python evaluate.py [run=<policy run>] score=<file.mid>``: one performance by a learned drumming policy.
 
-    Writes ``hits.csv``, ``eval.json``, ``timeline.png`` (and ``performance.mp4`` with ``video=true``) into
-    ``out``: by default the run folder, or ``outputs/evaluate/<score>`` for the shipped default policy (the
-    repository's copy stays untouched). Without ``score`` the first validation score is played.
+    Writes ``hits.csv``, ``eval.json``, ``timeline.png`` (and ``performance.mp4`` with ``video=true``) into the
+    evaluation's own folder: ``out``, else ``<run>/evaluate/<score>_<seed>/`` (``_best`` added for
+    ``policy=best``), or ``outputs/evaluate/<score>_<seed>/`` for the shipped default policy (the repository's
+    copy stays untouched); the run's training-time files are never overwritten. Without ``score`` the first
+    validation score is played. ``drop_unknown`` (when set) overrides the run's own ``env.drop_unknown``; the
+    video is filmed with evaluate's ``camera``, ``video_width`` x ``video_height``.
     """
     import time
 
@@ -194,17 +229,16 @@ def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: boo
     from blend_rl.run import BlendError
 
     t_start = time.perf_counter()
+    check_out(cfg, run_dir)
     try:
-        env = make_drum_env(drumkit_options(train_cfg.env), render=bool(cfg.video))
+        env = make_drum_env(video_options(cfg, drumkit_options(train_cfg.env)), render=bool(cfg.video))
     except (ValueError, TypeError, OSError) as exc:
         raise BlendError(f"cannot build the drum kit of {run_dir}/.hydra/config.yaml: {exc}") from exc
     try:
         try:
             from blend_rl.neural.checkpoint import BEST_POLICY_FILE, POLICY_FILE
 
-            which = str(cfg.get("policy", "final"))
-            if which not in ("final", "best"):
-                raise BlendError(f"policy={which!r}: choose final (policy.pt) or best (policy_best.pt)")
+            which = str(cfg.get("policy", "final"))  # checked by check_evaluate_config
             policy_file = BEST_POLICY_FILE if which == "best" else POLICY_FILE
             policy = load_policy(run_dir, cfg.get("device", "cpu"), filename=policy_file)
         except PolicyError as exc:
@@ -234,8 +268,7 @@ def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: boo
         if score.duration_s > float(c.random_duration_s) + 1e-9:
             say(f"note: {score.name!r} lasts {score.duration_s:.1f} s, longer than the {c.random_duration_s:g} s "
                 "training scores (the policy only sees the next notes, so length alone is not a problem)")
-        out_dir = Path(cfg.out) if cfg.out is not None else (
-            Path("outputs") / "evaluate" / _folder_name(score.name) if default else run_dir)
+        out_dir = evaluate_folder(cfg, run_dir, score.name, default=default)
         out_dir.mkdir(parents=True, exist_ok=True)
         files = ["hits.csv", "eval.json", "timeline.png"]
         say(f"playing {score.name!r} ({len(score.notes)} notes, {score.duration_s:.2f} s) with the policy of "

@@ -15,12 +15,15 @@
        <run>/metrics.json          summary: evaluation figures, rounds, calibration, styles, elapsed time
        <run>/hits.csv, eval.json, timeline.png   the evaluation files of the training score (as evaluate.py)
 
-``python evaluate.py run=<run> score=<file.mid> [video=true] [out=<dir>]`` runs :func:`evaluate_run`: it plays
-the run's stored trajectory when ``score`` is the score it was made for (or is left out), and otherwise
-re-optimises a trajectory for the new score with the run's own settings (``env`` and ``algo`` of its
-``.hydra/config.yaml``) and saves it as ``eval_trajectory.npz`` next to the other files. It writes
-``hits.csv``, ``eval.json``, ``timeline.png`` and, with ``video=true``, ``performance.mp4`` (rendered frames +
-synthesized drum audio) into ``out`` (default: the run folder).
+``python evaluate.py run=<run> score=<file.mid> [video=true] [out=<dir>]`` runs :func:`evaluate_run`: it checks
+evaluate's own keys first (:func:`check_evaluate_config`: one line, before anything is played), then plays the
+run's stored trajectory when ``score`` is the score it was made for (or is left out), and otherwise re-optimises a
+trajectory for the new score with the run's own settings (``env`` and ``algo`` of its ``.hydra/config.yaml``) and
+saves it as ``eval_trajectory.npz`` next to the other files. It writes ``hits.csv``, ``eval.json``,
+``timeline.png`` and, with ``video=true``, ``performance.mp4`` (rendered frames + synthesized drum audio) into the
+evaluation's own folder ``<run>/evaluate/<score>_<seed>/`` (or ``out``), never into the run folder itself: the
+training-time files stay as they were. A drumming policy run goes to :func:`blend_rl.drum.policy.evaluate_policy_run`,
+any other neural run (Pusher, HalfCheetah, Taxi one-hot) to :func:`blend_rl.neural.evaluate.evaluate_gym_run`.
 """
 
 from __future__ import annotations
@@ -57,17 +60,18 @@ from blend_rl.run import BlendError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["evaluate_run", "record_video", "run_drum_trajopt", "summary_table", "write_evaluation"]
+__all__ = ["check_evaluate_config", "evaluate_run", "record_video", "run_drum_trajopt",
+           "summary_table", "write_evaluation"]
 
 #: Headline figures of eval.json logged as eval/<key> scalars and kept in metrics.json.
 HEADLINE = ("f1", "precision", "recall", "timing_mean_abs_ms", "timing_median_abs_ms", "timing_p95_abs_ms",
             "timing_max_abs_ms", "timing_signed_mean_ms", "velocity_error", "wrong_pad", "extra", "missed")  # fmt: skip
 
 
-def _progress(enabled: bool):
+def _progress(enabled: bool, tag: str = "drum"):
     def say(msg: str) -> None:
         if enabled:
-            print(f"[drum] {msg}", file=sys.stderr, flush=True)
+            print(f"[{tag}] {msg}", file=sys.stderr, flush=True)
 
     return say
 
@@ -200,11 +204,34 @@ def _same_score(a: Score, b: Score) -> bool:
 POLICY_HINT = "python train.py experiment=drum_sac"
 
 
+GYM_HINT = "python train.py experiment=sac_gym env=pusher"
+
+
+def check_evaluate_config(cfg: DictConfig) -> None:
+    """Evaluate's own keys, checked before anything is loaded or played: a BlendError naming the key and the fix."""
+    def bad(key: str, rule: str) -> BlendError:
+        return BlendError(f"{key}={cfg.get(key)!r}: must be {rule}")
+
+    window = float(cfg.window_s)
+    if not (math.isfinite(window) and window > 0):
+        raise bad("window_s", "a positive number of seconds (the +- onset matching window, e.g. window_s=0.05)")
+    for key, low in (("episodes", 1), ("video_fps", 1), ("audio_rate", 8000), ("threads", 1)):
+        if int(cfg[key]) < low:
+            raise bad(key, f"an integer >= {low}")
+    for key in ("video_width", "video_height"):
+        if int(cfg[key]) < 16 or int(cfg[key]) % 2:
+            raise bad(key, "an even number of pixels >= 16 (H.264 needs even frame sizes)")
+    if int(cfg.seed) < 0:
+        raise bad("seed", "an integer >= 0 (gymnasium and numpy seeds are non-negative)")
+    if str(cfg.policy) not in ("final", "best"):
+        raise bad("policy", "final (policy.pt) or best (policy_best.pt)")
+
+
 def _run_config(run_dir: Path) -> DictConfig:
-    """The training config of a drumming run folder (trajectory or policy), or a BlendError naming the fix."""
+    """The training config of a run folder evaluate.py can play (drumming or neural), or a BlendError naming the fix."""
     if not run_dir.is_dir():
-        raise BlendError(f"run folder {run_dir} does not exist; make one with `{TRAIN_HINT}` (a trajectory) or "
-                         f"`{POLICY_HINT}` (a learned policy)")
+        raise BlendError(f"run folder {run_dir} does not exist; make one with `{TRAIN_HINT}` (a trajectory), "
+                         f"`{POLICY_HINT}` (a learned drumming policy) or `{GYM_HINT}` (a gymnasium policy)")
     config_path = run_dir / ".hydra" / "config.yaml"
     if not config_path.is_file():
         raise BlendError(f"{run_dir} is not a run folder (it has no .hydra/config.yaml); make one with `{TRAIN_HINT}`")
@@ -213,20 +240,26 @@ def _run_config(run_dir: Path) -> DictConfig:
     except Exception as exc:
         raise BlendError(f"cannot read {config_path} ({exc}); make a new run with `{TRAIN_HINT}`") from exc
     name = cfg.get("experiment_name") if isinstance(cfg, DictConfig) else None
-    kind = cfg.get("env", {}).get("kind") if isinstance(cfg, DictConfig) else None
-    if name == "neural_blend" and kind == "drumkit":
-        raise BlendError(f"{run_dir} is a drum_blend run holding several policies; pick one, e.g. "
+    env = cfg.get("env") if isinstance(cfg, DictConfig) else None
+    kind = env.get("kind") if isinstance(env, DictConfig) else None
+    if name == "neural_blend":
+        what = "drum_blend" if kind == "drumkit" else "blend"
+        raise BlendError(f"{run_dir} is a {what} run holding several policies; pick one, e.g. "
                          f"run={run_dir / 'modes' / 'value'} (or any folder under {run_dir / 'modes'} and "
                          f"{run_dir / 'subpolicies'})")
-    if name == "drum_trajopt" or (name == "neural" and kind == "drumkit"):
+    if name == "drum_trajopt" or (name == "neural" and kind in ("drumkit", "gym", "taxi_onehot")):
         return cfg
-    raise BlendError(f"{run_dir} is a {name!r} run on env {kind!r}, not a drumming run; make one with `{TRAIN_HINT}` "
-                     f"(a trajectory) or `{POLICY_HINT}` (a learned policy)")
+    raise BlendError(f"{run_dir} is a {name!r} run on env {kind!r}, which evaluate.py does not play (tabular runs "
+                     f"report their exact evaluation in metrics.json); it plays runs of `{TRAIN_HINT}` (a "
+                     f"trajectory), `{POLICY_HINT}` (a drumming policy) and `{GYM_HINT}` (a gymnasium policy)")
 
 
 def evaluate_run(cfg: DictConfig) -> dict:
-    """``python evaluate.py``: play a score with a run's trajectory and write the evaluation files."""
+    """``python evaluate.py``: play a run's trajectory or policy; the evaluation files go into their own folder."""
+    check_evaluate_config(cfg)
     import torch
+
+    from blend_rl.drum.policy import check_out, evaluate_folder, video_options
 
     torch.set_num_threads(max(1, int(cfg.threads)))
     say = _progress(bool(cfg.progress))
@@ -238,18 +271,23 @@ def evaluate_run(cfg: DictConfig) -> dict:
     else:
         run_dir = Path(cfg.run)
     train_cfg = _run_config(run_dir)
+    if train_cfg.experiment_name == "neural" and train_cfg.env.kind != "drumkit":
+        from blend_rl.neural.evaluate import evaluate_gym_run
+
+        check_out(cfg, run_dir)
+        return evaluate_gym_run(cfg, run_dir, train_cfg, say=_progress(bool(cfg.progress), "evaluate"))
     if train_cfg.experiment_name == "neural":
         from blend_rl.drum.policy import evaluate_policy_run
 
         return evaluate_policy_run(cfg, run_dir, train_cfg, default=cfg.run is None, say=say)
-    out_dir = Path(cfg.out) if cfg.out is not None else run_dir
+    check_out(cfg, run_dir)
     try:
         stored = load_trajectory(run_dir / "trajectory.npz")
     except TrajectoryError as exc:
         raise BlendError(str(exc)) from exc
     t_start = time.perf_counter()
     try:
-        setup = DrumSetup(drumkit_options(train_cfg.env), render=bool(cfg.video))
+        setup = DrumSetup(video_options(cfg, drumkit_options(train_cfg.env)), render=bool(cfg.video))
     except ValueError as exc:
         raise BlendError(str(exc)) from exc
     try:
@@ -263,6 +301,7 @@ def evaluate_run(cfg: DictConfig) -> dict:
             score = stored.score if cfg.score is None else _load_score(setup, cfg.score)
         except ValueError as exc:
             raise BlendError(str(exc)) from exc
+        out_dir = evaluate_folder(cfg, run_dir, score.name)
         out_dir.mkdir(parents=True, exist_ok=True)
         if _same_score(score, stored.score):
             targets, source, trajectory = stored.targets, "stored trajectory", str(stored.path)

@@ -422,6 +422,8 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
     def log_interval() -> None:
         now = time.perf_counter()
         for key, value in stats.pop().items():
+            if key == "alpha":  # the loss reports it per update; logged once below, the value at this frame
+                continue
             logger.scalar(f"shaping/{key[len('shaping_'):]}_mean" if key.startswith("shaping_") else f"train/{key}",
                           value, state.frames)
         logger.scalar("train/alpha", algo.alpha(), state.frames)
