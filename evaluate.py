@@ -1,10 +1,12 @@
-"""Evaluate: ``python evaluate.py [run=<run folder>] score=<file.mid> [video=true] [out=<dir>]`` (Hydra).
+"""Evaluate: ``python evaluate.py [run=<run folder>] [score=<file.mid>] [episodes=N] [video=true] [out=<dir>]`` (Hydra).
 
 Plays a score with a drumming run: a ``drum_trajopt`` run (its stored trajectory for the score it was made for,
 else one re-optimised with the run's settings) or a learned policy (``experiment=drum_sac``; without ``run=`` the
-policy shipped in ``data/drum/policy``), and writes ``hits.csv``, ``eval.json``, ``timeline.png`` and with
-``video=true`` ``performance.mp4`` into the run folder (or ``out``). A thin entry point: everything happens in
-:func:`blend_rl.experiments.drum_trajopt.evaluate_run` and :func:`blend_rl.drum.policy.evaluate_policy_run`.
+policy shipped in ``data/drum/policy``), writing ``hits.csv``, ``eval.json``, ``timeline.png`` and with
+``video=true`` ``performance.mp4``; or plays ``episodes`` of any other neural run's policy (Pusher, HalfCheetah,
+Taxi one-hot: ``eval.json`` with the mean return, its std and 95 % CI, and the mp4). The files go into the
+evaluation's own folder ``<run>/evaluate/<score|env>_<seed>/`` (or ``out``), never over the run's own files. A
+thin entry point: everything happens in :func:`blend_rl.experiments.drum_trajopt.evaluate_run`.
 """
 
 import os
