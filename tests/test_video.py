@@ -80,3 +80,35 @@ def test_train_alpha_is_logged_once_per_logging_step(tmp_path):
     steps = Counter(e.step for e in acc.Scalars("train/alpha"))
     assert steps and max(steps.values()) == 1, steps  # the loss's own "alpha" output is not logged beside it
     assert sorted(steps) == sorted(Counter(e.step for e in acc.Scalars("train/buffer_size")))
+
+
+def test_player_camera_shows_both_pads_apart_at_480x360():
+    """Segmentation render of the default kit from camera="player": each pad's top is seen, well apart from the other
+    (from the model's "side" camera the pads, one behind the other, overlap)."""
+    import mujoco
+
+    from blend_rl.envs.drumkit.env import DrumKitEnv, player_camera
+
+    def pad_pixels(camera):
+        env = DrumKitEnv(render_mode="rgb_array", score=[[0.0, "snare", 90], [0.6, "tom", 90]])
+        env.reset(seed=0)
+        assert env.render().shape == (360, 480, 3)  # the default frame size
+        r = mujoco.Renderer(env.model, 360, 480)
+        r.enable_segmentation_rendering()
+        r.update_scene(env.data, camera=player_camera(env.kit) if camera == "player" else camera)
+        seg = r.render()[..., 0]
+        ids = {p: mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, f"pad_{p}") for p in env.pad_names}
+        r.close()
+        env.close()
+        return {p: np.argwhere(seg == i) for p, i in ids.items()}
+
+    def side_counts(px):
+        return {p: len(v) for p, v in px.items()}
+
+    player = pad_pixels("player")
+    assert all(len(px) > 600 for px in player.values()), {p: len(px) for p, px in player.items()}
+    (a, b) = (px.mean(axis=0) for px in player.values())
+    radii = [np.sqrt(len(px) / np.pi) for px in player.values()]  # each pad's top seen as a disc of that radius
+    assert np.linalg.norm(a - b) > 1.5 * sum(radii), (np.linalg.norm(a - b), radii)  # apart, with a gap between
+    side = pad_pixels("side")
+    assert min(len(px) for px in side.values()) < 0.5 * min(len(px) for px in player.values()), side_counts(side)
