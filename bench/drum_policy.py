@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     policy = load_policy(run, filename=file)
     env = make_drum_env(options)
     files = sorted((REPO / "data" / "drum" / "test_scores").glob("*.mid"))
-    files += sorted((REPO / "data" / "scores").glob("*.mid"))
+    files += sorted((REPO / "data" / "scores").glob("*.mid"))  # the README's example scores
     planner = None
     if not args.no_planner:
         from hydra import compose, initialize_config_dir
