@@ -8,7 +8,6 @@ policy shipped in ``data/drum/policy``), and writes ``hits.csv``, ``eval.json``,
 """
 
 import os
-import sys
 
 # Headless rendering: MuJoCo picks its GL backend on first import, so choose EGL before anything imports it.
 if not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
@@ -17,22 +16,21 @@ if not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY") and not os.
 import hydra  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
+from blend_rl.cli import entry_point, task  # noqa: E402
 from blend_rl.config import register_configs  # noqa: E402
-from blend_rl.run import BlendError  # noqa: E402
+from blend_rl.validate import validate_evaluate_config  # noqa: E402
 
 register_configs()
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
+@task
 def main(cfg: DictConfig) -> None:
+    validate_evaluate_config(cfg)  # unknown keys (+foo=1) and ranges, before anything is loaded
     from blend_rl.experiments.drum_trajopt import evaluate_run
 
-    try:
-        evaluate_run(cfg)
-    except BlendError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    evaluate_run(cfg)
 
 
 if __name__ == "__main__":
-    main()
+    entry_point(main, config_name="evaluate", prog="evaluate.py")

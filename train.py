@@ -1,27 +1,27 @@
-"""Train: ``python train.py [experiment=NAME] [group=option ...] [key=value ...]`` (Hydra; ``--help`` lists groups).
+"""Train: ``python train.py [experiment=NAME] [group=option ...] [key=value ...]`` (Hydra; ``--help`` lists groups
+and documents every key of the selected config).
 
-A thin entry point: everything happens in :func:`blend_rl.run.run`.
+A thin entry point: the config is composed and validated (:mod:`blend_rl.validate`, before Hydra creates the run
+folder) and everything else happens in :func:`blend_rl.run.run`, imported only then, so that ``--help`` and a
+rejected override answer without loading torch.
 """
-
-import sys
 
 import hydra
 from omegaconf import DictConfig
 
+from blend_rl.cli import entry_point, task
 from blend_rl.config import register_configs
-from blend_rl.run import BlendError, run
 
 register_configs()
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
+@task
 def main(cfg: DictConfig) -> None:
-    try:
-        run(cfg)
-    except BlendError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+    from blend_rl.run import run
+
+    run(cfg)
 
 
 if __name__ == "__main__":
-    main()
+    entry_point(main, config_name="config", prog="train.py")

@@ -8,11 +8,10 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig
 
+from blend_rl.errors import BlendError  # noqa: F401  (re-exported: `from blend_rl.run import BlendError`)
+from blend_rl.validate import validate_config
+
 log = logging.getLogger(__name__)
-
-
-class BlendError(Exception):
-    """A problem with the user's input (config, files) that has a clear fix; printed without a traceback."""
 
 
 def _experiments():
@@ -38,6 +37,7 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
 
     Returns the experiment's metrics (also written to ``run_dir/metrics.json``).
     """
+    validate_config(cfg)  # every range / key / file check that needs no work (train.py ran it before the run folder)
     experiments = _experiments()
     if cfg.experiment_name not in experiments:
         raise BlendError(f"unknown experiment_name {cfg.experiment_name!r}; valid: {sorted(experiments)}")

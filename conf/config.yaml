@@ -15,6 +15,9 @@ threads: 1                   # torch intra-op threads; keep 1 in sweeps (OpenMP 
 progress: true               # show a tqdm progress bar on stderr
 
 hydra:
+  callbacks:
+    validate:                # blend_rl/validate.py: ranges, unknown keys, devices, files; before the run folder exists
+      _target_: blend_rl.validate.ValidateCallback
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}                 # one folder per run
   sweep:

@@ -17,8 +17,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field, make_dataclass
 from typing import Any, Dict, List, Optional
 
-__all__ = ["NEURAL_ENV_KEYS", "DrumEnvConfig", "EvaluateConfig", "TrajOptConfig", "drumkit_options",
+__all__ = ["NEURAL_ENV_KEYS", "SKILLS_HINT", "DrumEnvConfig", "EvaluateConfig", "TrajOptConfig", "drumkit_options",
            "register_drum_configs"]
+
+#: The command that makes ``env.skills`` (stroke ProMPs), named by the messages about a missing or unreadable one.
+SKILLS_HINT = "python -m blend_rl.drum.fit_skills --demos data/drum/demos.npz --out data/drum/skills.pt"
 
 
 @dataclass
