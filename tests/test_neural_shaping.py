@@ -85,7 +85,7 @@ def test_loading_subpolicies_leaves_the_random_stream_alone(subpolicies, tmp_pat
         return [e.value for e in acc.Scalars("train/episode_return")][:2]
 
     subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
-    common = TINY + ["algo.frames=80", "algo.eval_every=0"]
+    common = TINY + ["algo.frames=100", "algo.eval_every=100"]  # random phase: the first 80 frames
     run(make_cfg(common), run_dir=tmp_path / "none")
     run(make_cfg(common + ["shaping=value", f"shaping.subpolicies={subs}"]), run_dir=tmp_path / "value")
     none, value = first_returns(tmp_path / "none"), first_returns(tmp_path / "value")
