@@ -81,7 +81,7 @@ def test_devices():
     else:
         for d in ("cuda", "cuda:0"):
             assert refused([f"device={d}"]).startswith(f"device={d}: CUDA is not available here")
-            assert refused([f"device={d}"]).endswith(f"set device=cpu (or device=auto: CUDA where there is one)")
+            assert refused([f"device={d}"]).endswith("set device=cpu (or device=auto: CUDA where there is one)")
 
 
 def test_a_budget_that_allows_no_update_is_refused_with_both_numbers():

@@ -42,7 +42,7 @@ from blend_rl.shaping.potentials import (
 from blend_rl.tabular.algos import make_tabular_algo
 from blend_rl.tabular.evaluation import greedy, optimal_return, policy_return
 from blend_rl.tabular.soft_vi import soft_value_iteration
-from blend_rl.tabular.store import SubPolicies, load_subpolicies, save_composite
+from blend_rl.tabular.store import SubPolicies, load_subpolicies, save_composite, subpolicy_signature
 
 log = logging.getLogger(__name__)
 
@@ -92,7 +92,8 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
             progress = (lambda k: bar.update(k * spec.n_learners)) if bar is not None and algo.x_unit == "steps" \
                 else None
             q = algo.subpolicies(spec, row_seeds, progress=progress).double().reshape(len(seeds), n, S, A)
-            env_info = {"config": OmegaConf.to_container(cfg.env, resolve=True), "signature": model.signature()}
+            env_info = {"config": OmegaConf.to_container(cfg.env, resolve=True),
+                        "signature": subpolicy_signature(model, split)}
             for i, seed in enumerate(seeds):
                 subs[seed] = SubPolicies(names=split.names, q=q[i, :-1], zero_q=q[i, -1], alpha=algo.alpha,
                                          gamma=algo.gamma, algo=algo.name, steps=algo.subpolicy_budget, env=env_info)
@@ -144,8 +145,9 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     optimal = optimal_return(model, model.reward())
     loaded = None
     if cfg.shaping.subpolicies is not None and any(m != "none" for m in modes):
-        loaded = load_subpolicies(cfg.shaping.subpolicies, names=split.names, signature=model.signature(),
-                                  alpha=algo.alpha, gamma=algo.gamma)
+        sig = subpolicy_signature(model, split)
+        loaded = load_subpolicies(cfg.shaping.subpolicies, names=split.names, signature=sig,
+                                  alpha=algo.alpha, gamma=algo.gamma, env_config=OmegaConf.to_container(cfg.env))
     logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
     learning = [m for m in modes if m in LEARNING_MODES]
     total = algo.composite_budget * (len(learning) if algo.x_unit == "steps" else min(len(learning), 1))
