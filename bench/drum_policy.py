@@ -69,6 +69,7 @@ def generated_figures(env, policy, n: int) -> dict:
 def main(argv=None) -> int:
     from omegaconf import OmegaConf
 
+    from blend_rl.config import load_saved_config
     from blend_rl.drum.config import drumkit_options
     from blend_rl.drum.metrics import evaluate_performance
     from blend_rl.drum.policy import make_drum_env, play_policy, shipped_policy_dir
@@ -89,7 +90,7 @@ def main(argv=None) -> int:
     plays = max(1, args.plays)
 
     run = Path(args.run) if args.run else shipped_policy_dir()
-    train_cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
+    train_cfg = load_saved_config(run / ".hydra" / "config.yaml")  # data: its resolvers are never evaluated
     options = drumkit_options(train_cfg.env)
     from blend_rl.neural.checkpoint import BEST_POLICY_FILE, POLICY_FILE
 

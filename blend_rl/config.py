@@ -9,7 +9,9 @@ The comments documenting each key live beside the key in the YAML files.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Dict, List, Optional
 
 from hydra.core.config_store import ConfigStore
@@ -78,6 +80,35 @@ class Config:
     device: str = "cpu"
     threads: int = 1
     progress: bool = True
+
+
+_RESOLVER = re.compile(r"\$\{\s*[\w.\-]+\s*:")  # ${name:...}: a resolver call (oc.env, now, any custom one)
+
+
+def _as_data(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _as_data(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_as_data(v) for v in value]
+    if isinstance(value, str) and _RESOLVER.search(value):
+        return value.replace("${", "\\${")  # OmegaConf's escape: the text stays as written
+    return value
+
+
+def load_saved_config(path: str | Path):
+    """A run's saved ``config.yaml`` (or ``overrides.yaml``) as data: a ``DictConfig`` / ``ListConfig``.
+
+    Resolver interpolations in the file (``${oc.env:HOME}``, ``${now:...}``, any registered resolver) are not
+    evaluated, ever: they read back as the literal text. Plain references to keys of the same file (``${algo.frames}``)
+    still resolve, since they only repeat the file's own values. Read values as usual (attribute access,
+    ``OmegaConf.to_container(cfg, resolve=True)``); ``resolve=False`` shows OmegaConf's escape ``\\${``. Every
+    loader of a saved config (evaluate, resume, report, shaping) goes through here. Raises what
+    :func:`omegaconf.OmegaConf.load` raises (OSError, yaml errors).
+    """
+    from omegaconf import OmegaConf
+
+    loaded = OmegaConf.load(Path(path))
+    return OmegaConf.create(_as_data(OmegaConf.to_container(loaded, resolve=False)))
 
 
 def register_configs() -> None:

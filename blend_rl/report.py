@@ -225,8 +225,10 @@ def _read_config(run_dir: Path):
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
+    from blend_rl.config import load_saved_config
+
     try:
-        return _flat(OmegaConf.to_container(OmegaConf.load(path), resolve=False))
+        return _flat(OmegaConf.to_container(load_saved_config(path), resolve=True))  # resolvers: left as text
     except (OSError, ValueError, OmegaConfBaseException, yaml.YAMLError):  # costs only the config comparison
         return None
 

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from blend_rl.config import load_saved_config
 from blend_rl.drum.config import drumkit_options
 from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance, summary_line
 from blend_rl.drum.trajopt import (
@@ -209,7 +210,7 @@ def _run_config(run_dir: Path) -> DictConfig:
     if not config_path.is_file():
         raise BlendError(f"{run_dir} is not a run folder (it has no .hydra/config.yaml); make one with `{TRAIN_HINT}`")
     try:
-        cfg = OmegaConf.load(config_path)
+        cfg = load_saved_config(config_path)  # data: ${oc.env:...} and other resolvers in it are never evaluated
     except Exception as exc:
         raise BlendError(f"cannot read {config_path} ({exc}); make a new run with `{TRAIN_HINT}`") from exc
     name = cfg.get("experiment_name") if isinstance(cfg, DictConfig) else None

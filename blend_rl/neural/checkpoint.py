@@ -266,7 +266,9 @@ def _original_overrides(run_dir: Path) -> str:
     """The command-line overrides that started ``run_dir`` (from Hydra's overrides.yaml), ending in a space."""
     path = run_dir / ".hydra" / "overrides.yaml"
     try:
-        overrides = [o for o in OmegaConf.load(path) if not str(o).startswith(("resume=", "hydra."))]
+        from blend_rl.config import load_saved_config
+
+        overrides = [o for o in load_saved_config(path) if not str(o).startswith(("resume=", "hydra."))]
     except Exception:
         return "experiment=sac_gym <its env=/algo= options> "
     return "".join(f"{o} " for o in overrides) or "experiment=sac_gym "

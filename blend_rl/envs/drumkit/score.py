@@ -300,8 +300,12 @@ def read_midi(
         mid = mido.MidiFile(p)
     except Exception as exc:
         # mido signals a bad file with whatever the parser tripped on (OSError "MThd not found", EOFError,
-        # KeyError, ValueError, ...); turn them all into one error type that names the file.
-        raise ScoreError(f"{p} is not a readable MIDI file: {type(exc).__name__}: {exc}") from exc
+        # KeyError, ValueError, ...); turn them all into one error type that names the file and what was seen.
+        if isinstance(exc, EOFError):
+            why = f"file ends early (truncated?) after {p.stat().st_size} bytes"
+        else:
+            why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        raise ScoreError(f"{p} is not a readable MIDI file: {why}") from exc
     if mid.type == 2:
         # Type 2 tracks are independent sequences with their own tempo: there is no single timeline.
         raise ScoreError(f"{p}: type 2 (asynchronous) MIDI files are not supported; use type 0 or 1")
@@ -313,6 +317,7 @@ def read_midi(
     seg_tick, seg_s = 0, 0.0  # absolute tick / seconds where the current tempo took effect
     tick = 0
     notes: list[Note] = []
+    elsewhere: dict[int, int] = {}  # notes on other channels (mido numbering), to say what the file holds
     for msg in mido.merge_tracks(mid.tracks):
         tick += msg.time  # merged tracks keep delta times in ticks
         if msg.type == "set_tempo":
@@ -322,7 +327,15 @@ def read_midi(
             t = seg_s + mido.tick2second(tick - seg_tick, tpb, tempo)
             pad = lookup.get(msg.note, unmapped_pad(msg.note))
             notes.append(Note(t, pad, msg.velocity))
-    return Score(tuple(notes), name=p.stem if name is None else name)
+        elif msg.type == "note_on" and msg.velocity > 0:
+            elsewhere[msg.channel] = elsewhere.get(msg.channel, 0) + 1
+    score_name = p.stem if name is None else name
+    if not notes:
+        seen = ", ".join(f"{n} note{'s' * (n != 1)} on channel {c + 1}" for c, n in sorted(elsewhere.items()))
+        seen = seen or "no notes on any channel"
+        raise ScoreError(f"score {score_name!r} ({p}) is empty: no notes on channel 10 ({seen}; drums are read from "
+                         "channel 10)")
+    return Score(tuple(notes), name=score_name)
 
 
 # ------------------------------------------------------------------------------------------- inline
