@@ -335,10 +335,8 @@ def _flat(node: Any, path: str = "") -> list[tuple[str, Any, bool]]:
 
 
 def _description(group: str, choice: str | None) -> str:
-    """The opening comment of the selected (else the first) option file of ``group``."""
-    options = group_options(group)
-    name = choice if choice in options else (options[0] if options else None)
-    return yaml_comments(CONF / group / f"{name}.yaml", group)[0] if name else ""
+    """The opening comment of the selected option file of ``group``."""
+    return yaml_comments(CONF / group / f"{choice}.yaml", group)[0] if choice in group_options(group) else ""
 
 
 def help_text(config_name: str, overrides: list[str], *, prog: str) -> str:
@@ -381,19 +379,44 @@ def help_text(config_name: str, overrides: list[str], *, prog: str) -> str:
         width = max(len(g) for g in groups)
         for g in groups:
             opts = ", ".join(("*" + o) if o == choices.get(g) else o for o in group_options(g))
-            comment = group_comments.get(g) or _description(g, choices.get(g))
+            comment = group_comments.get(g) or (_description(g, choices[g]) if choices.get(g) else
+                                                "not used by this experiment")
             note = f"  # {comment}" if comment else ""
             out.append(f"  {g.ljust(width)}  {opts}{note}")
         out.append("")
     sel = " ".join(f"{g}={choices[g]}" for g in groups if choices.get(g))
     out.append(f"== Keys ==  (key=value; {sel or 'the defaults'}; comments from conf/)")
+    # keys a selected option file leaves to its schema: the comment of the same key in another option of the group
+    fallback: dict[str, str] = {}
+    for group in (g for g in groups if g != "experiment"):
+        for option in group_options(group):
+            for k, v in yaml_comments(CONF / group / f"{option}.yaml", group)[1].items():
+                fallback.setdefault(k, v)
+    comments = {**fallback, **comments}
     rows = []
-    for path, value, mapping in _flat(cfg):
+    flat = _flat(cfg)
+    if config_name == "config":  # top-level keys of another kind of run (resume, score on a Taxi run) are left out
+        from blend_rl.validate import _schema, root_keys, run_kind
+
+        schema = _schema(cfg)
+        if schema is not None:
+            keep = set(root_keys(run_kind(cfg), schema))
+            flat = [row for row in flat if row[0].split(".")[0] in keep]
+    folded: list[str] = []  # mappings shown on one line (written inline in conf/: their keys have no comments)
+    for path, value, mapping in flat:
+        if any(path.startswith(f + ".") for f in folded):
+            continue
         comment = comments.get(path, "")
         if mapping:
-            if comment:
+            inner = [p for p, _, _ in flat if p.startswith(path + ".")]
+            if comment and not any(p in comments for p in inner):
+                folded.append(path)
+                value = OmegaConf.select(cfg, path)
+            elif comment:
                 rows.append((f"{path}:", comment))
-            continue
+                continue
+            else:
+                continue
         if value is None and not comment:
             continue  # a key of another kind of run (e.g. resume on a tabular one)
         shown = _show(value)
