@@ -283,8 +283,9 @@ def unknown_key_message(path: str, key: str, schema: type, kind: str | None, val
     close = difflib.get_close_matches(key, keys, n=1, cutoff=0.6)
     hint = f"did you mean {path + '.' if path else ''}{close[0]}? " if close else ""
     shown = "" if value is None else f"={_show(value)}"
+    prog = "evaluate.py" if kind == "evaluate" else "train.py"
     return (f"{full}{shown} is not a key of {label}: {hint}its keys are {', '.join(keys)} "
-            f"(`python train.py --help` documents each)")
+            f"(`python {prog} --help` documents each)")
 
 
 def check_keys(cfg: Any, kind: str | None = None, path: str = "") -> None:
