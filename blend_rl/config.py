@@ -78,6 +78,7 @@ class Config:
     device: str = "cpu"
     threads: int = 1
     progress: bool = True
+    overwrite: bool = False  # a fresh run into a folder holding a run moves that run aside (blend_rl.run_folder)
 
 
 def register_configs() -> None:

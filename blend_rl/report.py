@@ -245,6 +245,10 @@ def _collect(root) -> tuple[list[dict], list[str]]:
         # already summarised by its parent's metrics.json: counting it again would double its samples.
         if any(parent in run_dirs for parent in run_dir.parents):
             continue
+        if (run_dir / "FAILED").is_file():  # blend_rl.run_folder.mark_failed: the run did not finish
+            first = next(iter((run_dir / "FAILED").read_text().splitlines()), "")
+            skipped.append(f"{run_dir}: failed run ({first[:200]}); remove it with `rm -r {run_dir}`")
+            continue
         try:
             metrics = json.loads(path.read_text())
             missing = [k for k in _REQUIRED if k not in metrics]
@@ -252,6 +256,10 @@ def _collect(root) -> tuple[list[dict], list[str]]:
                 raise ValueError(f"missing keys {missing}")
         except (OSError, ValueError) as exc:
             skipped.append(f"{run_dir}: unreadable metrics.json ({exc})")
+            continue
+        if metrics.get("status") == "preempted":
+            skipped.append(f"{run_dir}: stopped before the end (status preempted); finish it with "
+                           f"`python train.py resume={run_dir}`")
             continue
         curves, curve_problem = {}, None
         if (run_dir / "curves.csv").is_file():
@@ -278,6 +286,10 @@ def _collect(root) -> tuple[list[dict], list[str]]:
             "curves": curves,
             "config": _read_config(run_dir),
         })
+    for marker in sorted(root.rglob("FAILED")):  # failed before writing any metrics.json
+        if marker.parent not in run_dirs and not any(p in run_dirs for p in marker.parent.parents):
+            first = next(iter(marker.read_text().splitlines()), "")
+            skipped.append(f"{marker.parent}: failed run ({first[:200]}); remove it with `rm -r {marker.parent}`")
     runs.sort(key=lambda r: (r["algo"], r["env"], r["seed"], str(r["run_dir"])))
     return runs, skipped
 

@@ -13,13 +13,23 @@ seed: 0                      # master seed: same seed + same config = identical 
 device: cpu                  # torch device for model-based tensors (cpu or cuda); tabular Q-learning is numpy
 threads: 1                   # torch intra-op threads; keep 1 in sweeps (OpenMP collapses when jobs share cores)
 progress: true               # show a tqdm progress bar on stderr
+resume: null                 # a run folder to continue (its own saved config; only the budget may change)
+overwrite: false             # a fresh run into a folder holding a run: true moves the old run to <folder>.old-<k>
 
 hydra:
   run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}                 # one folder per run
+    dir: outputs/${hydra:runtime.choices.experiment}/${env.name}/seed${seed}_${now:%Y-%m-%d}_${now:%H-%M-%S}  # one folder per run
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}                # one folder per sweep ...
+    dir: multirun/${hydra:runtime.choices.experiment}/${now:%Y-%m-%d}_${now:%H-%M-%S}  # one folder per sweep ...
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}       # ... and a subfolder per job
+  # Hydra's config copy and log go to a staging folder of this process first; blend_rl.run moves them to
+  # <run>/.hydra/ and <run>/train.log (or <run>/.hydra/resume_<k>/ when resuming) once the folder is this run's.
+  output_subdir: .hydra-pending-${now:%Y%m%d-%H%M%S-%f}
+  job_logging:
+    handlers:
+      file:
+        filename: ${hydra.runtime.output_dir}/${hydra.output_subdir}/train.log
+        delay: true          # opened at the first record, once Hydra made the staging folder
   job:
     chdir: false             # runs keep the launch directory as cwd; outputs go to the run folder explicitly
     config:

@@ -179,7 +179,7 @@ def test_a_run_of_another_env_or_algo_is_refused(finished_run, tmp_path):
         run(make_cfg(TINY + ["env=pusher", f"resume={finished_run}"]), run_dir=tmp_path)
     with pytest.raises(BlendError, match="this run is algo=soft_q env=taxi_onehot"):
         run(make_cfg(TINY + ["algo=soft_q", "env=taxi_onehot", f"resume={finished_run}"]), run_dir=tmp_path)
-    with pytest.raises(BlendError, match=r"learner.alpha: 0.2 there, 0.5 here"):
+    with pytest.raises(BlendError, match=r"algo.alpha: 0.2 there, 0.5 here"):
         run(make_cfg(TINY + ["algo.alpha=0.5", f"resume={finished_run}"]), run_dir=tmp_path)
 
 

@@ -25,7 +25,6 @@ synthesized drum audio) into ``out`` (default: the run folder).
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import sys
@@ -54,6 +53,7 @@ from blend_rl.envs.drumkit.hits import write_hits_csv
 from blend_rl.envs.drumkit.score import Score
 from blend_rl.logging import Logger
 from blend_rl.run import BlendError
+from blend_rl.run_folder import atomic_write, atomic_write_json
 
 log = logging.getLogger(__name__)
 
@@ -97,9 +97,12 @@ def write_evaluation(out_dir: Path, pads, score: Score, perf: Performance, *,
     ev["env_return"] = perf.episode_return
     ev["clipped_steps"] = perf.clipped_steps
     ev.update(extra or {})
-    write_hits_csv(out_dir / "hits.csv", perf.hits)
-    (out_dir / "eval.json").write_text(json.dumps(ev, indent=2) + "\n")
-    plot_timeline(out_dir / "timeline.png", score, perf.hits, ev, pads=pads)
+    # each file whole or not at all (a full disk leaves no 0-byte hits.csv)
+    with atomic_write(out_dir / "hits.csv") as tmp:
+        write_hits_csv(tmp, perf.hits)
+    atomic_write_json(out_dir / "eval.json", ev)
+    with atomic_write(out_dir / "timeline.png") as tmp:
+        plot_timeline(tmp, score, perf.hits, ev, pads=pads)
     return ev
 
 
@@ -113,7 +116,8 @@ def record_video(path: Path, setup: DrumSetup, score: Score, targets: np.ndarray
     grab = FrameGrabber(fps)
     perf = play_targets(setup, score, targets, on_step=grab)
     audio = synthesize_hits(perf.hits, len(grab.frames) / fps, rate=rate, offset_s=setup.count_in_s, pads=setup.pads)
-    write_video(path, grab.frames, fps, audio, rate)
+    with atomic_write(path) as tmp:  # no cut mp4 after a full disk or a kill
+        write_video(tmp, grab.frames, fps, audio, rate)
     return perf
 
 
@@ -133,7 +137,7 @@ def run_drum_trajopt(cfg: DictConfig, run_dir: str | Path) -> dict:
         say(f"score {score.name!r}: {len(score.notes)} notes over {score.duration_s:.2f} s; "
             f"{setup.n_steps(score)} control steps at {1 / setup.dt:g} Hz")  # fmt: skip
         result = optimise_score(setup, score, settings, logger=logger, progress=say)
-        save_trajectory(run_dir / "trajectory.npz", setup, result, settings)
+        save_trajectory(run_dir / "trajectory.npz", setup, result, settings)  # atomic itself
         ev = write_evaluation(run_dir, setup.pads, score, result.performance,
                               extra={"source": "trained", "trajectory": "trajectory.npz"})  # fmt: skip
     finally:
@@ -168,7 +172,7 @@ def run_drum_trajopt(cfg: DictConfig, run_dir: str | Path) -> dict:
         "env_reward_terms": result.performance.reward_terms,
         "elapsed_s": elapsed,
     }
-    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    atomic_write_json(run_dir / "metrics.json", metrics)
     logger.hparams(cfg, {f"hparams/{k}": ev[k] for k in ("f1", "timing_mean_abs_ms", "velocity_error")
                          if ev[k] is not None})  # fmt: skip
     logger.close()

@@ -17,7 +17,6 @@ Read top to bottom:
 from __future__ import annotations
 
 import csv
-import json
 import logging
 import random
 import time
@@ -30,6 +29,7 @@ from tqdm.auto import tqdm
 
 from blend_rl.curves import auc
 from blend_rl.logging import Logger
+from blend_rl.run_folder import atomic_write, atomic_write_json
 
 log = logging.getLogger(__name__)
 
@@ -78,9 +78,10 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     hydra_cfg = run_dir / ".hydra" / "config.yaml"
-    if not hydra_cfg.is_file():  # run() called without Hydra: later runs still find the config there
+    if not hydra_cfg.is_file():  # a nested run (or one without Hydra): later runs still find the config there
         hydra_cfg.parent.mkdir(parents=True, exist_ok=True)
-        OmegaConf.save(cfg, hydra_cfg, resolve=True)
+        with atomic_write(hydra_cfg) as tmp:
+            OmegaConf.save(cfg, tmp, resolve=True)
 
     shaping = cfg.get("shaping")
     mode = str(shaping.modes[0]) if shaping is not None and shaping.get("modes") else "none"
@@ -97,7 +98,12 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     if payload is not None:
         state.load_state_dict(payload["state"])
         if payload["buffer"]:
-            state.load_buffer_state_dict(load_buffer_file(ckpt_path, payload["buffer"]))
+            state.load_buffer_state_dict(payload.get("buffer_data") or load_buffer_file(ckpt_path, payload["buffer"]))
+        elif state.frames < int(cfg.algo.frames):
+            msg = (f"resuming {run_dir} at frame {state.frames} with an empty replay buffer (its checkpoint holds "
+                   f"none: checkpoint.save_buffer=false); learning restarts after algo.init_random_frames="
+                   f"{int(cfg.algo.init_random_frames)} new frames are collected")
+            log.warning(msg)
         resumed_from = state.frames
 
     # 3. collector, eval env, logger, checkpointer; the loop
@@ -183,11 +189,11 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     }
     if evaluator is not None:  # drumming: the validation figures of the last evaluation and the F1 milestones
         metrics["modes"][mode].update(drum_summary(state.evals))
-    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    with open(run_dir / "curves.csv", "w", newline="") as f:
+    with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["mode", "frame", "return"])
         w.writerows([mode, int(e["frames"]), float(e["return"])] for e in state.evals)
+    atomic_write_json(run_dir / "metrics.json", metrics)
     if result.status == "completed":
         logger.hparams(cfg, {f"hparams/{mode}/auc": metrics["modes"][mode]["auc"],
                              f"hparams/{mode}/final_return": y[-1], "hparams/frames_per_s": result.frames_per_s})
@@ -273,11 +279,11 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
     }
     if evaluator is not None:
         metrics["modes"][mode].update(drum_summary(metrics["evals"]))
-    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    with open(run_dir / "curves.csv", "w", newline="") as f:
+    with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["mode", "frame", "return"])
         w.writerows([[mode, 0, ev["return"]], [mode, budget, ev["return"]]])
+    atomic_write_json(run_dir / "metrics.json", metrics)
     logger.hparams(cfg, {f"hparams/{mode}/final_return": ev["return"]})
     logger.close()
     return metrics

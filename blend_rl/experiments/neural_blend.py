@@ -12,8 +12,10 @@ One Hydra job (one seed) does what the Taxi experiment does, with the neural loo
    ``<run>/curves.csv`` holds every mode's evaluation curve.
 
 Every nested run is an ordinary neural run with its own checkpoints. Re-running with ``resume=<run>`` reuses the
-finished ones and resumes the interrupted one from its latest checkpoint, so a crash loses at most the work since
-that checkpoint.
+finished ones whose saved config matches (a longer budget resumes them), and resumes the interrupted one from its
+latest checkpoint, so a crash loses at most the work since that checkpoint. SIGTERM / Ctrl-C during a nested run
+checkpoints it and stops the whole job (no further nested run starts); ``metrics.json`` then has ``status:
+preempted`` and ``runs_status``, the status of every nested run.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from blend_rl.experiments.neural import run_neural
+from blend_rl.run_folder import atomic_write, atomic_write_json, stop_requested
 from blend_rl.shaping.factory import NEURAL_MODES
 
 log = logging.getLogger(__name__)
@@ -39,18 +42,32 @@ def _finished(folder: Path) -> dict | None:
 
 
 def _child(cfg: DictConfig, folder: Path, **changes) -> dict:
-    """Run (or reuse, or resume) one nested neural run in ``folder``."""
-    done = _finished(folder)
-    if done is not None:
-        log.info("reusing the finished run %s", folder)
-        return done
+    """Run (or reuse, or resume) one nested neural run in ``folder``.
+
+    A finished run there is reused only when its saved config matches (``ValueError`` naming the differences
+    otherwise); one finished at a smaller budget than this one's is resumed to it."""
+    from blend_rl.run import config_differences, load_saved_config
+
     sub = cfg.copy()
     with open_dict(sub):
         sub.experiment_name = "neural"
-        sub.resume = str(folder) if (folder / "checkpoints").is_dir() and any((folder / "checkpoints").iterdir()) \
-            else None
+        sub.resume = None
         for key, value in changes.items():
             OmegaConf.update(sub, key, value, force_add=True)
+    if (folder / ".hydra" / "config.yaml").is_file():
+        saved = OmegaConf.to_container(load_saved_config(folder), resolve=True)
+        diff = config_differences(saved, OmegaConf.to_container(sub, resolve=True))
+        if diff:
+            shown = "; ".join(f"{k}: {a!r} there, {b!r} here" for k, a, b in diff[:6])
+            raise ValueError(f"the nested run {folder} was trained with other settings ({shown}); resume the blend "
+                             f"run with its own options (resume=<run> alone), or start a new one in another folder")
+    done = _finished(folder)
+    if done is not None and int(done.get("frames", 0)) >= int(sub.algo.frames):
+        log.info("reusing the finished run %s", folder)
+        return done
+    with open_dict(sub):
+        sub.resume = str(folder) if (folder / "checkpoints").is_dir() and any((folder / "checkpoints").iterdir()) \
+            else None
     return run_neural(sub, folder)
 
 
@@ -98,8 +115,10 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         raise ValueError(f"shaping.subpolicies={source!r}: a blend experiment takes one run folder of the same "
                          f"experiment whose trained sub-policies it reuses (null = train them here)")
     sub_root = Path(source) / "subpolicies" if source else run_dir / "subpolicies"
-    subs = {}
+    subs, status = {}, {}
     for name in wanted:
+        if stop_requested():
+            break
         if source:
             subs[name] = _finished_subpolicy(sub_root / name, cfg)
         else:
@@ -109,14 +128,24 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
                                                          "shaping.subpolicies": None, "shaping.prior_fade": None,
                                                          "algo.frames": sub_frames,
                                                          **demos})
+            status[f"subpolicies/{name}"] = subs[name].get("status", "completed")
     sub_dirs = [str(sub_root / n) for n in names]
     results = {}
     for mode in modes:
+        if stop_requested() or any(v != "completed" for v in status.values()):
+            break  # SIGTERM / Ctrl-C: the nested run under way has checkpointed; the job stops here
         changes = {"env.subreward": None, "shaping.modes": [mode], "shaping.subpolicies": sub_dirs,
                    "shaping.prior_fade": fade if mode == "q_init" else None}  # it fades the warm start only
         if mode == "value_corrected":
             changes["shaping.zero_reward"] = str(sub_root / "zero")
         results[mode] = _child(cfg, run_dir / "modes" / mode, **changes)
+        status[f"modes/{mode}"] = results[mode].get("status", "completed")
+    finished = {m: r for m, r in results.items() if r.get("status", "completed") == "completed"}
+    complete = len(finished) == len(modes) and all(v == "completed" for v in status.values())
+    for name in wanted:
+        status.setdefault(f"subpolicies/{name}", "not started")
+    for mode in modes:
+        status.setdefault(f"modes/{mode}", "not started")
     metrics = {
         "algo": cfg.algo.name, "env": cfg.env.name, "seed": int(cfg.seed), "x_unit": "frames",
         "optimal_return": None, "budget": int(cfg.algo.frames),
@@ -126,18 +155,23 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
                         "names": names,
                         "runs": {n: str(sub_root / n) for n in subs}},
         "runs": {m: str(run_dir / "modes" / m) for m in modes},
-        "modes": {m: r["modes"][m] for m, r in results.items()},
+        "status": "completed" if complete else "preempted",
+        "runs_status": status,  # every nested run: completed, preempted (checkpointed), or not started
+        "modes": {m: r["modes"][m] for m, r in finished.items()},
     }
-    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    with open(run_dir / "curves.csv", "w", newline="") as f:
+    with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["mode", "frame", "return"])
-        for mode, r in results.items():
+        for mode, r in finished.items():
             if r.get("zero_shot"):  # flat: the baseline does not learn
                 w.writerows([[mode, 0, r["modes"][mode]["final_return"]],
                              [mode, int(cfg.algo.frames), r["modes"][mode]["final_return"]]])
             else:
                 w.writerows([mode, int(e["frames"]), float(e["return"])] for e in r["evals"])
+    atomic_write_json(run_dir / "metrics.json", metrics)
+    if not complete:
+        log.warning("stopped: %s; continue with resume=%s",
+                    ", ".join(f"{k} {v}" for k, v in status.items() if v != "completed"), run_dir)
     return metrics
 
 
@@ -157,4 +191,7 @@ def summary_table(metrics: dict) -> str:
             row += (f"{e.get('final_f1', float('nan')):>7.3f}{'n/a' if dt is None else f'{dt:.1f}':>9}"
                     f"{'never' if reach is None else reach:>18}")
         lines.append(row)
+    if metrics.get("status") == "preempted":
+        lines.append("stopped before the end: " + ", ".join(f"{k} {v}" for k, v in metrics["runs_status"].items()
+                                                           if v != "completed"))
     return "\n".join(lines)

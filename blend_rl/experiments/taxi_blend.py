@@ -28,6 +28,7 @@ from tqdm.auto import tqdm
 from blend_rl.curves import summarize
 from blend_rl.envs.taxi import SubRewards, build_taxi_model
 from blend_rl.logging import Logger
+from blend_rl.run_folder import atomic_write, atomic_write_json, stop_requested
 from blend_rl.shaping.potentials import (
     LEARNING_MODES,
     ZERO_SHOT_MODES,
@@ -42,7 +43,7 @@ from blend_rl.shaping.potentials import (
 from blend_rl.tabular.algos import make_tabular_algo
 from blend_rl.tabular.evaluation import greedy, optimal_return, policy_return
 from blend_rl.tabular.soft_vi import soft_value_iteration
-from blend_rl.tabular.store import SubPolicies, load_subpolicies, save_composite
+from blend_rl.tabular.store import SUBPOLICY_FILE, SubPolicies, SubPolicyError, load_subpolicies, save_composite
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +53,10 @@ def make_model(env_cfg, device="cpu"):
     if env_cfg.kind != "taxi":
         raise ValueError(f"env.kind={env_cfg.kind!r} has no tabular model; tabular experiments take env.kind=taxi")
     return build_taxi_model(env_cfg.rainy_probability, env_cfg.wall_penalty, env_cfg.time_limit, device=device)
+
+
+class Preempted(Exception):
+    """SIGTERM / Ctrl-C came: :func:`blend` stopped after the stage under way (``args[0]``) saved what it could."""
 
 
 @dataclass
@@ -66,12 +71,15 @@ class BlendResult:
 
 
 def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, loaded: SubPolicies | None = None,
-          bar=None, on_eval=None) -> BlendResult:
+          bar=None, on_eval=None, on_subpolicies=None, stop=None) -> BlendResult:
     """Train sub-policies (unless ``loaded``) and composite learners for every seed and mode, all at once.
 
     Each seed has its own random stream, shared by all its learners; a seed's results do not depend on which other
     seeds or modes are in the batch, so a benchmark batching ten seeds reproduces ten single runs exactly.
     ``on_eval(x, returns)`` receives each evaluation, returns ``(n_seeds, n_learning_modes)``.
+    ``on_subpolicies(subs)`` receives the sub-policies as soon as they are trained (a run saves them then);
+    when ``stop()`` turns true, :class:`Preempted` is raised after the sub-policy stage or at the next composite
+    evaluation.
     """
     seeds = [int(s) for s in seeds]
     full = model.reward()
@@ -96,6 +104,10 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
             for i, seed in enumerate(seeds):
                 subs[seed] = SubPolicies(names=split.names, q=q[i, :-1], zero_q=q[i, -1], alpha=algo.alpha,
                                          gamma=algo.gamma, algo=algo.name, steps=algo.subpolicy_budget, env=env_info)
+            if on_subpolicies is not None:
+                on_subpolicies(subs)
+    if stop is not None and stop():
+        raise Preempted("sub-policies")
     curves, tables, rates, xs, ys = {}, {}, [], [], []
     if learning:
         ones = torch.ones(T, dtype=torch.float64)
@@ -106,6 +118,8 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
         t0 = time.perf_counter()
 
         def evaluate(x: int, q: torch.Tensor) -> None:
+            if stop is not None and stop():
+                raise Preempted("composite")
             ret = policy_return(model, full, greedy(q.to(model.prob.device))).cpu().numpy()
             xs.append(x)
             ys.append(ret.reshape(len(seeds), len(learning)))
@@ -143,9 +157,21 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     algo = make_tabular_algo(cfg.algo, model)
     optimal = optimal_return(model, model.reward())
     loaded = None
-    if cfg.shaping.subpolicies is not None and any(m != "none" for m in modes):
+    run_dir = Path(run_dir)
+    needs_subs = any(m != "none" for m in modes)
+    if cfg.shaping.subpolicies is not None and needs_subs:
         loaded = load_subpolicies(cfg.shaping.subpolicies, names=split.names, signature=model.signature(),
                                   alpha=algo.alpha, gamma=algo.gamma)
+    elif cfg.get("resume") and needs_subs and (run_dir / SUBPOLICY_FILE).is_file():
+        loaded = _own_subpolicies(run_dir, split, model, algo)
+    if cfg.get("resume") and (run_dir / "metrics.json").is_file():
+        done = json.loads((run_dir / "metrics.json").read_text())
+        if done.get("budget") == algo.composite_budget and list(done.get("modes", {})) == list(modes) and (
+                not needs_subs or algo.x_unit != "steps"
+                or (done.get("subpolicies") or {}).get("steps") == algo.subpolicy_budget):
+            log.warning("resume=%s: the run is complete at this budget (algo.%s=%d); nothing to do", run_dir,
+                        "steps" if algo.x_unit == "steps" else "iterations", algo.composite_budget)
+            return done
     logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
     learning = [m for m in modes if m in LEARNING_MODES]
     total = algo.composite_budget * (len(learning) if algo.x_unit == "steps" else min(len(learning), 1))
@@ -159,11 +185,41 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
             logger.scalar(f"eval/return/{mode}", r, x)
             logger.scalar(f"eval/return_frac/{mode}", r / abs(optimal), x)
 
-    result = blend(cfg, model, split, algo, [int(cfg.seed)], modes, loaded=loaded, bar=bar, on_eval=log_eval)
+    def save_subpolicies(subs):  # at once: a kill or SIGTERM later does not lose them (resume reuses them)
+        subs[int(cfg.seed)].save(run_dir)
+
+    try:
+        result = blend(cfg, model, split, algo, [int(cfg.seed)], modes, loaded=loaded, bar=bar, on_eval=log_eval,
+                       on_subpolicies=save_subpolicies, stop=stop_requested)
+    except Preempted as stage:
+        bar.close()
+        logger.close()
+        saved = (run_dir / SUBPOLICY_FILE).is_file() and cfg.shaping.subpolicies is None and needs_subs
+        log.warning("stopped during the %s stage%s; continue with resume=%s", stage.args[0],
+                    f" (sub-policies saved in {run_dir / SUBPOLICY_FILE})" if saved else "", run_dir)
+        return {"algo": algo.name, "env": cfg.env.name, "seed": int(cfg.seed), "status": "preempted",
+                "stage": stage.args[0], "subpolicies_saved": saved, "modes": {}}
     bar.close()
-    source = "trained" if loaded is None else str(cfg.shaping.subpolicies)
+    source = "trained" if loaded is None or cfg.shaping.subpolicies is None else str(cfg.shaping.subpolicies)
     return write_run(run_dir, cfg, model, split, algo, result, int(cfg.seed), modes, source,
                      time.perf_counter() - t_start, logger)
+
+
+def _own_subpolicies(run_dir: Path, split, model, algo) -> SubPolicies | None:
+    """The sub-policies a resumed run trained before it stopped, if they fit its config (else None: retrain)."""
+    try:
+        subs = load_subpolicies(run_dir, names=split.names, signature=model.signature(), alpha=algo.alpha,
+                                gamma=algo.gamma)
+    except SubPolicyError as exc:
+        log.warning("resume: not reusing %s (%s); training the sub-policies again", run_dir / SUBPOLICY_FILE, exc)
+        return None
+    # soft VI iterates to convergence (its budget is the iterations it took); Q-learning's is its step count
+    if subs.algo != algo.name or (algo.x_unit == "steps" and int(subs.steps) != int(algo.subpolicy_budget)):
+        log.warning("resume: %s holds %s sub-policies of %d steps, this run trains %s ones of %d; training them "
+                    "again", run_dir / SUBPOLICY_FILE, subs.algo, subs.steps, algo.name, algo.subpolicy_budget)
+        return None
+    log.info("resume: reusing the sub-policies this run trained (%s)", run_dir / SUBPOLICY_FILE)
+    return subs
 
 
 def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, modes, source: str,
@@ -228,12 +284,12 @@ def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, 
         "elapsed_s": elapsed,
         "modes": metrics_modes,
     }
-    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    with open(run_dir / "curves.csv", "w", newline="") as f:
+    with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["mode", algo.x_unit[:-1], "return"])
         for mode in modes:
             w.writerows([mode, int(x), float(y)] for x, y in zip(result.x, result.curves[seed, mode]))
+    atomic_write_json(run_dir / "metrics.json", metrics)  # last: a run with a metrics.json is complete
     hp_metrics = {f"hparams/{m}/{k}": v for m, e in metrics_modes.items() for k, v in e.items()
                   if isinstance(v, (int, float))}
     logger.hparams(cfg, hp_metrics)
@@ -243,6 +299,10 @@ def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, 
 
 def summary_table(metrics: dict) -> str:
     """A short fixed-width table of ``metrics["modes"]`` for the terminal."""
+    if metrics.get("status") == "preempted":
+        kept = "its sub-policies are saved" if metrics.get("subpolicies_saved") else "nothing was saved yet"
+        return (f"{metrics['algo']} on {metrics['env']} (seed {metrics['seed']}): stopped during the "
+                f"{metrics['stage']} stage; {kept}")
     unit = metrics.get("x_unit", "steps")
     lines = [f"{metrics['algo']} on {metrics['env']} (seed {metrics['seed']}), optimal return "
              f"{metrics['optimal_return']:.3f}; x = {unit}",

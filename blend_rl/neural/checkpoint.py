@@ -17,8 +17,10 @@ never unpickles code):
 
 Every file is written to a temporary name in the same folder, fsynced, then ``os.replace``-d into place, so a kill
 at any moment leaves either the old set of files or the new one. A checkpoint's buffer file is written before the
-checkpoint itself: a checkpoint that exists is complete. Only the newest ``checkpoint.keep`` are kept. When the
-newest checkpoint cannot be read (truncated, corrupt), resuming warns and falls back to the previous one.
+checkpoint itself: a checkpoint that exists is complete. Only the newest ``checkpoint.keep`` are kept (by frame
+number), and checkpoints past the one just written (left by a session that a resume fell back past) are deleted.
+When the newest checkpoint or its buffer file cannot be read (truncated, corrupt), resuming warns and falls back to
+the previous one.
 """
 
 from __future__ import annotations
@@ -159,7 +161,12 @@ def list_checkpoints(run_dir: str | Path) -> list[Path]:
     folder = checkpoint_dir(run_dir)
     if not folder.is_dir():
         return []
-    return sorted((p for p in folder.iterdir() if _NAME.match(p.name)), key=lambda p: p.name)
+    return sorted((p for p in folder.iterdir() if _NAME.match(p.name)), key=checkpoint_frames)
+
+
+def checkpoint_frames(path: Path) -> int:
+    """The frame count in a checkpoint's file name."""
+    return int(_NAME.match(Path(path).name)[1])
 
 
 class Checkpointer:
@@ -204,7 +211,11 @@ class Checkpointer:
                    "buffer": buffer_name}
         atomic_save(payload, path)
         self.last_path = path
-        for old in list_checkpoints(self.folder.parent)[:-self.keep]:
+        found = list_checkpoints(self.folder.parent)
+        # past this one: a session that a resume fell back past (its newest checkpoint was unreadable)
+        stale = [p for p in found if checkpoint_frames(p) > state.frames]
+        kept = [p for p in found if checkpoint_frames(p) <= state.frames]
+        for old in stale + kept[:-self.keep]:
             old.unlink(missing_ok=True)
             old.with_name(old.name.replace(".pt", ".buffer.pt")).unlink(missing_ok=True)
         return path
@@ -245,6 +256,8 @@ def load_latest_checkpoint(run_dir: str | Path, signature: dict | None = None) -
                 buffer_path = path.with_name(payload["buffer"])
                 if not buffer_path.is_file():
                     raise CheckpointError(f"its replay buffer file {buffer_path.name} is missing")
+                payload["buffer_data"] = load_buffer_file(path, payload["buffer"])  # read here: a corrupt one
+                # falls back to the previous checkpoint like a corrupt checkpoint does
         except Exception as exc:  # truncated zip, garbage, a pickle with code in it, wrong format
             problems.append(f"{path.name}: {type(exc).__name__}: {exc}")
             warnings.warn(f"cannot read checkpoint {path} ({type(exc).__name__}: {exc}); trying the previous one",

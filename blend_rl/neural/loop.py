@@ -35,6 +35,7 @@ from blend_rl.neural.checkpoint import Checkpointer, capture_rng, restore_rng
 from blend_rl.neural.demos import behaviour_cloning_loss, online_batch_size, pretrain, select_loss_keys
 from blend_rl.neural.envs import RAW_REWARD_KEY, TERMS_KEY, env_factory, time_limit
 from blend_rl.neural.losses import Algorithm
+from blend_rl.run_folder import end_unscoped_stop, note_stop, stop_requested
 
 
 class NonFiniteLossError(ValueError):
@@ -328,23 +329,30 @@ class LossStats:
 
 
 class Preemption:
-    """Context manager: while active, SIGTERM only sets :attr:`requested` (the loop then checkpoints and stops)."""
+    """Context manager: while active, SIGTERM and SIGINT (Ctrl-C) only set :attr:`requested` (the loop then
+    checkpoints and stops); the job-level record (:func:`blend_rl.run_folder.note_stop`) tells the caller which
+    signal came, and a second one ends the process at once. A stop requested before the loop starts counts too."""
 
     def __init__(self):
         self.requested = False
-        self._previous = None
+        self._previous = {}
 
     def _handler(self, signum, frame):
+        note_stop(signum)
         self.requested = True
 
     def __enter__(self):
+        self.requested = stop_requested()
         if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGTERM, self._handler)
+            for s in (signal.SIGTERM, signal.SIGINT):
+                self._previous[s] = signal.signal(s, self._handler)
         return self
 
     def __exit__(self, *exc):
-        if self._previous is not None:
-            signal.signal(signal.SIGTERM, self._previous)
+        for s, h in self._previous.items():
+            signal.signal(s, h)
+        self._previous = {}
+        end_unscoped_stop()
         return False
 
 

@@ -12,6 +12,8 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
+from blend_rl.run_folder import atomic_torch_save
+
 SUBPOLICY_FILE = "subpolicies.pt"
 COMPOSITE_FILE = "composite.pt"
 SUBPOLICY_FORMAT = "blend_rl.tabular_subpolicies.v1"
@@ -38,9 +40,9 @@ class SubPolicies:
 
     def save(self, run_dir: str | Path) -> Path:
         path = Path(run_dir) / SUBPOLICY_FILE
-        torch.save({"format": SUBPOLICY_FORMAT, "names": list(self.names), "q": self.q.cpu(),
-                    "zero_q": self.zero_q.cpu(), "alpha": self.alpha, "gamma": self.gamma, "algo": self.algo,
-                    "steps": int(self.steps), "env": self.env}, path)
+        atomic_torch_save({"format": SUBPOLICY_FORMAT, "names": list(self.names), "q": self.q.cpu(),
+                           "zero_q": self.zero_q.cpu(), "alpha": self.alpha, "gamma": self.gamma, "algo": self.algo,
+                           "steps": int(self.steps), "env": self.env}, path)
         return path
 
 
@@ -84,7 +86,7 @@ def load_subpolicies(run_dir: str | Path, *, names: list[str], signature: dict, 
 def save_composite(run_dir: str | Path, modes: list[str], q: Tensor) -> Path:
     """Save the final composite Q-tables, one per learning mode."""
     path = Path(run_dir) / COMPOSITE_FILE
-    torch.save({"format": COMPOSITE_FORMAT, "modes": list(modes), "q": q.cpu()}, path)
+    atomic_torch_save({"format": COMPOSITE_FORMAT, "modes": list(modes), "q": q.cpu()}, path)
     return path
 
 
