@@ -18,9 +18,9 @@ overwrite: false             # a fresh run into a folder holding a run: true mov
 
 hydra:
   run:
-    dir: outputs/${hydra:runtime.choices.experiment}/${env.name}/seed${seed}_${now:%Y-%m-%d}_${now:%H-%M-%S}  # one folder per run
+    dir: outputs/${hydra.runtime.choices.experiment}/${env.name}/seed${seed}_${now:%Y-%m-%d}_${now:%H-%M-%S}  # one folder per run
   sweep:
-    dir: multirun/${hydra:runtime.choices.experiment}/${now:%Y-%m-%d}_${now:%H-%M-%S}  # one folder per sweep ...
+    dir: multirun/${hydra.runtime.choices.experiment}/${now:%Y-%m-%d}_${now:%H-%M-%S}  # one folder per sweep ...
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}       # ... and a subfolder per job
   # Hydra's config copy and log go to a staging folder of this process first; blend_rl.run moves them to
   # <run>/.hydra/ and <run>/train.log (or <run>/.hydra/resume_<k>/ when resuming) once the folder is this run's.
