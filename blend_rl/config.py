@@ -80,6 +80,7 @@ class Config:
     device: str = "cpu"
     threads: int = 1
     progress: bool = True
+    overwrite: bool = False  # a fresh run into a folder holding a run moves that run aside (blend_rl.run_folder)
 
 
 _RESOLVER = re.compile(r"\$\{\s*[\w.\-]+\s*:")  # ${name:...}: a resolver call (oc.env, now, any custom one)
