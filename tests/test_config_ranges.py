@@ -123,8 +123,8 @@ def test_appended_unknown_keys_are_refused_naming_the_schema():
     # a Taxi run names the Taxi (tabular) root schema and its keys, not the drum one
     assert refused(["+foo=1"]) == (
         "foo=1 is not a key of the top-level schema of a tabular run (Config, blend_rl/config.py): its keys are env, "
-        "algo, shaping, logger, experiment_name, seed, device, threads, progress (`python train.py --help` documents "
-        "each)")
+        "algo, shaping, logger, experiment_name, seed, device, threads, progress, overwrite (`python train.py --help` "
+        "documents each)")
     assert "top-level schema of a drum run (DrumRootConfig, blend_rl/drum/config.py)" in refused(DRUM + ["+sed=1"])
     assert refused(SAC + ["+env.foo=1"]).startswith("env.foo=1 is not a key of the env schema GymEnvConfig "
                                                     "(blend_rl/neural/config.py)")

@@ -59,9 +59,10 @@ def test_evaluate_help_shows_its_own_keys():
     text = help_text("evaluate", [], prog="evaluate.py")
     assert "== Groups ==" not in text and "schema" not in text  # evaluate composes no group
     rows = key_rows(text)
-    assert list(rows) == ["run=null", "policy=final", "score=null", "out=null", "video=false", "video_fps=25",
+    assert list(rows) == ["run=null", "policy=final", "score=null", "drop_unknown=null", "episodes=10", "out=null",
+                          "video=false", "video_fps=25", "video_width=480", "video_height=360", "camera=player",
                           "audio_rate=22050", "window_s=0.05", "seed=0", "threads=1", "progress=true"]
-    assert rows["window_s=0.05"].startswith("onset matching window")
+    assert rows["window_s=0.05"].startswith("drumming: onset matching window")
 
 
 def imported(args: list[str]) -> tuple[subprocess.CompletedProcess, set[str]]:
