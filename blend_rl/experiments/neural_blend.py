@@ -178,13 +178,13 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
 def summary_table(metrics: dict) -> str:
     """One line per mode: final and best evaluation return, AUC."""
     drum = any("final_f1" in e for e in metrics["modes"].values())
-    head = f"{'mode':<16}{'final':>10}{'best':>10}{'AUC':>10}"
+    head = f"{'mode':<16}{'final':>11}{'best':>11}{'AUC':>11}"
     if drum:
         head += f"{'F1':>7}{'|dt| ms':>9}{'frames to F1 0.9':>18}"
     lines = [f"{metrics['algo']} blending on {metrics['env']} (seed {metrics['seed']}), sub-policies "
              f"{metrics['subpolicies']['names']} ({metrics['subpolicies']['steps']} frames each, not counted)", head]
     for mode, e in metrics["modes"].items():
-        row = f"{mode:<16}{e['final_return']:>10.2f}{e['best_return']:>10.2f}{e['auc']:>10.2f}"
+        row = f"{mode:<16}{e['final_return']:>11.2f}{e['best_return']:>11.2f}{e['auc']:>11.2f}"
         if drum:
             dt = e.get("final_timing_mean_abs_ms")
             reach = e.get("frames_to_f1_0.9")

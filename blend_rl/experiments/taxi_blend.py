@@ -315,9 +315,9 @@ def summary_table(metrics: dict) -> str:
     unit = metrics.get("x_unit", "steps")
     lines = [f"{metrics['algo']} on {metrics['env']} (seed {metrics['seed']}), optimal return "
              f"{metrics['optimal_return']:.3f}; x = {unit}",
-             f"{'mode':<16}{'to 99%':>10}{'to 95%':>10}{'AUC':>11}{'final':>10}"]
+             f"{'mode':<16}{'to 99%':>10}{'to 95%':>10}{'AUC':>12}{'final':>12}"]
     fmt = lambda v: "never" if v is None else str(v)  # noqa: E731
     for mode, e in metrics["modes"].items():
         lines.append(f"{mode:<16}{fmt(e['steps_to_99pct']):>10}{fmt(e['steps_to_95pct']):>10}"
-                     f"{e['auc']:>11.2f}{e['final_return']:>10.3f}")
+                     f"{e['auc']:>12.2f}{e['final_return']:>12.3f}")  # a space before each, to -99999
     return "\n".join(lines)
