@@ -11,7 +11,9 @@ import pytest
 from blend_rl.cli import help_text
 
 REPO = Path(__file__).resolve().parents[1]
-HEAVY = ("torch", "torchrl", "tensordict", "mujoco", "matplotlib", "tensorboard", "gymnasium")
+# gymnasium is not among them: `import blend_rl` registers blend_rl/DrumKit-v0 with it (~0.2 s; gymnasium 1.x has
+# no plugin entry points to do that lazily)
+HEAVY = ("torch", "torchrl", "tensordict", "mujoco", "matplotlib", "tensorboard")
 EXPERIMENTS = sorted(p.stem for p in (REPO / "conf" / "experiment").glob("*.yaml"))
 
 

@@ -198,17 +198,21 @@ def test_blend_seeds_can_share_subpolicies_and_skip_them_for_none(tmp_path):
     # a run of the unshaped learner alone needs no sub-policies and trains none
     alone = run(make_cfg(tiny + ["seed=1", "shaping.modes=[none]"]), run_dir=tmp_path / "s1")
     assert not (tmp_path / "s1" / "subpolicies").exists() and list(alone["modes"]) == ["none"]
-    # another seed reuses the first run's sub-policies (and, resumed, its own finished none run)
+    # another seed reuses the first run's sub-policies (a resume may not add modes: only the budget may change)
     stamp = (tmp_path / "s1" / "modes" / "none" / "metrics.json").stat().st_mtime_ns
-    shared = run(make_cfg(tiny + ["seed=1", "shaping.modes=[none,value,value_corrected]",
-                                  f"shaping.subpolicies={tmp_path / 's0'}", f"resume={tmp_path / 's1'}"]),
-                 run_dir=tmp_path / "ignored")
-    assert list(shared["modes"]) == ["none", "value", "value_corrected"]
-    assert not (tmp_path / "s1" / "subpolicies").exists()
+    with pytest.raises(BlendError, match=r"that run does not fit this one \(shaping.modes: \['none'\] there"):
+        run(make_cfg(tiny + ["seed=1", "shaping.modes=[none,value,value_corrected]",
+                             f"shaping.subpolicies={tmp_path / 's0'}", f"resume={tmp_path / 's1'}"]),
+            run_dir=tmp_path / "ignored")
+    shared = run(make_cfg(tiny + ["seed=1", "shaping.modes=[value,value_corrected]",
+                                  f"shaping.subpolicies={tmp_path / 's0'}"]), run_dir=tmp_path / "s1_shaped")
+    assert list(shared["modes"]) == ["value", "value_corrected"]
+    assert not (tmp_path / "s1_shaped" / "subpolicies").exists()
     assert shared["subpolicies"]["source"].startswith("reused from") and shared["subpolicies"]["steps"] == 60
     assert shared["subpolicies"]["runs"]["zero"] == str(tmp_path / "s0" / "subpolicies" / "zero")
-    assert (tmp_path / "s1" / "modes" / "none" / "metrics.json").stat().st_mtime_ns == stamp
-    assert json.loads((tmp_path / "s1" / "modes" / "value" / "metrics.json").read_text())["status"] == "completed"
+    assert (tmp_path / "s1" / "modes" / "none" / "metrics.json").stat().st_mtime_ns == stamp  # refused: untouched
+    assert json.loads((tmp_path / "s1_shaped" / "modes" / "value" / "metrics.json").read_text())["status"] == \
+        "completed"
     # the report counts the shared sub-policies once and does not take the shared folder for a config difference
     from blend_rl.report import write_report
 
