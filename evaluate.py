@@ -19,7 +19,7 @@ import hydra  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
 from blend_rl.cli import entry_point, task  # noqa: E402
-from blend_rl.config import register_configs  # noqa: E402
+from blend_rl.schema import register_configs  # noqa: E402
 from blend_rl.validate import validate_evaluate_config  # noqa: E402
 
 register_configs()

@@ -10,7 +10,7 @@ import hydra
 from omegaconf import DictConfig
 
 from blend_rl.cli import entry_point, task
-from blend_rl.config import register_configs
+from blend_rl.schema import register_configs
 
 register_configs()
 

@@ -103,7 +103,7 @@ def main(argv=None) -> int:
     if not args.no_planner:
         from hydra import compose, initialize_config_dir
 
-        from blend_rl.config import register_configs
+        from blend_rl.schema import register_configs
 
         register_configs()
         with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):

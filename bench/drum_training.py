@@ -7,7 +7,7 @@ The four phases of the real run, each timed through the code the run itself uses
 
 1. start-up: replaying the planner demonstrations through the training env (:func:`blend_rl.neural.demos.demo_buffer`,
    ``--demos`` of them, scaled to the file's count);
-2. pre-training: :func:`blend_rl.neural.demos.pretrain` updates (critic loss + behaviour cloning, batch 256);
+2. pre-training: :func:`blend_rl.neural.loop.pretrain` updates (critic loss + behaviour cloning, batch 256);
 3. online: frames of :func:`blend_rl.neural.loop.train` (collector, mixed demonstration batches, one update per
    frame), timed from the first update to the last as in ``bench/sac_throughput.py``;
 4. one evaluation: the return episode and the validation scores with their video
@@ -38,7 +38,7 @@ sys.path.insert(0, str(REPO))
 from hydra import compose, initialize_config_dir  # noqa: E402
 from loop_timing import timed_train  # noqa: E402  (bench/loop_timing.py)
 
-from blend_rl.config import register_configs  # noqa: E402
+from blend_rl.schema import register_configs  # noqa: E402
 
 register_configs()
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storage allocation) clutter the table
@@ -82,7 +82,7 @@ class Phases:
 
     def pretrain(self, updates: int) -> float:
         """Pre-training updates per second (after 20 untimed ones)."""
-        from blend_rl.neural.demos import pretrain
+        from blend_rl.neural.loop import pretrain
 
         a = self.cfg.algo
         state = self.state()

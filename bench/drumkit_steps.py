@@ -27,7 +27,7 @@ def synthetic_skills(dof: int = 7, n_promps: int = 3, n_basis: int = 8):
     """Stroke ProMPs around each pad's strike posture (for timing only; not fitted to real strokes)."""
     import torch
 
-    from blend_rl.drum.skills import StrokeSkills
+    from blend_rl.envs.drumkit.skills import StrokeSkills
     from blend_rl.envs.drumkit.wam import KitSpec, strike_postures
     from blend_rl.promp import ProMP
 

@@ -34,7 +34,7 @@ torch.set_num_threads(1)
 from hydra import compose, initialize_config_dir  # noqa: E402
 from loop_timing import timed_train  # noqa: E402  (bench/loop_timing.py)
 
-from blend_rl.config import register_configs  # noqa: E402
+from blend_rl.schema import register_configs  # noqa: E402
 
 register_configs()
 WARMUP_UPDATES = 300  # updates before timing starts (allocations, first-touch of the buffer, Adam state)
@@ -53,6 +53,7 @@ def base_overrides(frames_total: int, warmup: int) -> list[str]:
 
 def ours(frames: int, warmup: int, extra: list[str] | None = None) -> float:
     """Frames per second of our loop over ``frames`` frames after the warm-up (eval and final save not timed)."""
+    from blend_rl.neural.checkpoint import load_policy
     from blend_rl.neural.envs import env_signature, make_env, make_shaping
     from blend_rl.neural.loop import TrainingState, make_collector, make_replay_buffer
     from blend_rl.neural.losses import make_algorithm
@@ -64,7 +65,8 @@ def ours(frames: int, warmup: int, extra: list[str] | None = None) -> float:
     probe = make_env(cfg.env)
     sig = env_signature(probe)
     probe.close()
-    algo = make_algorithm(cfg.algo, sig, cfg.device, q_prior=make_q_prior(cfg, env_signature=sig, device=cfg.device))
+    q_prior = make_q_prior(cfg, env_signature=sig, load_policy=load_policy, device=cfg.device)
+    algo = make_algorithm(cfg.algo, sig, cfg.device, q_prior=q_prior)
     env_transforms, rb_transform = make_shaping(cfg, env_signature=sig, device=cfg.device)
     state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform))
     collector = make_collector(cfg, algo.policy, transforms=env_transforms, frames_done=0, seed=0)

@@ -27,11 +27,11 @@ from omegaconf import OmegaConf
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from blend_rl.config import register_configs  # noqa: E402
 from blend_rl.curves import steps_to, threshold  # noqa: E402
 from blend_rl.envs.taxi import SubRewards  # noqa: E402
 from blend_rl.experiments.taxi_blend import blend, make_model, write_run  # noqa: E402
 from blend_rl.report import iqm, paired_ratio  # noqa: E402
+from blend_rl.schema import register_configs  # noqa: E402
 from blend_rl.shaping.potentials import MODES  # noqa: E402
 from blend_rl.tabular.algos import make_tabular_algo  # noqa: E402
 from blend_rl.tabular.evaluation import optimal_return  # noqa: E402

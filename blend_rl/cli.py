@@ -345,7 +345,7 @@ def help_text(config_name: str, overrides: list[str], *, prog: str) -> str:
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
 
-    from blend_rl.config import register_configs
+    from blend_rl.schema import register_configs
     from blend_rl.validate import _show
 
     register_configs()

@@ -112,9 +112,12 @@ def load_saved_config(path: str | Path):
     return OmegaConf.create(_as_data(OmegaConf.to_container(loaded, resolve=False)))
 
 
-def register_configs() -> None:
-    """Register every schema; called by the entry points before Hydra composes the config."""
-    cs = ConfigStore.instance()
+def register_base_configs(cs: ConfigStore) -> None:
+    """Register the generic schemas (the root ``base_config`` and the tabular groups) in ``cs``.
+
+    The entry points call :func:`blend_rl.schema.register_configs`, which adds the neural and drum schemas after
+    these (they extend the root registered here); this module imports nothing of theirs.
+    """
     cs.store(name="base_config", node=Config)
     # Schemas live in their own "schema/" groups so that Hydra's "Available options" lists show only real choices.
     cs.store(group="schema/env", name="taxi", node=TaxiEnvConfig)
@@ -122,10 +125,3 @@ def register_configs() -> None:
     cs.store(group="schema/algo", name="tabular_soft_q", node=TabularSoftQConfig)
     cs.store(group="schema/shaping", name="shaping", node=ShapingConfig)
     cs.store(group="schema/logger", name="logger", node=LoggerConfig)
-    # Imported here, not at the top: both extend the root schema registered above (drum last: it extends the
-    # neural one).
-    from blend_rl.drum.config import register_drum_configs
-    from blend_rl.neural.config import register_neural_configs
-
-    register_neural_configs(cs)  # neural groups (collector, checkpoint) and top-level keys (resume)
-    register_drum_configs(cs)  # drum groups, the top-level `score` key, and evaluate.py's schema

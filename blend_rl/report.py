@@ -45,7 +45,7 @@ import numpy as np
 from scipy import stats
 
 from blend_rl.curves import steps_to, threshold
-from blend_rl.run import BlendError
+from blend_rl.errors import BlendError
 
 MODE_ORDER = ("none", "value", "value_corrected", "log_policy", "advantage", "q_init", "q_sum", "gpi")
 ZERO_SHOT = ("q_sum", "gpi")

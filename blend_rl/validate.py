@@ -2,7 +2,8 @@
 
 One home for them, called twice:
 
-* by ``train.py`` before Hydra creates the run folder: :class:`ValidateCallback` is registered in ``conf/config.yaml``
+* by ``train.py`` before Hydra creates the run folder: :class:`blend_rl.callbacks.ValidateCallback` is registered
+  in ``conf/config.yaml``
   (``hydra.callbacks``) and Hydra 1.3 calls ``on_run_start`` / ``on_multirun_start`` before ``run_job`` makes the
   output directory (``hydra/_internal/hydra.py``: ``Hydra.run`` calls ``callbacks.on_run_start`` and only then
   ``run_job``, whose first step is the ``mkdir``). A refused config prints one line ``error: ...`` and exits 2,
@@ -23,20 +24,18 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from blend_rl.errors import BlendError
+from blend_rl.paths import REPO, resolve_path  # noqa: F401  (REPO: kept importable here)
 
-__all__ = ["RULES", "Range", "ValidateCallback", "check_keys", "schema_label", "validate_config"]
+__all__ = ["RULES", "Range", "check_keys", "schema_label", "validate_config"]
 
-REPO = Path(__file__).resolve().parents[1]
 #: Runner names of ``experiment_name`` (blend_rl.run dispatches on them) and what kind of run each is.
 TABULAR_RUNNERS = ("taxi_blend",)
 NEURAL_RUNNERS = ("neural", "neural_blend")
@@ -476,15 +475,6 @@ def check_subpolicies(cfg: Any) -> None:
                          "shaping.subpolicies=outputs/taxi_blend/taxi/seed0_<date>_<time>")
 
 
-def resolve_path(path: str) -> Path:
-    """As :func:`blend_rl.drum.trajopt.resolve_path`: as given if it exists (or is absolute), else in the repo."""
-    p = Path(path).expanduser()
-    if p.is_absolute() or p.exists():
-        return p
-    alt = REPO / p
-    return alt if alt.exists() else p
-
-
 def is_torch_file(path: Path) -> bool:
     """Whether ``path`` is a ``torch.save`` archive (a zip holding ``<name>/data.pkl``); no torch needed."""
     try:
@@ -539,72 +529,3 @@ def validate_evaluate_config(cfg: Any) -> None:
         return
     check_keys(cfg, kind="evaluate")
     check_ranges(cfg)
-
-
-def refuse(exc: BlendError) -> None:
-    """Print the one line and exit 2 (what train.py does with any BlendError)."""
-    print(f"error: {exc}", file=sys.stderr)
-    sys.exit(2)
-
-
-class ValidateCallback(Callback):
-    """Hydra callback (``conf/config.yaml``: ``hydra.callbacks.validate``): validate before the run folder exists.
-
-    Hydra turns an exception raised by a callback into a warning and goes on, so a refused config exits here
-    (``SystemExit`` is not an ``Exception``: it passes Hydra's handler). A multirun with the basic sweeper checks
-    every job's config (up to :attr:`MAX_SWEEP_JOBS`; beyond, each job is checked by ``run()`` as it starts) before
-    the sweep folder exists.
-    """
-
-    MAX_SWEEP_JOBS = 64
-
-    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
-        self._check(config)
-
-    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        self._check(config)
-        jobs = _sweep_jobs(config)
-        if not jobs or len(jobs) > self.MAX_SWEEP_JOBS:
-            return
-        from hydra.core.global_hydra import GlobalHydra
-
-        loader = GlobalHydra.instance().config_loader()
-        for i, job in enumerate(jobs):
-            try:
-                job_cfg = loader.load_sweep_config(config, list(job))
-            except Exception as exc:  # noqa: BLE001 - a value Hydra cannot compose: worded as train.py words it
-                from blend_rl.cli import composition_message
-
-                refuse(BlendError(f"job #{i} of the sweep ({' '.join(job)}): "
-                                  f"{composition_message(exc, list(job), str(config.hydra.job.config_name))}"))
-            try:
-                validate_config(job_cfg)
-            except BlendError as exc:
-                refuse(BlendError(f"job #{i} of the sweep ({' '.join(job)}): {exc}"))
-
-    @staticmethod
-    def _check(config: DictConfig) -> None:
-        try:
-            validate_config(config)
-        except BlendError as exc:
-            refuse(exc)
-
-
-def _sweep_jobs(config: DictConfig) -> list[list[str]] | None:
-    """The override list of every job of a basic-sweeper multirun (None for another sweeper, e.g. Optuna)."""
-    target = OmegaConf.select(config, "hydra.sweeper._target_")
-    if target != "hydra._internal.core_plugins.basic_sweeper.BasicSweeper":
-        return None
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-    from hydra.core.global_hydra import GlobalHydra
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
-    params = config.hydra.sweeper.get("params")
-    params = (OmegaConf.to_container(params, resolve=False) if OmegaConf.is_config(params) else params) or {}
-    arguments = [f"{k}={v}" for k, v in params.items()] + list(config.hydra.overrides.task)
-    try:
-        parser = OverridesParser.create(config_loader=GlobalHydra.instance().config_loader())
-        batches = BasicSweeper.split_arguments(parser.parse_overrides(arguments), None)
-    except Exception:  # noqa: BLE001 - the sweeper reports its own syntax errors
-        return None
-    return [list(job) for batch in batches for job in batch]

@@ -19,7 +19,7 @@ overwrite: false             # a fresh run into a folder holding a run: true mov
 hydra:
   callbacks:
     validate:                # blend_rl/validate.py: ranges, unknown keys, devices, files; before the run folder exists
-      _target_: blend_rl.validate.ValidateCallback
+      _target_: blend_rl.callbacks.ValidateCallback
   run:
     dir: outputs/${hydra.runtime.choices.experiment}/${env.name}/seed${seed}_${now:%Y-%m-%d}_${now:%H-%M-%S}  # one folder per run
   sweep:

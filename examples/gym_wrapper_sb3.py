@@ -17,6 +17,7 @@ from pathlib import Path
 import gymnasium as gym
 from common import subpolicy_runs
 
+from blend_rl.neural import load_policy
 from blend_rl.shaping import PotentialShaping
 
 GAMMA = 0.99
@@ -32,7 +33,8 @@ def main() -> None:
     except ImportError:
         raise SystemExit('this example needs Stable-Baselines3: pip install -e ".[bench]" -c constraints.txt') from None
 
-    env = PotentialShaping.from_runs(gym.make("Pusher-v5"), subpolicy_runs(args.subpolicies), gamma=GAMMA)
+    policies = [load_policy(run, gamma=GAMMA) for run in subpolicy_runs(args.subpolicies)]
+    env = PotentialShaping.from_policies(gym.make("Pusher-v5"), policies, gamma=GAMMA)
     obs, _ = env.reset(seed=0)
     _, shaped, *_, info = env.step(env.action_space.sample())
     print(f"first step: env reward {info['reward_raw']:.3f}, shaped {shaped:.3f}, Phi(s0) {info['shaping_phi']:.3f}")

@@ -34,7 +34,7 @@ def compose_config(overrides=()):
     """Compose the project's Hydra config in-process, as ``python train.py <overrides>`` would."""
     from hydra import compose, initialize_config_dir
 
-    from blend_rl.config import register_configs
+    from blend_rl.schema import register_configs
 
     register_configs()
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):

@@ -17,7 +17,7 @@ import torch
 from conftest import compose_config
 from tensordict import TensorDict
 
-from blend_rl.config import register_configs
+from blend_rl.schema import register_configs
 from blend_rl.neural.checkpoint import (
     Checkpointer,
     CheckpointError,

@@ -9,7 +9,7 @@ from conftest import compose_config
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ValidationError
 
-from blend_rl.config import register_configs
+from blend_rl.schema import register_configs
 from blend_rl.run import BlendError, run
 
 REPO = Path(__file__).resolve().parents[1]

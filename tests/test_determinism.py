@@ -6,7 +6,7 @@ import pytest
 import torch
 from conftest import compose_config
 
-from blend_rl.config import register_configs
+from blend_rl.schema import register_configs
 from blend_rl.run import run
 
 torch.set_num_threads(1)

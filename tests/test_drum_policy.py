@@ -12,7 +12,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from blend_rl.config import register_configs
+from blend_rl.schema import register_configs
 from blend_rl.envs.drumkit.env import DrumKitEnv
 from blend_rl.envs.drumkit.wam import strike_postures
 from blend_rl.run import BlendError

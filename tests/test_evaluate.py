@@ -12,7 +12,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from blend_rl.config import register_configs
+from blend_rl.schema import register_configs
 from blend_rl.drum.metrics import EVAL_KEYS
 from blend_rl.run import BlendError
 

@@ -12,7 +12,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from torchrl.data import Unbounded
 from torchrl.envs import Transform
 
-from blend_rl.config import register_configs
+from blend_rl.schema import register_configs
 from blend_rl.run import BlendError, run
 
 torch.set_num_threads(1)

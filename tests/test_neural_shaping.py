@@ -9,7 +9,7 @@ import torch
 from conftest import compose_config
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from blend_rl.config import register_configs
+from blend_rl.schema import register_configs
 from blend_rl.run import BlendError, run
 
 torch.set_num_threads(1)

@@ -15,7 +15,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from blend_rl import report
-from blend_rl.config import register_configs
+from blend_rl.schema import register_configs
 from blend_rl.run import run
 
 REPO = Path(__file__).resolve().parents[1]

@@ -2,7 +2,7 @@
 
 One ProMP per pad and style (soft, medium, loud, in the demonstrations' style order) over the joint
 positions of the stroke window ``[onset - pre_s, onset + post_s]``, phase 0..1 over the window (the
-convention of :mod:`blend_rl.drum.skills`). ``Sigma_y = 0`` by default, the thesis's ``lim Sigma_y -> 0``;
+convention of :mod:`blend_rl.envs.drumkit.skills`). ``Sigma_y = 0`` by default, the thesis's ``lim Sigma_y -> 0``;
 ``cov_reg`` keeps the marginals well conditioned.
 
 Defaults (measured on the shipped data, 10 demos per style, 7-DoF):
@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from blend_rl.drum.demos import DemoDataError, Demonstrations, load_demonstrations
-from blend_rl.drum.skills import StrokeSkills
+from blend_rl.envs.drumkit.skills import StrokeSkills
 from blend_rl.promp import ProMP
 
 __all__ = ["DEFAULT_COV_REG", "DEFAULT_N_BASIS", "fit_report", "fit_stroke_skills", "main"]

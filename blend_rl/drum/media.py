@@ -11,7 +11,7 @@
   audio stream with the same binary.
 
 Frames come from MuJoCo's offscreen renderer (headless: ``MUJOCO_GL=egl``; the env falls back to EGL itself
-when nothing is set and there is no display), see :func:`blend_rl.experiments.drum_trajopt.record_video`.
+when nothing is set and there is no display), see :func:`blend_rl.drum.evaluate.record_video`.
 """
 
 from __future__ import annotations

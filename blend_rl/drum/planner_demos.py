@@ -158,7 +158,7 @@ def save_demos(path: str | Path, demos: dict) -> Path:
 
 def load_demos(path: str | Path, env_options: Mapping[str, Any] | None = None) -> dict:
     """Read a demonstration file; with ``env_options``, refuse one made for other env settings (DemoError)."""
-    from blend_rl.drum.trajopt import resolve_path
+    from blend_rl.paths import resolve_path
 
     hint = f"make one with `python -m blend_rl.drum.planner_demos --out {path}`"
     p = resolve_path(path)
@@ -246,15 +246,20 @@ def _main(args) -> int:
         print(f"{len(demos['scores'])} planner demonstrations from {len(args.merge)} files -> {path}")
         return 0
     from hydra import compose, initialize_config_dir
+    from hydra.core.config_store import ConfigStore
     from omegaconf import OmegaConf
 
-    from blend_rl.config import register_configs
-    from blend_rl.drum.config import drumkit_options
-    from blend_rl.drum.trajopt import _REPO
+    from blend_rl.config import register_base_configs
+    from blend_rl.drum.config import drumkit_options, register_drum_configs
+    from blend_rl.neural.config import register_neural_configs
+    from blend_rl.paths import REPO
 
-    register_configs()
+    cs = ConfigStore.instance()  # blend_rl.schema.register_configs, which sits above this package
+    register_base_configs(cs)
+    register_neural_configs(cs)
+    register_drum_configs(cs)
     env_overrides, planner_overrides = split_overrides(args.overrides)
-    with initialize_config_dir(config_dir=str(_REPO / "conf"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         cfg = compose("config", overrides=["experiment=drum_sac", *env_overrides])
         tcfg = compose("config", overrides=["experiment=drum_trajopt", *planner_overrides])
     t0 = time.perf_counter()

@@ -23,8 +23,9 @@ import numpy as np
 import torch
 
 from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance
-from blend_rl.drum.trajopt import Performance, play_episode, resolve_path
+from blend_rl.drum.trajopt import Performance, play_episode
 from blend_rl.envs.drumkit.score import Score
+from blend_rl.paths import resolve_path
 
 __all__ = ["DRUM_FIGURES", "VALIDATION_SEED", "DrumEvaluator", "check_out", "evaluate_folder", "evaluate_policy_run",
            "folder_name", "make_drum_env", "play_policy", "record_policy_video", "shipped_policy_dir",
@@ -180,7 +181,7 @@ def folder_name(name: str) -> str:
 
 def check_out(cfg: Any, run_dir: Path) -> None:
     """Refuse ``out`` = the run folder, whose training-time evaluation files would be overwritten."""
-    from blend_rl.run import BlendError
+    from blend_rl.errors import BlendError
 
     if cfg.out is not None and Path(cfg.out).resolve() == run_dir.resolve():
         raise BlendError(f"out={cfg.out} is the run folder itself: its training-time eval.json, hits.csv and "
@@ -222,11 +223,11 @@ def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: boo
     import time
 
     from blend_rl.drum.config import drumkit_options
+    from blend_rl.drum.evaluate import POLICY_HINT, write_evaluation
     from blend_rl.drum.metrics import summary_line
     from blend_rl.envs.drumkit.score import load_score
-    from blend_rl.experiments.drum_trajopt import POLICY_HINT, write_evaluation
+    from blend_rl.errors import BlendError
     from blend_rl.neural.checkpoint import PolicyError, load_policy
-    from blend_rl.run import BlendError
 
     t_start = time.perf_counter()
     check_out(cfg, run_dir)

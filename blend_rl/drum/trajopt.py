@@ -35,8 +35,8 @@ the way to the next one. Three penalties (each off with weight 0) keep the plan 
 Windows
 -------
 Note ``n`` has the stroke window ``[onset_n + shift_n - pre_s, onset_n + shift_n + post_s]`` (``shift_n``: timing
-compensation). ``windows="pad"`` applies the rule of :func:`blend_rl.drum.skills.stroke_phase` per pad -- Eq. 6.1
-literally: where two pads' windows overlap (notes on different pads closer than ``pre_s + post_s``) both
+compensation). ``windows="pad"`` applies the rule of :func:`~blend_rl.envs.drumkit.skills.stroke_phase` per pad --
+Eq. 6.1 literally: where two pads' windows overlap (notes on different pads closer than ``pre_s + post_s``) both
 densities are summed, which pulls the arm between the drums. ``windows="score"`` (default) applies the same rule
 to the whole score: at each step only the nearest upcoming-or-current note (of any pad) scores the arm, so a
 stroke keeps the arm until its follow-through ends and the next note's window takes over part-way through its
@@ -112,11 +112,13 @@ import torch
 
 from blend_rl.drum.config import TrajOptConfig
 from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance
-from blend_rl.drum.skills import StrokeSkills, stroke_phase, stroke_phases_by_pad
 from blend_rl.envs.drumkit.hits import Hit, velocity_to_speed
 from blend_rl.envs.drumkit.kinematics import DH_ROWS, TOOL_D_4DOF, joint_limits
 from blend_rl.envs.drumkit.score import Note, Score, load_score
+from blend_rl.envs.drumkit.skills import StrokeSkills, stroke_phase, stroke_phases_by_pad
 from blend_rl.envs.drumkit.wam import TIP_RADIUS, ready_posture, tip_site_id
+from blend_rl.paths import REPO as _REPO  # noqa: F401  (kept importable: older callers read drum.trajopt._REPO)
+from blend_rl.paths import resolve_path
 
 __all__ = [
     "FORMAT",
@@ -147,7 +149,6 @@ __all__ = [
 FORMAT = "blend_rl.drum.trajectory.v1"
 TRAIN_HINT = "python train.py experiment=drum_trajopt score=<file.mid>"
 SKILLS_HINT = "python -m blend_rl.drum.fit_skills --demos data/drum/demos.npz --out data/drum/skills.pt"
-_REPO = Path(__file__).resolve().parents[2]
 #: When choosing the best re-timing round: one MIDI unit of mean velocity error weighs as much as this many ms of
 #: mean timing error (a note 10 units off is as bad as 1 ms late: timing decides whether a note counts at all).
 VELOCITY_MS = 0.1
@@ -231,15 +232,6 @@ def tip_position_torch(q: torch.Tensor, dof: int, stick_length: float) -> torch.
 
 
 # ------------------------------------------------------------------------------------------------ setup
-
-
-def resolve_path(path: str | os.PathLike[str]) -> Path:
-    """``path`` as given if it exists (relative to the working directory), else relative to the repository."""
-    p = Path(path).expanduser()
-    if p.is_absolute() or p.exists():
-        return p
-    alt = _REPO / p
-    return alt if alt.exists() else p
 
 
 def _style_names(skills_path: Path | None, skills: StrokeSkills) -> dict[str, list[str]]:

@@ -35,16 +35,15 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from blend_rl.config import load_saved_config
 from blend_rl.drum.config import drumkit_options
-from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance, summary_line
+from blend_rl.drum.evaluate import POLICY_HINT, record_video, write_evaluation
+from blend_rl.drum.metrics import summary_line
 from blend_rl.drum.trajopt import (
     TRAIN_HINT,
     DrumSetup,
-    Performance,
     TrajectoryError,
     TrajOptSettings,
     kit_dict,
@@ -53,11 +52,10 @@ from blend_rl.drum.trajopt import (
     play_targets,
     save_trajectory,
 )
-from blend_rl.envs.drumkit.hits import write_hits_csv
 from blend_rl.envs.drumkit.score import Score
+from blend_rl.errors import BlendError
 from blend_rl.logging import Logger
-from blend_rl.run import BlendError
-from blend_rl.run_folder import atomic_write, atomic_write_json
+from blend_rl.run_folder import atomic_write_json
 
 log = logging.getLogger(__name__)
 
@@ -87,43 +85,6 @@ def _load_score(setup: DrumSetup, spec: Any) -> Score:
     if OmegaConf.is_config(spec):
         spec = OmegaConf.to_container(spec, resolve=True)
     return setup.load_score(spec)
-
-
-def write_evaluation(out_dir: Path, pads, score: Score, perf: Performance, *,
-                     window_s: float = DEFAULT_WINDOW_S, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Write ``hits.csv``, ``eval.json`` and ``timeline.png`` for one performance; returns the eval dict.
-
-    ``pads``: the kit's pad names in kit order (``DrumSetup.pads``, ``DrumKitEnv.pad_names``)."""
-    from blend_rl.drum.media import plot_timeline
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    ev = evaluate_performance(score, perf.hits, window_s=window_s, pads=pads)
-    ev["env_reward_terms"] = perf.reward_terms
-    ev["env_return"] = perf.episode_return
-    ev["clipped_steps"] = perf.clipped_steps
-    ev.update(extra or {})
-    # each file whole or not at all (a full disk leaves no 0-byte hits.csv)
-    with atomic_write(out_dir / "hits.csv") as tmp:
-        write_hits_csv(tmp, perf.hits)
-    atomic_write_json(out_dir / "eval.json", ev)
-    with atomic_write(out_dir / "timeline.png") as tmp:
-        plot_timeline(tmp, score, perf.hits, ev, pads=pads)
-    return ev
-
-
-def record_video(path: Path, setup: DrumSetup, score: Score, targets: np.ndarray, *, fps: int = 25,
-                 rate: int = 22050) -> Performance:
-    """Play ``targets`` in a rendering env, write ``path`` (MP4 with the synthesized hits), return the play."""
-    from blend_rl.drum.media import FrameGrabber, synthesize_hits, write_video
-
-    if setup.env.render_mode != "rgb_array":
-        raise ValueError("record_video needs a DrumSetup built with render=True")
-    grab = FrameGrabber(fps)
-    perf = play_targets(setup, score, targets, on_step=grab)
-    audio = synthesize_hits(perf.hits, len(grab.frames) / fps, rate=rate, offset_s=setup.count_in_s, pads=setup.pads)
-    with atomic_write(path) as tmp:  # no cut mp4 after a full disk or a kill
-        write_video(tmp, grab.frames, fps, audio, rate)
-    return perf
 
 
 def run_drum_trajopt(cfg: DictConfig, run_dir: str | Path) -> dict:
@@ -206,7 +167,6 @@ def _same_score(a: Score, b: Score) -> bool:
     )
 
 
-POLICY_HINT = "python train.py experiment=drum_sac"
 
 
 GYM_HINT = "python train.py experiment=sac_gym env=pusher"

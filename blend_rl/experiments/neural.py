@@ -48,6 +48,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         BEST_POLICY_FILE,
         load_buffer_file,
         load_latest_checkpoint,
+        load_policy,
         make_checkpointer,
         restore_rng,
         run_signature,
@@ -91,7 +92,8 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     # 2. algorithm, shaping seam, replay buffer, training state
     device = torch.device(cfg.device)
     # shaping=q_init: the critic is a residual over the sub-policies' sum_i Q_i (None for every other mode)
-    algo = make_algorithm(cfg.algo, sig, device, q_prior=make_q_prior(cfg, env_signature=sig, device=cfg.device))
+    q_prior = make_q_prior(cfg, env_signature=sig, load_policy=load_policy, device=cfg.device)
+    algo = make_algorithm(cfg.algo, sig, device, q_prior=q_prior)
     env_transforms, rb_transform = make_shaping(cfg, env_signature=sig, device=cfg.device)
     state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform))
     resumed_from = None
@@ -187,8 +189,8 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         "modes": {mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)} if y else
                   {"auc": None, "final_return": None, "best_return": None}},
     }
-    if evaluator is not None:  # drumming: the validation figures of the last evaluation and the F1 milestones
-        metrics["modes"][mode].update(drum_summary(state.evals))
+    # the task's figures (drumming: the validation figures of the last evaluation and the F1 milestones)
+    metrics["modes"][mode].update(task_summary(cfg, state.evals))
     with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["mode", "frame", "return"])
@@ -203,33 +205,23 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     return metrics
 
 
+def _task(cfg: DictConfig):
+    """The registered task of ``cfg.env.kind`` (:mod:`blend_rl.neural.task`), or None for the plain gymnasium kinds."""
+    from blend_rl.neural.task import get_task
+
+    return None if cfg.env.kind in ("gym", "taxi_onehot") else get_task(cfg.env.kind)
+
+
 def make_evaluator(cfg: DictConfig):
-    """The env-specific evaluation of a run (drum kit: :class:`~blend_rl.drum.policy.DrumEvaluator`), or None."""
-    if cfg.env.kind != "drumkit":
-        return None
-    from blend_rl.drum.config import drumkit_options
-    from blend_rl.drum.policy import DrumEvaluator
-
-    return DrumEvaluator(drumkit_options(cfg.env), int(cfg.algo.eval_episodes), video_s=float(cfg.env.eval_video_s),
-                         window_s=float(cfg.env.eval_window_s), device=cfg.device)
+    """The task's evaluation of a run (drum kit: :class:`~blend_rl.drum.policy.DrumEvaluator`), or None."""
+    task = _task(cfg)
+    return task.make_evaluator(cfg) if task is not None and task.make_evaluator is not None else None
 
 
-#: F1 levels whose first crossing (frames) a drumming run reports: ``frames_to_f1_<level>``.
-F1_LEVELS = (0.5, 0.9, 0.95)
-
-
-def drum_summary(evals: list[dict]) -> dict:
-    """Final / best validation F1 and timing, and the frames at which F1 first reached each of :data:`F1_LEVELS`."""
-    scored = [e for e in evals if e.get("f1") is not None]
-    if not scored:
-        return {}
-    last = scored[-1]
-    out = {"final_f1": last["f1"], "best_f1": max(e["f1"] for e in scored),
-           "final_timing_mean_abs_ms": last.get("timing_mean_abs_ms"),
-           "final_velocity_error": last.get("velocity_error")}
-    for level in F1_LEVELS:
-        out[f"frames_to_f1_{level:g}"] = next((int(e["frames"]) for e in scored if e["f1"] >= level), None)
-    return out
+def task_summary(cfg: DictConfig, evals: list[dict]) -> dict:
+    """The task's figures for ``metrics.json`` ``modes.<mode>`` from the evaluations (drum kit: validation F1)."""
+    task = _task(cfg)
+    return task.summary(evals) if task is not None and task.summary is not None else {}
 
 
 def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict:
@@ -277,8 +269,7 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
         # a flat curve over the budget: the baseline does not learn
         "modes": {mode: {"auc": ev["return"], "final_return": ev["return"], "best_return": ev["return"]}},
     }
-    if evaluator is not None:
-        metrics["modes"][mode].update(drum_summary(metrics["evals"]))
+    metrics["modes"][mode].update(task_summary(cfg, metrics["evals"]))
     with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["mode", "frame", "return"])

@@ -102,7 +102,7 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     sub_frames = int(cfg.algo.get("subpolicy_frames") or cfg.algo.frames)
     sub_demos = cfg.algo.get("subpolicy_demos")  # a path prefix: sub-policy <name> imitates <prefix>_<name>.npz
     if sub_demos and needs_subs and not cfg.shaping.get("subpolicies"):  # fail before hours of training
-        from blend_rl.drum.trajopt import resolve_path
+        from blend_rl.paths import resolve_path
 
         missing = [n for n in names if not resolve_path(f"{sub_demos}_{n}.npz").is_file()]
         if missing:

@@ -31,6 +31,8 @@ from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, GymEnv, StepCounter, Transform, TransformedEnv
 from torchrl.envs.gym_like import BaseInfoDictReader
 
+from blend_rl.neural.task import get_task, registered_tasks
+
 TERMS_KEY = "reward_terms"
 # Contract with reward shaping (blend_rl/shaping/transform.py): a transform that changes ("next", "reward") keeps
 # the reward it received in ("next", RAW_REWARD_KEY); the loop then logs both.
@@ -163,35 +165,29 @@ def subreward_weights(env_cfg: DictConfig) -> dict[str, float] | None:
 
 
 def env_terms(env_cfg: DictConfig) -> tuple[str, ...]:
-    """The reward-term names of ``cfg.env``."""
+    """The reward-term names of ``cfg.env`` (a registered task's own, :mod:`blend_rl.neural.task`)."""
     if env_cfg.kind == "taxi_onehot":
         return TAXI_TERMS
     if env_cfg.kind == "gym":
         return tuple(env_cfg.terms)
-    if env_cfg.kind == "drumkit":
-        return drum_pad_terms(env_cfg)
-    raise ValueError(f"env.kind={env_cfg.kind!r} has no neural env builder; neural runs take env.kind=gym, "
-                     f"taxi_onehot or drumkit (env=halfcheetah, env=pusher, env=taxi_onehot, env=drumkit)")
-
-
-def drum_pad_terms(env_cfg: DictConfig) -> tuple[str, ...]:
-    """The drum kit's per-pad reward terms (``info["pad_reward_terms"]`` of DrumKit-v0) for ``cfg.env``'s kit."""
-    from blend_rl.drum.config import drumkit_options
-    from blend_rl.envs.drumkit.wam import KitSpec
-
-    options = drumkit_options(env_cfg)
-    kit = options["kit"]
-    spec = KitSpec(dof=int(options["dof"])) if kit is None else KitSpec(**kit)
-    return ("vaj", *(f"{term}_{pad}" for pad in spec.pad_names for term in ("promp", "hit", "wrong")))
+    task = get_task(env_cfg.kind)
+    if task is not None:
+        return tuple(task.reward_terms(env_cfg))
+    kinds = ["gym", "taxi_onehot", *registered_tasks()]
+    raise ValueError(f"env.kind={env_cfg.kind!r} has no neural env builder; neural runs take env.kind="
+                     f"{', '.join(kinds[:-1])} or {kinds[-1]} (env=halfcheetah, env=pusher, env=taxi_onehot"
+                     + "".join(f", env={k}" for k in registered_tasks()) + ")")
 
 
 # ---------------------------------------------------------------------------------------------------------- envs
 
 
 def _base_env(env_cfg: DictConfig, options: Mapping[str, Any] | None = None) -> tuple[EnvBase, list[Transform]]:
-    """The ``GymEnv`` of ``cfg.env`` and the env-specific transforms that follow it (``options``: drum kit only)."""
-    if options and env_cfg.kind != "drumkit":
-        raise ValueError(f"env options {sorted(options)} can only be given to env.kind=drumkit")
+    """The ``GymEnv`` of ``cfg.env`` and the env-specific transforms that follow it (``options``: tasks only)."""
+    task = get_task(env_cfg.kind) if env_cfg.kind not in ("gym", "taxi_onehot") else None
+    if options and task is None:
+        raise ValueError(f"env options {sorted(options)} can only be given to env.kind="
+                         f"{' or '.join(registered_tasks())}")
     if env_cfg.kind == "gym":
         kwargs = dict(OmegaConf.to_container(env_cfg.make_kwargs, resolve=True) or {})
         if env_cfg.time_limit is not None:
@@ -204,16 +200,8 @@ def _base_env(env_cfg: DictConfig, options: Mapping[str, Any] | None = None) -> 
                      wall_penalty=float(env_cfg.wall_penalty), time_limit=int(env_cfg.time_limit),
                      categorical_action_encoding=True)
         return env, [OneHotObservation(env.observation_spec["observation"].space.n)]
-    if env_cfg.kind == "drumkit":
-        import blend_rl.envs.drumkit as drumkit  # registers blend_rl/DrumKit-v0
-        from blend_rl.drum.config import drumkit_options
-
-        options = {**drumkit_options(env_cfg), **dict(options or {})}
-        if options.get("skills") is not None:
-            from blend_rl.drum.trajopt import resolve_path
-
-            options["skills"] = str(resolve_path(options["skills"]))
-        return GymEnv(drumkit.ENV_ID, **options), []  # observations are float32 already
+    if task is not None:
+        return task.make_env(env_cfg, options)
     env_terms(env_cfg)  # raises the message naming the valid kinds
     raise AssertionError("unreachable")
 
@@ -226,13 +214,14 @@ def make_env(env_cfg: DictConfig, *, seed: int | None = None, transforms: Sequen
         env_cfg: the ``env`` config node.
         seed: seeds the env (gymnasium reset seed, then its own stream); None leaves it unseeded.
         transforms: appended last, e.g. a shaping transform on the training env.
-        options: extra DrumKit-v0 options (e.g. a fixed ``score`` to replay a demonstration on); drum kit only.
+        options: extra gymnasium options of a task's env (drum kit: a fixed ``score`` to replay a
+            demonstration on); registered tasks only (:mod:`blend_rl.neural.task`).
     """
     weights = subreward_weights(env_cfg)
     base, specific = _base_env(env_cfg, options)
     terms = env_terms(env_cfg)
-    base.set_info_dict_reader(RewardTermsReader(terms, "pad_reward_terms" if env_cfg.kind == "drumkit"
-                                                else TERMS_KEY))
+    task = get_task(env_cfg.kind) if env_cfg.kind not in ("gym", "taxi_onehot") else None
+    base.set_info_dict_reader(RewardTermsReader(terms, task.terms_key if task is not None else TERMS_KEY))
     stack = [*specific, StepCounter(), RewardTerms(terms, weights)]
     stack += [t.clone() if t.parent is not None else t for t in (transforms or [])]
     env = TransformedEnv(base, Compose(*stack))
@@ -300,6 +289,7 @@ def make_shaping(cfg: DictConfig, *, env_signature: dict | None = None, device: 
     :class:`~blend_rl.shaping.transform.ValueShaping` from frozen sub-policies
     (:func:`blend_rl.shaping.factory.make_value_shaping`).
     """
+    from blend_rl.neural.checkpoint import load_policy
     from blend_rl.shaping.factory import make_value_shaping
 
-    return make_value_shaping(cfg, env_signature=env_signature, device=device)
+    return make_value_shaping(cfg, env_signature=env_signature, load_policy=load_policy, device=device)

@@ -140,9 +140,9 @@ def _env_for_evaluation(env_cfg, render: tuple[int, int] | None):
 
 def evaluate_gym_run(cfg: Any, run_dir: Path, train_cfg: Any, *, say: Callable[[str], None]) -> dict:
     """``python evaluate.py run=<neural run>`` on a gymnasium env (see the module docstring); returns eval.json."""
+    from blend_rl.errors import BlendError
     from blend_rl.neural.checkpoint import BEST_POLICY_FILE, POLICY_FILE, PolicyError, load_policy
     from blend_rl.neural.envs import env_signature, make_env
-    from blend_rl.run import BlendError
 
     t_start = time.perf_counter()
     kind, name = train_cfg.env.get("kind"), train_cfg.env.get("name")

@@ -20,6 +20,7 @@ import math
 import signal
 import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -32,7 +33,7 @@ from torchrl.envs import EnvBase, Transform
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from blend_rl.neural.checkpoint import Checkpointer, capture_rng, restore_rng
-from blend_rl.neural.demos import behaviour_cloning_loss, online_batch_size, pretrain, select_loss_keys
+from blend_rl.neural.demos import behaviour_cloning_loss, online_batch_size, select_loss_keys
 from blend_rl.neural.envs import RAW_REWARD_KEY, TERMS_KEY, env_factory, time_limit
 from blend_rl.neural.losses import Algorithm
 from blend_rl.run_folder import end_unscoped_stop, note_stop, stop_requested
@@ -326,6 +327,63 @@ class LossStats:
 
 
 # ----------------------------------------------------------------------------------------------------- SIGTERM
+
+
+def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: int, device,
+             grad_clip: float | None = None, logger=None, log_every: int = 1000,
+             checkpoint: Callable[[], None] | None = None, checkpoint_every: int = 0,
+             stop: Callable[[], bool] | None = None, progress: bool = False) -> None:
+    """Pre-training updates on demonstration batches, from ``state.pretrained`` up to ``total``.
+
+    Each one is an ordinary :func:`update` on ``loss_qvalue`` (the critic's SAC loss, computed
+    alone by ``LeanSACLoss.critic_loss``) and ``loss_bc`` (behaviour cloning of the actor), and counts in
+    ``state.pretrained``; ``state.pretrain_s`` adds their wall-clock time.
+
+    Args:
+        state: the :class:`~blend_rl.neural.loop.TrainingState` (its ``algo`` is trained, its counters advance).
+        log_every: updates between the ``pretrain/`` scalars (interval means; x-axis: pre-training updates).
+        checkpoint: called every ``checkpoint_every`` updates (not after the last one: the loop goes on), so that a
+            kill loses at most that many updates; a resume continues from ``state.pretrained``.
+        stop: polled before every update; True (SIGTERM) ends the pre-training early, for the caller to checkpoint.
+        progress: show a tqdm bar of the updates.
+    """
+    from tqdm.auto import tqdm
+
+    algo = state.algo
+    if "critic" not in algo.optimizers or "actor" not in algo.optimizers:
+        raise ValueError("algo.pretrain_updates needs an actor-critic algorithm (algo=sac)")
+    if log_every < 1:
+        raise ValueError(f"algo.pretrain_log_every={log_every} must be >= 1")
+    t0 = time.perf_counter()
+    stats, window = LossStats(), [t0, state.pretrained]  # the current logging interval: its means, start, updates
+    extra = {"loss_bc": lambda b: behaviour_cloning_loss(algo, b)}
+    bar = tqdm(total=int(total), initial=state.pretrained, unit="update", desc="pre-training", disable=not progress,
+               dynamic_ncols=True, leave=False)
+    try:
+        while state.pretrained < total and not (stop is not None and stop()):
+            with warnings.catch_warnings():  # the buffer's batch size is the online share; here it is the whole batch
+                warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")
+                batch = demo_rb.sample(batch_size).to(device)
+            out = update(algo, batch, grad_clip=grad_clip, frames=0, extra=extra, terms=("loss_qvalue", "loss_bc"),
+                         loss=algo.loss.critic_loss)  # not forward: its actor loss would be dropped
+            state.pretrained += 1
+            bar.update(1)
+            stats.add(out.select("loss_bc", "loss_qvalue"))
+            if logger is not None and (state.pretrained % log_every == 0 or state.pretrained == total):
+                now, means = time.perf_counter(), stats.pop()
+                logger.scalar("pretrain/bc", means["loss_bc"], state.pretrained)
+                logger.scalar("pretrain/loss_qvalue", means["loss_qvalue"], state.pretrained)
+                logger.scalar("pretrain/updates_per_s", (state.pretrained - window[1]) / max(now - window[0], 1e-9),
+                              state.pretrained)
+                window[:] = [now, state.pretrained]
+            if checkpoint is not None and checkpoint_every > 0 and state.pretrained % checkpoint_every == 0 \
+                    and state.pretrained < total:
+                checkpoint()
+    finally:
+        bar.close()
+        state.pretrain_s += time.perf_counter() - t0
+    if logger is not None and state.pretrained >= total:
+        logger.scalar("time/pretrain_s", state.pretrain_s, 0)
 
 
 class Preemption:

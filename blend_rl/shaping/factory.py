@@ -1,6 +1,8 @@
 """Build the neural shaping transform from config: sub-policy run folders -> frozen soft values -> ValueShaping.
 
-Used by the neural loop's seam :func:`blend_rl.neural.envs.make_shaping`. Config (``conf/shaping/*.yaml``):
+Used by the neural loop's seam :func:`blend_rl.neural.envs.make_shaping`, which passes the neural layer's
+``load_policy`` (this package sits below :mod:`blend_rl.neural` and imports nothing of it).
+Config (``conf/shaping/*.yaml``):
 
 * ``shaping.modes``: exactly one of ``none``, ``value``, ``value_corrected``, ``log_policy``, ``advantage`` for a
   neural run, or ``q_init`` (no reward transform: the critic is warm-started from ``sum_i Q_i``,
@@ -89,15 +91,14 @@ def _subpolicy_runs(sh) -> list:
     return list(runs)
 
 
-def make_q_prior(cfg, *, env_signature: dict | None, device: str = "cpu") -> SumQPrior | None:
+def make_q_prior(cfg, *, env_signature: dict | None, load_policy, device: str = "cpu") -> SumQPrior | None:
     """The warm start's critic prior ``sum_i Q_i`` for ``shaping=q_init``, else None.
 
     Each sub-policy must fit the env (signature), the learner's algorithm and its discount (``Q_i`` is a sum of
     discounted rewards: at another ``gamma`` it is on another scale). ``shaping.prior_fade`` sets its fade
-    (:class:`SumQPrior`); it is refused for every other mode, where it would do nothing.
+    (:class:`SumQPrior`); it is refused for every other mode, where it would do nothing. ``load_policy``: what
+    loads a sub-policy's run folder (:func:`blend_rl.neural.checkpoint.load_policy`; shaping sits below neural).
     """
-    from blend_rl.neural.checkpoint import load_policy
-
     sh = cfg.get("shaping")
     if sh is None:
         return None
@@ -119,10 +120,10 @@ def make_q_prior(cfg, *, env_signature: dict | None, device: str = "cpu") -> Sum
                       for r in _subpolicy_runs(sh)], fade=fade)
 
 
-def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
-    """``(train-env transforms, replay-buffer transform)`` for ``cfg.shaping``; ``(None, None)`` for ``none``."""
-    from blend_rl.neural.checkpoint import load_policy
+def make_value_shaping(cfg, *, env_signature: dict | None, load_policy, device: str = "cpu"):
+    """``(train-env transforms, replay-buffer transform)`` for ``cfg.shaping``; ``(None, None)`` for ``none``.
 
+    ``load_policy``: what loads a sub-policy's run folder (:func:`blend_rl.neural.checkpoint.load_policy`)."""
     sh = cfg.get("shaping")
     modes = list(sh.modes) if sh is not None and sh.get("modes") is not None else ["none"]
     if modes == ["none"]:

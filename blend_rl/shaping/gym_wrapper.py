@@ -2,7 +2,10 @@
 
 For a Stable-Baselines3, CleanRL or any other gymnasium user::
 
-    env = PotentialShaping.from_runs(gym.make("Pusher-v5"), ["outputs/reach", "outputs/push"], gamma=0.99)
+    from blend_rl.neural import load_policy
+
+    policies = [load_policy(run, gamma=0.99) for run in ["outputs/reach", "outputs/push"]]
+    env = PotentialShaping.from_policies(gym.make("Pusher-v5"), policies, gamma=0.99)
 
 Each step's reward becomes ``r + gamma (1 - terminated) Phi(s') - Phi(s)`` with ``Phi = sum_i w_i V_i`` (minus
 ``(sum_i w_i - 1) V_0`` when a zero-reward policy is given: the entropy correction of ``shaping=value_corrected``).
@@ -18,7 +21,6 @@ shaping terms cancel along a trajectory only at the sub-policies' ``gamma``: pas
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Callable, Sequence
 
 import gymnasium as gym
@@ -61,20 +63,23 @@ class PotentialShaping(gym.Wrapper):
         self._phi = 0.0
 
     @classmethod
-    def from_runs(cls, env: gym.Env, runs: Sequence[str | Path], *, gamma: float, zero_reward: str | Path | None = None,
-                  weights: Sequence[float] | None = None, n_samples: int = 4, device: str = "cpu",
-                  obs_fn: Callable[[object], torch.Tensor] = _as_tensor) -> PotentialShaping:
-        """Load the sub-policies from blend_rl run folders (``policy.pt``) and wrap ``env``.
+    def from_policies(cls, env: gym.Env, policies: Sequence, *, gamma: float, zero_policy=None,
+                      weights: Sequence[float] | None = None, n_samples: int = 4,
+                      obs_fn: Callable[[object], torch.Tensor] = _as_tensor) -> PotentialShaping:
+        """Wrap ``env`` with the soft values of loaded sub-policies (:func:`blend_rl.neural.load_policy` of blend_rl
+        run folders, ``policy.pt``; load them with ``gamma=`` to have a run of another discount refused by name).
 
         ``n_samples`` is the number of fixed-noise action samples in a SAC sub-policy's soft value (so that
-        ``Phi`` is a deterministic function of the state). A folder that holds no finished policy, or one of
-        another discount than ``gamma``, is refused naming the folder.
+        ``Phi`` is a deterministic function of the state). A policy of another discount than ``gamma`` is refused.
         """
-        from blend_rl.neural.checkpoint import load_policy
         from blend_rl.shaping.factory import soft_value_of
 
-        values = [soft_value_of(load_policy(r, device, gamma=gamma), n_samples) for r in runs]
-        zero = None if zero_reward is None else soft_value_of(load_policy(zero_reward, device, gamma=gamma), n_samples)
+        for i, p in enumerate([*policies, *([zero_policy] if zero_policy is not None else [])]):
+            if getattr(p, "gamma", None) is not None and abs(float(p.gamma) - float(gamma)) > 1e-12:
+                raise ValueError(f"sub-policy {i} was trained with gamma={float(p.gamma):g}, but the shaping uses "
+                                 f"gamma={float(gamma):g}: its soft values are on another scale; pass its gamma")
+        values = [soft_value_of(p, n_samples) for p in policies]
+        zero = None if zero_policy is None else soft_value_of(zero_policy, n_samples)
         return cls(env, values, gamma=gamma, weights=weights, zero_value=zero, obs_fn=obs_fn)
 
     @torch.no_grad()

@@ -37,7 +37,7 @@ Reward
 * ``promp`` (Eq. 6.1): ``sum_j log sum_i exp(log p_j(i)(y_t | z_j(t)))`` over the kit pads ``j`` that
   have stroke skills, with ``y_t`` the arm state (joint positions, plus velocities when the skills use
   them) at the end of the control step and ``z_j(t)`` the phase of pad ``j``'s active stroke window
-  (:func:`blend_rl.drum.skills.stroke_phase`: the nearest upcoming-or-current note on that pad). A pad
+  (:func:`blend_rl.envs.drumkit.skills.stroke_phase`: the nearest upcoming-or-current note on that pad). A pad
   outside any window contributes ``promp_outside`` (0). No skills -> the term is 0. Densities are
   tabulated on a grid of ``promp_grid + 1`` phases at construction (nearest grid phase is used at run
   time, i.e. within ``window / (2 promp_grid)`` = 0.25 ms by default), so the per-step cost is a few small
@@ -479,7 +479,7 @@ class DrumKitEnv(gym.Env):
     def _load_skills(self, skills: Any) -> Any:
         if skills is None:
             return None
-        from blend_rl.drum.skills import StrokeSkills
+        from blend_rl.envs.drumkit.skills import StrokeSkills
 
         if isinstance(skills, (str, os.PathLike)):
             skills = StrokeSkills.load(skills)
@@ -762,7 +762,7 @@ class DrumKitEnv(gym.Env):
         return False
 
     def _promp_term(self, q: np.ndarray, now: float, per_pad: list[float] | None = None) -> float:
-        """Eq. 6.1 at score time ``now``; the window rule of :func:`blend_rl.drum.skills.stroke_phase`.
+        """Eq. 6.1 at score time ``now``; the window rule of :func:`blend_rl.envs.drumkit.skills.stroke_phase`.
 
         ``per_pad`` (one slot per kit pad), when given, receives each pad's contribution."""
         cfg = self.config

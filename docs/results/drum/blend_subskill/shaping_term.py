@@ -46,7 +46,7 @@ def blend_shaping(root: str, mode: str, *overrides: str):
     probe = make_env(cfg.env)
     sig = env_signature(probe)
     probe.close()
-    transforms, _ = make_value_shaping(cfg, env_signature=sig)
+    transforms, _ = make_value_shaping(cfg, env_signature=sig, load_policy=load_policy)
     return cfg, transforms, runs
 
 
