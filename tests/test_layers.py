@@ -89,20 +89,34 @@ def layer(module: str) -> str:
     raise AssertionError(f"{module} has no layer: add it to LAYER_OF in tests/test_layers.py (and ARCHITECTURE.md)")
 
 
-def imports(root: Path = PACKAGE) -> dict[str, dict[str, int]]:
-    """``{module: {imported blend_rl module: line}}`` over every import statement and module-naming string."""
+def _type_checking_only(tree: ast.AST) -> set[int]:
+    """ids of the nodes inside ``if TYPE_CHECKING:`` blocks (imports for annotations: never executed)."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and getattr(node.test, "id", getattr(node.test, "attr", None)) == "TYPE_CHECKING":
+            out.update(id(n) for stmt in node.body for n in ast.walk(stmt))
+    return out
+
+
+def imports(root: Path = PACKAGE, *, annotations: bool = True) -> dict[str, dict[str, int]]:
+    """``{module: {imported blend_rl module: line}}`` over every import statement and module-naming string
+    (``annotations=False``: without the ``if TYPE_CHECKING:`` imports, i.e. what can run)."""
     modules = _modules(root)
     graph: dict[str, dict[str, int]] = {}
     for module, path in modules.items():
         package = module if path.name == "__init__.py" else module.rpartition(".")[0]
         edges: dict[str, int] = {}
+        tree = ast.parse(path.read_text(), str(path))
+        skip = set() if annotations else _type_checking_only(tree)
 
-        def add(name: str, line: int) -> None:
+        def add(name: str, line: int, module: str = module, edges: dict = edges) -> None:
             target = _owner(name, modules)
             if target is not None and target != module:
                 edges.setdefault(target, line)
 
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        for node in ast.walk(tree):
+            if id(node) in skip:
+                continue
             if isinstance(node, ast.Import):
                 for alias in node.names:
                     if alias.name.split(".")[0] == "blend_rl":
@@ -205,6 +219,27 @@ def test_known_exceptions_still_exist():
     graph = imports()
     stale = [f"{a} -> {b}" for a, b in KNOWN_EXCEPTIONS if b not in graph.get(a, {})]
     assert not stale, f"no longer imported, delete from KNOWN_EXCEPTIONS: {stale}"
+
+
+def reachable(graph: dict[str, dict[str, int]], start: str) -> set[str]:
+    """Every module that importing ``start`` can import (its edges, and the packages above each module)."""
+    seen, todo = set(), [start]
+    while todo:
+        v = todo.pop()
+        if v in seen:
+            continue
+        seen.add(v)
+        parents = [".".join(v.split(".")[:i]) for i in range(1, v.count(".") + 1)]
+        todo += [w for w in [*graph.get(v, {}), *parents] if w in graph]
+    return seen
+
+
+def test_playing_a_policy_does_not_import_the_optimiser():
+    """drum/policy.py (validation, evaluate.py's policy branch, the shipped policy) plays through drum/playback.py."""
+    graph = imports(annotations=False)
+    assert "blend_rl.drum.trajopt.objective" in reachable(graph, "blend_rl.experiments.drum_trajopt")  # the check sees
+    found = sorted(m for m in reachable(graph, "blend_rl.drum.policy") if m.startswith("blend_rl.drum.trajopt"))
+    assert found == [], f"importing blend_rl.drum.policy can import the trajectory optimiser: {found}"
 
 
 @pytest.mark.parametrize("source, problem", [

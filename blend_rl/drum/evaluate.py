@@ -7,15 +7,18 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance
-from blend_rl.drum.trajopt import DrumSetup, Performance, play_targets
+from blend_rl.drum.playback import Performance, play_targets
 from blend_rl.envs.drumkit.hits import write_hits_csv
 from blend_rl.envs.drumkit.score import Score
 from blend_rl.run_folder import atomic_write, atomic_write_json
+
+if TYPE_CHECKING:  # annotations only: evaluating a policy imports nothing of the optimiser
+    from blend_rl.drum.trajopt import DrumSetup
 
 __all__ = ["POLICY_HINT", "record_video", "write_evaluation"]
 

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from blend_rl.drum.metrics import DEFAULT_WINDOW_S, evaluate_performance
-from blend_rl.drum.trajopt import Performance, play_episode
+from blend_rl.drum.playback import Performance, play_episode
 from blend_rl.envs.drumkit.score import Score
 from blend_rl.paths import resolve_path
 
