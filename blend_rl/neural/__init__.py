@@ -12,7 +12,11 @@ Modules, in the order a run uses them:
 * :mod:`~blend_rl.neural.loop`        the one off-policy loop and ``TrainingState``;
 * :mod:`~blend_rl.neural.checkpoint`  atomic checkpoints, resume, ``policy.pt`` and ``load_policy(run_dir)``.
 
-Nothing here is imported by ``import blend_rl``: the tabular experiments never pay for TorchRL's import time.
+* :mod:`~blend_rl.neural.task`        the task interface: how an application (the drum kit) plugs into the loop,
+  looked up by ``env.kind``.
+
+Only :mod:`~blend_rl.neural.task` (pure Python) is imported by ``import blend_rl``: the tabular experiments never pay
+for TorchRL's import time.
 """
 
 from importlib import import_module

@@ -1,7 +1,7 @@
 """The one off-policy training loop, and :class:`TrainingState`, everything in it that changes while it runs.
 
 Read :func:`train` top to bottom: a run with demonstrations first does its pre-training updates on them
-(:func:`blend_rl.neural.demos.pretrain`, checkpointed every ``checkpoint.pretrain_every`` updates); then a TorchRL
+(:func:`pretrain`, checkpointed every ``checkpoint.pretrain_every`` updates); then a TorchRL
 collector yields ``collector.frames_per_batch`` frames at a time (the
 first ``algo.init_random_frames`` drawn uniformly from the action space); they are logged per finished episode and
 stored in a ``TensorDictReplayBuffer`` on ``LazyTensorStorage``; then ``utd_ratio`` gradient updates per collected
