@@ -17,7 +17,6 @@ import torch
 from conftest import compose_config
 from tensordict import TensorDict
 
-from blend_rl.schema import register_configs
 from blend_rl.neural.checkpoint import (
     Checkpointer,
     CheckpointError,
@@ -29,6 +28,7 @@ from blend_rl.neural.checkpoint import (
     restore_rng,
 )
 from blend_rl.run import BlendError, run
+from blend_rl.schema import register_configs
 
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]

@@ -9,8 +9,8 @@ from conftest import compose_config
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ValidationError
 
-from blend_rl.schema import register_configs
 from blend_rl.run import BlendError, run
+from blend_rl.schema import register_configs
 
 REPO = Path(__file__).resolve().parents[1]
 register_configs()

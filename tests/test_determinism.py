@@ -6,8 +6,8 @@ import pytest
 import torch
 from conftest import compose_config
 
-from blend_rl.schema import register_configs
 from blend_rl.run import run
+from blend_rl.schema import register_configs
 
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]

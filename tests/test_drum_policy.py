@@ -12,10 +12,10 @@ import torch
 from hydra import compose, initialize_config_dir
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from blend_rl.schema import register_configs
 from blend_rl.envs.drumkit.env import DrumKitEnv
 from blend_rl.envs.drumkit.wam import strike_postures
 from blend_rl.run import BlendError
+from blend_rl.schema import register_configs
 from tests.conftest import compose_config
 
 REPO = Path(__file__).resolve().parents[1]

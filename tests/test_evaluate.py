@@ -12,9 +12,9 @@ import pytest
 from hydra import compose, initialize_config_dir
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from blend_rl.schema import register_configs
 from blend_rl.drum.metrics import EVAL_KEYS
 from blend_rl.run import BlendError
+from blend_rl.schema import register_configs
 
 REPO = Path(__file__).resolve().parents[1]
 SCORES = REPO / "data" / "scores"  # the README's example scores (in the repository)

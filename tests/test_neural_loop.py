@@ -12,8 +12,8 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from torchrl.data import Unbounded
 from torchrl.envs import Transform
 
-from blend_rl.schema import register_configs
 from blend_rl.run import BlendError, run
+from blend_rl.schema import register_configs
 
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]

@@ -9,8 +9,8 @@ import torch
 from conftest import compose_config
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from blend_rl.schema import register_configs
 from blend_rl.run import BlendError, run
+from blend_rl.schema import register_configs
 
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]

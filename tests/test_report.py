@@ -15,8 +15,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from blend_rl import report
-from blend_rl.schema import register_configs
 from blend_rl.run import run
+from blend_rl.schema import register_configs
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

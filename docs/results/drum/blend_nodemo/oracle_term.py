@@ -22,9 +22,9 @@ import torch
 from hydra import compose, initialize_config_dir
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from blend_rl.schema import register_configs
 from blend_rl.neural.checkpoint import load_policy
 from blend_rl.neural.envs import make_env
+from blend_rl.schema import register_configs
 from blend_rl.shaping.factory import soft_value_of
 
 REPO = Path(__file__).resolve().parents[4]

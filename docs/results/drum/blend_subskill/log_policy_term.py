@@ -20,9 +20,9 @@ import numpy as np
 import torch
 from shaping_term import PADS, blend_shaping  # this folder (a script's folder is on sys.path)
 
-from blend_rl.schema import register_configs
 from blend_rl.neural.checkpoint import load_policy
 from blend_rl.neural.demos import demo_buffer
+from blend_rl.schema import register_configs
 from blend_rl.shaping.factory import soft_value_of
 
 

@@ -27,9 +27,9 @@ from hydra import compose, initialize_config_dir
 from scipy.stats import spearmanr
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from blend_rl.schema import register_configs
 from blend_rl.neural.checkpoint import load_policy
 from blend_rl.neural.envs import make_env
+from blend_rl.schema import register_configs
 from blend_rl.shaping.baselines import SumQPrior
 
 REPO = Path(__file__).resolve().parents[4]

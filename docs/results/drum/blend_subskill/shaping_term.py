@@ -24,9 +24,9 @@ import torch
 from hydra import compose, initialize_config_dir
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from blend_rl.schema import register_configs
 from blend_rl.neural.checkpoint import load_policy
 from blend_rl.neural.envs import env_signature, make_env
+from blend_rl.schema import register_configs
 from blend_rl.shaping.factory import make_value_shaping, soft_value_of
 
 REPO = Path(__file__).resolve().parents[4]
