@@ -1,6 +1,7 @@
 """Aggregate Taxi blending runs into a markdown report with learning-curve and policy-map plots.
 
 ``python -m blend_rl.report <multirun folder> [--out DIR] [--passenger R] [--destination B] [--f1-levels 0.9 0.95]``
+``python -m blend_rl.report compare <round A> <round B> [--mode none] [--labels A B]`` (:func:`compare_rounds`)
 
 Every folder below ``<multirun folder>`` that holds a ``metrics.json`` (written by ``experiment=taxi_blend``) is one
 run; runs are grouped by ``(algo, env)``. Per group the report gives, for every mode, steps to 99 % / 95 % of the
@@ -712,7 +713,7 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
     neural = optimum is None
     return {
         "algo": first["algo"], "env": first["env"], "subreward": first.get("subreward"),
-        "x_unit": first["x_unit"], "n_runs": len(runs),
+        "x_unit": first["x_unit"], "n_runs": len(runs), "n_rows": len(rows),
         "seeds": seeds, "n_seeds": len(set(seeds)), "optimal_return": optimum,
         "budgets": budgets, "modes": modes, "stats": per_mode, "ratios": ratios, "to_none_final": to_none,
         "drum": drum, "f1_levels": tuple(f1_levels) if drum else (),
@@ -720,7 +721,8 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
         "curves": curves, "best_blend": best, "best_by": best_by, "notes": notes, "runs": runs, "rows": rows,
         "first_run": min(runs, key=lambda r: (not (r["run_dir"] / "subpolicies.pt").is_file(), r["seed"],
                                               str(r["run_dir"]))),
-        "subpolicies": first["subpolicies"], "taxi": not neural,
+        # single-mode folders: the `none` ones name no sub-policies, the shaped ones of the same sweep do
+        "subpolicies": next((r["subpolicies"] for r in runs if r["subpolicies"]), None), "taxi": not neural,
         "subpolicy_cost": _neural_subpolicies(runs, root) if neural else None,
     }
 
@@ -733,7 +735,8 @@ def aggregate(runs: list[dict], root=None, f1_levels=F1_LEVELS) -> list[dict]:
     a neural folder one. ``root`` (the multirun folder) is one more place to resolve relative sub-policy paths.
 
     Returns one dict per group, sorted by (algo, env), with keys ``algo``, ``env``, ``subreward``, ``x_unit``,
-    ``n_runs``, ``seeds``, ``n_seeds``, ``optimal_return`` (None when unknown), ``budgets``, ``modes`` (ordered),
+    ``n_runs`` (folders), ``n_rows`` (per-seed rows: samples per mode), ``seeds``, ``n_seeds``,
+    ``optimal_return`` (None when unknown), ``budgets``, ``modes`` (ordered),
     ``stats`` (``{mode: {"steps_to_99pct", "steps_to_95pct", "auc", "final_return": summary}}``, summaries as in
     :func:`summarize_values`; no ``steps_to_*`` without an optimum), ``ratios``
     (``{"steps_to_99pct"|"steps_to_95pct": {mode: paired_ratio}}`` against ``none``; empty without an optimum),
@@ -801,7 +804,7 @@ def plot_curves(group: dict, path) -> Path:
             ax.set_ylabel("expected return (greedy policy)")
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 9), fontsize=9)
-    fig.suptitle(f"{group['algo']} on {group['env']}: mean over {group['n_runs']} run(s), "
+    fig.suptitle(f"{group['algo']} on {group['env']}: mean over {group['n_rows']} run(s), "
                  f"95 % bootstrap band")
     fig.savefig(path, dpi=110)
     return path
@@ -1126,8 +1129,13 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
     sub_reward = f" (sub-reward `{g['subreward']}`)" if g.get("subreward") else ""
     lines = [f"## `{g['algo']}` on `{g['env']}`{sub_reward}", ""]
     seeds = ", ".join(str(s) for s in sorted(set(g["seeds"])))
-    lines.append(f"- seeds: **{g['n_seeds']}** ({seeds})" + (f" in {g['n_runs']} runs" if g["n_runs"] != g["n_seeds"]
-                                                          else ""))
+    if g["n_rows"] != g["n_seeds"]:  # a seed met in several folders for the same mode: each counts as one sample
+        where = f" in {g['n_rows']} runs"
+    elif g["n_runs"] != g["n_rows"]:  # single-mode jobs of a sweep: one folder per (seed, mode)
+        where = f" ({g['n_runs']} run folders, paired by seed)"
+    else:
+        where = ""
+    lines.append(f"- seeds: **{g['n_seeds']}** ({seeds}){where}")
     if opt is not None:
         lines.append(f"- optimal return: **{opt:.3f}**; 99 % threshold {threshold(opt, 0.99):.3f}, 95 % threshold "
                      f"{threshold(opt, 0.95):.3f}")
@@ -1245,7 +1253,7 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
     if curve_png and opt is not None:
         lines += [f"![learning curves]({curve_png})", "",
                   (f"*Learning curves ({curve_png}): mean exact return of each mode's greedy policy over "
-                  f"{g['n_runs']} run(s), shaded 95 % bootstrap CI across seeds; dashed black: optimal return, "
+                  f"{g['n_rows']} run(s), shaded 95 % bootstrap CI across seeds; dashed black: optimal return, "
                   f"dashed grey: 99 % threshold; dotted: zero-shot modes; coloured dashes: a mode whose mean curve "
                   f"equals an earlier one's (named in the legend). Left: full range on a symlog y axis "
                   f"(linear within ±10), since early returns near −20 000 would squash everything else. Right: y "
@@ -1374,14 +1382,143 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
     return path
 
 
+# --------------------------------------------------------------------------------------------------------------
+# compare: one mode's learners in two rounds, paired per seed
+# --------------------------------------------------------------------------------------------------------------
+
+COMPARE_F1_LEVELS = (0.5, 0.7, 0.8, *F1_LEVELS)
+
+
+def _round_learners(root, mode: str, f1_levels) -> dict:
+    """``{"seeds": {seed: (budget, {level: x or None}, per-evaluation values)}, "metric", "levels", "unit"}``: the
+    ``mode`` learners of the first full-reward group under ``root`` that has the mode.
+
+    Drumming runs: validation F1 per evaluation and frames to each F1 level; others: the return per evaluation
+    (``curves.csv``) and, with a known optimum, steps to 99 % / 95 % of it. A seed met in several folders keeps the
+    first (in folder order)."""
+    root = Path(root)
+    groups = [g for g in aggregate(collect_runs(root), root, f1_levels=f1_levels)
+              if mode in g["modes"] and not g["subreward"]]
+    if not groups:
+        raise NoRunsError(f"{root} holds no finished {mode!r} learner (a run folder whose metrics.json has it); "
+                          f"give the folder of a sweep or blend round")
+    g = groups[0]
+    drum = bool(g["drum"])
+    levels = [(f"F1 {lv:g}", lv) for lv in f1_levels] if drum else \
+        [(label, key) for key, _, label in THRESHOLDS] if g["optimal_return"] is not None else []
+    seeds = {}
+    for w in g["rows"]:
+        if mode not in w["modes"] or w["seed"] in seeds:
+            continue
+        run = w["modes"][mode]
+        if drum:
+            scored = _f1_evals(run, mode, root)
+            values = [f for _, f in scored]
+            reach = {label: _frames_to_f1(run, mode, lv, scored) for label, lv in levels}
+        else:
+            values = list(run["curves"][mode][1]) if mode in run["curves"] else []
+            reach = {label: run["modes"][mode].get(key) for label, key in levels}
+        seeds[w["seed"]] = (run["budget"], reach, values)
+    return {"seeds": seeds, "metric": "F1" if drum else "return", "levels": [label for label, _ in levels],
+            "unit": g["x_unit"], "key": (g["algo"], g["env"])}
+
+
+def _paired_difference(x: np.ndarray, y: np.ndarray) -> str:
+    if len(x) < 2:
+        return f"{(y - x).mean():+.3f} (no CI: < 2 seeds)"
+    lo, hi = bootstrap_ci((y, x), lambda u, v, axis=-1: u.mean(axis) - v.mean(axis), paired=True)
+    return f"{(y - x).mean():+.3f} [{lo:+.3f}, {hi:+.3f}]"
+
+
+def compare_rounds(root_a, root_b, mode: str = "none", labels=("A", "B"), f1_levels=COMPARE_F1_LEVELS) -> str:
+    """One mode's learners in two rounds (two sweep or blend folders), paired per seed; returns the text.
+
+    Per round: the metric (validation F1 for drumming runs, else the evaluation return) at the first and last
+    evaluation per seed and its mean over the later evaluations. Then the paired difference B - A of that mean (an
+    area under the curve), of the final value and of the value at each evaluation, with paired percentile-bootstrap
+    CIs over seeds (:func:`bootstrap_ci`); and per level (F1 levels, or 99 % / 95 % of a known optimum) both
+    learners' x per seed and the paired ratio of means B / A with its CI and verdict (:func:`paired_ratio`: < 1
+    means round B's learner gets there sooner). Seeds present in only one round are left out."""
+    a, b = _round_learners(root_a, mode, f1_levels), _round_learners(root_b, mode, f1_levels)
+    if a["metric"] != b["metric"] or a["key"] != b["key"]:
+        raise NoRunsError(f"{root_a} ({a['key'][0]} on {a['key'][1]}) and {root_b} ({b['key'][0]} on "
+                          f"{b['key'][1]}) are different experiments; compare two rounds of one")
+    seeds = sorted(set(a["seeds"]) & set(b["seeds"]))
+    if not seeds:
+        raise NoRunsError(f"{root_a} (seeds {sorted(a['seeds'])}) and {root_b} (seeds {sorted(b['seeds'])}) share no "
+                          f"seed of {mode!r}; run the same seeds in both")
+    la, lb = labels
+    metric, unit = a["metric"], a["unit"]
+    n = min(len(r["seeds"][s][2]) for r in (a, b) for s in seeds)
+    lines = [f"seeds {seeds}; {mode} learners; A = {la}: {root_a}; B = {lb}: {root_b}"]
+    if n == 0:
+        raise NoRunsError(f"the {mode!r} learners of {root_a} / {root_b} have no evaluations to compare")
+    if any(len(r["seeds"][s][2]) != n for r in (a, b) for s in seeds):
+        lines.append(f"  (evaluations differ in number: the first {n} of each are compared)")
+    va = np.array([a["seeds"][s][2][:n] for s in seeds])
+    vb = np.array([b["seeds"][s][2][:n] for s in seeds])
+    for name, v in ((la, va), (lb, vb)):
+        later = f"{v[:, 1:].mean():.3f}" if n > 1 else "n/a"
+        lines.append(f"  {name}: {metric} at the first evaluation {v[:, 0].mean():.3f} "
+                     f"({', '.join(f'{x:.2f}' for x in v[:, 0])}) | final {v[:, -1].mean():.3f} "
+                     f"({', '.join(f'{x:.2f}' for x in v[:, -1])}) | mean over the later evaluations {later}")
+    diffs = [("final " + metric, va[:, -1], vb[:, -1])]
+    if n > 1:
+        diffs.insert(0, (f"mean {metric} over the later evaluations", va[:, 1:].mean(1), vb[:, 1:].mean(1)))
+    for name, x, y in diffs:
+        lines.append(f"  {name}, B - A: {_paired_difference(x, y)} (paired, over seeds)")
+    if n > 1:
+        lines.append(f"  {metric} at each evaluation, B - A: " + "; ".join(
+            f"{i}: {_paired_difference(va[:, i], vb[:, i])}" for i in range(1, n)) + " (evaluation index)")
+
+    def shown(v):
+        return ", ".join("never" if x is None else f"{x:,}" for x in v)
+
+    for label in a["levels"]:
+        if label not in b["levels"]:
+            continue
+        den, num = [a["seeds"][s][1][label] for s in seeds], [b["seeds"][s][1][label] for s in seeds]
+        r = paired_ratio(num, den, [b["seeds"][s][0] for s in seeds], [a["seeds"][s][0] for s in seeds])
+        lines.append(f"  {label} ({unit}): A {shown(den)} | B {shown(num)} | ratio B/A {r['ratio']:.2f} "
+                     f"[{r['ci'][0]:.2f}, {r['ci'][1]:.2f}] ({r['kind']}), {r['verdict']}")
+    return "\n".join(lines)
+
+
+def compare_main(argv) -> int:
+    """``python -m blend_rl.report compare ROOT_A ROOT_B [--mode none] [--labels A B] [--f1-levels ...]``."""
+    parser = argparse.ArgumentParser(prog="python -m blend_rl.report compare",
+                                     description=compare_rounds.__doc__.split("\n\n")[0])
+    parser.add_argument("root_a", help="round A: a sweep or blend folder (searched recursively for metrics.json)")
+    parser.add_argument("root_b", help="round B")
+    parser.add_argument("--mode", default="none", help="the learners to compare (default: none)")
+    parser.add_argument("--labels", nargs=2, default=("A", "B"), metavar=("A", "B"), help="names of the two rounds")
+    parser.add_argument("--f1-levels", type=float, nargs="+", default=list(COMPARE_F1_LEVELS), metavar="F1",
+                        help="drumming runs: validation F1 levels (default 0.5 0.7 0.8 0.9 0.95)")
+    args = parser.parse_args(argv)
+    bad = [f for f in args.f1_levels if not 0.0 < f <= 1.0]
+    if bad:
+        parser.error(f"--f1-levels {bad}: an onset F1 level lies in (0, 1]")
+    try:
+        print(compare_rounds(args.root_a, args.root_b, args.mode, tuple(args.labels), tuple(args.f1_levels)))
+    except BlendError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv=None) -> int:
     """Command line: ``python -m blend_rl.report ROOT [--out DIR] [--passenger P] [--destination D]
-    [--f1-levels F1 ...]``.
+    [--f1-levels F1 ...]``, or ``python -m blend_rl.report compare ...`` (:func:`compare_main`).
 
     Prints the markdown to stdout. Returns (and exits with) 0 on success, 2 on an input error such as a folder
     without any ``metrics.json``.
     """
-    parser = argparse.ArgumentParser(prog="python -m blend_rl.report", description=__doc__.split("\n\n")[0])
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["compare"]:
+        return compare_main(argv[1:])
+    parser = argparse.ArgumentParser(prog="python -m blend_rl.report", description=__doc__.split("\n\n")[0],
+                                     epilog="python -m blend_rl.report compare ROOT_A ROOT_B [--mode M] "
+                                            "[--labels A B]: one mode's learners in two rounds, paired per seed")
     parser.add_argument("root", help="multirun folder (searched recursively for metrics.json)")
     parser.add_argument("--out", default=None, help="output folder for report.md and PNGs (default: ROOT)")
     parser.add_argument("--passenger", default="R", choices=[*LOCATIONS, "taxi"],
