@@ -1289,7 +1289,7 @@ def _ratio_text(r: dict) -> str:
     return f"{mark}{_num(r['ratio'])}{_ci(r['ci'])}"
 
 
-def _header(root: Path, runs: list, groups: list, skipped: list) -> list[str]:
+def _header(root, runs: list, groups: list, skipped: list) -> list[str]:
     neural = [g for g in groups if g["optimal_return"] is None]
     lines = ["# Taxi blending report" if not neural else "# Blending report", "",
              f"Source: `{root}`: {len(runs)} run(s) in {len(groups)} (algo, env) group(s).", "",
@@ -1322,6 +1322,9 @@ def _header(root: Path, runs: list, groups: list, skipped: list) -> list[str]:
 def write_report(root, out=None, *, passenger: str = "R", destination: str = "B", f1_levels=F1_LEVELS) -> Path:
     """Write ``report.md`` and the PNGs for the runs below ``root`` into ``out`` (default ``root``).
 
+    ``root`` may be a list of folders, read together (runs paired by seed across all of them; ``out`` defaults to
+    the first).
+
     ``passenger`` (``R``/``G``/``Y``/``B``/``taxi``) and ``destination`` (``R``/``G``/``Y``/``B``) fix the state
     slice drawn in the policy maps; ``f1_levels`` are the validation F1 levels of the drumming table (frames to
     reach each). Returns the path of ``report.md``.
@@ -1337,10 +1340,17 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
     if passenger == destination:
         raise BlendError(f"passenger and destination are both {passenger}: Taxi never visits such states (the "
                          f"episode ends on delivery); pick a different destination")
-    root = Path(root)
-    if not root.is_dir():
-        raise NoRunsError(f"{root} is not a folder")
-    runs, skipped = _collect(root)
+    roots = [Path(r) for r in ([root] if isinstance(root, (str, Path)) else root)]
+    for r in roots:
+        if not r.is_dir():
+            raise NoRunsError(f"{r} is not a folder")
+    runs, skipped = [], []
+    for r in roots:  # several folders: one study's sweeps (e.g. a later mode's learners beside the first sweep's)
+        got, problems = _collect(r)
+        runs += got
+        skipped += problems
+    runs.sort(key=lambda r: (r["algo"], r["env"], r["seed"], str(r["run_dir"])))
+    root = roots[0]
     if not runs:
         extra = f" ({len(skipped)} unreadable: {'; '.join(skipped)})" if skipped else ""
         raise NoRunsError(f"no metrics.json found anywhere below {root}{extra}. Produce runs with e.g. "
@@ -1348,7 +1358,7 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
     out = Path(out) if out is not None else root
     out.mkdir(parents=True, exist_ok=True)
     groups = aggregate(runs, root, f1_levels)
-    lines = _header(root, runs, groups, skipped)
+    lines = _header(", ".join(f"{r}" for r in roots), runs, groups, skipped)
     for g in groups:
         stem = f"{_safe(g['algo'])}_{_safe(g['env'])}" + (f"_{_safe(g['subreward'])}" if g.get("subreward") else "")
         curve_png = None
@@ -1519,7 +1529,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m blend_rl.report", description=__doc__.split("\n\n")[0],
                                      epilog="python -m blend_rl.report compare ROOT_A ROOT_B [--mode M] "
                                             "[--labels A B]: one mode's learners in two rounds, paired per seed")
-    parser.add_argument("root", help="multirun folder (searched recursively for metrics.json)")
+    parser.add_argument("root", nargs="+", help="multirun folder(s) (searched recursively for metrics.json; "
+                        "several: read together, e.g. a later sweep of one mode beside the first)")
     parser.add_argument("--out", default=None, help="output folder for report.md and PNGs (default: ROOT)")
     parser.add_argument("--passenger", default="R", choices=[*LOCATIONS, "taxi"],
                         help="passenger location in the policy maps (default R; 'taxi' = already picked up)")

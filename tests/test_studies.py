@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -75,6 +76,14 @@ def test_single_mode_jobs_pair_by_seed_like_a_multi_mode_job(taxi_rounds, tmp_pa
     b = report.write_report(joint, tmp_path / "b").read_text()
     assert _strip(a) == _strip(b)
     assert "- seeds: **2** (0, 1) (4 run folders, paired by seed)" in a and "- seeds: **2** (0, 1)\n" in b
+    # the same jobs in two folders (a later sweep of one mode beside the first), read together
+    for job in sweep.iterdir():
+        if job.is_dir():
+            shutil.copytree(job, tmp_path / ("later" if job.name.endswith("shaping=value") else "first") / job.name)
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert report.main([str(tmp_path / "first"), str(tmp_path / "later"), "--out", str(tmp_path / "c")]) == 0
+    c = (tmp_path / "c" / "report.md").read_text()
+    assert _strip(c) == _strip(b) and f"Source: `{tmp_path / 'first'}, {tmp_path / 'later'}`: 4 run(s)" in c
 
 
 @pytest.mark.slow
