@@ -1,4 +1,0 @@
-# shared settings of every command (sourced by worker.sh and gather.sh; run both from anywhere, they cd to the repository root)
-S="experiment=drum_blend algo.frames=20000 algo.subpolicy_frames=15000 algo.pretrain_updates=10000 algo.eval_every=2000 algo.eval_episodes=8 progress=false threads=1 env.eval_video_s=0"
-O=outputs/drum_blend5
-ALL="shaping.modes=[none,value,value_corrected,log_policy,q_sum]"
