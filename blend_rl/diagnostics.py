@@ -110,7 +110,7 @@ def td_phases(learners: dict[str, str], seeds, phase: int, frames: int) -> str:
     if phase <= 0 or frames < phase:
         raise BlendError(f"--phase {phase} --frames {frames}: give 0 < phase <= frames")
     edges = list(range(0, frames + 1, phase))
-    head = " ".join(f"{f'{lo // 1000}-{hi // 1000} k':>9}" for lo, hi in zip(edges, edges[1:], strict=False))
+    head = " ".join(f"{f'{lo / 1000:g}-{hi / 1000:g} k':>9}" for lo, hi in zip(edges, edges[1:], strict=False))
     lines = [f"train/loss_qvalue, mean per phase of the online frames; seeds {list(seeds)}",
              f"{'seed':>4} {'learner':<10} {head}"]
     table = {}
