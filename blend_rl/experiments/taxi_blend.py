@@ -92,6 +92,8 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
         else:
             if bar is not None:
                 bar.set_postfix_str("sub-policies")
+            log.info("training the sub-policies (%s; %s)", ", ".join(split.names),
+                     f"{algo.subpolicy_budget} steps" if algo.x_unit == "steps" else "iterated to convergence")
             w = torch.tensor(split.weight_matrix(model.term_names), dtype=torch.float64)
             w = torch.cat([w, torch.zeros(1, T, dtype=torch.float64)])  # + the zero reward (entropy bonus alone)
             n = w.shape[0]
