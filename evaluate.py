@@ -26,11 +26,18 @@ register_configs()
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
 def main(cfg: DictConfig) -> None:
     from blend_rl.experiments.drum_trajopt import evaluate_run
+    from blend_rl.run_folder import disk_error_line
 
     try:
         evaluate_run(cfg)
     except BlendError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    except OSError as exc:  # a full or read-only disk: one line naming the file (atomic writes left no half file)
+        line = disk_error_line(exc)
+        if line is None:
+            raise
+        print(f"error: {line}", file=sys.stderr)
         sys.exit(2)
 
 

@@ -229,14 +229,14 @@ def settle_hydra_files(staged: Path | None, target: Path, log_target: Path) -> N
     for p in staged.iterdir():
         if p.name == LOG_FILE:
             continue
-        os.replace(p, target / p.name)
+        shutil.move(p, target / p.name)  # not os.replace: a resumed run may live on another file system
     if staged_log.exists():
         if log_target.exists():  # append what Hydra logged so far to the log there
             with open(log_target, "a") as dst:
                 dst.write(staged_log.read_text())
             staged_log.unlink()
         else:
-            os.replace(staged_log, log_target)
+            shutil.move(staged_log, log_target)
     _repoint_log(staged_log, log_target)
     shutil.rmtree(staged, ignore_errors=True)
 
@@ -274,6 +274,10 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.errno in DISK_ERRNOS and not exc.filename:  # a write() error names no file: name the one meant
+            raise type(exc)(exc.errno, exc.strerror, str(path)) from exc
+        raise
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -289,11 +293,44 @@ def atomic_write_json(path: str | Path, obj) -> Path:
     return atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
-def atomic_torch_save(obj, path: str | Path) -> Path:
+class _RecordingWriter:
+    """A binary file whose ``write`` errors are kept: ``torch.save`` turns a failed write (a full disk) into a
+    ``RuntimeError`` ("unexpected pos ..."), which :func:`torch_save` turns back into that ``OSError``."""
+
+    def __init__(self, f):
+        self._f, self.error = f, None
+
+    def write(self, b):
+        try:
+            return self._f.write(b)
+        except OSError as exc:
+            self.error = exc
+            raise
+
+    def flush(self):
+        return self._f.flush()
+
+
+def torch_save(obj, path: str | Path) -> None:
+    """``torch.save(obj, path)``; a write that fails (full or read-only disk) raises its ``OSError`` naming ``path``."""
     import torch
 
+    with open(path, "wb") as f:
+        w = _RecordingWriter(f)
+        try:
+            torch.save(obj, w)
+        except RuntimeError as exc:
+            if w.error is None:
+                raise
+            e = w.error
+            raise type(e)(e.errno, e.strerror, str(path)) from exc
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def atomic_torch_save(obj, path: str | Path) -> Path:
     with atomic_write(path) as tmp:
-        torch.save(obj, tmp)
+        torch_save(obj, tmp)
     return Path(path)
 
 

@@ -17,6 +17,9 @@ resume: null                 # a run folder to continue (its own saved config; o
 overwrite: false             # a fresh run into a folder holding a run: true moves the old run to <folder>.old-<k>
 
 hydra:
+  callbacks:
+    folder_check:            # a read-only or full disk: one line naming the folder before Hydra writes there
+      _target_: blend_rl.hydra_checks.FolderCheck
   run:
     dir: outputs/${hydra.runtime.choices.experiment}/${env.name}/seed${seed}_${now:%Y-%m-%d}_${now:%H-%M-%S}  # one folder per run
   sweep:

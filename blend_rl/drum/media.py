@@ -15,6 +15,7 @@ when nothing is set and there is no display), see :func:`blend_rl.experiments.dr
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import subprocess
@@ -169,26 +170,46 @@ def write_video(
     audio: np.ndarray | None = None,
     rate: int = 22050,
 ) -> None:
-    """Write RGB frames (H, W, 3 ``uint8``) as H.264 MP4, muxed with ``audio`` (mono float) as AAC."""
-    import imageio_ffmpeg
+    """Write RGB frames (H, W, 3 ``uint8``) as H.264 MP4, muxed with ``audio`` (mono float) as AAC.
+
+    Runs the bundled ffmpeg (the command of ``imageio_ffmpeg.write_frames`` at quality 6) and checks its exit
+    status: a full or read-only disk raises that ``OSError`` naming ``path``, any other failure a ``RuntimeError``
+    with ffmpeg's message (imageio-ffmpeg only prints them and returns)."""
+    from fractions import Fraction
 
     if not frames:
         raise ValueError("no frames to write")
     h, w = frames[0].shape[:2]
     with tempfile.TemporaryDirectory() as tmp:
-        audio_path = None
+        cmd = [ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{w}x{h}", "-pix_fmt", "rgb24",
+               "-r", str(Fraction(fps).limit_denominator()), "-i", "-"]
+        out = ["-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "20"]
+        if w % 2 or h % 2:  # yuv420p needs even sizes (imageio-ffmpeg's macro_block_size=2)
+            out += ["-vf", f"scale={w + w % 2}:{h + h % 2}"]
         if audio is not None:
             audio_path = str(Path(tmp) / "audio.wav")
             write_wav(audio_path, audio, rate)
-        writer = imageio_ffmpeg.write_frames(
-            str(path), (w, h), fps=fps, codec="libx264", pix_fmt_out="yuv420p", quality=6,
-            macro_block_size=2, audio_path=audio_path, audio_codec="aac" if audio_path else None,
-            ffmpeg_log_level="error", output_params=["-shortest"] if audio_path else None,
-        )  # fmt: skip
-        writer.send(None)
-        for frame in frames:
-            writer.send(np.ascontiguousarray(frame[..., :3], dtype=np.uint8))
-        writer.close()
+            cmd += ["-i", audio_path]
+            out += ["-acodec", "aac", "-map", "0:v:0", "-map", "1:a:0", "-shortest"]
+        log_path = Path(tmp) / "ffmpeg.log"
+        with open(log_path, "wb") as log_file:
+            p = subprocess.Popen([*cmd, *out, "-v", "error", str(path)], stdin=subprocess.PIPE,
+                                 stdout=subprocess.DEVNULL, stderr=log_file)
+            try:
+                for frame in frames:
+                    p.stdin.write(np.ascontiguousarray(frame[..., :3], dtype=np.uint8).tobytes())
+                p.stdin.close()
+            except BrokenPipeError:  # ffmpeg ended early: its exit status and message say why
+                pass
+            finally:
+                code = p.wait()
+        if code != 0:
+            message = log_path.read_text(errors="replace").strip()
+            for code_ in (errno.ENOSPC, errno.EROFS, errno.EACCES):
+                if os.strerror(code_) in message:
+                    raise OSError(code_, os.strerror(code_), str(path))
+            last = message.splitlines()[-1] if message else "no message"
+            raise RuntimeError(f"ffmpeg failed writing {path} (exit status {code}): {last}")
 
 
 def video_has_audio(path: str | os.PathLike[str]) -> bool:

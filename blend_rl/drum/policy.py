@@ -167,7 +167,10 @@ def record_policy_video(path: Path, env, policy: Any, score: Score, *, fps: int 
     perf = play_policy(env, policy, score, device=device, on_step=grab, seed=seed)
     audio = synthesize_hits(perf.hits, len(grab.frames) / fps, rate=rate, offset_s=float(env.config.count_in_s),
                             pads=env.pad_names)
-    write_video(path, grab.frames, fps, audio, rate)
+    from blend_rl.run_folder import atomic_write
+
+    with atomic_write(path) as tmp:  # no cut mp4 after a full disk or a kill
+        write_video(tmp, grab.frames, fps, audio, rate)
     return perf
 
 

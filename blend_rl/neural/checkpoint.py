@@ -38,6 +38,8 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from blend_rl.run_folder import DISK_ERRNOS, torch_save
+
 log = logging.getLogger(__name__)
 
 CHECKPOINT_DIR = "checkpoints"
@@ -66,11 +68,12 @@ def atomic_save(obj: Any, path: Path) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
-        with open(tmp, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
+        torch_save(obj, tmp)  # a full disk raises its OSError (torch.save alone says "unexpected pos")
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.errno in DISK_ERRNOS:  # name the file meant, not its temporary
+            raise type(exc)(exc.errno, exc.strerror, str(path)) from exc
+        raise
     finally:
         if tmp.exists():
             tmp.unlink()
