@@ -127,6 +127,29 @@ def test_checkpointer_keeps_the_newest_and_round_trips_the_buffer(tmp_path):
         assert torch.equal(a, b)
 
 
+def test_a_full_buffer_restored_into_a_larger_one_writes_after_the_stored_part(tmp_path):
+    # a resume with a longer budget grows the capacity (min(buffer_size, frames)): the saved cursor (0 after a
+    # wrap) must not apply there, or sampling draws slots that were never written (NaN losses after the resume)
+    from blend_rl.neural.loop import TrainingState, make_replay_buffer
+    from blend_rl.neural.losses import make_algorithm
+
+    cfg, state = small_state()
+    for i in range(4):
+        state.replay_buffer.extend(TensorDict({"observation": torch.randn(30, 3) + i}, [30]))
+    assert state.replay_buffer.writer.state_dict()["_cursor"] != len(state.replay_buffer)  # wrapped
+    saved = state.buffer_state_dict()
+    big = make_cfg(TINY + ["algo.buffer_size=256", "algo.frames=256"])
+    sig = {"observation_key": "observation", "observation_dim": 3, "action_kind": "continuous", "action_dim": 2,
+           "action_low": [-1.0, -1.0], "action_high": [1.0, 1.0]}
+    fresh = TrainingState(algo=make_algorithm(big.algo, sig), replay_buffer=make_replay_buffer(big.algo))
+    fresh.load_buffer_state_dict(saved)
+    new = torch.full((10, 3), 7.0)
+    fresh.replay_buffer.extend(TensorDict({"observation": new}, [10]))
+    stored = fresh.replay_buffer[:]["observation"]
+    assert len(fresh.replay_buffer) == 74
+    assert torch.equal(stored[:64], state.replay_buffer[:]["observation"]) and torch.equal(stored[64:], new)
+
+
 class NotAllowed:
     """Loading this would mean unpickling code: weights_only refuses it."""
 

@@ -99,6 +99,12 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         state.load_state_dict(payload["state"])
         if payload["buffer"]:
             state.load_buffer_state_dict(payload.get("buffer_data") or load_buffer_file(ckpt_path, payload["buffer"]))
+            if state.frames < int(cfg.algo.frames):
+                log.info("resuming %s at frame %d with its replay buffer (%d transitions), weights, optimisers, "
+                         "temperature and random-number states as checkpointed; the envs start new episodes "
+                         "(seeded %d + frames; an episode under way is not checkpointed), so the continuation is "
+                         "not bit-identical to an uninterrupted run (README, \"Faults and resuming\")", run_dir,
+                         state.frames, len(state.replay_buffer), seed)
         elif state.frames < int(cfg.algo.frames):
             msg = (f"resuming {run_dir} at frame {state.frames} with an empty replay buffer (its checkpoint holds "
                    f"none: checkpoint.save_buffer=false); learning restarts after algo.init_random_frames="

@@ -100,7 +100,7 @@ class TrainingState:
         restore_rng(sd["rng"])
 
     def buffer_state_dict(self) -> dict:
-        """The stored transitions (only the filled part) and the writer's cursor, for an exact resume."""
+        """The stored transitions (only the filled part) and the writer's cursor: a resume learns on from them."""
         rb = self.replay_buffer
         n = len(rb)
         data = rb.storage.get(torch.arange(n)) if n else None
@@ -117,7 +117,10 @@ class TrainingState:
         if n > capacity:  # the run's buffer capacity shrank: keep the newest transitions (slot order is lost)
             data = data[-capacity:]
         rb.extend(data)
-        if n <= capacity:
+        # The writer's cursor only means the same slot in a buffer of the same size, full: a budget extension grows
+        # the capacity (min(buffer_size, frames)), and the saved cursor (0 after a wrap) would then write past the
+        # stored part, so that sampling drew never-written slots (NaN losses). Else extend's cursor (n) is right.
+        if n == capacity:
             rb.writer.load_state_dict(sd["writer"])
 
 

@@ -1,4 +1,5 @@
-# Checkpoints that include the replay buffer, so a resumed run continues exactly where it stopped.
+# Checkpoints that include the replay buffer: a resumed run learns on from the same data at once (the envs start new
+# episodes, so it is not bit-identical to an uninterrupted run; README, "Faults and resuming").
 defaults:
   - /schema/checkpoint@_here_: checkpoint
   - _self_
@@ -6,4 +7,4 @@ defaults:
 every: 10000                 # frames between checkpoints (0 = only at the end and on SIGTERM)
 pretrain_every: 5000         # demonstration pre-training updates between checkpoints (0 = none until the first frames)
 keep: 2                      # newest checkpoints kept; older ones are deleted after each new one is complete
-save_buffer: true            # also save the replay buffer (exact resume; ~200 B per stored frame on MuJoCo)
+save_buffer: true            # also save the replay buffer (no empty-buffer restart; ~200 B per stored frame on MuJoCo)
