@@ -9,6 +9,7 @@ may change (:func:`resume_config`).
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import sys
 import traceback
@@ -258,6 +259,13 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
             raise BlendError(f"threads must be >= 1 (got {cfg.threads})")
         # (config range checks: helper `inputs` adds them here)
         resume = cfg.get("resume")
+        if not resume and _requeued_into_own_run(out_dir):
+            # A requeued Slurm job (preemption, or a timeout with max_num_timeout > 0) starts again with its
+            # original command line into its original folder: continue the run its earlier attempt began there.
+            log.warning("this Slurm job was requeued (SLURM_RESTART_COUNT=%s) into %s, which holds its earlier "
+                        "attempt: resuming it", os.environ["SLURM_RESTART_COUNT"], out_dir)
+            cfg = resume_config(cfg, out_dir)
+            resume = str(out_dir)
         if resume:
             given, choices = _hydra_overrides() if hydra_mode else (None, None)
             cfg = resume_config(cfg, resume, given, choices)
@@ -279,6 +287,15 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
         return _run_claimed(cfg, folder, experiments, resumed=bool(resume), staged=staged, out_dir=out_dir)
     finally:
         lock.release()
+
+
+def _requeued_into_own_run(folder: Path) -> bool:
+    """Whether this process is a requeued Slurm job whose folder holds a run of train.py (its earlier attempt)."""
+    try:
+        restarts = int(os.environ.get("SLURM_RESTART_COUNT", "0"))
+    except ValueError:
+        return False
+    return restarts > 0 and bool(rf.run_files(folder)) and (folder / rf.HYDRA_DIR / "config.yaml").is_file()
 
 
 def _discard_staging(staged: Path | None, out_dir: Path) -> None:

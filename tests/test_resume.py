@@ -117,6 +117,33 @@ def test_runs_that_cannot_resume_refuse_it_in_one_line(tmp_path):
         run(compose_config([f"resume={tmp_path / 'empty'}"]), run_dir=tmp_path / "x")
 
 
+def test_a_resume_with_the_buffer_restores_it_and_says_what_is_not_restored(tmp_path, caplog):
+    folder = tmp_path / "run"
+    run(compose_config([*TINY, "checkpoint=with_buffer"]), run_dir=folder)
+    caplog.set_level("INFO", logger="blend_rl.experiments.neural")
+    metrics = run(compose_config([*TINY, "checkpoint=with_buffer", "algo.frames=400", f"resume={folder}"]),
+                  run_dir=tmp_path / "new")
+    assert metrics["resumed_from"] == 300 and metrics["status"] == "completed"
+    messages = [r.getMessage() for r in caplog.records]
+    assert f"resuming {folder} at frame 300 with its replay buffer (300 transitions), weights, optimisers, " \
+           f"temperature and random-number states as checkpointed; the envs start new episodes (seeded 0 + frames; " \
+           f"an episode under way is not checkpointed), so the continuation is not bit-identical to an " \
+           f"uninterrupted run (README, \"Faults and resuming\")" in messages
+    assert not any("empty replay buffer" in m for m in messages)
+
+
+def test_a_requeued_slurm_job_resumes_the_run_its_earlier_attempt_began(neural_run, tmp_path, monkeypatch):
+    folder = copy_of(neural_run, tmp_path)
+    with pytest.raises(BlendError, match="already holds a run"):  # not a requeue: a fresh run is refused
+        run(compose_config([*TINY, "algo.frames=400"]), run_dir=folder)
+    monkeypatch.setenv("SLURM_RESTART_COUNT", "1")
+    with pytest.raises(BlendError, match=r"algo.actor_lr: 0.0003 there, 0.001 here"):  # another run: refused
+        run(compose_config([*TINY, "algo.frames=400", "algo.actor_lr=0.001"]), run_dir=folder)
+    metrics = run(compose_config([*TINY, "algo.frames=400"]), run_dir=folder)
+    assert metrics["resumed_from"] == 300 and metrics["frames"] == 400 and metrics["status"] == "completed"
+    assert (folder / ".hydra" / "resume_1" / "config.yaml").is_file()
+
+
 def test_a_corrupt_newest_buffer_falls_back_to_the_previous_checkpoint(tmp_path):
     folder = tmp_path / "run"
     run(compose_config([*TINY, "checkpoint=with_buffer", "checkpoint.every=100"]), run_dir=folder)
