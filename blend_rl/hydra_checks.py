@@ -20,7 +20,7 @@ from hydra.experimental.callback import Callback
 PROBE_BYTES = 16 * 1024
 
 
-def writable_problem(folder: str | Path) -> str | None:
+def writable_problem(folder: str | Path, key: str = "hydra.run.dir") -> str | None:
     """``cannot write <folder>: <cause>`` when ``folder`` cannot be created and written; None when it can.
 
     Creates nothing: probes the nearest existing ancestor (where ``folder`` would be made) with a temporary file."""
@@ -29,7 +29,7 @@ def writable_problem(folder: str | Path) -> str | None:
     while not base.exists() and base != base.parent:
         base = base.parent
     if not base.is_dir():
-        return f"cannot write {folder}: {base} is not a folder (choose another folder: hydra.run.dir=...)"
+        return f"cannot write {folder}: {base} is not a folder (choose another folder: {key}=...)"
     try:
         with tempfile.TemporaryFile(dir=base) as f:
             f.write(b"\0" * PROBE_BYTES)
@@ -38,22 +38,21 @@ def writable_problem(folder: str | Path) -> str | None:
     except OSError as exc:
         fix = "free some space, or choose another folder" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else \
             "choose another folder"
-        return f"cannot write {folder}: {exc.strerror or os.strerror(exc.errno or errno.EIO)} ({fix}: " \
-               f"hydra.run.dir=...)"
+        return f"cannot write {folder}: {exc.strerror or os.strerror(exc.errno or errno.EIO)} ({fix}: {key}=...)"
     return None
 
 
 class FolderCheck(Callback):
     """Refuses (exit 2, one line) a run or sweep whose output folder cannot be made or written."""
 
-    def _check(self, folder) -> None:
-        problem = writable_problem(str(folder))
+    def _check(self, folder, key: str) -> None:
+        problem = writable_problem(str(folder), key)
         if problem is not None:
             print(f"error: {problem}", file=sys.stderr)
             sys.exit(2)
 
     def on_run_start(self, config, **kwargs) -> None:
-        self._check(config.hydra.run.dir)
+        self._check(config.hydra.run.dir, "hydra.run.dir")
 
     def on_multirun_start(self, config, **kwargs) -> None:
-        self._check(config.hydra.sweep.dir)
+        self._check(config.hydra.sweep.dir, "hydra.sweep.dir")

@@ -138,6 +138,11 @@ def test_a_read_only_folder_is_refused_in_one_line_before_anything_runs():
         assert out.stderr.strip().splitlines() == [
             f"error: cannot write {d / 'run'}: {READ_ONLY} (choose another folder: hydra.run.dir=...)"]
         assert files_below(d) == []
+        out = train("-m", "algo=soft_vi", "algo.iterations=3", "progress=false", "seed=0,1",
+                    f"hydra.sweep.dir={d / 'sweep'}")
+        assert out.returncode == 2, out.stderr[-3000:]
+        assert out.stderr.strip().splitlines() == [
+            f"error: cannot write {d / 'sweep'}: {READ_ONLY} (choose another folder: hydra.sweep.dir=...)"]
 
 
 @pytest.mark.slow
