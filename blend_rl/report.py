@@ -43,6 +43,7 @@ from scipy import stats
 
 from blend_rl.curves import steps_to, threshold
 from blend_rl.run import BlendError
+from blend_rl.run_folder import atomic_write, atomic_write_text, disk_error_line
 
 MODE_ORDER = ("none", "value", "value_corrected", "log_policy", "advantage", "q_init", "q_sum", "gpi")
 ZERO_SHOT = ("q_sum", "gpi")
@@ -791,7 +792,8 @@ def plot_curves(group: dict, path) -> Path:
     fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 9), fontsize=9)
     fig.suptitle(f"{group['algo']} on {group['env']}: mean over {group['n_runs']} run(s), "
                  f"95 % bootstrap band")
-    fig.savefig(path, dpi=110)
+    with atomic_write(path) as tmp:  # whole or absent (a full disk leaves no cut PNG)
+        fig.savefig(tmp, dpi=110)
     return path
 
 
@@ -838,7 +840,8 @@ def _plot_mean_curves(group: dict, curves: dict, path: Path, ylabel: str, title:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=9)
     fig.suptitle(f"{group['algo']} on {group['env']}: {title}")
-    fig.savefig(path, dpi=110)
+    with atomic_write(path) as tmp:  # whole or absent (a full disk leaves no cut PNG)
+        fig.savefig(tmp, dpi=110)
     return path
 
 
@@ -975,7 +978,8 @@ def plot_policy_map(run: dict, path, passenger: str = "R", destination: str = "B
     fig.supxlabel(f"passenger {where} (dashed magenta), destination {destination} (green); P/D = pick-up/drop-off; "
                   f"red = drives into a wall, orange = illegal pick-up/drop-off", fontsize=9)
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    with atomic_write(path) as tmp:  # whole or absent (a full disk leaves no cut PNG)
+        fig.savefig(tmp, dpi=110)
     return path, missing
 
 
@@ -1358,7 +1362,7 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
             map_note, map_png = "; ".join(missing) + f" in `{first['run_dir']}`.", None
         lines += _group_markdown(g, curve_png, map_png, map_note)
     path = out / "report.md"
-    path.write_text("\n".join(lines).rstrip() + "\n")
+    atomic_write_text(path, "\n".join(lines).rstrip() + "\n")
     return path
 
 
@@ -1387,6 +1391,12 @@ def main(argv=None) -> int:
                             f1_levels=tuple(args.f1_levels))
     except BlendError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a full or read-only --out: one line naming the file
+        line = disk_error_line(exc)
+        if line is None:
+            raise
+        print(f"error: {line}", file=sys.stderr)
         return 2
     print(path.read_text())
     print(f"report written to {path}", file=sys.stderr)

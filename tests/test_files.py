@@ -193,3 +193,18 @@ def test_a_disk_that_fills_during_a_neural_run_keeps_the_last_checkpoint_and_the
         assert metrics["resumed_from"] == int(kept[-1].name[5:17]) and metrics["status"] == "completed"
         # the session's Hydra files moved across file systems (from ./outputs/ into the tmpfs)
         assert (run_dir / ".hydra" / "resume_1" / "config.yaml").is_file()
+
+
+@needs_tmpfs
+def test_the_report_on_a_full_disk_says_so_in_one_line_and_leaves_no_cut_file(tmp_path, capsys):
+    from blend_rl.report import main
+    from blend_rl.run import run
+    from tests.conftest import compose_config
+
+    run(compose_config(["algo=soft_vi", "algo.iterations=5", "progress=false"]), run_dir=tmp_path / "run")
+    with tmpfs("64k") as d:
+        fill(d)
+        assert main([str(tmp_path), "--out", str(d)]) == 2
+        line = capsys.readouterr().err.strip().splitlines()[-1]
+        assert line.startswith(f"error: cannot write {d}/") and line.endswith(f": {FULL}"), line
+        assert files_below(d) == ["filler"]
