@@ -14,13 +14,25 @@ import sys
 if not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
-import hydra  # noqa: E402
-from omegaconf import DictConfig  # noqa: E402
 
-from blend_rl.config import register_configs  # noqa: E402
-from blend_rl.run import BlendError  # noqa: E402
 
-register_configs()
+def _ctrl_c() -> None:
+    # every file is written whole or not at all (blend_rl.run_folder.atomic_write)
+    print("\nCtrl-C: stopped; the files written so far are whole, the one under way was not written",
+          file=sys.stderr)
+    sys.exit(130)
+
+
+try:
+    import hydra
+    from omegaconf import DictConfig
+
+    from blend_rl.config import register_configs
+    from blend_rl.run import BlendError
+
+    register_configs()
+except KeyboardInterrupt:
+    _ctrl_c()
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
@@ -42,4 +54,7 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:
+        _ctrl_c()

@@ -5,13 +5,23 @@ A thin entry point: everything happens in :func:`blend_rl.run.run`.
 
 import sys
 
-import hydra
-from omegaconf import DictConfig
 
-from blend_rl.config import register_configs
-from blend_rl.run import BlendError, run
+def _ctrl_c_outside_the_run() -> None:
+    # Ctrl-C during start-up or after the run (inside it, blend_rl.run saves and exits 130 itself): nothing to save
+    print("\nCtrl-C: stopped (outside the training itself: nothing was being trained)", file=sys.stderr)
+    sys.exit(130)
 
-register_configs()
+
+try:
+    import hydra
+    from omegaconf import DictConfig
+
+    from blend_rl.config import register_configs
+    from blend_rl.run import BlendError, run
+
+    register_configs()
+except KeyboardInterrupt:
+    _ctrl_c_outside_the_run()
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
@@ -24,4 +34,7 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt:
+        _ctrl_c_outside_the_run()

@@ -156,3 +156,17 @@ def test_kill_9_leaves_a_stale_lock_that_the_resume_takes_over(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     assert f"{run_dir / '.lock'}: taking over the stale lock of process {pid}, which no longer runs" in out.stderr
     assert json.loads((run_dir / "metrics.json").read_text())["resumed_from"] == latest
+
+
+def test_ctrl_c_at_any_moment_of_start_up_ends_without_a_traceback(tmp_path):
+    for delay in (0.5, 1.5, 3.0):  # imports, Hydra's composition, the runner's start (or its first stage)
+        run_dir = tmp_path / f"taxi_{delay}"
+        proc = start(run_dir, *TAXI)
+        time.sleep(delay)
+        if proc.poll() is not None:
+            raise AssertionError(f"ended early ({proc.returncode}): {proc.communicate()[1][-3000:]}")
+        proc.send_signal(signal.SIGINT)
+        rc, out, err = finish(proc)
+        assert rc == 130, err[-3000:]
+        assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-3000:]
+        assert err.strip().splitlines()[-1].startswith("Ctrl-C: stopped")
