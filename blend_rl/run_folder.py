@@ -15,7 +15,7 @@ The contract (ARCHITECTURE.md, "Run folders"):
   ``hydra.output_subdir``); :func:`settle_hydra_files` moves it to ``.hydra/`` (fresh run) or ``.hydra/resume_<k>/``
   (a resumed session), so a refused second run never overwrites the config of the run that owns the folder.
 * SIGTERM and SIGINT (Ctrl-C) are stop requests (:func:`stop_signals`): the running stage saves what it has and the
-  job ends; a second Ctrl-C (or SIGTERM) ends the process at once.
+  job ends; a second Ctrl-C ends the process at once (a second SIGTERM does not: Slurm repeats it).
 
 Generic: imports nothing of blend_rl, so every layer may use it.
 """
@@ -358,14 +358,22 @@ STOP = _Stop()
 
 
 def note_stop(signum: int) -> None:
-    """Record a stop request; the second one ends the process at once (exit 130 for Ctrl-C, 143 for SIGTERM)."""
+    """Record a stop request. A Ctrl-C after a first request ends the process at once (exit 130); a repeated
+    SIGTERM does not: Slurm sends SIGTERM again while a preempted job is still saving (GraceTime 0), and the
+    SIGKILL that follows after KillWait ends a job that takes too long anyway."""
     if STOP.signum is not None:
-        name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+        if signum != signal.SIGINT:
+            try:
+                sys.stderr.write(f"\n{signal.Signals(signum).name} again: still stopping (saving what was done)\n")
+                sys.stderr.flush()
+            except (OSError, ValueError):
+                pass
+            return
         try:
-            sys.stderr.write(f"\n{name} again: exiting at once (the last checkpoint stays)\n")
+            sys.stderr.write("\nCtrl-C again: exiting at once (the last checkpoint stays)\n")
             sys.stderr.flush()
         finally:
-            os._exit(130 if signum == signal.SIGINT else 128 + signum)
+            os._exit(130)
     STOP.signum = signum
 
 

@@ -170,3 +170,15 @@ def test_ctrl_c_at_any_moment_of_start_up_ends_without_a_traceback(tmp_path):
         assert rc == 130, err[-3000:]
         assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-3000:]
         assert err.strip().splitlines()[-1].startswith("Ctrl-C: stopped")
+
+
+def test_a_repeated_sigterm_does_not_cut_the_save_short(capsys):
+    # Slurm sends SIGTERM again while a preempted job saves (GraceTime 0): only a second Ctrl-C exits at once.
+    # In-process: two SIGTERMs sent back to back to a subprocess are merged by the kernel into one.
+    from blend_rl.run_folder import STOP, note_stop, stop_signals
+
+    with stop_signals():
+        note_stop(signal.SIGTERM)
+        note_stop(signal.SIGTERM)  # returns: the process goes on saving
+        assert STOP.signum == signal.SIGTERM
+    assert "\nSIGTERM again: still stopping (saving what was done)\n" in capsys.readouterr().err
