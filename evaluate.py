@@ -10,23 +10,28 @@ thin entry point: everything happens in :func:`blend_rl.experiments.drum_trajopt
 """
 
 import os
+import sys
 
 # Headless rendering: MuJoCo picks its GL backend on first import, so choose EGL before anything imports it.
 if not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
-import hydra  # noqa: E402
-from omegaconf import DictConfig  # noqa: E402
+try:  # a Ctrl-C while the imports load: one line, exit 130
+    import hydra
+    from omegaconf import DictConfig
 
-from blend_rl.cli import entry_point, task  # noqa: E402
-from blend_rl.schema import register_configs  # noqa: E402
-from blend_rl.validate import validate_evaluate_config  # noqa: E402
+    from blend_rl.cli import entry_point, task
+    from blend_rl.schema import register_configs
+    from blend_rl.validate import validate_evaluate_config
 
-register_configs()
+    register_configs()
+except KeyboardInterrupt:
+    print("\nCtrl-C: stopped (during start-up: nothing was evaluated)", file=sys.stderr)
+    sys.exit(130)
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="evaluate")
-@task
+@task  # BlendError and a full or read-only disk: one line, exit 2
 def main(cfg: DictConfig) -> None:
     validate_evaluate_config(cfg)  # unknown keys (+foo=1) and ranges, before anything is loaded
     from blend_rl.experiments.drum_trajopt import evaluate_run
@@ -35,4 +40,6 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    entry_point(main, config_name="evaluate", prog="evaluate.py")
+    # every file is written whole or not at all (blend_rl.run_folder.atomic_write)
+    entry_point(main, config_name="evaluate", prog="evaluate.py",
+                ctrl_c_message="the files written so far are whole, the one under way was not written")

@@ -6,13 +6,19 @@ folder) and everything else happens in :func:`blend_rl.run.run`, imported only t
 rejected override answer without loading torch.
 """
 
-import hydra
-from omegaconf import DictConfig
+import sys
 
-from blend_rl.cli import entry_point, task
-from blend_rl.schema import register_configs
+try:  # a Ctrl-C while the imports load: one line, exit 130
+    import hydra
+    from omegaconf import DictConfig
 
-register_configs()
+    from blend_rl.cli import entry_point, task
+    from blend_rl.schema import register_configs
+
+    register_configs()
+except KeyboardInterrupt:
+    print("\nCtrl-C: stopped (during start-up: nothing was being trained)", file=sys.stderr)
+    sys.exit(130)
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
@@ -24,4 +30,5 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    entry_point(main, config_name="config", prog="train.py")
+    entry_point(main, config_name="config", prog="train.py",
+                ctrl_c_message="outside the training itself: nothing was being trained")

@@ -1,5 +1,8 @@
-"""Hydra callbacks of the entry points: :class:`ValidateCallback` (``conf/config.yaml``: ``hydra.callbacks.validate``)
-runs :func:`blend_rl.validate.validate_config` before Hydra makes the run folder.
+"""Hydra callbacks of the entry points (``conf/config.yaml``: ``hydra.callbacks``), both before Hydra makes the run
+folder: :class:`ValidateCallback` (``validate``) runs :func:`blend_rl.validate.validate_config`; :class:`FolderCheck`
+(``folder_check``) refuses a read-only or full output folder in one line (Hydra creates ``hydra.run.dir`` /
+``hydra.sweep.dir`` and writes its config copy there before the task function runs, so that would otherwise end
+in Hydra's traceback), leaving nothing behind.
 
 It sits above both :mod:`blend_rl.validate` (the checks) and :mod:`blend_rl.cli` (the wording of a composition
 error), which import nothing of it. Nothing here imports torch.
@@ -7,7 +10,11 @@ error), which import nothing of it. Nothing here imports torch.
 
 from __future__ import annotations
 
+import errno
+import os
 import sys
+import tempfile
+from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
@@ -17,7 +24,7 @@ from blend_rl.cli import composition_message
 from blend_rl.errors import BlendError
 from blend_rl.validate import validate_config
 
-__all__ = ["ValidateCallback"]
+__all__ = ["FolderCheck", "ValidateCallback", "writable_problem"]
 
 
 def refuse(exc: BlendError) -> None:
@@ -85,3 +92,45 @@ def _sweep_jobs(config: DictConfig) -> list[list[str]] | None:
     except Exception:  # noqa: BLE001 - the sweeper reports its own syntax errors
         return None
     return [list(job) for batch in batches for job in batch]
+
+
+#: What the probe writes: enough for Hydra's config copies (config.yaml, hydra.yaml, overrides.yaml).
+PROBE_BYTES = 16 * 1024
+
+
+def writable_problem(folder: str | Path, key: str = "hydra.run.dir") -> str | None:
+    """``cannot write <folder>: <cause>`` when ``folder`` cannot be created and written; None when it can.
+
+    Creates nothing: probes the nearest existing ancestor (where ``folder`` would be made) with a temporary file."""
+    folder = Path(folder).absolute()
+    base = folder
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        return f"cannot write {folder}: {base} is not a folder (choose another folder: {key}=...)"
+    try:
+        with tempfile.TemporaryFile(dir=base) as f:
+            f.write(b"\0" * PROBE_BYTES)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError as exc:
+        fix = "free some space, or choose another folder" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else \
+            "choose another folder"
+        return f"cannot write {folder}: {exc.strerror or os.strerror(exc.errno or errno.EIO)} ({fix}: {key}=...)"
+    return None
+
+
+class FolderCheck(Callback):
+    """Refuses (exit 2, one line) a run or sweep whose output folder cannot be made or written."""
+
+    def _check(self, folder, key: str) -> None:
+        problem = writable_problem(str(folder), key)
+        if problem is not None:
+            print(f"error: {problem}", file=sys.stderr)
+            sys.exit(2)
+
+    def on_run_start(self, config, **kwargs) -> None:
+        self._check(config.hydra.run.dir, "hydra.run.dir")
+
+    def on_multirun_start(self, config, **kwargs) -> None:
+        self._check(config.hydra.sweep.dir, "hydra.sweep.dir")

@@ -38,7 +38,8 @@ def refuse(message: str) -> None:
 
 
 def task(fn: Callable) -> Callable:
-    """Decorate a Hydra task function: BlendError -> one line and exit 2; Hydra reports other errors as usual."""
+    """Decorate a Hydra task function: BlendError, and a full or read-only disk, -> one line and exit 2; Hydra
+    reports other errors as usual."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
@@ -48,12 +49,34 @@ def task(fn: Callable) -> Callable:
             return fn(*args, **kwargs)
         except BlendError as exc:
             refuse(str(exc))
+        except OSError as exc:  # one line naming the file; atomic writes left no half-written file
+            from blend_rl.run_folder import disk_error_line
+
+            line = disk_error_line(exc)
+            if line is None:
+                raise
+            refuse(line)
 
     return wrapper
 
 
-def entry_point(main: Callable, *, config_name: str, prog: str, argv: list[str] | None = None) -> Any:
-    """Run the ``@hydra.main`` function ``main`` for ``sys.argv``, answering ``--help`` and wording rejected input."""
+def ctrl_c(message: str) -> None:
+    """A Ctrl-C outside the training loop (which saves and exits 130 itself): ``message`` and exit 130, no traceback."""
+    print(f"\nCtrl-C: stopped; {message}", file=sys.stderr)
+    sys.exit(130)
+
+
+def entry_point(main: Callable, *, config_name: str, prog: str, argv: list[str] | None = None,
+                ctrl_c_message: str = "nothing was being trained") -> Any:
+    """Run the ``@hydra.main`` function ``main`` for ``sys.argv``, answering ``--help`` and wording rejected input;
+    a Ctrl-C that reaches here ends with ``ctrl_c_message`` and exit 130."""
+    try:
+        return _entry_point(main, config_name=config_name, prog=prog, argv=argv)
+    except KeyboardInterrupt:
+        ctrl_c(ctrl_c_message)
+
+
+def _entry_point(main: Callable, *, config_name: str, prog: str, argv: list[str] | None) -> Any:
     from hydra._internal.utils import get_args_parser
 
     argv = sys.argv[1:] if argv is None else argv

@@ -20,6 +20,8 @@ hydra:
   callbacks:
     validate:                # blend_rl/validate.py: ranges, unknown keys, devices, files; before the run folder exists
       _target_: blend_rl.callbacks.ValidateCallback
+    folder_check:            # a read-only or full disk: one line naming the folder before Hydra writes there
+      _target_: blend_rl.callbacks.FolderCheck
   run:
     dir: outputs/${hydra.runtime.choices.experiment}/${env.name}/seed${seed}_${now:%Y-%m-%d}_${now:%H-%M-%S}  # one folder per run
   sweep:
