@@ -49,6 +49,7 @@ class TabularSoftQConfig:
     lr_min: float = 0.0
     explore_temperature: Optional[float] = None
     eval_every: int = 1000
+    subpolicy_start: str = "env"  # env | uniform: where sub-policy training episodes start
 
 
 @dataclass
@@ -59,6 +60,9 @@ class ShapingConfig:
     where: str = "env"
     n_samples: int = 4
     prior_fade: Optional[List[int]] = None  # neural q_init: [start, end] frames over which the warm start fades out
+    entropy_correction: bool = False  # q_init / q_sum: sum_i Q_i - (n - 1) Q_0
+    weights: Optional[List[float]] = None  # value / value_corrected: Phi = sum_i beta_i V_i (null: all 1)
+    scale_fade: Optional[List[float]] = None  # value / value_corrected: [start, end] over which Phi fades to 0
 
 
 @dataclass

@@ -43,11 +43,12 @@ from scipy import stats
 
 from blend_rl.curves import steps_to, threshold
 from blend_rl.run import BlendError
+from blend_rl.shaping.modes import REGISTRY as MODE_REGISTRY
 
-MODE_ORDER = ("none", "value", "value_corrected", "log_policy", "advantage", "q_init", "q_sum", "gpi")
-ZERO_SHOT = ("q_sum", "gpi")
+MODE_ORDER = tuple(MODE_REGISTRY)  # the registry's order: none, potentials, rewards, warm starts, zero-shot
+ZERO_SHOT = tuple(m for m, e in MODE_REGISTRY.items() if e.kind == "zero_shot")
 F1_LEVELS = (0.9, 0.95)  # drumming runs: validation F1 milestones reported by default (the 0.9 and 0.95)
-BLEND_MODES = ("value", "value_corrected", "log_policy", "advantage")
+BLEND_MODES = tuple(m for m, e in MODE_REGISTRY.items() if e.kind in ("potential", "reward"))
 THRESHOLDS = (("steps_to_99pct", 0.99, "99 %"), ("steps_to_95pct", 0.95, "95 %"))
 CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
@@ -732,7 +733,8 @@ def aggregate(runs: list[dict], root=None, f1_levels=F1_LEVELS) -> list[dict]:
 # --------------------------------------------------------------------------------------------------------------
 
 _COLORS = {"none": "tab:gray", "value": "tab:blue", "value_corrected": "tab:orange", "log_policy": "tab:green",
-           "advantage": "tab:olive", "q_init": "tab:red", "q_sum": "tab:purple", "gpi": "tab:brown"}
+           "advantage": "tab:olive", "q_init": "tab:red", "q_sum": "tab:purple", "max_q": "tab:pink",
+           "gpi": "tab:brown"}
 
 
 def _safe(name: str) -> str:

@@ -25,7 +25,7 @@ def test_default_config_composes_with_types():
     cfg = make_cfg([])
     assert cfg.experiment_name == "taxi_blend"
     assert cfg.algo.name == "tabular_soft_q" and isinstance(cfg.algo.alpha, float)
-    assert list(cfg.shaping.modes) == ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "gpi"]
+    assert list(cfg.shaping.modes) == ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "max_q", "gpi"]
     assert cfg.env.subrewards.walls.wall == 1.0
 
 

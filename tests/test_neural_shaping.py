@@ -119,7 +119,7 @@ def test_fused_potential_equals_the_per_network_sum(subpolicies, mode):
     assert fused_potential([], [], 4) is None  # nothing to fuse: the per-network path is used
 
 
-@pytest.mark.parametrize("mode", ["q_sum", "gpi"])
+@pytest.mark.parametrize("mode", ["q_sum", "max_q"])
 def test_zero_shot_baselines_are_evaluated_without_training(subpolicies, tmp_path, mode):
     subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
     metrics = run(make_cfg(TINY + [f"shaping={mode}", f"shaping.subpolicies={subs}", "shaping.n_samples=4"]),
@@ -131,7 +131,7 @@ def test_zero_shot_baselines_are_evaluated_without_training(subpolicies, tmp_pat
 
 
 def test_composed_policy_rules():
-    """Discrete q_sum / gpi pick the argmax of the summed / maximal Q-values."""
+    """Discrete q_sum / max_q pick the argmax of the summed / maximal Q-values."""
     from blend_rl.shaping.baselines import ComposedPolicy
 
     class Fake:
@@ -146,7 +146,7 @@ def test_composed_policy_rules():
     a, b = Fake([1.0, 0.0, 0.9]), Fake([0.0, 1.0, 0.9])
     obs = torch.zeros(2, 3)
     assert ComposedPolicy([a, b], "q_sum").act(obs).tolist() == [2, 2]  # 1.8 beats 1.0
-    assert ComposedPolicy([a, b], "gpi").act(obs).tolist() == [0, 0]  # max 1.0, first index
+    assert ComposedPolicy([a, b], "max_q").act(obs).tolist() == [0, 0]  # max 1.0, first index
 
 
 def test_bad_subpolicy_folders_are_refused(subpolicies, tmp_path):
@@ -164,7 +164,7 @@ def test_taxi_blend_neural_runs_every_mode_and_resumes(tmp_path):
             "algo.init_random_frames=40", "algo.eval_every=60", "algo.eval_episodes=1", "algo.log_every=40",
             "env.time_limit=30", "checkpoint.every=60", "collector.frames_per_batch=20", "progress=false"]
     metrics = run(make_cfg(tiny), run_dir=tmp_path)
-    assert list(metrics["modes"]) == ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "gpi"]
+    assert list(metrics["modes"]) == ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "max_q"]
     assert sorted(p.name for p in (tmp_path / "subpolicies").iterdir()) == ["task", "walls", "zero"]
     header, *rows = (tmp_path / "curves.csv").read_text().splitlines()
     assert header == "mode,frame,return" and {r.split(",")[0] for r in rows} == set(metrics["modes"])

@@ -30,6 +30,8 @@ from tqdm.auto import tqdm
 
 from blend_rl.curves import auc
 from blend_rl.logging import Logger
+from blend_rl.shaping.factory import learner_checks
+from blend_rl.shaping.modes import zero_shot_modes
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +86,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
 
     shaping = cfg.get("shaping")
     mode = str(shaping.modes[0]) if shaping is not None and shaping.get("modes") else "none"
-    if mode in ("q_sum", "gpi"):
+    if mode in zero_shot_modes("neural"):
         return _run_zero_shot(cfg, run_dir, sig, mode)
 
     # 2. algorithm, shaping seam, replay buffer, training state
@@ -227,7 +229,7 @@ def drum_summary(evals: list[dict]) -> dict:
 
 
 def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict:
-    """``shaping=q_sum`` / ``shaping=gpi``: evaluate the composed sub-policies as they stand (no training)."""
+    """``shaping=q_sum`` / ``shaping=max_q``: evaluate the composed sub-policies as they stand (no training)."""
     from blend_rl.neural.checkpoint import load_policy
     from blend_rl.neural.envs import EVAL_SEED_OFFSET, make_env
     from blend_rl.neural.loop import evaluate
@@ -238,7 +240,7 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
         raise ValueError(f"shaping={mode} composes sub-policies: list their run folders in shaping.subpolicies, "
                          "e.g. shaping.subpolicies=[outputs/reach,outputs/push] (produce each with "
                          "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)")
-    policies = [load_policy(r, cfg.device, signature=sig) for r in runs]
+    policies = [load_policy(r, cfg.device, signature=sig, **learner_checks(cfg)) for r in runs]
     policy = ComposedPolicy(policies, mode, n_candidates=int(cfg.shaping.get("n_samples", 4)))
     eval_env = make_env(cfg.env, seed=int(cfg.seed) + EVAL_SEED_OFFSET)
     evaluator = make_evaluator(cfg)

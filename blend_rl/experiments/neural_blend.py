@@ -7,7 +7,7 @@ One Hydra job (one seed) does what the Taxi experiment does, with the neural loo
    ``algo.demos``, or ``<algo.subpolicy_demos>_<name>.npz`` of its own for each ``env.subrewards`` sub-policy);
 2. one composite learner per mode of ``shaping.modes`` in ``<run>/modes/<mode>/``, shaped by the frozen
    sub-policies (``value``, ``value_corrected``, ``log_policy``, ``advantage``), warm-started from their summed
-   critics (``q_init``), from scratch (``none``), or zero-shot (``q_sum``, ``gpi``);
+   critics (``q_init``), from scratch (``none``), or zero-shot (``q_sum``, ``max_q``);
 3. ``<run>/metrics.json`` gathers every mode (the report reads it like a Taxi run) plus each nested run's folder;
    ``<run>/curves.csv`` holds every mode's evaluation curve.
 
@@ -27,6 +27,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from blend_rl.experiments.neural import run_neural
 from blend_rl.shaping.factory import NEURAL_MODES
+from blend_rl.shaping.modes import zero_shot_modes
 
 log = logging.getLogger(__name__)
 
@@ -69,10 +70,10 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     """Sub-policies, then every mode, for one seed; returns the combined ``metrics.json``."""
     run_dir = Path(cfg.resume) if cfg.get("resume") else Path(run_dir)
     modes = list(cfg.shaping.modes)
-    unsupported = [m for m in modes if m not in ("none", *NEURAL_MODES, "q_sum", "gpi")]
+    unsupported = [m for m in modes if m not in ("none", *NEURAL_MODES, *zero_shot_modes("neural"))]
     if unsupported:
         raise ValueError(f"shaping.modes {unsupported} are not available for neural blending; use any of "
-                         f"{['none', *NEURAL_MODES, 'q_sum', 'gpi']}")
+                         f"{['none', *NEURAL_MODES, *zero_shot_modes('neural')]}")
     fade = cfg.shaping.get("prior_fade")
     if fade is not None and "q_init" not in modes:
         raise ValueError(f"shaping.prior_fade={fade} fades the warm start q_init, which shaping.modes={modes} "

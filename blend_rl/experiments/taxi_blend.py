@@ -28,10 +28,13 @@ from tqdm.auto import tqdm
 from blend_rl.curves import summarize
 from blend_rl.envs.taxi import SubRewards, build_taxi_model
 from blend_rl.logging import Logger
+from blend_rl.shaping.modes import CORRECTABLE, WEIGHTED, needs
 from blend_rl.shaping.potentials import (
     LEARNING_MODES,
     ZERO_SHOT_MODES,
     check_modes,
+    check_scale_fade,
+    check_weights,
     composite_specs,
     plain_spec,
     potential,
@@ -71,37 +74,50 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
 
     Each seed has its own random stream, shared by all its learners; a seed's results do not depend on which other
     seeds or modes are in the batch, so a benchmark batching ten seeds reproduces ten single runs exactly.
-    ``on_eval(x, returns)`` receives each evaluation, returns ``(n_seeds, n_learning_modes)``.
+    ``on_eval(x, returns)`` receives each evaluation, returns ``(n_seeds, n_learning_modes)``. ``loaded`` is one
+    :class:`SubPolicies` for every seed, or a ``{seed: SubPolicies}`` dict.
     """
     seeds = [int(s) for s in seeds]
+    sh = cfg.shaping
+    correction = bool(sh.get("entropy_correction", False))
+    fade = check_scale_fade(sh.get("scale_fade"))
     full = model.reward()
     learning = [m for m in modes if m in LEARNING_MODES]
     S, A, T = model.n_states, model.n_actions, len(model.term_names)
     subs: dict = {}
     if any(m != "none" for m in modes):
         if loaded is not None:
-            subs = {seed: loaded for seed in seeds}
+            subs = dict(loaded) if isinstance(loaded, dict) else {seed: loaded for seed in seeds}
         else:
             if bar is not None:
                 bar.set_postfix_str("sub-policies")
-            w = torch.tensor(split.weight_matrix(model.term_names), dtype=torch.float64)
-            w = torch.cat([w, torch.zeros(1, T, dtype=torch.float64)])  # + the zero reward (entropy bonus alone)
+            split_w = torch.tensor(split.weight_matrix(model.term_names), dtype=torch.float64)
+            w = torch.cat([split_w, torch.zeros(1, T, dtype=torch.float64)])  # + the zero reward (entropy alone)
             n = w.shape[0]
             spec = plain_spec(w.repeat(len(seeds), 1), S, A, algo.gamma)
             row_seeds = np.repeat(seeds, n)
             progress = (lambda k: bar.update(k * spec.n_learners)) if bar is not None and algo.x_unit == "steps" \
                 else None
-            q = algo.subpolicies(spec, row_seeds, progress=progress).double().reshape(len(seeds), n, S, A)
+            # every sub-policy is also evaluated on every sub-reward (the cumulants of GPI), when a mode needs it
+            cumulants = split_w.expand(spec.n_learners, *split_w.shape) if any(needs(m, "evaluations")
+                                                                               for m in modes) else None
+            q = algo.subpolicies(spec, row_seeds, progress=progress, cumulants=cumulants)
+            q = q.double().reshape(len(seeds), n, S, A)
+            evals = None if algo.evaluations is None else algo.evaluations.double().reshape(len(seeds), n, n, S, A)
             env_info = {"config": OmegaConf.to_container(cfg.env, resolve=True), "signature": model.signature()}
+            start = getattr(algo, "subpolicy_start", "env")
             for i, seed in enumerate(seeds):
                 subs[seed] = SubPolicies(names=split.names, q=q[i, :-1], zero_q=q[i, -1], alpha=algo.alpha,
-                                         gamma=algo.gamma, algo=algo.name, steps=algo.subpolicy_budget, env=env_info)
+                                         gamma=algo.gamma, algo=algo.name, steps=algo.subpolicy_budget, env=env_info,
+                                         evals=None if evals is None else evals[i, :-1], start=start)
     curves, tables, rates, xs, ys = {}, {}, [], [], []
     if learning:
         ones = torch.ones(T, dtype=torch.float64)
         dummy = torch.zeros(1, S, A, dtype=torch.float64)
+        beta = check_weights(sh.get("weights"), len(split.names))
         parts = [composite_specs(learning, ones, subs[s].q if subs else dummy, subs[s].zero_q if subs else None,
-                                 algo.alpha, algo.gamma) for s in seeds]
+                                 algo.alpha, algo.gamma, weights=beta, entropy_correction=correction,
+                                 scale_fade=fade) for s in seeds]
         spec, q0 = stack_specs([p[0] for p in parts]), torch.cat([p[1] for p in parts])
         t0 = time.perf_counter()
 
@@ -127,9 +143,22 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
     x = np.asarray(xs if xs else [0, algo.composite_budget])
     for mode in (m for m in modes if m in ZERO_SHOT_MODES):
         for seed in seeds:
-            ret = policy_return(model, full, greedy(zero_shot_q(mode, subs[seed].q))[None]).item()
+            table = zero_shot_q(mode, subs[seed].q, subs[seed].zero_q, subs[seed].evals, correction)
+            ret = policy_return(model, full, greedy(table.to(model.prob.device))[None]).item()
             curves[seed, mode] = np.full(len(x), ret)
     return BlendResult(x=x, curves=curves, subpolicies=subs, q=tables, rates=rates)
+
+
+def check_options(sh, modes) -> None:
+    """Refuse shaping options that no selected mode reads (they would silently do nothing)."""
+    check_scale_fade(sh.get("scale_fade"))
+    for key, claim in (("weights", WEIGHTED), ("scale_fade", WEIGHTED)):
+        if sh.get(key) is not None and not any(m in claim for m in modes):
+            raise ValueError(f"shaping.{key}={list(sh.get(key))} applies to the potentials {list(claim)}, but "
+                             f"shaping.modes={list(modes)}: add one of them, or drop shaping.{key} (null)")
+    if sh.get("entropy_correction") and not any(m in CORRECTABLE for m in modes):
+        raise ValueError(f"shaping.entropy_correction=true corrects {list(CORRECTABLE)}, but shaping.modes="
+                         f"{list(modes)}: add one of them, or set shaping.entropy_correction=false")
 
 
 def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
@@ -138,8 +167,10 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     if cfg.shaping.get("prior_fade") is not None:
         raise ValueError("shaping.prior_fade fades a neural warm start (experiment_name=neural); the tabular q_init "
                          "initialises the table from sum_i Q_i once, so there is nothing to fade: drop the key")
+    check_options(cfg.shaping, modes)
     model = make_model(cfg.env, cfg.device)
     split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
+    check_weights(cfg.shaping.get("weights"), len(split.names))
     algo = make_tabular_algo(cfg.algo, model)
     optimal = optimal_return(model, model.reward())
     loaded = None
@@ -199,7 +230,7 @@ def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, 
             returns[name] = {"own_reward": own, "full_reward": policy_return(model, full, act).item()}
             logger.scalar(f"train/sub/{name}/return", own, subs.steps)
             logger.scalar(f"train/sub/{name}/full_return", returns[name]["full_reward"], subs.steps)
-        sub_info = {"source": source, "algo": subs.algo, "steps": subs.steps, "names": subs.names,
+        sub_info = {"source": source, "algo": subs.algo, "steps": subs.steps, "start": subs.start, "names": subs.names,
                     "returns": returns}
     if learning:
         save_composite(run_dir, learning, torch.stack([result.q[seed, m] for m in learning]))
@@ -212,7 +243,8 @@ def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, 
     for mode in modes:
         entry = summarize(result.x, result.curves[seed, mode], optimal)
         if mode in ("value", "value_corrected"):
-            phi = potential(mode, subs.q, algo.alpha, subs.zero_q)
+            phi = potential(mode, subs.q, algo.alpha, subs.zero_q, check_weights(cfg.shaping.get("weights"),
+                                                                                 len(subs.names)))
             # How far the potential is from the composite's own soft value: 0 would make learning trivial.
             entry["potential_gap"] = float(((phi - v_star).abs() * model.start).sum())
             logger.scalar(f"shaping/potential_gap/{mode}", entry["potential_gap"], 0)
@@ -224,6 +256,7 @@ def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, 
         "x_unit": algo.x_unit,
         "optimal_return": optimal,
         "budget": algo.composite_budget,
+        "entropy_correction": bool(cfg.shaping.get("entropy_correction", False)),
         "subpolicies": sub_info,
         "elapsed_s": elapsed,
         "modes": metrics_modes,

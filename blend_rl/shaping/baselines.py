@@ -3,7 +3,9 @@
 
 * ``q_sum`` (Haarnoja et al. 2018): the composed policy ``pi ~ exp(sum_i Q_i / alpha)``; evaluated greedily, its
   action is ``argmax_a sum_i Q_i(s, a)``;
-* ``gpi`` (generalised policy improvement, Barreto et al. 2017): ``argmax_a max_i Q_i(s, a)``.
+* ``max_q``: ``argmax_a max_i Q_i(s, a)``, each ``Q_i`` on its own sub-reward. This is *not* generalised policy
+  improvement (Barreto et al. 2017), which needs every sub-policy's value on the task reward; the tabular learner
+  has that as ``gpi`` (:mod:`blend_rl.shaping.modes`).
 
 Discrete actions are maximised exactly. For continuous actions the argmax runs over candidates: ``n_candidates``
 samples from every sub-policy plus each sub-policy's own deterministic action, scored by the combined critics (the
@@ -24,7 +26,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-RULES = {"q_sum": "sum", "gpi": "max"}
+RULES = {"q_sum": "sum", "max_q": "max"}
 
 
 class ComposedPolicy:
@@ -32,7 +34,7 @@ class ComposedPolicy:
 
     Args:
         policies: :class:`~blend_rl.neural.checkpoint.LoadedPolicy` objects (all discrete or all continuous).
-        mode: ``q_sum`` or ``gpi``.
+        mode: ``q_sum`` or ``max_q``.
         n_candidates: action samples per sub-policy (continuous actions only).
     """
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 from omegaconf import ListConfig
 
 from blend_rl.shaping.baselines import SumQPrior, check_fade
+from blend_rl.shaping.modes import check_modes
 from blend_rl.shaping.transform import (
     SHAPING_MODES,
     DiscreteSoftQValue,
@@ -77,7 +78,29 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
                              dist_kwargs, fixed_noise(n_samples, first.signature["action_dim"]).to(first.device))
 
 
-NEURAL_MODES = (*SHAPING_MODES, "q_init")  # the zero-shot q_sum / gpi are run by blend_rl.experiments.neural
+NEURAL_MODES = (*SHAPING_MODES, "q_init")  # the zero-shot q_sum / max_q are run by blend_rl.experiments.neural
+TABULAR_ONLY_OPTIONS = ("entropy_correction", "weights", "scale_fade")  # the neural learner has not got these yet
+
+
+def learner_checks(cfg) -> dict:
+    """What every loaded sub-policy must share with the learner: its discount, and its temperature where the
+    learner's is fixed (a learned temperature moves during training; the discount and the observation layout are
+    always checked). Keyword arguments of :func:`~blend_rl.neural.checkpoint.load_policy`, which refuses a mismatch
+    naming both values."""
+    algo = cfg.algo
+    checks = {"gamma": float(algo.gamma)}
+    if algo.get("alpha") is not None and not algo.get("learn_alpha", False):
+        checks["alpha"] = float(algo.alpha)
+    return checks
+
+
+def check_neural_options(sh) -> None:
+    """Refuse the tabular-only shaping options on a neural run (they would silently do nothing)."""
+    for key in TABULAR_ONLY_OPTIONS:
+        value = sh.get(key)
+        if value is not None and value is not False:
+            raise ValueError(f"shaping.{key}={value} is implemented for the tabular learner only (experiment="
+                             f"taxi_blend); drop it for this neural run ({'false' if key == 'entropy_correction' else 'null'})")
 
 
 def _subpolicy_runs(sh) -> list:
@@ -115,7 +138,7 @@ def make_q_prior(cfg, *, env_signature: dict | None, device: str = "cpu") -> Sum
         # soft-Q acts through the prior; collector worker processes hold copies whose weight would not follow
         raise ValueError("shaping.prior_fade with algo=soft_q needs the single-process collector (collector=single): "
                          "worker processes act with copies of the prior whose weight would not fade")
-    return SumQPrior([load_policy(r, device, algo=cfg.algo.name, signature=env_signature, gamma=float(cfg.algo.gamma))
+    return SumQPrior([load_policy(r, device, algo=cfg.algo.name, signature=env_signature, **learner_checks(cfg))
                       for r in _subpolicy_runs(sh)], fade=fade)
 
 
@@ -125,12 +148,15 @@ def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
 
     sh = cfg.get("shaping")
     modes = list(sh.modes) if sh is not None and sh.get("modes") is not None else ["none"]
+    if sh is not None:
+        check_neural_options(sh)
     if modes == ["none"]:
         return None, None
     if len(modes) != 1:
         raise ValueError(f"shaping.modes={modes}: a neural run trains one learner; pick one mode (e.g. shaping=value) "
                          "and sweep modes with -m shaping=none,value,value_corrected,log_policy,advantage,q_init")
     mode = modes[0]
+    check_modes(modes, "neural")
     if mode not in NEURAL_MODES:
         raise ValueError(f"shaping mode {mode!r} is not available for neural runs yet; use one of "
                          f"{['none', *NEURAL_MODES]}")
@@ -141,7 +167,7 @@ def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
     if where not in WHERE:
         raise ValueError(f"shaping.where={where!r}; choose one of {list(WHERE)}")
     k = int(sh.get("n_samples", 4))
-    policies = [load_policy(r, device, signature=env_signature) for r in runs]
+    policies = [load_policy(r, device, signature=env_signature, **learner_checks(cfg)) for r in runs]
     values = [soft_value_of(p, k) for p in policies]
     zero = zero_policy = None
     if mode == "value_corrected":
@@ -149,7 +175,7 @@ def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):
             raise ValueError("shaping=value_corrected needs shaping.zero_reward: the run folder of a policy trained on "
                              "the zero reward on this env (`python train.py experiment=sac_gym env=<env> "
                              "env.subreward=zero`)")
-        zero_policy = load_policy(sh.zero_reward, device, signature=env_signature)
+        zero_policy = load_policy(sh.zero_reward, device, signature=env_signature, **learner_checks(cfg))
         zero = soft_value_of(zero_policy, k)
     fused = None
     if mode != "log_policy":  # Phi (advantage: sum_i V_i) in one batched pass (SAC sub-policies of one architecture)

@@ -9,6 +9,13 @@ sampled transitions ``(s, a, reward terms, s', terminated, truncated)`` and neve
   *not* termination, so a time-limited step still bootstraps from ``V(s')``;
 * ``Q(s, a) += lr (y - Q(s, a))`` with a learning-rate schedule.
 
+With ``cumulants`` (the sub-reward split), each learner also learns one table per sub-reward and one for its entropy
+term, off-policy on the same transitions: expected-SARSA evaluation of its current Boltzmann policy
+``pi = softmax(Q / alpha)``, ``Psi_j(s, a) += lr (c_j + gamma (1 - terminated) sum_a' pi(a'|s') Psi_j(s', a') -
+Psi_j(s, a))`` and ``H(s, a) += lr (gamma (1 - terminated) sum_a' pi(a'|s') (H(s', a') - alpha log pi(a'|s')) -
+H(s, a))`` (the same rate as the Q update). These are the per-sub-reward values GPI needs
+(:mod:`blend_rl.tabular.policy_eval` computes them exactly for a model).
+
 The learning-rate schedule matters with noisy transitions: a constant rate keeps the Q-table jittering around the
 fixed point (a quick check with 10 % noise and a constant rate reached neither 95 % nor 99 % of the optimal return
 in 150k steps), while the per-pair ``visit`` schedule ``lr / n(s, a) ** lr_power`` averages the noise out
@@ -44,11 +51,13 @@ class TabularSoftQ:
         lr, lr_schedule, lr_power, lr_min: learning rate ``lr`` under ``constant``; decayed linearly to ``lr_min``
             over ``total_steps`` under ``linear``; ``max(lr_min, lr / n(s, a) ** lr_power)`` under ``visit``.
         explore_temperature: Boltzmann temperature of the behaviour policy (``None``: ``alpha``).
+        cumulants: ``(L, C, T)`` reward-term weights of the ``C`` cumulants each learner evaluates its policy on
+            (None: no evaluation tables).
     """
 
     def __init__(self, q0: np.ndarray, alpha: float, gamma: float, lr: float = 1.0, lr_schedule: str = "visit",
                  lr_power: float = 0.7, lr_min: float = 0.0, total_steps: int = 1,
-                 explore_temperature: float | None = None):
+                 explore_temperature: float | None = None, cumulants: np.ndarray | None = None):
         if lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"unknown lr_schedule {lr_schedule!r}; choose one of {list(LR_SCHEDULES)}")
         if alpha <= 0:
@@ -61,6 +70,15 @@ class TabularSoftQ:
         self.temperature = float(alpha if explore_temperature is None else explore_temperature)
         self.steps = 0
         self._rows = np.arange(self.q.shape[0])
+        self.cumulants = None if cumulants is None else np.asarray(cumulants, dtype=np.float64)
+        L, S, A = self.q.shape
+        # (L, S, A, C + 1): Psi_j for every cumulant, then the entropy table H (see the module docstring)
+        self._evals = None if cumulants is None else np.zeros((L, S, A, self.cumulants.shape[1] + 1))
+
+    @property
+    def evals(self) -> np.ndarray | None:
+        """``(L, C + 1, S, A)`` the evaluation tables (None without cumulants)."""
+        return None if self._evals is None else np.ascontiguousarray(self._evals.transpose(0, 3, 1, 2))
 
     @property
     def n_learners(self) -> int:
@@ -82,15 +100,31 @@ class TabularSoftQ:
             return self.lr + frac * (self.lr_min - self.lr)
         return np.maximum(self.lr_min, self.lr / n ** self.lr_power)
 
-    def update(self, s, a, r, s_next, terminated) -> np.ndarray:
-        """One update per learner; returns the TD errors ``(L,)``."""
+    def update(self, s, a, r, s_next, terminated, terms=None) -> np.ndarray:
+        """One update per learner; returns the TD errors ``(L,)``. ``terms`` ``(L, T)`` feed the evaluation tables."""
         target = r + self.gamma * (~terminated) * self.soft_value(s_next)
         idx = (self._rows, s, a)
         self.counts[idx] += 1
         td = target - self.q[idx]
-        self.q[idx] += self._rate(self.counts[idx]) * td
+        rate = self._rate(self.counts[idx])
+        self.q[idx] += rate * td
+        if self._evals is not None:
+            self._update_evals(idx, terms, s_next, terminated, rate)
         self.steps += 1
         return td
+
+    def _update_evals(self, idx, terms, s_next, terminated, rate) -> None:
+        q_next = self.q[self._rows, s_next] / self.alpha  # (L, A)
+        logp = q_next - _logsumexp(q_next)[:, None]
+        pi = np.exp(logp)
+        ev_next = self._evals[self._rows, s_next]  # (L, A, C + 1)
+        cont = self.gamma * (~terminated)
+        c = np.einsum("lct,lt->lc", self.cumulants, terms)  # (L, C)
+        y = np.empty((len(s_next), c.shape[1] + 1))
+        y[:, :-1] = c + cont[:, None] * np.einsum("la,lac->lc", pi, ev_next[:, :, :-1])
+        y[:, -1] = cont * (pi * (ev_next[:, :, -1] - self.alpha * logp)).sum(-1)
+        cur = self._evals[idx]  # (L, C + 1)
+        self._evals[idx] = cur + np.reshape(rate, (-1, 1)) * (y - cur)
 
 
 def train_soft_q(
@@ -128,8 +162,8 @@ def train_soft_q(
             s = env.state
             a = learner.act(s, gumbel[i])
             s, s_next, terms, terminated, _ = env.step(a)
-            r = spec.on_samples(s, a, terms, s_next, terminated)
-            learner.update(s, a, r, s_next, terminated)
+            r = spec.on_samples(s, a, terms, s_next, terminated, done_steps + i)
+            learner.update(s, a, r, s_next, terminated, terms)
             t = done_steps + i + 1
             if on_eval is not None and (t % eval_every == 0 or t == steps):
                 on_eval(t, learner.q)

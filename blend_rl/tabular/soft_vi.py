@@ -34,6 +34,7 @@ def soft_value_iteration(
     max_iterations: int = 100_000,
     q0: Tensor | None = None,
     callback: Callable[[int, Tensor], None] | None = None,
+    reward_at: Callable[[int], Tensor] | None = None,
 ) -> tuple[Tensor, int]:
     """Run soft VI for ``L`` rewards at once.
 
@@ -42,6 +43,8 @@ def soft_value_iteration(
         iterations: run exactly this many backups; ``None`` runs to convergence (sup-norm change below ``tol``).
         q0: ``(L, S, A)`` initial tables (default zeros).
         callback: called as ``callback(k, q_k)`` for ``k = 0`` (the initial tables) and after every backup.
+        reward_at: ``k -> reward`` for backup ``k`` (a reward that changes over the iterations, e.g. a fading
+            potential); ``reward`` is used where it is None.
 
     Returns:
         ``(q, k)``: the final tables and the number of backups done.
@@ -57,7 +60,7 @@ def soft_value_iteration(
     limit = iterations if iterations is not None else max_iterations
     k = 0
     while k < limit:
-        q_new = soft_bellman_backup(model, reward, q, alpha, gamma)
+        q_new = soft_bellman_backup(model, reward if reward_at is None else reward_at(k), q, alpha, gamma)
         delta = (q_new - q).abs().max().item()
         q, k = q_new, k + 1
         if callback is not None:

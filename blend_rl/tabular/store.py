@@ -35,12 +35,20 @@ class SubPolicies:
     algo: str
     steps: int  # env steps (or iterations) spent on each sub-policy
     env: dict  # the env config and model signature they were trained on
+    # (n, n + 1, S, A): sub-policy i evaluated on sub-reward j (plain), then its entropy term (for gpi); None: absent
+    evals: Tensor | None = None
+    start: str = "env"  # where their training episodes started: env (the env's distribution) or uniform
 
     def save(self, run_dir: str | Path) -> Path:
         path = Path(run_dir) / SUBPOLICY_FILE
-        torch.save({"format": SUBPOLICY_FORMAT, "names": list(self.names), "q": self.q.cpu(),
-                    "zero_q": self.zero_q.cpu(), "alpha": self.alpha, "gamma": self.gamma, "algo": self.algo,
-                    "steps": int(self.steps), "env": self.env}, path)
+        data = {"format": SUBPOLICY_FORMAT, "names": list(self.names), "q": self.q.cpu(),
+                "zero_q": self.zero_q.cpu(), "alpha": self.alpha, "gamma": self.gamma, "algo": self.algo,
+                "steps": int(self.steps), "env": self.env, "start": self.start}
+        if self.evals is not None:
+            data["evals"] = self.evals.cpu()
+        tmp = path.with_name(path.name + ".tmp")
+        torch.save(data, tmp)
+        tmp.replace(path)  # atomic: a crash never leaves a half-written file
         return path
 
 
@@ -78,7 +86,8 @@ def load_subpolicies(run_dir: str | Path, *, names: list[str], signature: dict, 
         raise SubPolicyError(f"sub-policies in {run_dir} do not fit this run: " + "; ".join(problems) + f". {hint}")
     return SubPolicies(names=list(data["names"]), q=data["q"].double(), zero_q=data["zero_q"].double(),
                        alpha=data["alpha"], gamma=data["gamma"], algo=data["algo"], steps=data["steps"],
-                       env=data["env"])
+                       env=data["env"], evals=data["evals"].double() if data.get("evals") is not None else None,
+                       start=data.get("start", "env"))
 
 
 def save_composite(run_dir: str | Path, modes: list[str], q: Tensor) -> Path:

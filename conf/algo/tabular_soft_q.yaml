@@ -14,3 +14,5 @@ lr_power: 0.5                # exponent of the visit-count schedule (0.5 was bes
 lr_min: 0.0                  # floor of the decaying schedules
 explore_temperature: null    # Boltzmann temperature of the behaviour policy; null = alpha (MaxEnt-consistent)
 eval_every: 1000             # env steps between exact evaluations of the greedy policy (curve resolution)
+subpolicy_start: env          # where sub-policy training episodes start: env (Taxi's own starts) or uniform (every
+                             # non-terminal state equally likely: coverage); the composite always starts as the env does

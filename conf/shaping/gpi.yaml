@@ -1,4 +1,5 @@
-# Baseline: zero-shot generalised policy improvement, act on max_i Q_i (Barreto et al. 2017).
+# Zero-shot generalised policy improvement (Barreto et al. 2017; max-ent: Hunt et al. 2019): act on max_i Q^{pi_i}_r,
+# every sub-policy evaluated on the task reward (sum of its values on each sub-reward, entropy once). Tabular only.
 defaults:
   - /schema/shaping@_here_: shaping
   - _self_
