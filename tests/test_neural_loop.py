@@ -183,6 +183,8 @@ def test_load_policy_refuses_missing_and_incompatible_folders(sac_run, tmp_path)
         load_policy(run_dir, algo="soft_q")
     with pytest.raises(PolicyError, match="alpha=0.2.*alpha=0.5"):
         load_policy(run_dir, alpha=0.5)
+    with pytest.raises(PolicyError, match="gamma=0.99, this run uses gamma=0.9"):
+        load_policy(run_dir, gamma=0.9)
     (tmp_path / "policy.pt").write_bytes(b"garbage")
     with pytest.raises(PolicyError, match="cannot read"):
         load_policy(tmp_path)

@@ -75,7 +75,11 @@ def test_later_run_loads_subpolicies_by_path(default_run, tmp_path):
     assert second_m["subpolicies"]["returns"] == first_m["subpolicies"]["returns"]
     assert list(second_m["modes"]) == ["value_corrected"]
     # same seed, same sub-policies: the composite learner repeats the first run's curve exactly
-    assert second_m["modes"]["value_corrected"] == pytest.approx(first_m["modes"]["value_corrected"], rel=1e-12)
+    # (None: a threshold neither run reached in the tiny budget; pytest.approx refuses None with rel=)
+    first_vc, second_vc = first_m["modes"]["value_corrected"], second_m["modes"]["value_corrected"]
+    assert set(second_vc) == set(first_vc)
+    for key, value in first_vc.items():
+        assert second_vc[key] == (value if value is None else pytest.approx(value, rel=1e-12)), key
 
 
 def test_soft_vi_end_to_end(tmp_path):

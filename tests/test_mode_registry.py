@@ -1,0 +1,101 @@
+"""The composition-mode registry, what modes need, and the checks on loaded sub-policies."""
+
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+from omegaconf import OmegaConf
+
+from blend_rl import report
+from blend_rl.envs.taxi import build_taxi_model
+from blend_rl.experiments.taxi_blend import check_options
+from blend_rl.shaping import potentials
+from blend_rl.shaping.factory import check_neural_options, learner_checks
+from blend_rl.shaping.modes import KINDS, NEEDS, REGISTRY, TABULAR_MODES, check_modes, needs
+from blend_rl.tabular.algos import TabularSoftQLearning, uniform_start
+from blend_rl.tabular.store import SubPolicies, SubPolicyError, load_subpolicies
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_every_mode_has_one_conf_file_and_a_consistent_entry():
+    for name, mode in REGISTRY.items():
+        conf = yaml.safe_load((REPO / "conf" / "shaping" / f"{name}.yaml").read_text())
+        assert conf["modes"] == [name]
+        assert mode.kind in KINDS and set(mode.needs) <= set(NEEDS) and (mode.tabular or mode.neural)
+        assert mode.description
+    all_modes = yaml.safe_load((REPO / "conf" / "shaping" / "all.yaml").read_text())["modes"]
+    assert all_modes == list(TABULAR_MODES)
+
+
+def test_learners_and_report_read_the_registry():
+    assert potentials.MODES == TABULAR_MODES
+    assert set(potentials.LEARNING_MODES) | set(potentials.ZERO_SHOT_MODES) == set(TABULAR_MODES)
+    assert set(report.MODE_ORDER) == set(REGISTRY) and set(report.ZERO_SHOT) == {"q_sum", "max_q", "gpi"}
+    assert needs("gpi", "evaluations") and not needs("max_q", "evaluations") and needs("value_corrected", "zero")
+
+
+def test_mode_availability_is_checked_per_learner():
+    assert check_modes(["none", "gpi"], "tabular") == ["none", "gpi"]
+    with pytest.raises(ValueError, match="'gpi' is not available for neural runs"):
+        check_modes(["gpi"], "neural")
+    with pytest.raises(ValueError, match="unknown shaping mode"):
+        check_modes(["gpj"], "tabular")
+
+
+def test_options_no_selected_mode_reads_are_refused():
+    sh = OmegaConf.create({"weights": [0, 1], "scale_fade": None, "entropy_correction": False})
+    with pytest.raises(ValueError, match="shaping.weights=.*applies to the potentials"):
+        check_options(sh, ["none", "q_init"])
+    check_options(sh, ["value"])
+    with pytest.raises(ValueError, match="entropy_correction=true corrects"):
+        check_options(OmegaConf.create({"entropy_correction": True}), ["value"])
+    with pytest.raises(ValueError, match="tabular learner only"):
+        check_neural_options(OmegaConf.create({"weights": [1, 1]}))
+
+
+def _saved(tmp_path, model, alpha=0.1, gamma=0.99):
+    S, A = model.n_states, model.n_actions
+    subs = SubPolicies(names=["walls", "task"], q=torch.zeros(2, S, A), zero_q=torch.zeros(S, A), alpha=alpha,
+                       gamma=gamma, algo="soft_vi", steps=1, env={"signature": model.signature()},
+                       evals=torch.zeros(2, 3, S, A), start="uniform")
+    subs.save(tmp_path)
+    return tmp_path
+
+
+def test_loaded_subpolicies_must_match_alpha_gamma_and_layout(tmp_path):
+    model = build_taxi_model()
+    run_dir = _saved(tmp_path, model)
+    kw = dict(names=["walls", "task"], signature=model.signature())
+    back = load_subpolicies(run_dir, alpha=0.1, gamma=0.99, **kw)
+    assert back.evals.shape == (2, 3, 500, 6) and back.start == "uniform"
+    with pytest.raises(SubPolicyError, match=r"alpha=0.1, gamma=0.99; this run uses alpha=0.2, gamma=0.99"):
+        load_subpolicies(run_dir, alpha=0.2, gamma=0.99, **kw)
+    with pytest.raises(SubPolicyError, match=r"gamma=0.99; this run uses alpha=0.1, gamma=0.9"):
+        load_subpolicies(run_dir, alpha=0.1, gamma=0.9, **kw)
+    other = dict(model.signature(), n_states=501)
+    with pytest.raises(SubPolicyError, match="n_states': 500.*n_states': 501"):
+        load_subpolicies(run_dir, alpha=0.1, gamma=0.99, names=["walls", "task"], signature=other)
+
+
+def test_neural_loads_check_the_learners_gamma_and_fixed_alpha():
+    cfg = OmegaConf.create({"algo": {"gamma": 0.98, "alpha": 0.2, "learn_alpha": False}})
+    assert learner_checks(cfg) == {"gamma": 0.98, "alpha": 0.2}
+    cfg.algo.learn_alpha = True  # a learned temperature moves: only the discount must match
+    assert learner_checks(cfg) == {"gamma": 0.98}
+
+
+def test_uniform_subpolicy_starts_cover_every_nonterminal_state():
+    model = build_taxi_model()
+    u = uniform_start(model)
+    assert int((u > 0).sum()) == 400  # 25 taxi cells x 4 destinations x (3 other places + in the taxi)
+    assert torch.allclose(u[u > 0], torch.full((400,), 1 / 400, dtype=u.dtype))
+    assert bool(((model.start > 0) <= (u > 0)).all())  # Taxi's own starts are among them
+    cfg = OmegaConf.create({"alpha": 0.1, "gamma": 0.99, "subpolicy_steps": 1, "steps": 1,
+                            "subpolicy_start": "uniform"})
+    algo = TabularSoftQLearning(cfg, model)
+    assert torch.equal(algo._sub_model.start, u) and torch.equal(algo.model.start, model.start)
+    cfg.subpolicy_start = "everywhere"
+    with pytest.raises(ValueError, match="subpolicy_start='everywhere'"):
+        TabularSoftQLearning(cfg, model)
