@@ -1,26 +1,38 @@
-"""Sample-complexity benchmark of Taxi blending: every mode against `none`, over many seeds, with CIs.
+"""Sample-complexity benchmark of Taxi composition: every mode (old and new) against `none`, 10 seeds, with CIs.
 
-    python bench/taxi_blending.py [--seeds 10] [--quick]
+    python bench/taxi_blending.py [--seeds 10] [--quick] [--envs taxi,taxi_noisy] [--json OUT.json]
 
-Runs exactly what ``python train.py experiment=taxi_blend seed=k`` (deterministic) and
-``experiment=taxi_blend_noisy`` (10 % noise) run, for seeds 0..N-1, batched into one vectorised job per env (a
-seed's result does not depend on its batch-mates, so these are the single runs' numbers). Soft value iteration is
-exact and seed-independent: it is reported once per env.
+Per env (deterministic Taxi: 150 k composite steps, 99 % threshold; 10 % noise: 2 M steps, 95 %) and per source of
+sub-policies (``exact``: soft VI; ``learned``: tabular soft Q from Taxi's starts; ``uniform``: tabular soft Q from
+uniform starts, ``algo.subpolicy_start=uniform``), one table of every mode for tabular soft Q-learning, and one for
+soft value iteration (exact, seed-independent). It runs what ``python train.py experiment=taxi_blend seed=k
+[overrides]`` runs, batched (a seed's result does not depend on its batch-mates). The rows:
 
-For each mode it prints steps to 99 % (deterministic) / 95 % (noisy) of the optimal return: seeds that reached it,
-mean, IQM, and the paired ratio mode/none with a 95 % bootstrap CI. Never reaching the threshold is censored at
-the budget, so a ratio against a censored `none` is an upper bound ("<="). The last lines are the claims of the
-Taxi issue, each with the measured figure.
+* ``none``, ``value``, ``value_corrected``, ``log_policy``, ``q_init``, ``q_sum``, ``max_q`` (the old "gpi": max over
+  own values), ``gpi`` (true GPI), as in ``shaping=all``;
+* ``q_init+ec`` / ``q_sum+ec``: ``shaping.entropy_correction=true``;
+* ``value[0,1]``: ``shaping.weights=[0,1]`` (the task sub-policy's value alone); ``value_corrected~fade``:
+  ``shaping.scale_fade=[B/3, 2B/3]`` of the budget B (ends on the unshaped task).
+
+Steps to the threshold: seeds that reached it, mean (censored at the budget), IQM, the paired ratio mode / none with
+a 95 % bootstrap CI (``<=`` / ``>=``: a bound, from censoring). Zero-shot rows also give their return as a fraction
+of the optimum. Sub-policy steps are never counted in a composite's steps (they are printed in the title).
+The last lines check the issue's targets. ``--dropoff-nonterminal`` adds the soft VI table on a variant where the
+drop-off does not end the episode (it leads to an absorbing zero-reward state instead). ``--value-errors`` only
+compares the learned sub-policies' soft values (Taxi starts and uniform starts) with the exact ones.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -30,13 +42,22 @@ sys.path.insert(0, str(REPO))
 from blend_rl.config import register_configs  # noqa: E402
 from blend_rl.curves import steps_to, threshold  # noqa: E402
 from blend_rl.envs.taxi import SubRewards  # noqa: E402
-from blend_rl.experiments.taxi_blend import blend, make_model, write_run  # noqa: E402
+from blend_rl.experiments.taxi_blend import blend, make_model  # noqa: E402
 from blend_rl.report import iqm, paired_ratio  # noqa: E402
-from blend_rl.shaping.potentials import MODES  # noqa: E402
-from blend_rl.tabular.algos import make_tabular_algo  # noqa: E402
+from blend_rl.shaping.modes import REGISTRY  # noqa: E402
+from blend_rl.shaping.potentials import MODES, soft_value  # noqa: E402
+from blend_rl.tabular.algos import make_tabular_algo, uniform_start  # noqa: E402
 from blend_rl.tabular.evaluation import optimal_return  # noqa: E402
 
-BLENDING = ("value", "value_corrected", "log_policy")
+POTENTIAL_ROWS = ("value", "value_corrected", "value[0,1]", "value_corrected~fade")  # keep the optimum
+
+
+def variants(budget):
+    """(label prefix, overrides, modes) run beside ``shaping=all``; labels are ``mode + suffix``."""
+    third = budget // 3
+    return (("+ec", ["shaping.entropy_correction=true"], ["q_init", "q_sum"]),
+            ("[0,1]", ["shaping.weights=[0,1]"], ["value"]),
+            ("~fade", [f"shaping.scale_fade=[{third},{2 * third}]"], ["value_corrected"]))
 
 
 def config(overrides):
@@ -45,112 +66,216 @@ def config(overrides):
         return compose(config_name="config", overrides=overrides)
 
 
-def exact_subpolicies(cfg):
-    """Sub-policies solved exactly by soft value iteration, to separate sub-policy quality from the blending."""
-    vi = config(["env=" + cfg.env.name, "algo=soft_vi", "progress=false"])
-    model = make_model(vi.env)
-    split = SubRewards(OmegaConf.to_container(vi.env.subrewards), model)
-    res = blend(vi, model, split, make_tabular_algo(vi.algo, model), [0], ["value"])
-    return res.subpolicies[0]
+def run_setting(base, seeds, loaded=None, model_fn=None, zero_shot_only=False):
+    """Every row for one (env, algo, sub-policy source); returns (x, curves {label: [per seed]}, model, subs).
 
-
-def measure(cfg, seeds, fraction, loaded=None, out: Path | None = None):
-    """Steps to the threshold per mode and seed; with ``out``, also one run folder per seed for the report."""
-    model = make_model(cfg.env)
+    ``zero_shot_only``: only the zero-shot rows (no composite learning: cheap where learning is not)."""
+    cfg = config(base)
+    model = make_model(cfg.env) if model_fn is None else model_fn(make_model(cfg.env))
     split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
     algo = make_tabular_algo(cfg.algo, model)
-    t0 = time.perf_counter()
-    res = blend(cfg, model, split, algo, seeds, list(MODES), loaded=loaded)
-    elapsed = time.perf_counter() - t0
-    if out is not None:
+    main_modes = [m for m in MODES if not zero_shot_only or REGISTRY[m].kind == "zero_shot"]
+    res = blend(cfg, model, split, algo, seeds, main_modes, loaded=loaded)
+    curves = {m: [res.curves[s, m] for s in seeds] for m in main_modes}
+    subs = res.subpolicies
+    for suffix, extra, modes in variants(algo.composite_budget):
+        if zero_shot_only:
+            modes = [m for m in modes if REGISTRY[m].kind == "zero_shot"]
+            if not modes:
+                continue
+        vcfg = config(base + extra)
+        valgo = make_tabular_algo(vcfg.algo, model)
+        vres = blend(vcfg, model, split, valgo, seeds, modes, loaded=subs)
+        for m in modes:
+            curves[m + suffix] = [vres.curves[s, m] for s in seeds]
+    return res.x, curves, model, algo, subs
+
+
+def exact_subpolicies(env, model_fn=None):
+    """Sub-policies solved exactly by soft value iteration (with their exact per-sub-reward evaluations)."""
+    cfg = config([f"env={env}", "algo=soft_vi", "progress=false", "shaping.modes=[gpi]"])
+    model = make_model(cfg.env) if model_fn is None else model_fn(make_model(cfg.env))
+    split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
+    return blend(cfg, model, split, make_tabular_algo(cfg.algo, model), [0], ["gpi"]).subpolicies[0]
+
+
+def nonterminal_dropoff(model):
+    """The drop-off no longer ends the episode: it enters an absorbing state with zero reward on every action.
+
+    Absorbing states are those no episode can be in (not reachable from a start without a terminating step: the
+    passenger-at-destination states); the optimal policy and every return are those of the episodic task.
+    """
+    absorbing = uniform_start(model) == 0
+    nxt, term = model.next_state.clone(), model.terminated.clone()
+    terms = {k: v.clone() for k, v in model.terms.items()}
+    idx = torch.arange(model.n_states)[:, None, None].expand_as(nxt)
+    nxt[absorbing] = idx[absorbing]
+    for v in terms.values():
+        v[absorbing] = 0.0
+    term[:] = False
+    return replace(model, next_state=nxt, terminated=term, terms=terms)
+
+
+def value_errors(seeds):
+    """Learned sub-policy values against the exact ones (deterministic Taxi), from Taxi's and from uniform starts.
+
+    Per seed and sub-policy: the mean soft value over Taxi's start states, learned and exact, and the mean absolute
+    error over every non-terminal state. Returns {start: {seed: {name: (learned, exact, err)}}}."""
+    exact = exact_subpolicies("taxi")
+    out = {}
+    for start in ("env", "uniform"):
+        cfg = config(["experiment=taxi_blend", "progress=false", "algo.steps=1000", f"algo.subpolicy_start={start}",
+                      "shaping.modes=[value]"])
+        model = make_model(cfg.env)
+        split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
+        subs = blend(cfg, model, split, make_tabular_algo(cfg.algo, model), seeds, ["value"]).subpolicies
+        live, st = uniform_start(model) > 0, model.start > 0
+        out[start] = {}
         for seed in seeds:
-            run_dir = out / f"{algo.name}_{cfg.env.name}" / f"seed{seed}"
-            (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
-            seed_cfg = cfg.copy()
-            seed_cfg.seed = seed
-            OmegaConf.save(seed_cfg, run_dir / ".hydra" / "config.yaml")
-            write_run(run_dir, seed_cfg, model, split, algo, res, seed, list(MODES), "trained", elapsed)
-    target = threshold(optimal_return(model, model.reward()), fraction)
-    steps = {m: [steps_to(res.x, res.curves[s, m], target) for s in seeds] for m in MODES}
-    # A second, threshold-free yardstick: steps until a mode first matches what `none` reached at the end of its
-    # budget (the same seed's final return). It separates modes where no one reaches the optimum-based threshold.
-    match = {m: [steps_to(res.x, res.curves[s, m], res.curves[s, "none"][-1]) for s in seeds] for m in MODES}
-    measure.last_match = match
-    return steps, algo.composite_budget, algo.subpolicy_budget, elapsed
+            row = {}
+            for i, name in enumerate([*split.names, "zero"]):
+                learned = subs[seed].q[i] if i < len(split.names) else subs[seed].zero_q
+                ex = exact.q[i] if i < len(split.names) else exact.zero_q
+                vl, ve = soft_value(learned, exact.alpha), soft_value(ex, exact.alpha)
+                row[name] = (float(vl[st].mean()), float(ve[st].mean()), float((vl[live] - ve[live]).abs().mean()))
+            out[start][seed] = row
+            print(f"value errors, sub-policies from {start} starts, seed {seed}: " + "; ".join(
+                f"V_{n} at the starts {a:.1f} (exact {b:.1f}), mean |error| over non-terminal states {c:.1f}"
+                for n, (a, b, c) in row.items()))
+    return out
 
 
 def fmt(v):
     return "never" if v is None else f"{v:.0f}"
 
 
-def table(title, steps, budget, fraction, unit, what=None):
-    what = what or f"{fraction:.0%} of the optimal return"
-    print(f"\n## {title}: {unit} to {what} (budget {budget})")
-    print(f"{'mode':<16}{'reached':>8}{'mean':>11}{'IQM':>11}{'ratio/none':>12}  95% CI          verdict")
-    ratios = {}
-    for mode in MODES:
-        v = steps[mode]
-        cens = np.array([budget if x is None else x for x in v], dtype=float)
-        reached = sum(x is not None for x in v)
-        line = f"{mode:<16}{reached:>5}/{len(v):<2}{cens.mean():>11.0f}{iqm(cens):>11.0f}"
-        if mode != "none":
+def table(title, x, curves, model, budget, fraction, unit, seeds):
+    """Print one table; returns {label: {steps, ratio, frac}}."""
+    opt = optimal_return(model, model.reward())
+    target = threshold(opt, fraction)
+    print(f"\n## {title}\n{unit} to {fraction:.0%} of the optimal return {opt:.3f} (budget {budget}); "
+          f"zero-shot: greedy return / |optimal|")
+    print(f"{'mode':<22}{'reached':>8}{'mean':>10}{'IQM':>10}{'ratio/none':>12}  {'95% CI':<16}{'verdict':<26}"
+          f"{'final ret':>10}")
+    steps = {m: [steps_to(x, c, target) for c in cs] for m, cs in curves.items()}
+    out = {}
+    for label, cs in curves.items():
+        v = steps[label]
+        cens = np.array([budget if s is None else s for s in v], dtype=float)
+        reached = sum(s is not None for s in v)
+        final = float(np.mean([c[-1] for c in cs]))
+        base = label.split("+")[0].split("[")[0].split("~")[0]
+        zero = REGISTRY[base].kind == "zero_shot"
+        entry = {"steps": v, "final_return": [float(c[-1]) for c in cs], "zero_shot": zero}
+        line = f"{label:<22}{reached:>5}/{len(v):<2}{cens.mean():>10.0f}{iqm(cens):>10.0f}"
+        if label != "none" and "none" in steps:
             r = paired_ratio(v, steps["none"], [budget] * len(v), [budget] * len(v))
-            ratios[mode] = r
+            entry["ratio"] = {k: r[k] for k in ("ratio", "ci", "kind", "verdict")}
             mark = {"exact": "", "lower": ">=", "upper": "<=", "unknown": "?"}[r["kind"]]
-            line += f"{mark + format(r['ratio'], '.2f'):>12}  [{r['ci'][0]:.2f}, {r['ci'][1]:.2f}]   {r['verdict']}"
+            line += (f"{mark + format(r['ratio'], '.2f'):>12}  [{r['ci'][0]:.2f}, {r['ci'][1]:.2f}]"
+                     f"{'':<4}{r['verdict'][:25]:<26}")
+        else:
+            line += f"{'':>12}  {'':<16}{'':<26}"
+        line += f"{final:>10.2f}"
+        if zero:
+            fr = [float(c[-1]) / abs(opt) for c in cs]
+            entry["frac_of_optimal"] = fr
+            entry["reaches_threshold"] = [bool(c[-1] >= target - 1e-9) for c in cs]
+            line += f"  ({np.mean(fr):+.3f} x |opt|, {sum(entry['reaches_threshold'])}/{len(cs)} at the threshold)"
         print(line)
-    return ratios
-
-
-def best(ratios):
-    cands = {m: r for m, r in ratios.items() if m in BLENDING}
-    return min(cands.items(), key=lambda kv: kv[1]["ratio"])
+        out[label] = entry
+    out["_optimal"] = opt
+    out["_target"] = target
+    return out
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--quick", action="store_true", help="small budgets, to check the script runs")
-    ap.add_argument("--out", type=Path, default=None,
-                    help="also write one run folder per seed here (then: python -m blend_rl.report OUT)")
+    ap.add_argument("--envs", default="taxi,taxi_noisy")
+    ap.add_argument("--sources", default="exact,learned,uniform")
+    ap.add_argument("--dropoff-nonterminal", action="store_true")
+    ap.add_argument("--zero-shot-only", default="",
+                    help="comma list of envs whose tabular soft Q tables hold only the zero-shot rows (no learning)")
+    ap.add_argument("--json", type=Path, default=None, help="also write every figure here")
+    ap.add_argument("--value-errors", action="store_true",
+                    help="only compare the learned sub-policies' values with the exact ones (deterministic Taxi)")
     args = ap.parse_args(argv)
     seeds = list(range(args.seeds))
-    quick = ["algo.steps=20000", "algo.subpolicy_steps=50000"] if args.quick else []
-    claims = []
-    for name, exp, fraction, target_ratio in (("deterministic Taxi", "taxi_blend", 0.99, 1 / 2),
-                                              ("Taxi, 10 % noise", "taxi_blend_noisy", 0.95, 1 / 3)):
-        cfg = config([f"experiment={exp}", "progress=false"] + quick)
-        steps, budget, sub_budget, el = measure(cfg, seeds, fraction, out=args.out)
-        ratios = table(f"tabular soft Q-learning, {name} ({len(seeds)} seeds, sub-policies {sub_budget} steps "
-                       f"each, not counted; {el:.0f} s)", steps, budget, fraction, "env steps")
-        match = table(f"same runs, {name}", measure.last_match, budget, fraction, "env steps",
-                      what="the final return of `none` (same seed)")
-        m_mode, m_r = best(match)
-        claims.append(f"{name}: to match none's final return, best blending mode {m_mode} needs {m_r['ratio']:.2f}x "
-                      f"the steps (CI [{m_r['ci'][0]:.2f}, {m_r['ci'][1]:.2f}], {m_r['kind']}, {m_r['verdict']})")
-        mode, r = best(ratios)
-        ok = r["ratio"] <= target_ratio and r["excludes_one"] and r["kind"] in ("exact", "upper")
-        claims.append(f"{name}: best blending mode {mode} needs {r['ratio']:.2f}x the steps of none "
-                      f"(CI [{r['ci'][0]:.2f}, {r['ci'][1]:.2f}], {r['kind']}); claim <= {target_ratio:.2f} with CI "
-                      f"excluding 1: {'MET' if ok else 'NOT MET'}")
-        # The same composite learners on *exact* sub-policies: how much of the result is sub-policy quality?
-        steps_x, _, _, el = measure(cfg, seeds, fraction, loaded=exact_subpolicies(cfg))
-        ratios_x = table(f"same, sub-policies exact (soft VI) instead of learned ({el:.0f} s)", steps_x, budget,
-                         fraction, "env steps")
-        mode, r = best(ratios_x)
-        claims.append(f"{name}, exact sub-policies: best blending mode {mode} needs {r['ratio']:.2f}x the steps of "
-                      f"none (CI [{r['ci'][0]:.2f}, {r['ci'][1]:.2f}], {r['kind']})")
-        vi = config([f"experiment={exp}", "algo=soft_vi", "progress=false"] if exp == "taxi_blend" else
-                    ["env=taxi_noisy", "algo=soft_vi", "progress=false"])
-        vsteps, vbudget, _, _ = measure(vi, [0], 0.99, out=args.out)
-        table(f"soft value iteration, {name} (exact, seed-independent)", vsteps, vbudget, 0.99, "iterations")
-        vbest = min((vsteps[m][0] if vsteps[m][0] is not None else 10**9, m) for m in BLENDING)
-        claims.append(f"{name}: soft VI best blending mode {vbest[1]} reaches 99 % in "
-                      f"{fmt(vsteps[vbest[1]][0])} iterations (none: {fmt(vsteps['none'][0])}); claim <= 5: "
-                      f"{'MET' if vbest[0] <= 5 else 'NOT MET'}")
-    print("\n## Claims")
+    if args.value_errors:
+        out = value_errors(seeds)
+        if args.json is not None:
+            args.json.write_text(json.dumps(out, indent=1) + "\n")
+        return
+    print("command: python bench/taxi_blending.py " + " ".join(argv if argv is not None else sys.argv[1:]))
+    results, claims = {}, []
+    for env in args.envs.split(","):
+        exp, fraction = {"taxi": ("taxi_blend", 0.99), "taxi_noisy": ("taxi_blend_noisy", 0.95)}[env]
+        quick = ["algo.steps=20000", "algo.subpolicy_steps=50000"] if args.quick else []
+        for source in args.sources.split(","):
+            base = [f"experiment={exp}", "progress=false"] + quick
+            loaded = None
+            if source == "exact":
+                loaded = exact_subpolicies(env)
+            elif source == "uniform":
+                base = base + ["algo.subpolicy_start=uniform"]
+            t0 = time.perf_counter()
+            x, curves, model, algo, subs = run_setting(base, seeds, loaded,
+                                                       zero_shot_only=env in args.zero_shot_only.split(","))
+            el = time.perf_counter() - t0
+            starts = "uniform" if source == "uniform" else "Taxi"
+            sub_txt = ("exact (soft VI)" if source == "exact" else
+                       f"learned, {algo.subpolicy_budget} steps each from {starts} starts, not counted")
+            key = f"tabular_soft_q/{env}/{source}"
+            results[key] = table(f"tabular soft Q-learning, {env}, sub-policies {sub_txt} ({len(seeds)} seeds, "
+                                 f"{el:.0f} s)", x, curves, model, algo.composite_budget, fraction, "env steps",
+                                 seeds)
+            sys.stdout.flush()
+        vi_base = [f"env={env}", "algo=soft_vi", "shaping=all", "progress=false"]
+        x, curves, model, algo, _ = run_setting(vi_base, [0])
+        results[f"soft_vi/{env}"] = table(f"soft value iteration, {env} (exact, seed-independent)", x, curves, model,
+                                          algo.composite_budget, 0.99, "iterations", [0])
+        if args.dropoff_nonterminal and env == "taxi":
+            x, curves, model, algo, _ = run_setting(vi_base, [0], loaded=exact_subpolicies(env, nonterminal_dropoff),
+                                                    model_fn=nonterminal_dropoff)
+            results[f"soft_vi/{env}/dropoff_nonterminal"] = table(
+                f"soft value iteration, {env} with a non-terminal drop-off (absorbing zero-reward state)", x, curves,
+                model, algo.composite_budget, 0.99, "iterations", [0])
+        sys.stdout.flush()
+
+    print("\n## Targets")
+    for env, need in (("taxi", 0.99), ("taxi_noisy", 0.95)):
+        r = results.get(f"tabular_soft_q/{env}/exact")
+        if r is None:
+            continue
+        for mode in (("gpi", "q_sum+ec") if env == "taxi" else ("gpi",)):
+            fr = r[mode]["reaches_threshold"]
+            claims.append(f"zero-shot {mode}, exact sub-policies, {env}: return {r[mode]['final_return'][0]:.3f} "
+                          f"(optimal {r['_optimal']:.3f}); >= {need:.0%} of optimal: "
+                          f"{'MET' if all(fr) else 'NOT MET'}")
+    for source in ("uniform", "learned"):
+        r = results.get(f"tabular_soft_q/taxi/{source}")
+        if r is None:
+            continue
+        cands = {m: r[m]["ratio"] for m in POTENTIAL_ROWS if m in r}
+        m, rr = min(cands.items(), key=lambda kv: kv[1]["ratio"])
+        ok = rr["ratio"] <= 0.5 and rr["ci"][1] < 1 and rr["kind"] in ("exact", "upper")
+        claims.append(f"tabular soft Q, {source} sub-policies, deterministic Taxi: best potential-based mode {m} needs "
+                      f"{rr['ratio']:.2f}x the steps of none to 99 % (CI [{rr['ci'][0]:.2f}, {rr['ci'][1]:.2f}], "
+                      f"{rr['kind']}); target <= 0.5 with CI below 1: {'MET' if ok else 'NOT MET'}")
     for c in claims:
         print("- " + c)
+    if args.json is not None:
+        def clean(o):
+            if isinstance(o, dict):
+                return {k: clean(v) for k, v in o.items()}
+            if isinstance(o, (list, tuple)):
+                return [clean(v) for v in o]
+            if isinstance(o, (np.floating, np.integer)):
+                return o.item()
+            return o
+        args.json.write_text(json.dumps(clean({"results": results, "claims": claims}), indent=1) + "\n")
 
 
 if __name__ == "__main__":
