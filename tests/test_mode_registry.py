@@ -51,7 +51,7 @@ def test_options_no_selected_mode_reads_are_refused():
     check_options(sh, ["value"])
     with pytest.raises(ValueError, match="entropy_correction=true corrects"):
         check_options(OmegaConf.create({"entropy_correction": True}), ["value"])
-    with pytest.raises(ValueError, match="tabular learner only"):
+    with pytest.raises(ValueError, match="implemented for the tabular learner"):
         check_neural_options(OmegaConf.create({"weights": [1, 1]}))
 
 

@@ -130,6 +130,45 @@ def test_zero_shot_baselines_are_evaluated_without_training(subpolicies, tmp_pat
     assert (tmp_path / "curves.csv").read_text().splitlines()[0] == "mode,frame,return"
 
 
+def test_entropy_corrected_zero_shot_q_sum_end_to_end(subpolicies, tmp_path):
+    """shaping=q_sum shaping.entropy_correction=true on SAC sub-policies: the run loads the zero-reward policy, and
+    every candidate is scored by Q_reach + Q_push - Q_zero (checked against the three critics directly)."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.shaping.factory import make_composed_policy
+
+    subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
+    over = TINY + ["shaping=q_sum", f"shaping.subpolicies={subs}", "shaping.n_samples=4",
+                   "shaping.entropy_correction=true", f"shaping.zero_reward={subpolicies / 'zero'}"]
+    metrics = run(make_cfg(over), run_dir=tmp_path)
+    assert metrics["updates"] == 0 and metrics["modes"]["q_sum"]["final_return"] < 0
+    cfg = make_cfg(over)
+    reach = load_policy(subpolicies / "reach")
+    policy = make_composed_policy(cfg, "q_sum", env_signature=reach.signature)
+    assert policy.zero is not None
+    torch.manual_seed(3)
+    obs = torch.randn(64, reach.signature["observation_dim"])
+    torch.manual_seed(4)
+    act = policy.act(obs)
+    # the same candidates (same seed), scored by hand
+    torch.manual_seed(4)
+    plain = make_composed_policy(make_cfg(over[:-2]), "q_sum", env_signature=reach.signature)
+    pols, zero = plain.policies, policy.zero
+    cands = []
+    for p in pols:
+        cands.append(p.sample(obs, plain.k))
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            cands.append(p.sample(obs, 1))
+    cands = torch.cat(cands)
+    obs_c = obs.unsqueeze(0).expand(cands.shape[0], *obs.shape)
+    score = pols[0].q(obs_c, cands) + pols[1].q(obs_c, cands) - zero.q(obs_c, cands)
+    best = score.argmax(0)
+    torch.testing.assert_close(act, cands[best, torch.arange(64)])
+    uncorrected = (score + zero.q(obs_c, cands)).argmax(0)
+    assert (uncorrected != best).any()  # Q_zero depends on the action: the correction changes some choices
+
+
 def test_composed_policy_rules():
     """Discrete q_sum / max_q pick the argmax of the summed / maximal Q-values."""
     from blend_rl.shaping.baselines import ComposedPolicy
@@ -147,6 +186,41 @@ def test_composed_policy_rules():
     obs = torch.zeros(2, 3)
     assert ComposedPolicy([a, b], "q_sum").act(obs).tolist() == [2, 2]  # 1.8 beats 1.0
     assert ComposedPolicy([a, b], "max_q").act(obs).tolist() == [0, 0]  # max 1.0, first index
+
+
+def test_entropy_corrected_q_sum_subtracts_the_zero_reward_q():
+    """shaping=q_sum entropy_correction: argmax_a [sum_i Q_i - (n - 1) Q_0]; n = 1 leaves the sum alone."""
+    from omegaconf import OmegaConf
+
+    from blend_rl.shaping.baselines import ComposedPolicy
+    from blend_rl.shaping.factory import check_neural_options, make_composed_policy
+
+    class Fake:
+        discrete = True
+
+        def __init__(self, q):
+            self._q = torch.tensor(q)
+
+        def q_all(self, obs):
+            return self._q.expand(obs.shape[0], -1)
+
+    a, b = Fake([1.0, 0.0, 0.9]), Fake([0.0, 1.0, 0.9])
+    zero = Fake([0.0, 0.0, 0.9])  # the entropy bonus that both Q_i count on action 2
+    obs = torch.zeros(2, 3)
+    assert ComposedPolicy([a, b], "q_sum").act(obs).tolist() == [2, 2]  # 1.8 (two bonuses) beats 1.0
+    assert ComposedPolicy([a, b], "q_sum", zero_policy=zero).act(obs).tolist() == [0, 0]  # 1.0 > 0.9
+    assert ComposedPolicy([a], "q_sum", zero_policy=zero).act(obs).tolist() == [0, 0]  # n = 1: no correction
+    with pytest.raises(ValueError, match="applies to q_sum, not max_q"):
+        ComposedPolicy([a, b], "max_q", zero_policy=zero)
+    # the option is accepted for q_sum only, and needs the zero-reward run
+    check_neural_options(OmegaConf.create({"modes": ["q_sum"], "entropy_correction": True}))
+    with pytest.raises(ValueError, match="entropy_correction=True is implemented for"):
+        check_neural_options(OmegaConf.create({"modes": ["q_init"], "entropy_correction": True}))
+    cfg = OmegaConf.create({"shaping": {"modes": ["q_sum"], "entropy_correction": True, "zero_reward": None,
+                                        "subpolicies": ["/nonexistent/a", "/nonexistent/b"]},
+                            "algo": {"gamma": 0.99, "alpha": 0.2, "learn_alpha": False}})
+    with pytest.raises(ValueError, match="needs shaping.zero_reward"):
+        make_composed_policy(cfg, "q_sum", env_signature=None)
 
 
 def test_bad_subpolicy_folders_are_refused(subpolicies, tmp_path):

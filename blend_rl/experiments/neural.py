@@ -30,7 +30,6 @@ from tqdm.auto import tqdm
 
 from blend_rl.curves import auc
 from blend_rl.logging import Logger
-from blend_rl.shaping.factory import learner_checks
 from blend_rl.shaping.modes import zero_shot_modes
 
 log = logging.getLogger(__name__)
@@ -230,18 +229,16 @@ def drum_summary(evals: list[dict]) -> dict:
 
 def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict:
     """``shaping=q_sum`` / ``shaping=max_q``: evaluate the composed sub-policies as they stand (no training)."""
-    from blend_rl.neural.checkpoint import load_policy
     from blend_rl.neural.envs import EVAL_SEED_OFFSET, make_env
     from blend_rl.neural.loop import evaluate
-    from blend_rl.shaping.baselines import ComposedPolicy
+    from blend_rl.shaping.factory import make_composed_policy
 
     runs = cfg.shaping.get("subpolicies")
     if not runs or isinstance(runs, str):
         raise ValueError(f"shaping={mode} composes sub-policies: list their run folders in shaping.subpolicies, "
                          "e.g. shaping.subpolicies=[outputs/reach,outputs/push] (produce each with "
                          "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)")
-    policies = [load_policy(r, cfg.device, signature=sig, **learner_checks(cfg)) for r in runs]
-    policy = ComposedPolicy(policies, mode, n_candidates=int(cfg.shaping.get("n_samples", 4)))
+    policy = make_composed_policy(cfg, mode, env_signature=sig, device=cfg.device)
     eval_env = make_env(cfg.env, seed=int(cfg.seed) + EVAL_SEED_OFFSET)
     evaluator = make_evaluator(cfg)
     t0 = time.perf_counter()

@@ -2,7 +2,8 @@
 ``sum_i Q_i``.
 
 * ``q_sum`` (Haarnoja et al. 2018): the composed policy ``pi ~ exp(sum_i Q_i / alpha)``; evaluated greedily, its
-  action is ``argmax_a sum_i Q_i(s, a)``;
+  action is ``argmax_a sum_i Q_i(s, a)``; with ``shaping.entropy_correction=true`` (a ``zero_policy``, from
+  ``shaping.zero_reward``) ``argmax_a [sum_i Q_i - (n - 1) Q_0](s, a)``: each ``Q_i`` carries its own entropy bonus;
 * ``max_q``: ``argmax_a max_i Q_i(s, a)``, each ``Q_i`` on its own sub-reward. This is *not* generalised policy
   improvement (Barreto et al. 2017), which needs every sub-policy's value on the task reward; the tabular learner
   has that as ``gpi`` (:mod:`blend_rl.shaping.modes`).
@@ -36,26 +37,37 @@ class ComposedPolicy:
         policies: :class:`~blend_rl.neural.checkpoint.LoadedPolicy` objects (all discrete or all continuous).
         mode: ``q_sum`` or ``max_q``.
         n_candidates: action samples per sub-policy (continuous actions only).
+        zero_policy: the zero-reward policy (``q_sum`` only): the entropy-corrected score
+            ``sum_i Q_i - (n - 1) Q_0``; None: the plain sum.
     """
 
     def __init__(self, policies, mode: str, n_candidates: int = 16, observation_key="observation",
-                 action_key="action"):
+                 action_key="action", zero_policy=None):
         if mode not in RULES:
             raise ValueError(f"unknown zero-shot mode {mode!r}; choose one of {sorted(RULES)}")
         kinds = {p.discrete for p in policies}
         if len(kinds) != 1:
             raise ValueError("zero-shot composition needs sub-policies of one kind (all discrete or all continuous)")
+        if zero_policy is not None:
+            if mode != "q_sum":
+                raise ValueError(f"the entropy correction (a zero-reward policy) applies to q_sum, not {mode}")
+            if zero_policy.discrete not in kinds:
+                raise ValueError("the zero-reward policy must be of the sub-policies' kind (discrete or continuous)")
         self.policies, self.rule, self.k = list(policies), RULES[mode], int(n_candidates)
+        self.zero = zero_policy  # entropy correction: score sum_i Q_i - (n - 1) Q_0 (candidates: sub-policies')
         self.discrete = kinds.pop()
         self.observation_key, self.action_key = observation_key, action_key
 
-    def _combine(self, q: torch.Tensor) -> torch.Tensor:
-        return q.sum(0) if self.rule == "sum" else q.max(0).values
+    def _combine(self, q: torch.Tensor, q0: torch.Tensor | None = None) -> torch.Tensor:
+        if self.rule == "max":
+            return q.max(0).values
+        return q.sum(0) if q0 is None else q.sum(0) - (q.shape[0] - 1) * q0
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> torch.Tensor:
         if self.discrete:
-            return self._combine(torch.stack([p.q_all(obs) for p in self.policies])).argmax(-1)
+            q0 = None if self.zero is None else self.zero.q_all(obs)
+            return self._combine(torch.stack([p.q_all(obs) for p in self.policies]), q0).argmax(-1)
         cands = []
         for p in self.policies:
             cands.append(p.sample(obs, self.k))  # (k, ..., d)
@@ -63,7 +75,8 @@ class ComposedPolicy:
                 cands.append(p.sample(obs, 1))
         cands = torch.cat(cands)  # (C, ..., d)
         obs_c = obs.unsqueeze(0).expand(cands.shape[0], *obs.shape)
-        score = self._combine(torch.stack([p.q(obs_c, cands) for p in self.policies]))  # (C, ...)
+        q0 = None if self.zero is None else self.zero.q(obs_c, cands)
+        score = self._combine(torch.stack([p.q(obs_c, cands) for p in self.policies]), q0)  # (C, ...)
         best = score.argmax(0)  # (...)
         index = best.reshape(1, *best.shape, 1).expand(1, *best.shape, cands.shape[-1])
         return cands.gather(0, index)[0]

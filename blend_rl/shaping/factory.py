@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from omegaconf import ListConfig
 
-from blend_rl.shaping.baselines import SumQPrior, check_fade
+from blend_rl.shaping.baselines import ComposedPolicy, SumQPrior, check_fade
 from blend_rl.shaping.modes import check_modes
 from blend_rl.shaping.transform import (
     SHAPING_MODES,
@@ -79,7 +79,7 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
 
 
 NEURAL_MODES = (*SHAPING_MODES, "q_init")  # the zero-shot q_sum / max_q are run by blend_rl.experiments.neural
-TABULAR_ONLY_OPTIONS = ("entropy_correction", "weights", "scale_fade")  # the neural learner has not got these yet
+TABULAR_ONLY_OPTIONS = ("entropy_correction", "weights", "scale_fade")  # neural: only q_sum has entropy_correction
 
 
 def learner_checks(cfg) -> dict:
@@ -95,12 +95,40 @@ def learner_checks(cfg) -> dict:
 
 
 def check_neural_options(sh) -> None:
-    """Refuse the tabular-only shaping options on a neural run (they would silently do nothing)."""
+    """Refuse the tabular-only shaping options on a neural run (they would silently do nothing).
+
+    ``entropy_correction`` is implemented for the neural zero-shot ``q_sum`` (:func:`make_composed_policy`); the
+    neural warm start ``q_init`` does not have it yet."""
+    modes = list(sh.modes) if sh.get("modes") is not None else []
     for key in TABULAR_ONLY_OPTIONS:
         value = sh.get(key)
+        if key == "entropy_correction" and modes == ["q_sum"]:
+            continue
         if value is not None and value is not False:
-            raise ValueError(f"shaping.{key}={value} is implemented for the tabular learner only (experiment="
-                             f"taxi_blend); drop it for this neural run ({'false' if key == 'entropy_correction' else 'null'})")
+            off = "false" if key == "entropy_correction" else "null"
+            where = "the tabular learner (experiment=taxi_blend)" + (" and the neural zero-shot q_sum"
+                                                                     if key == "entropy_correction" else "")
+            raise ValueError(f"shaping.{key}={value} is implemented for {where} only; drop it for this neural run "
+                             f"({off})")
+
+
+def make_composed_policy(cfg, mode: str, *, env_signature: dict | None, device: str = "cpu"):
+    """The zero-shot :class:`ComposedPolicy` of ``shaping.subpolicies`` (``q_sum`` / ``max_q``); with
+    ``shaping.entropy_correction=true`` (``q_sum``) it also loads ``shaping.zero_reward``, every policy checked
+    against the learner's discount (and fixed temperature) and the env's layout."""
+    from blend_rl.neural.checkpoint import load_policy
+
+    sh = cfg.shaping
+    check_neural_options(sh)
+    runs = _subpolicy_runs(sh)
+    correct = bool(sh.get("entropy_correction", False))
+    if correct and sh.get("zero_reward") is None:
+        raise ValueError("shaping.entropy_correction=true needs shaping.zero_reward: the run folder of a policy "
+                         "trained on the zero reward on this env (`python train.py experiment=sac_gym env=<env> "
+                         "env.subreward=zero`), or shaping.entropy_correction=false")
+    policies = [load_policy(r, device, signature=env_signature, **learner_checks(cfg)) for r in runs]
+    zero = load_policy(sh.zero_reward, device, signature=env_signature, **learner_checks(cfg)) if correct else None
+    return ComposedPolicy(policies, mode, n_candidates=int(sh.get("n_samples", 4)), zero_policy=zero)
 
 
 def _subpolicy_runs(sh) -> list:
