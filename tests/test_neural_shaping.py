@@ -214,8 +214,9 @@ def test_entropy_corrected_q_sum_subtracts_the_zero_reward_q():
         ComposedPolicy([a, b], "max_q", zero_policy=zero)
     # the option is accepted for q_sum only, and needs the zero-reward run
     check_neural_options(OmegaConf.create({"modes": ["q_sum"], "entropy_correction": True}))
+    check_neural_options(OmegaConf.create({"modes": ["q_init"], "entropy_correction": True}))
     with pytest.raises(ValueError, match="entropy_correction=True is implemented for"):
-        check_neural_options(OmegaConf.create({"modes": ["q_init"], "entropy_correction": True}))
+        check_neural_options(OmegaConf.create({"modes": ["value"], "entropy_correction": True}))
     cfg = OmegaConf.create({"shaping": {"modes": ["q_sum"], "entropy_correction": True, "zero_reward": None,
                                         "subpolicies": ["/nonexistent/a", "/nonexistent/b"]},
                             "algo": {"gamma": 0.99, "alpha": 0.2, "learn_alpha": False}})
@@ -326,6 +327,37 @@ def test_warm_start_critic_starts_at_the_summed_subcritics(subpolicies):
     plain = make_algorithm(cfg.algo, sig)
     assert plain.q_prior is None and not torch.allclose(plain.loss._q_all(plain.loss.qvalue_network_params, obs,
                                                                           act.detach()), expected.expand(2, 5))
+
+
+def test_entropy_corrected_warm_start(subpolicies, tmp_path):
+    """shaping=q_init entropy_correction: the critic starts at Q_reach + Q_push - Q_zero; with one sub-policy the
+    correction vanishes; the run's policy.pt carries the coefficients and loads with the corrected prior."""
+    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.neural.losses import make_algorithm
+    from blend_rl.shaping.baselines import SumQPrior
+
+    cfg = make_cfg(TINY)
+    pols = [load_policy(subpolicies / n) for n in ("reach", "push")]
+    zero = load_policy(subpolicies / "zero")
+    sig = pols[0].signature
+    algo = make_algorithm(cfg.algo, sig, q_prior=SumQPrior(pols, zero_policy=zero))
+    torch.manual_seed(1)
+    obs, act = torch.randn(5, sig["observation_dim"]), torch.rand(5, sig["action_dim"]) * 4 - 2
+    expected = pols[0].q(obs, act) + pols[1].q(obs, act) - zero.q(obs, act)
+    q = algo.loss._q_all(algo.loss.qvalue_network_params, obs, act)
+    torch.testing.assert_close(q, expected.expand(2, 5))
+    one = SumQPrior(pols[:1], zero_policy=zero)
+    assert one.coefs == [1.0] and len(one.policies) == 1  # n = 1: nothing to correct
+    subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
+    run(make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies={subs}", "shaping.entropy_correction=true",
+                         f"shaping.zero_reward={subpolicies / 'zero'}"]), run_dir=tmp_path / "ec")
+    loaded = load_policy(tmp_path / "ec")
+    assert loaded.prior_coefs == (1.0, 1.0, -1.0) and len(loaded.prior) == 3
+    own = torch.stack([net(obs, act) for net in loaded.q_nets]).min(0).values.squeeze(-1)
+    torch.testing.assert_close(loaded.q(obs, act), own + expected)
+    with pytest.raises(BlendError, match="needs shaping.zero_reward"):
+        run(make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies={subs}", "shaping.entropy_correction=true"]),
+            run_dir=tmp_path / "bad")
 
 
 def test_warm_started_run_learns_and_its_policy_file_stands_alone(subpolicies, tmp_path):

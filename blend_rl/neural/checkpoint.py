@@ -305,6 +305,7 @@ def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frame
                "actor": actor, "q": q}
     if algo.q_prior is not None and algo.q_prior.weight:  # shaping=q_init: the critic is a residual over these
         payload["q_prior"] = algo.q_prior.payloads()
+        payload["q_prior_coefs"] = [float(c) for c in algo.q_prior.coefs]  # entropy correction: - (n-1) on Q_0
         payload["q_prior_weight"] = float(algo.q_prior.weight)  # < 1 while shaping.prior_fade fades it
     return atomic_save(payload, Path(run_dir) / filename)
 
@@ -362,6 +363,7 @@ class LoadedPolicy:
     q_nets: torch.nn.ModuleList
     prior: tuple = ()
     prior_weight: float = 1.0
+    prior_coefs: tuple = ()  # one per prior member (empty: all 1, files from before the entropy correction)
     source: dict | None = None
 
     @property
@@ -375,7 +377,10 @@ class LoadedPolicy:
                               f"(use q(obs, action))")
         obs = obs.to(self.device)
         own = self.q_nets[0](obs)
-        return own + self.prior_weight * sum(p.q_all(obs) for p in self.prior) if self.prior else own
+        return own + self.prior_weight * sum(c * p.q_all(obs) for c, p in self._prior()) if self.prior else own
+
+    def _prior(self):
+        return zip(self.prior_coefs or (1.0,) * len(self.prior), self.prior)
 
     @torch.no_grad()
     def q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -393,7 +398,7 @@ class LoadedPolicy:
         own = torch.stack([net(obs, action) for net in self.q_nets]).min(0).values.squeeze(-1)
         if not self.prior:
             return own
-        return own + self.prior_weight * sum(p.q_differentiable(obs, action) for p in self.prior)
+        return own + self.prior_weight * sum(c * p.q_differentiable(obs, action) for c, p in self._prior())
 
     def _dist(self, obs: torch.Tensor):
         from tensordict import TensorDict
@@ -509,4 +514,5 @@ def _rebuild(data: dict, run_dir: Path, device: torch.device) -> LoadedPolicy:
     return LoadedPolicy(algo=data["algo"], alpha=float(data["alpha"]), gamma=float(data["gamma"]), signature=sig,
                         env=data["env"], subreward=data["subreward"], frames=int(data["frames"]), path=run_dir,
                         device=device, actor=actor, q_nets=q_nets, prior=prior,
-                        prior_weight=float(data.get("q_prior_weight", 1.0)), source=data)
+                        prior_weight=float(data.get("q_prior_weight", 1.0)),
+                        prior_coefs=tuple(float(c) for c in data.get("q_prior_coefs", ())), source=data)

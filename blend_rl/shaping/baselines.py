@@ -97,19 +97,27 @@ class SumQPrior:
     The prior is scaled by :attr:`weight` (1 unless ``fade`` is set; :meth:`at_frames` moves it). The weight is a
     function of the run's frame count, so a checkpoint needs nothing more to resume it.
 
+    With ``zero_policy`` (``shaping.entropy_correction=true``, the run of ``shaping.zero_reward``) the prior is
+    ``sum_i Q_i - (n - 1) Q_0``: :attr:`coefs` are the members' coefficients (saved with them in ``policy.pt``).
+
     Args:
         policies: :class:`~blend_rl.neural.checkpoint.LoadedPolicy` objects, all SAC or all soft-Q.
+        zero_policy: the zero-reward policy of the same kind, or None (the plain sum).
         fade: ``(start, end)`` online frames: weight 1 up to ``start``, linear to 0 at ``end`` (None: always 1).
     """
 
-    def __init__(self, policies, fade=None):
+    def __init__(self, policies, fade=None, zero_policy=None):
         policies = list(policies)
         if not policies:
             raise ValueError("shaping=q_init needs at least one sub-policy (shaping.subpolicies)")
-        kinds = {p.discrete for p in policies}
+        kinds = {p.discrete for p in (*policies, *([zero_policy] if zero_policy is not None else []))}
         if len(kinds) != 1:
             raise ValueError("shaping=q_init sums sub-policies of one kind (all SAC or all soft-Q)")
-        self.policies, self.discrete = policies, kinds.pop()
+        n = len(policies)
+        # entropy correction: sum_i Q_i - (n - 1) Q_0 (each Q_i counts the entropy bonus once; n = 1: no term)
+        self.policies = policies + ([zero_policy] if zero_policy is not None and n > 1 else [])
+        self.coefs = [1.0] * n + [-(n - 1.0)] * (len(self.policies) - n)
+        self.discrete = kinds.pop()
         self.fade = check_fade(fade)
         self.weight = 1.0
 
@@ -126,9 +134,9 @@ class SumQPrior:
         if not self.weight:
             return q
         if self.discrete:
-            prior = sum(p.q_all(obs) for p in self.policies)
+            prior = sum(c * p.q_all(obs) for c, p in zip(self.coefs, self.policies))
         else:
-            prior = sum(p.q_differentiable(obs, action) for p in self.policies).reshape(-1)
+            prior = sum(c * p.q_differentiable(obs, action) for c, p in zip(self.coefs, self.policies)).reshape(-1)
         return q + (prior if self.weight == 1.0 else self.weight * prior)
 
     def payloads(self) -> list[dict]:

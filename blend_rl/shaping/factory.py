@@ -79,7 +79,7 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
 
 
 NEURAL_MODES = (*SHAPING_MODES, "q_init")  # the zero-shot q_sum / max_q are run by blend_rl.experiments.neural
-TABULAR_ONLY_OPTIONS = ("entropy_correction", "weights", "scale_fade")  # neural: only q_sum has entropy_correction
+TABULAR_ONLY_OPTIONS = ("entropy_correction", "weights", "scale_fade")  # neural: q_sum / q_init take entropy_correction
 
 
 def learner_checks(cfg) -> dict:
@@ -97,16 +97,16 @@ def learner_checks(cfg) -> dict:
 def check_neural_options(sh) -> None:
     """Refuse the tabular-only shaping options on a neural run (they would silently do nothing).
 
-    ``entropy_correction`` is implemented for the neural zero-shot ``q_sum`` (:func:`make_composed_policy`); the
-    neural warm start ``q_init`` does not have it yet."""
+    ``entropy_correction`` is implemented for the neural zero-shot ``q_sum`` (:func:`make_composed_policy`) and the
+    warm start ``q_init`` (:func:`make_q_prior`)."""
     modes = list(sh.modes) if sh.get("modes") is not None else []
     for key in TABULAR_ONLY_OPTIONS:
         value = sh.get(key)
-        if key == "entropy_correction" and modes == ["q_sum"]:
+        if key == "entropy_correction" and modes in (["q_sum"], ["q_init"]):
             continue
         if value is not None and value is not False:
             off = "false" if key == "entropy_correction" else "null"
-            where = "the tabular learner (experiment=taxi_blend)" + (" and the neural zero-shot q_sum"
+            where = "the tabular learner (experiment=taxi_blend)" + (" and the neural q_sum / q_init"
                                                                      if key == "entropy_correction" else "")
             raise ValueError(f"shaping.{key}={value} is implemented for {where} only; drop it for this neural run "
                              f"({off})")
@@ -166,8 +166,16 @@ def make_q_prior(cfg, *, env_signature: dict | None, device: str = "cpu") -> Sum
         # soft-Q acts through the prior; collector worker processes hold copies whose weight would not follow
         raise ValueError("shaping.prior_fade with algo=soft_q needs the single-process collector (collector=single): "
                          "worker processes act with copies of the prior whose weight would not fade")
+    check_neural_options(sh)
+    zero = None
+    if sh.get("entropy_correction", False):
+        if sh.get("zero_reward") is None:
+            raise ValueError("shaping.entropy_correction=true needs shaping.zero_reward: the run folder of a policy "
+                             "trained on the zero reward on this env (`python train.py experiment=sac_gym env=<env> "
+                             "env.subreward=zero`), or shaping.entropy_correction=false")
+        zero = load_policy(sh.zero_reward, device, algo=cfg.algo.name, signature=env_signature, **learner_checks(cfg))
     return SumQPrior([load_policy(r, device, algo=cfg.algo.name, signature=env_signature, **learner_checks(cfg))
-                      for r in _subpolicy_runs(sh)], fade=fade)
+                      for r in _subpolicy_runs(sh)], fade=fade, zero_policy=zero)
 
 
 def make_value_shaping(cfg, *, env_signature: dict | None, device: str = "cpu"):

@@ -72,8 +72,8 @@ class RewardSpec:
         phi: ``(L, S)`` potential (zeros: no potential shaping).
         bonus: ``(L, S, A)`` state-action reward (``alpha sum_i log pi_i`` for ``log_policy``, else zeros).
         gamma: discount used in the potential difference (must equal the learner's).
-        fade: ``(L, 2)`` ``[start, end]`` of each learner's potential fade (``Phi`` scaled by 1 up to ``start``, linearly
-            to 0 at ``end``, in the learner's steps / iterations; ``inf`` = no fade), or None (no learner fades).
+        fade: ``(L, 2)`` ``[start, end]`` of each learner's potential fade (``Phi`` scaled by 1 up to ``start``,
+            linearly to 0 at ``end``, in the learner's steps / iterations; ``inf`` = no fade), or None (no fade).
     """
 
     weights: Tensor

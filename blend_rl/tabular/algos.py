@@ -70,8 +70,8 @@ class SoftVI:
                                     max_iterations=self.max_iterations)
         self.subpolicy_budget = k
         self.evaluations = None if cumulants is None else torch.cat(
-            [evaluate_subpolicies(self.model, q[l:l + 1], cumulants[l], self.alpha, self.gamma)
-             for l in range(q.shape[0])])
+            [evaluate_subpolicies(self.model, q[k:k + 1], cumulants[k], self.alpha, self.gamma)
+             for k in range(q.shape[0])])
         return q
 
     def composite(self, spec, q0, seed, on_eval, progress=None):

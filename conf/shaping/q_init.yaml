@@ -11,4 +11,5 @@ where: env                   # neural: shape in the env (collector side) or on r
 n_samples: 4                 # neural SAC: action samples per state in V(s) = E[Q - alpha log pi] (16: +32 % time)
 prior_fade: null             # neural q_init: [start, end] online frames; the warm start's weight is 1 up to start, falls
                              # linearly to 0 at end (then the learner's own critic alone); null = keep it throughout
-entropy_correction: false    # q_init / q_sum: prior sum_i Q_i - (n-1) Q_0 (each Q_i counts the entropy bonus; true = once)
+entropy_correction: false    # q_init: prior sum_i Q_i - (n-1) Q_0 (each Q_i counts the entropy bonus; true = once);
+                             # neural runs take Q_0 from shaping.zero_reward
