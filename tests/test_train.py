@@ -10,7 +10,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["algo.steps=3000", "algo.subpolicy_steps=5000", "algo.eval_every=500"]
-ALL_MODES = ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "gpi"]
+ALL_MODES = ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "max_q", "gpi"]
 
 
 def train(*args, cwd=REPO):
@@ -77,10 +77,11 @@ def test_later_run_loads_subpolicies_by_path(default_run, tmp_path):
     assert second_m["subpolicies"]["returns"] == first_m["subpolicies"]["returns"]
     assert list(second_m["modes"]) == ["value_corrected"]
     # same seed, same sub-policies: the composite learner repeats the first run's curve exactly
-    first, again = first_m["modes"]["value_corrected"], second_m["modes"]["value_corrected"]
-    assert again.keys() == first.keys()
-    for key, value in first.items():  # null (never reached) must stay null; numbers agree to rounding
-        assert again[key] == (value if value is None else pytest.approx(value, rel=1e-12)), key
+    # (None: a threshold neither run reached in the tiny budget; pytest.approx refuses None with rel=)
+    first_vc, second_vc = first_m["modes"]["value_corrected"], second_m["modes"]["value_corrected"]
+    assert set(second_vc) == set(first_vc)
+    for key, value in first_vc.items():
+        assert second_vc[key] == (value if value is None else pytest.approx(value, rel=1e-12)), key
 
 
 @pytest.mark.slow

@@ -30,6 +30,7 @@ from tqdm.auto import tqdm
 from blend_rl.curves import auc
 from blend_rl.logging import Logger
 from blend_rl.run_folder import atomic_write, atomic_write_json
+from blend_rl.shaping.modes import zero_shot_modes
 
 log = logging.getLogger(__name__)
 
@@ -86,7 +87,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
 
     shaping = cfg.get("shaping")
     mode = str(shaping.modes[0]) if shaping is not None and shaping.get("modes") else "none"
-    if mode in ("q_sum", "gpi"):
+    if mode in zero_shot_modes("neural"):
         return _run_zero_shot(cfg, run_dir, sig, mode)
 
     # 2. algorithm, shaping seam, replay buffer, training state
@@ -231,19 +232,18 @@ def task_summary(cfg: DictConfig, evals: list[dict]) -> dict:
 
 
 def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict:
-    """``shaping=q_sum`` / ``shaping=gpi``: evaluate the composed sub-policies as they stand (no training)."""
+    """``shaping=q_sum`` / ``shaping=max_q``: evaluate the composed sub-policies as they stand (no training)."""
     from blend_rl.neural.checkpoint import load_policy
     from blend_rl.neural.envs import EVAL_SEED_OFFSET, make_env
     from blend_rl.neural.loop import evaluate
-    from blend_rl.shaping.baselines import ComposedPolicy
+    from blend_rl.shaping.factory import make_composed_policy
 
     runs = cfg.shaping.get("subpolicies")
     if not runs or isinstance(runs, str):
         raise ValueError(f"shaping={mode} composes sub-policies: list their run folders in shaping.subpolicies, "
                          "e.g. shaping.subpolicies=[outputs/reach,outputs/push] (produce each with "
                          "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)")
-    policies = [load_policy(r, cfg.device, signature=sig) for r in runs]
-    policy = ComposedPolicy(policies, mode, n_candidates=int(cfg.shaping.get("n_samples", 4)))
+    policy = make_composed_policy(cfg, mode, env_signature=sig, load_policy=load_policy, device=cfg.device)
     eval_env = make_env(cfg.env, seed=int(cfg.seed) + EVAL_SEED_OFFSET)
     evaluator = make_evaluator(cfg)
     t0 = time.perf_counter()

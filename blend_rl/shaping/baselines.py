@@ -2,8 +2,11 @@
 ``sum_i Q_i``.
 
 * ``q_sum`` (Haarnoja et al. 2018): the composed policy ``pi ~ exp(sum_i Q_i / alpha)``; evaluated greedily, its
-  action is ``argmax_a sum_i Q_i(s, a)``;
-* ``gpi`` (generalised policy improvement, Barreto et al. 2017): ``argmax_a max_i Q_i(s, a)``.
+  action is ``argmax_a sum_i Q_i(s, a)``; with ``shaping.entropy_correction=true`` (a ``zero_policy``, from
+  ``shaping.zero_reward``) ``argmax_a [sum_i Q_i - (n - 1) Q_0](s, a)``: each ``Q_i`` carries its own entropy bonus;
+* ``max_q``: ``argmax_a max_i Q_i(s, a)``, each ``Q_i`` on its own sub-reward. This is *not* generalised policy
+  improvement (Barreto et al. 2017), which needs every sub-policy's value on the task reward; the tabular learner
+  has that as ``gpi`` (:mod:`blend_rl.shaping.modes`).
 
 Discrete actions are maximised exactly. For continuous actions the argmax runs over candidates: ``n_candidates``
 samples from every sub-policy plus each sub-policy's own deterministic action, scored by the combined critics (the
@@ -24,7 +27,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-RULES = {"q_sum": "sum", "gpi": "max"}
+RULES = {"q_sum": "sum", "max_q": "max"}
 
 
 class ComposedPolicy:
@@ -32,28 +35,39 @@ class ComposedPolicy:
 
     Args:
         policies: :class:`~blend_rl.neural.checkpoint.LoadedPolicy` objects (all discrete or all continuous).
-        mode: ``q_sum`` or ``gpi``.
+        mode: ``q_sum`` or ``max_q``.
         n_candidates: action samples per sub-policy (continuous actions only).
+        zero_policy: the zero-reward policy (``q_sum`` only): the entropy-corrected score
+            ``sum_i Q_i - (n - 1) Q_0``; None: the plain sum.
     """
 
     def __init__(self, policies, mode: str, n_candidates: int = 16, observation_key="observation",
-                 action_key="action"):
+                 action_key="action", zero_policy=None):
         if mode not in RULES:
             raise ValueError(f"unknown zero-shot mode {mode!r}; choose one of {sorted(RULES)}")
         kinds = {p.discrete for p in policies}
         if len(kinds) != 1:
             raise ValueError("zero-shot composition needs sub-policies of one kind (all discrete or all continuous)")
+        if zero_policy is not None:
+            if mode != "q_sum":
+                raise ValueError(f"the entropy correction (a zero-reward policy) applies to q_sum, not {mode}")
+            if zero_policy.discrete not in kinds:
+                raise ValueError("the zero-reward policy must be of the sub-policies' kind (discrete or continuous)")
         self.policies, self.rule, self.k = list(policies), RULES[mode], int(n_candidates)
+        self.zero = zero_policy  # entropy correction: score sum_i Q_i - (n - 1) Q_0 (candidates: sub-policies')
         self.discrete = kinds.pop()
         self.observation_key, self.action_key = observation_key, action_key
 
-    def _combine(self, q: torch.Tensor) -> torch.Tensor:
-        return q.sum(0) if self.rule == "sum" else q.max(0).values
+    def _combine(self, q: torch.Tensor, q0: torch.Tensor | None = None) -> torch.Tensor:
+        if self.rule == "max":
+            return q.max(0).values
+        return q.sum(0) if q0 is None else q.sum(0) - (q.shape[0] - 1) * q0
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor) -> torch.Tensor:
         if self.discrete:
-            return self._combine(torch.stack([p.q_all(obs) for p in self.policies])).argmax(-1)
+            q0 = None if self.zero is None else self.zero.q_all(obs)
+            return self._combine(torch.stack([p.q_all(obs) for p in self.policies]), q0).argmax(-1)
         cands = []
         for p in self.policies:
             cands.append(p.sample(obs, self.k))  # (k, ..., d)
@@ -61,7 +75,8 @@ class ComposedPolicy:
                 cands.append(p.sample(obs, 1))
         cands = torch.cat(cands)  # (C, ..., d)
         obs_c = obs.unsqueeze(0).expand(cands.shape[0], *obs.shape)
-        score = self._combine(torch.stack([p.q(obs_c, cands) for p in self.policies]))  # (C, ...)
+        q0 = None if self.zero is None else self.zero.q(obs_c, cands)
+        score = self._combine(torch.stack([p.q(obs_c, cands) for p in self.policies]), q0)  # (C, ...)
         best = score.argmax(0)  # (...)
         index = best.reshape(1, *best.shape, 1).expand(1, *best.shape, cands.shape[-1])
         return cands.gather(0, index)[0]
@@ -82,19 +97,27 @@ class SumQPrior:
     The prior is scaled by :attr:`weight` (1 unless ``fade`` is set; :meth:`at_frames` moves it). The weight is a
     function of the run's frame count, so a checkpoint needs nothing more to resume it.
 
+    With ``zero_policy`` (``shaping.entropy_correction=true``, the run of ``shaping.zero_reward``) the prior is
+    ``sum_i Q_i - (n - 1) Q_0``: :attr:`coefs` are the members' coefficients (saved with them in ``policy.pt``).
+
     Args:
         policies: :class:`~blend_rl.neural.checkpoint.LoadedPolicy` objects, all SAC or all soft-Q.
+        zero_policy: the zero-reward policy of the same kind, or None (the plain sum).
         fade: ``(start, end)`` online frames: weight 1 up to ``start``, linear to 0 at ``end`` (None: always 1).
     """
 
-    def __init__(self, policies, fade=None):
+    def __init__(self, policies, fade=None, zero_policy=None):
         policies = list(policies)
         if not policies:
             raise ValueError("shaping=q_init needs at least one sub-policy (shaping.subpolicies)")
-        kinds = {p.discrete for p in policies}
+        kinds = {p.discrete for p in (*policies, *([zero_policy] if zero_policy is not None else []))}
         if len(kinds) != 1:
             raise ValueError("shaping=q_init sums sub-policies of one kind (all SAC or all soft-Q)")
-        self.policies, self.discrete = policies, kinds.pop()
+        n = len(policies)
+        # entropy correction: sum_i Q_i - (n - 1) Q_0 (each Q_i counts the entropy bonus once; n = 1: no term)
+        self.policies = policies + ([zero_policy] if zero_policy is not None and n > 1 else [])
+        self.coefs = [1.0] * n + [-(n - 1.0)] * (len(self.policies) - n)
+        self.discrete = kinds.pop()
         self.fade = check_fade(fade)
         self.weight = 1.0
 
@@ -111,9 +134,9 @@ class SumQPrior:
         if not self.weight:
             return q
         if self.discrete:
-            prior = sum(p.q_all(obs) for p in self.policies)
+            prior = sum(c * p.q_all(obs) for c, p in zip(self.coefs, self.policies))
         else:
-            prior = sum(p.q_differentiable(obs, action) for p in self.policies).reshape(-1)
+            prior = sum(c * p.q_differentiable(obs, action) for c, p in zip(self.coefs, self.policies)).reshape(-1)
         return q + (prior if self.weight == 1.0 else self.weight * prior)
 
     def payloads(self) -> list[dict]:
