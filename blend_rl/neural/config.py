@@ -114,6 +114,7 @@ class CollectorConfig:
     launcher: str = "mp"
     tcp_port: Optional[int] = None
     slurm: Dict[str, Any] = field(default_factory=dict)
+    ray: Dict[str, Any] = field(default_factory=dict)  # backend=ray: ray.init arguments (conf/collector/ray.yaml)
 
 
 @dataclass

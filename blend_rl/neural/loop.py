@@ -160,12 +160,14 @@ def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | Non
                   auto_register_policy_transforms=False)
     if backend == "distributed":
         return _distributed_collector(cfg, policy, env_fns, kwargs, frames_done)
+    if backend == "ray":
+        return _ray_collector(cfg, policy, env_fns, kwargs, frames_done)
     if len(env_fns) == 1:
         return Collector(env_fns[0](), policy, **kwargs)
     return MultiSyncCollector(env_fns, policy, **kwargs)
 
 
-COLLECTOR_BACKENDS = ("local", "distributed")
+COLLECTOR_BACKENDS = ("local", "distributed", "ray")
 DISTRIBUTED_LAUNCHERS = ("mp", "submitit")
 
 
@@ -191,6 +193,37 @@ def _distributed_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frame
     return DistributedSyncCollector(env_fns, policy, **kwargs, collector_kwargs=collector_kwargs,
                                     launcher=str(c.launcher), tcp_port=str(port), backend="gloo",
                                     slurm_kwargs=dict(c.get("slurm") or {}) or None)
+
+
+def _ray_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frames_done: int):
+    """TorchRL's ``RayCollector``: one remote collector (an env and a copy of the policy) per worker, as Ray actors.
+
+    ``collector.ray`` holds ``ray.init`` arguments (``{}``: a local instance of this machine, or the cluster in
+    ``RAY_ADDRESS``; ``{address: auto}``: the cluster this node belongs to; when a Ray launcher job runs this
+    process, Ray is initialised already and the collectors join that cluster). Each remote collector takes one CPU.
+    The policy's weights go to the remote collectors after every batch (``update_after_each_batch``), so they act
+    at most one batch behind the learner (harmless off-policy). Like the distributed collector it needs a finite
+    frame budget (its iterator stops at ``total_frames``; -1 would yield nothing): what is left of ``algo.frames``.
+    Needs the cluster extra (``ray``).
+    """
+    try:
+        import ray  # noqa: F401
+        from torchrl.collectors.distributed import RayCollector
+    except ImportError as exc:
+        raise ValueError(f"collector.backend=ray needs Ray: pip install -e \".[cluster]\" ({exc})") from exc
+    c = cfg.collector
+    n = int(c.num_workers)
+    init = dict(c.get("ray") or {})
+    fpb = int(c.frames_per_batch)
+    left = max(fpb, int(math.ceil((int(cfg.algo.frames) - int(frames_done)) / fpb)) * fpb)
+    collector = RayCollector(env_fns, policy, frames_per_batch=fpb, total_frames=left,
+                        init_random_frames=kwargs["init_random_frames"], exploration_type=kwargs["exploration_type"],
+                        env_device="cpu", storing_device="cpu", policy_device="cpu",
+                        collector_kwargs={"auto_register_policy_transforms": False},
+                        ray_init_config=init or None, remote_configs={"num_cpus": 1, "num_gpus": 0},
+                        num_collectors=n, sync=True, update_after_each_batch=True)
+    collector.update_policy_weights_(policy)  # the remote copies start from the learner's weights
+    return collector
 
 
 def _free_port() -> int:
