@@ -62,9 +62,28 @@ class ShapingConfig:
 
 
 @dataclass
+class WandbConfig:
+    project: Optional[str] = None  # None: offline run in <run>/wandb/ (blend_rl/logging.py)
+    entity: Optional[str] = None
+    group: Optional[str] = None
+    name: Optional[str] = None
+    tags: List[str] = field(default_factory=list)
+    mode: Optional[str] = None  # online | offline | disabled; None: WANDB_MODE, else online iff project is set
+
+
+@dataclass
+class MlflowConfig:
+    tracking_uri: Optional[str] = None  # None: the file store <run>/mlruns/
+    experiment: str = "blend_rl"
+    name: Optional[str] = None
+
+
+@dataclass
 class LoggerConfig:
     backends: List[str] = field(default_factory=lambda: ["tensorboard"])
     flush_secs: int = 10
+    wandb: WandbConfig = field(default_factory=WandbConfig)
+    mlflow: MlflowConfig = field(default_factory=MlflowConfig)
 
 
 @dataclass

@@ -1,4 +1,18 @@
-"""Scalar logging to TensorBoard (and optionally a flat CSV), with hyperparameters.
+"""Scalar logging to TensorBoard, a flat CSV, Weights & Biases and/or MLflow, with hyperparameters and videos.
+
+Backends (``logger.backends``, any number at once, e.g. ``[tensorboard,wandb]``):
+
+* ``tensorboard``: event files directly in the run folder (``tensorboard --logdir outputs``);
+* ``csv``: ``<run>/scalars.csv`` (``tag,step,value``);
+* ``wandb``: a W&B run in ``<run>/wandb/``; offline unless a project is set (``logger.wandb.project``), so nothing
+  leaves the machine by default (``wandb sync <run>/wandb/offline-run-*`` uploads it later). Needs the wandb extra;
+* ``mlflow``: an MLflow run in the file store ``<run>/mlruns/`` (``mlflow ui --backend-store-uri <run>/mlruns``)
+  or at ``logger.mlflow.tracking_uri``. Needs the mlflow extra.
+
+W&B and MLflow are imported only when chosen. Both get the scalars (x-axis ``step``: frames or steps), the
+flattened config as hyperparameters with the summary metrics, the evaluation videos (mp4, also kept in
+``<run>/videos/``) and, when the run closes its logger, the run's ``metrics.json`` as an artifact. A resumed run
+continues its own W&B / MLflow run (their ids are kept in the run folder).
 
 Tag scheme (stable: scripts and dashboards may rely on it):
 
@@ -14,13 +28,17 @@ The step axis is env steps per learner (Q-learning) or iterations (soft value it
 from __future__ import annotations
 
 import csv
+import os
+import secrets
 import time
 from pathlib import Path
 from typing import Any, Mapping
 
 from omegaconf import DictConfig, OmegaConf
 
-BACKENDS = ("tensorboard", "csv")
+BACKENDS = ("tensorboard", "csv", "wandb", "mlflow")
+WANDB_ID_FILE = ".wandb_run_id"  # in the run folder: a resumed run logs into the same W&B run
+MLFLOW_ID_FILE = ".mlflow_run_id"  # likewise for MLflow
 
 
 def flatten_config(cfg: DictConfig | Mapping, prefix: str = "") -> dict[str, Any]:
@@ -67,7 +85,7 @@ class Logger:
     """
 
     def __init__(self, run_dir: str | Path, backends=("tensorboard",), flush_secs: int = 10,
-                 purge_step: int | None = None):
+                 purge_step: int | None = None, wandb: Mapping | None = None, mlflow: Mapping | None = None):
         unknown = sorted(set(backends) - set(BACKENDS))
         if unknown:
             raise ValueError(f"unknown logger backend(s) {unknown}; choose from {list(BACKENDS)}")
@@ -75,6 +93,11 @@ class Logger:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self._tb = None
         self._csv = None
+        self._trackers: list[_Tracker] = []
+        if "wandb" in backends:
+            self._trackers.append(_WandbTracker(self.run_dir, dict(wandb or {})))
+        if "mlflow" in backends:
+            self._trackers.append(_MlflowTracker(self.run_dir, dict(mlflow or {})))
         if "tensorboard" in backends:
             from torch.utils.tensorboard import SummaryWriter
 
@@ -89,34 +112,55 @@ class Logger:
             if not append:
                 self._csv.writerow(["tag", "step", "value"])
 
+    @classmethod
+    def from_config(cls, run_dir: str | Path, logger_cfg: DictConfig | Mapping,
+                    purge_step: int | None = None) -> "Logger":
+        """The logger a run's ``cfg.logger`` describes (backends, flush interval, W&B and MLflow options)."""
+        get = logger_cfg.get
+        opts = {k: (OmegaConf.to_container(v, resolve=True) if isinstance(v, DictConfig) else v)
+                for k in ("wandb", "mlflow") if (v := get(k)) is not None}
+        return cls(run_dir, list(get("backends", ["tensorboard"])), int(get("flush_secs", 10)),
+                   purge_step=purge_step, **opts)
+
     def scalar(self, tag: str, value: float, step: int) -> None:
         value = float(value)
         if self._tb is not None:
             self._tb.add_scalar(tag, value, step)
         if self._csv is not None:
             self._csv.writerow([tag, int(step), value])
+        for tracker in self._trackers:
+            tracker.scalar(tag, value, int(step))
 
     def scalars(self, values: Mapping[str, float], step: int) -> None:
         for tag, value in values.items():
             self.scalar(tag, value, step)
 
     def video(self, tag: str, frames, step: int, fps: int = 25) -> None:
-        """A ``(T, H, W, 3)`` uint8 clip as a TensorBoard video (IMAGES tab; needs ``moviepy<2``, a dependency)."""
-        if self._tb is None:
-            return
+        """A ``(T, H, W, 3)`` uint8 clip: a TensorBoard video (IMAGES tab; needs ``moviepy<2``, a dependency), and for
+        W&B / MLflow an mp4 in ``<run>/videos/`` that they upload."""
         import numpy as np
-        import torch
 
-        clip = torch.from_numpy(np.ascontiguousarray(np.asarray(frames, dtype=np.uint8).transpose(0, 3, 1, 2)))
-        self._tb.add_video(tag, clip[None], step, fps=int(fps))
+        frames = np.asarray(frames, dtype=np.uint8)
+        if self._tb is not None:
+            import torch
+
+            clip = torch.from_numpy(np.ascontiguousarray(frames.transpose(0, 3, 1, 2)))
+            self._tb.add_video(tag, clip[None], step, fps=int(fps))
+        if self._trackers:
+            path = _write_mp4(self.run_dir / "videos" / f"{tag.replace('/', '_')}_{int(step):09d}.mp4", frames, fps)
+            for tracker in self._trackers:
+                tracker.video(tag, path, int(step), int(fps))
 
     def hparams(self, cfg: DictConfig | Mapping, metrics: Mapping[str, float]) -> None:
-        """Log the flattened config with summary metrics (TensorBoard's HPARAMS tab), in this run's own event file."""
+        """Log the flattened config with summary metrics (TensorBoard's HPARAMS tab, in this run's own event file;
+        W&B's run config and summary; MLflow's params and metrics)."""
+        metrics = {k: float(v) for k, v in metrics.items() if v is not None}
+        for tracker in self._trackers:
+            tracker.hparams(flatten_config(cfg), metrics)
         if self._tb is None:
             return
         from torch.utils.tensorboard.summary import hparams
 
-        metrics = {k: float(v) for k, v in metrics.items() if v is not None}
         exp, ssi, sei = hparams(flatten_config(cfg), metrics)
         writer = self._tb._get_file_writer()
         for summary in (exp, ssi, sei):
@@ -125,7 +169,176 @@ class Logger:
             self._tb.add_scalar(k, v, 0)
 
     def close(self) -> None:
+        """Flush and close every backend; W&B and MLflow also store the run's ``metrics.json`` (when written)."""
         if self._tb is not None:
             self._tb.close()
         if self._csv is not None:
             self._csv_file.close()
+        metrics = self.run_dir / "metrics.json"
+        for tracker in self._trackers:
+            tracker.close(metrics if metrics.is_file() else None)
+        self._trackers = []
+
+
+def _write_mp4(path: Path, frames, fps: int) -> Path:
+    """Encode ``(T, H, W, 3)`` uint8 frames as H.264 mp4 (imageio-ffmpeg's bundled ffmpeg), atomically."""
+    import imageio.v2 as imageio
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp.mp4")
+    with imageio.get_writer(tmp, fps=int(fps), codec="libx264", macro_block_size=1, ffmpeg_log_level="error") as w:
+        for frame in frames:
+            w.append_data(frame)
+    os.replace(tmp, path)
+    return path
+
+
+def _read_id(path: Path) -> str | None:
+    if not path.is_file():
+        return None
+    return path.read_text().strip() or None
+
+
+def _write_id(path: Path, run_id: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(run_id + "\n")
+    os.replace(tmp, path)
+
+
+class _Tracker:
+    """What an experiment tracker (W&B, MLflow) takes from :class:`Logger`."""
+
+    def scalar(self, tag: str, value: float, step: int) -> None: ...
+
+    def video(self, tag: str, path: Path, step: int, fps: int) -> None: ...
+
+    def hparams(self, params: dict[str, Any], metrics: dict[str, float]) -> None: ...
+
+    def close(self, metrics_file: Path | None) -> None: ...
+
+
+class _WandbTracker(_Tracker):
+    """A W&B run in ``<run>/wandb/``. Mode: ``logger.wandb.mode``, else ``WANDB_MODE``, else online when
+    ``logger.wandb.project`` is set and offline otherwise. Scalars of one step go out as one history row, with the
+    step in a ``step`` column that every other column is plotted against (so a resumed run, which goes back to its
+    checkpoint's frame, keeps its rows instead of W&B dropping them as out of order)."""
+
+    def __init__(self, run_dir: Path, opts: dict):
+        try:
+            import wandb
+        except ImportError as exc:
+            raise ValueError(f"logger.backends has wandb, which is not installed: pip install -e \".[wandb]\" "
+                             f"({exc})") from exc
+        self._wandb = wandb
+        project = opts.get("project")
+        mode = opts.get("mode") or os.environ.get("WANDB_MODE") or ("online" if project else "offline")
+        if mode not in ("online", "offline", "disabled"):
+            raise ValueError(f"logger.wandb.mode={mode!r}; choose online, offline or disabled")
+        id_file = run_dir / WANDB_ID_FILE
+        run_id = _read_id(id_file) or secrets.token_hex(4)  # W&B ids: lowercase letters and digits
+        _write_id(id_file, run_id)
+        settings = wandb.Settings(console="off", x_disable_stats=True, silent=True)
+        self.run = wandb.init(dir=str(run_dir), project=project or "blend_rl", entity=opts.get("entity"),
+                              group=opts.get("group"), tags=list(opts.get("tags") or []) or None,
+                              name=opts.get("name") or run_dir.name, id=run_id, mode=mode, settings=settings,
+                              resume="allow" if mode == "online" else None, reinit="create_new")
+        self.run.define_metric("step")
+        self.run.define_metric("*", step_metric="step")
+        self._step: int | None = None
+        self._row: dict[str, Any] = {}
+
+    def _flush(self) -> None:
+        if self._row:
+            self.run.log({**self._row, "step": self._step})
+        self._row = {}
+
+    def scalar(self, tag, value, step):
+        if step != self._step:
+            self._flush()
+            self._step = step
+        self._row[tag] = value
+
+    def video(self, tag, path, step, fps):
+        self.scalar(tag, self._wandb.Video(str(path), format="mp4"), step)
+
+    def hparams(self, params, metrics):
+        self.run.config.update(params, allow_val_change=True)
+        self.run.summary.update(metrics)
+
+    def close(self, metrics_file):
+        self._flush()
+        if metrics_file is not None:
+            artifact = self._wandb.Artifact(f"metrics-{self.run.id}", type="metrics")
+            artifact.add_file(str(metrics_file))
+            self.run.log_artifact(artifact)
+        self.run.finish()
+
+
+class _MlflowTracker(_Tracker):
+    """An MLflow run (experiment ``logger.mlflow.experiment``) in ``logger.mlflow.tracking_uri``, by default the file
+    store ``<run>/mlruns/``. MLflow 3 keeps file stores in maintenance mode and refuses them unless
+    ``MLFLOW_ALLOW_FILE_STORE=true``; this default sets it (a user's URI, e.g. ``sqlite:///mlflow.db`` or a
+    tracking server, is used as it is). Scalars of one step are sent as one batch."""
+
+    def __init__(self, run_dir: Path, opts: dict):
+        try:
+            from mlflow.tracking import MlflowClient
+        except ImportError as exc:
+            raise ValueError(f"logger.backends has mlflow, which is not installed: pip install -e \".[mlflow]\" "
+                             f"({exc})") from exc
+        from mlflow.entities import Metric, Param
+
+        self._metric, self._param = Metric, Param
+        uri = opts.get("tracking_uri")
+        if not uri:
+            uri = (run_dir / "mlruns").resolve().as_uri()
+            os.environ.setdefault("MLFLOW_ALLOW_FILE_STORE", "true")
+        self.client = MlflowClient(tracking_uri=uri)
+        name = opts.get("experiment") or "blend_rl"
+        exp = self.client.get_experiment_by_name(name)
+        exp_id = exp.experiment_id if exp is not None else self.client.create_experiment(name)
+        id_file = run_dir / MLFLOW_ID_FILE
+        run_id = _read_id(id_file)
+        if run_id is not None:
+            try:
+                self.client.get_run(run_id)
+                self.client.update_run(run_id, status="RUNNING")
+            except Exception:  # not in this store (another tracking URI): a new run
+                run_id = None
+        if run_id is None:
+            run_id = self.client.create_run(exp_id, run_name=opts.get("name") or run_dir.name).info.run_id
+            _write_id(id_file, run_id)
+        self.run_id = run_id
+        self._step: int | None = None
+        self._batch: list = []
+
+    def _flush(self) -> None:
+        for i in range(0, len(self._batch), 1000):  # MLflow takes at most 1000 metrics per batch
+            self.client.log_batch(self.run_id, metrics=self._batch[i:i + 1000])
+        self._batch = []
+
+    def scalar(self, tag, value, step):
+        if step != self._step:
+            self._flush()
+            self._step = step
+        self._batch.append(self._metric(tag, value, int(time.time() * 1000), step))
+
+    def video(self, tag, path, step, fps):
+        self.client.log_artifact(self.run_id, str(path), artifact_path="videos")
+
+    def hparams(self, params, metrics):
+        self._flush()
+        # at most 100 params per batch, values of at most 6000 characters; MLflow refuses to change a logged param,
+        # so a resumed run (whose budget may have grown) logs only those not there yet
+        logged = self.client.get_run(self.run_id).data.params
+        items = [self._param(k, str(v)[:6000]) for k, v in params.items() if k not in logged]
+        for i in range(0, len(items), 100):
+            self.client.log_batch(self.run_id, params=items[i:i + 100])
+        now = int(time.time() * 1000)
+        self.client.log_batch(self.run_id, metrics=[self._metric(k, v, now, 0) for k, v in metrics.items()])
+
+    def close(self, metrics_file):
+        self._flush()
+        if metrics_file is not None:
+            self.client.log_artifact(self.run_id, str(metrics_file))
+        self.client.set_terminated(self.run_id)

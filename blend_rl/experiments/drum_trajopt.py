@@ -129,7 +129,7 @@ def run_drum_trajopt(cfg: DictConfig, run_dir: str | Path) -> dict:
     try:
         settings = TrajOptSettings.from_mapping(OmegaConf.to_container(cfg.algo, resolve=True))
         score = _load_score(setup, cfg.score)
-        logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
+        logger = Logger.from_config(run_dir, cfg.logger)
         say(f"score {score.name!r}: {len(score.notes)} notes over {score.duration_s:.2f} s; "
             f"{setup.n_steps(score)} control steps at {1 / setup.dt:g} Hz")  # fmt: skip
         result = optimise_score(setup, score, settings, logger=logger, progress=say)

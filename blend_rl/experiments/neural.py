@@ -111,7 +111,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     # pre-training (whose scalars are indexed by update) past its updates. What was logged at that step came before
     # the checkpoint and stays.
     purge = None if payload is None else (resumed_from or state.pretrained) + 1
-    logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs, purge_step=purge)
+    logger = Logger.from_config(run_dir, cfg.logger, purge_step=purge)
     demo_rb = None
     if cfg.algo.get("demos"):  # demonstrations: a buffer of their own, pre-training once (blend_rl/neural/demos.py)
         from blend_rl.neural.demos import demo_buffer, online_batch_size
@@ -253,7 +253,7 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
         if evaluator is not None:
             evaluator.close()
     ev.update(figures)
-    logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
+    logger = Logger.from_config(run_dir, cfg.logger)
     logger.scalar("eval/return", ev["return"], 0)
     logger.scalar("eval/return_full", ev["return_full"], 0)
     for key, value in figures.items():

@@ -146,7 +146,7 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     if cfg.shaping.subpolicies is not None and any(m != "none" for m in modes):
         loaded = load_subpolicies(cfg.shaping.subpolicies, names=split.names, signature=model.signature(),
                                   alpha=algo.alpha, gamma=algo.gamma)
-    logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
+    logger = Logger.from_config(run_dir, cfg.logger)
     learning = [m for m in modes if m in LEARNING_MODES]
     total = algo.composite_budget * (len(learning) if algo.x_unit == "steps" else min(len(learning), 1))
     if loaded is None and algo.x_unit == "steps" and any(m != "none" for m in modes):
@@ -178,7 +178,7 @@ def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, 
     optimal = optimal_return(model, full)
     learning = [m for m in modes if m in LEARNING_MODES]
     live = logger is not None
-    logger = logger if live else Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs)
+    logger = logger if live else Logger.from_config(run_dir, cfg.logger)
     if not live:
         for mode in learning:
             for x, r in zip(result.x, result.curves[seed, mode]):

@@ -3,5 +3,5 @@ defaults:
   - /schema/logger@_here_: logger
   - _self_
 
-backends: [tensorboard, csv] # scalar sinks: tensorboard (event files) and/or csv (scalars.csv)
+backends: [tensorboard, csv] # scalar sinks: any of tensorboard (event files), csv (scalars.csv), wandb, mlflow
 flush_secs: 10               # seconds between TensorBoard flushes
