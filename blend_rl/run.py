@@ -43,6 +43,14 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
         raise BlendError(f"unknown experiment_name {cfg.experiment_name!r}; valid: {sorted(experiments)}")
     if cfg.threads < 1:
         raise BlendError(f"threads must be >= 1 (got {cfg.threads})")
+    from blend_rl.device import resolve_device
+
+    try:
+        device = resolve_device(cfg.get("device"))
+    except ValueError as exc:
+        raise BlendError(str(exc)) from exc
+    if "device" in cfg:
+        cfg.device = str(device)  # device=auto resolved once: everything after this sees cpu or cuda
     torch.set_num_threads(int(cfg.threads))
     torch.manual_seed(int(cfg.seed))
     run_dir = Path(run_dir) if run_dir is not None else run_dir_from_hydra()

@@ -10,7 +10,8 @@ defaults:
 
 experiment_name: taxi_blend  # which experiment runner blend_rl.run dispatches to (set by the experiment file)
 seed: 0                      # master seed: same seed + same config = identical curves
-device: cpu                  # torch device for model-based tensors (cpu or cuda); tabular Q-learning is numpy
+device: cpu                  # torch device of networks, losses, replay storage, sub-policies, shaping: auto (cuda
+                             # when present, else cpu) | cpu | cuda | cuda:N; envs step on the CPU; tabular: numpy
 threads: 1                   # torch intra-op threads; keep 1 in sweeps (OpenMP collapses when jobs share cores)
 progress: true               # show a tqdm progress bar on stderr
 

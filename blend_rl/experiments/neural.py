@@ -92,7 +92,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     # shaping=q_init: the critic is a residual over the sub-policies' sum_i Q_i (None for every other mode)
     algo = make_algorithm(cfg.algo, sig, device, q_prior=make_q_prior(cfg, env_signature=sig, device=cfg.device))
     env_transforms, rb_transform = make_shaping(cfg, env_signature=sig, device=cfg.device)
-    state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform))
+    state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform, device))
     resumed_from = None
     if payload is not None:
         state.load_state_dict(payload["state"])

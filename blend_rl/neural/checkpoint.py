@@ -476,7 +476,9 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
         problems.append(f"it was trained with gamma={data['gamma']:g}, this run uses gamma={gamma:g}")
     if problems:
         raise PolicyError(f"the policy in {run_dir} does not fit: " + "; ".join(problems) + f". {hint}")
-    return _rebuild(data, run_dir, torch.device(device))
+    from blend_rl.device import resolve_device
+
+    return _rebuild(data, run_dir, resolve_device(device))  # device=auto: cuda when present
 
 
 def _rebuild(data: dict, run_dir: Path, device: torch.device) -> LoadedPolicy:

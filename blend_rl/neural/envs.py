@@ -302,4 +302,8 @@ def make_shaping(cfg: DictConfig, *, env_signature: dict | None = None, device: 
     """
     from blend_rl.shaping.factory import make_value_shaping
 
-    return make_value_shaping(cfg, env_signature=env_signature, device=device)
+    # Envs step on the CPU: a collector-side transform (shaping.where=env) holds its sub-policies there, a
+    # replay-buffer one (where=replay) on the learner's device, beside the storage it samples from.
+    shaping = cfg.get("shaping")
+    where = shaping.get("where", "env") if shaping is not None else "env"
+    return make_value_shaping(cfg, env_signature=env_signature, device="cpu" if where == "env" else device)

@@ -123,14 +123,20 @@ class TrainingState:
 # ------------------------------------------------------------------------------------------------- factories
 
 
-def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None) -> TensorDictReplayBuffer:
-    """Uniform replay on ``LazyTensorStorage`` of ``min(buffer_size, frames)`` transitions (CPU)."""
+def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None,
+                       device: str | torch.device = "cpu") -> TensorDictReplayBuffer:
+    """Uniform replay on ``LazyTensorStorage`` of ``min(buffer_size, frames)`` transitions on ``device``.
+
+    On a GPU the storage lives there: each collected batch crosses once (``extend``), and sampled batches and the
+    replay-buffer transform (shaping on sample) stay on the device, with no transfer per update.
+    """
     if algo_cfg.buffer_size < algo_cfg.batch_size:
         raise ValueError(f"algo.buffer_size={algo_cfg.buffer_size} is smaller than algo.batch_size="
                          f"{algo_cfg.batch_size}")
     capacity = int(min(algo_cfg.buffer_size, max(algo_cfg.frames, algo_cfg.batch_size)))
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity), sampler=RandomSampler(),
-                                  batch_size=online_batch_size(algo_cfg), transform=transform)
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity, device=torch.device(device)),
+                                  sampler=RandomSampler(), batch_size=online_batch_size(algo_cfg),
+                                  transform=transform)
 
 
 def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | None, frames_done: int, seed: int):
@@ -212,6 +218,9 @@ def _ray_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frames_done: 
     except ImportError as exc:
         raise ValueError(f"collector.backend=ray needs Ray: pip install -e \".[cluster]\" ({exc})") from exc
     c = cfg.collector
+    if torch.device(cfg.device).type != "cpu":
+        raise ValueError(f"collector.backend=ray runs CPU copies of the policy on its workers; use device=cpu "
+                         f"(got device={cfg.device})")
     n = int(c.num_workers)
     init = dict(c.get("ray") or {})
     fpb = int(c.frames_per_batch)
@@ -282,10 +291,21 @@ def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, f
 # -------------------------------------------------------------------------------------------------- evaluation
 
 
+def on_env_device(policy, env: EnvBase):
+    """``policy`` as the CPU env's rollout needs it: as it is when both share a device, else a wrapper that moves
+    each step's tensordict to the policy's device and the result back (one transfer each way per step)."""
+    param = next(iter(policy.parameters()), None) if hasattr(policy, "parameters") else None
+    if param is None or param.device == env.device:
+        return policy
+    device, env_device = param.device, env.device
+    return lambda td: policy(td.to(device)).to(env_device)
+
+
 @torch.no_grad()
 def evaluate(policy, env: EnvBase, episodes: int) -> dict:
     """Mean return, full-reward return (sum of all terms) and length of ``episodes`` deterministic episodes."""
     limit = time_limit(env)
+    policy = on_env_device(policy, env)
     returns, full, lengths = [], [], []
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(int(episodes)):
@@ -489,8 +509,8 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             if demo_rb is None:
                 sample = rb.sample().to(device)  # the replay-buffer transform (shaping on sample) runs here
             else:  # a fixed share of every batch from the demonstrations (blend_rl.neural.demos)
-                online = select_loss_keys(rb.sample())  # make_replay_buffer left room for the demonstrations
-                sample = torch.cat([online, select_loss_keys(demo_rb.sample())]).to(device)
+                online = select_loss_keys(rb.sample()).to(device)  # make_replay_buffer left room for the demos
+                sample = torch.cat([online, select_loss_keys(demo_rb.sample()).to(device)])
             if RAW_REWARD_KEY in sample.get("next").keys():
                 stats.add(TensorDict({"shaping_reward_raw": sample.get(("next", RAW_REWARD_KEY)).mean(),
                                       "shaping_reward": sample.get(("next", "reward")).mean()}, []))
