@@ -1,6 +1,7 @@
 """Throughput of our SAC loop against Stable-Baselines3's SAC, same hyperparameters, HalfCheetah-v5, one core.
 
     python bench/sac_throughput.py [--frames 20000] [--repeats 2] [--quick] [--shaping] [--n-samples 4] [--q-init]
+                                   [--device cpu|cuda] [--update-chunks 20] [--no-sb3]
 
 Ours is the real ``blend_rl`` loop built from the Hydra config (``experiment=sac_gym env=halfcheetah``): the
 collector, replay buffer, ``SACLoss`` algorithm and :func:`blend_rl.neural.loop.train`. The peer is SB3's ``SAC``
@@ -14,11 +15,23 @@ networks, saved as ``policy.pt`` run folders and loaded through the real ``shapi
 without shaping) and prints ``shaping overhead: <percent>%``. ``--q-init`` does the same for the warm start
 ``shaping=q_init`` on those sub-policies (its critic adds their Q-nets to every Q evaluation) and prints ``q_init
 overhead: <percent>%``. The last line is always the ours/SB3 ratio.
+
+Before that, the update alone: our loop's per-update hot path (its ``LeanSampler``, :func:`blend_rl.neural.loop.update`
+on the ``LeanSACLoss`` algorithm, the loss statistics) against :class:`MinimalSAC`, a hand-written SAC update on the
+same networks (copies of our actor and Q-nets: the same weights, the same fused Adam, preallocated batch tensors
+drawn by one ``index_select`` each from plain tensors holding the same transitions, one ``torch._foreach_lerp_``
+for the targets). Chunks of ``--update-chunk`` updates alternate between the two, ``--update-chunks`` of each; the
+medians' ratio is printed as ``ours/minimal update cost: <x>`` (CPU-seconds on the CPU, synchronised wall clock on a
+GPU).
+
+``--device cuda`` runs all of it (our loop, the minimal update, SB3) with the networks, losses and replay on the GPU
+(envs on the CPU) and names the card; without a CUDA GPU it says so in one line and measures nothing.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import sys
 import tempfile
@@ -38,6 +51,7 @@ from blend_rl.config import register_configs  # noqa: E402
 
 register_configs()
 WARMUP_UPDATES = 300  # updates before timing starts (allocations, first-touch of the buffer, Adam state)
+DEVICE = "cpu"  # --device: networks, losses and replay of our loop, the minimal update and SB3 (envs: CPU)
 
 
 def make_cfg(overrides: list[str]):
@@ -48,7 +62,7 @@ def make_cfg(overrides: list[str]):
 def base_overrides(frames_total: int, warmup: int) -> list[str]:
     return ["experiment=sac_gym", "env=halfcheetah", "threads=1", "seed=0", f"algo.frames={frames_total}",
             f"algo.init_random_frames={warmup}", "algo.eval_every=100000000", "algo.eval_episodes=1",
-            "algo.log_every=1000", "checkpoint.every=0", "progress=false", "logger.backends=[]"]
+            "algo.log_every=1000", "checkpoint.every=0", "progress=false", "logger.backends=[]", f"device={DEVICE}"]
 
 
 def ours(frames: int, warmup: int, extra: list[str] | None = None) -> float:
@@ -66,14 +80,137 @@ def ours(frames: int, warmup: int, extra: list[str] | None = None) -> float:
     probe.close()
     algo = make_algorithm(cfg.algo, sig, cfg.device, q_prior=make_q_prior(cfg, env_signature=sig, device=cfg.device))
     env_transforms, rb_transform = make_shaping(cfg, env_signature=sig, device=cfg.device)
-    state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform))
+    state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform, torch.device(cfg.device)))
     collector = make_collector(cfg, algo.policy, transforms=env_transforms, frames_done=0, seed=0)
     eval_env = make_env(cfg.env, seed=1)
     # timed from the first update of the first batch past the warm-up
     return timed_train(cfg, state, collector, eval_env, start_frame=start)
 
 
-def sb3(frames: int, warmup: int) -> float:
+LOG_2, LOG_SQRT_2PI = math.log(2.0), math.log(math.sqrt(2 * math.pi))
+
+
+class MinimalSAC:
+    """A minimal hand-written SAC update (clipped double-Q, fixed alpha, TD(0) target masked by termination) on
+    copies of ``algo``'s networks, over plain tensors holding the transitions of ``rb``: the reference cost of an
+    update on these networks, without tensordicts or loss modules."""
+
+    def __init__(self, algo, cfg, sig, rb, device: torch.device):
+        import copy
+
+        from blend_rl.neural.networks import make_qvalue
+
+        a, loss = cfg.algo, algo.loss
+        self.actor = copy.deepcopy(loss._actor_net[0]).to(device)  # obs -> (loc, scale)
+        self.qs, stacked = [], dict(loss.qvalue_network_params.items(True, True))
+        for k in range(loss.num_qvalue_nets):
+            q = make_qvalue(sig, a.hidden, a.activation).to(device)
+            q.load_state_dict({".".join(key): value.data[k].clone() for key, value in stacked.items()})
+            self.qs.append(q.module)  # StateActionMLP(observation, action)
+        self.targets = copy.deepcopy(self.qs)
+        self.q_params = [p for q in self.qs for p in q.parameters()]
+        self.t_params = [p for q in self.targets for p in q.parameters()]
+        for p in self.t_params:
+            p.requires_grad_(False)
+        fused = device.type in ("cpu", "cuda")
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=a.actor_lr, fused=fused)
+        self.critic_opt = torch.optim.Adam(self.q_params, lr=a.critic_lr, fused=fused)
+        self.alpha, self.gamma, self.tau = float(a.alpha), float(a.gamma), float(a.tau)
+        data = rb.storage[: len(rb)].to(device)
+        self.data = [data.get(k).reshape(len(rb), -1).float() for k in
+                     ("observation", "action", ("next", "observation"), ("next", "reward"))]
+        self.data.append((~data.get(("next", "terminated"))).reshape(len(rb), -1).float())
+        self.n, self.batch = len(rb), int(a.batch_size)
+        self.buf = [torch.empty(self.batch, t.shape[1], device=device) for t in self.data]
+        self.device = device
+
+    def _pi(self, obs):
+        loc, scale = self.actor(obs)
+        eps = torch.randn_like(loc)
+        u = loc + scale * eps
+        log_prob = (-0.5 * eps * eps - scale.log() - LOG_SQRT_2PI).sum(-1)
+        log_prob = log_prob - (2.0 * (LOG_2 - u - torch.nn.functional.softplus(-2.0 * u))).sum(-1)
+        return torch.tanh(u), log_prob
+
+    def step(self) -> None:
+        idx = torch.randint(self.n, (self.batch,), device=self.device)
+        for src, dst in zip(self.data, self.buf, strict=True):
+            torch.index_select(src, 0, idx, out=dst)
+        obs, act, next_obs, reward, not_term = self.buf
+        with torch.no_grad():
+            next_act, next_logp = self._pi(next_obs)
+            next_q = torch.min(self.targets[0](next_obs, next_act), self.targets[1](next_obs, next_act))
+            y = reward.squeeze(-1) + self.gamma * not_term.squeeze(-1) * (next_q.squeeze(-1) - self.alpha * next_logp)
+        critic = sum(torch.nn.functional.mse_loss(q(obs, act).squeeze(-1), y) for q in self.qs)
+        new_act, logp = self._pi(obs)
+        for p in self.q_params:
+            p.requires_grad_(False)
+        min_q = torch.min(self.qs[0](obs, new_act), self.qs[1](obs, new_act)).squeeze(-1)
+        for p in self.q_params:
+            p.requires_grad_(True)
+        actor = (self.alpha * logp - min_q).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        self.critic_opt.zero_grad(set_to_none=True)
+        (critic + actor).backward()
+        self.actor_opt.step()
+        self.critic_opt.step()
+        torch._foreach_lerp_(self.t_params, [p.detach() for p in self.q_params], self.tau)
+
+
+def update_cost(device: torch.device, chunks: int, chunk: int) -> float:
+    """``ours/minimal`` cost of one SAC update on HalfCheetah's networks (2x256, batch 256), over a replay of
+    ``2 * batch`` random-action frames; prints both per-update times and updates/s."""
+    from blend_rl.neural.envs import env_signature, make_env
+    from blend_rl.neural.loop import LeanSampler, LossStats, make_replay_buffer, update
+    from blend_rl.neural.losses import make_algorithm
+
+    torch.manual_seed(0)
+    cfg = make_cfg(base_overrides(10_000, 1_000))
+    env = make_env(cfg.env, seed=0)
+    sig = env_signature(env)
+    frames = env.rollout(2 * int(cfg.algo.batch_size), break_when_any_done=False)  # uniformly random actions
+    env.close()
+    algo = make_algorithm(cfg.algo, sig, device)
+    rb = make_replay_buffer(cfg.algo, device=device)
+    rb.extend(frames.reshape(-1))
+    minimal, stats, grad_clip = MinimalSAC(algo, cfg, sig, rb, device), LossStats(), cfg.algo.grad_clip
+
+    sample = LeanSampler(rb) if LeanSampler.applies(rb) else rb.sample  # as blend_rl.neural.loop.train picks
+
+    def ours_step():  # what blend_rl.neural.loop.train's learn() does per update
+        out = update(algo, sample().to(device), grad_clip=grad_clip, frames=0)
+        stats.add(out)
+
+    cuda = device.type == "cuda"
+
+    def clock():
+        if cuda:
+            torch.cuda.synchronize(device)
+            return time.perf_counter()
+        return time.process_time()
+
+    def timed(fn) -> float:
+        t = clock()
+        for _ in range(chunk):
+            fn()
+        return (clock() - t) / chunk
+
+    for fn in (ours_step, minimal.step):  # allocations, Adam state, first touch
+        timed(fn)
+    times = {"ours": [], "minimal": []}
+    for _ in range(chunks):  # A B A B ...: the machine's drift cancels in the medians
+        times["ours"].append(timed(ours_step))
+        times["minimal"].append(timed(minimal.step))
+        stats.pop()
+    unit = "ms (synchronised wall clock)" if cuda else "CPU-ms"
+    for name, values in times.items():
+        med = statistics.median(values)
+        print(f"{name} update: median {1e3 * med:.3f} {unit} ({1 / med:.1f} updates/s) over {chunks} chunks of "
+              f"{chunk}", flush=True)
+    return statistics.median(times["ours"]) / statistics.median(times["minimal"])
+
+
+def sb3(frames: int, warmup: int, device: str = "cpu") -> float:
     import gymnasium as gym
     from stable_baselines3 import SAC
 
@@ -81,7 +218,7 @@ def sb3(frames: int, warmup: int) -> float:
     env = gym.make("HalfCheetah-v5")
     model = SAC("MlpPolicy", env, learning_rate=3e-4, buffer_size=1_000_000, learning_starts=warmup, batch_size=256,
                 tau=0.005, gamma=0.99, train_freq=1, gradient_steps=1, ent_coef=0.2,
-                policy_kwargs={"net_arch": [256, 256]}, device="cpu", seed=0, verbose=0)
+                policy_kwargs={"net_arch": [256, 256]}, device=device, seed=0, verbose=0)
     model.learn(warmup + WARMUP_UPDATES)
     t0, c0 = time.perf_counter(), time.process_time()
     model.learn(frames, reset_num_timesteps=False)
@@ -136,10 +273,26 @@ def main() -> None:
                    help="shaping.n_samples values to measure (the first is the headline)")
     p.add_argument("--q-init", action="store_true", help="also measure the warm start shaping=q_init's overhead")
     p.add_argument("--no-sb3", action="store_true", help="skip the SB3 comparison (shaping only; no ratio line)")
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
+                   help="where the networks, losses and replay live (ours, minimal and SB3); envs step on the CPU")
+    p.add_argument("--update-chunks", type=int, default=20, help="alternated chunks per side of the update timing")
+    p.add_argument("--update-chunk", type=int, default=50, help="updates per chunk of the update timing")
     args = p.parse_args()
+    global DEVICE
+    if args.device == "cuda":
+        if not torch.cuda.is_available():
+            sys.exit(f"--device cuda: not measured: torch {torch.__version__} sees no CUDA GPU on this machine; run it "
+                     f"on a machine with one (or use --device cpu)")
+        card = torch.cuda.get_device_name(0)
+    else:
+        card = "CPU"
+    DEVICE = args.device
     frames = 2_000 if args.quick else args.frames
-    print(f"SAC HalfCheetah-v5, {frames} timed frames after {args.warmup} random + {WARMUP_UPDATES} warm-up frames, "
-          f"torch threads {torch.get_num_threads()}", flush=True)
+    print(f"SAC HalfCheetah-v5 on {args.device} ({card}), {frames} timed frames after {args.warmup} random + "
+          f"{WARMUP_UPDATES} warm-up frames, torch threads {torch.get_num_threads()}", flush=True)
+    chunks = 4 if args.quick else args.update_chunks
+    ratio = update_cost(torch.device(args.device), chunks, args.update_chunk)
+    print(f"ours/minimal update cost: {ratio:.3f}", flush=True)
 
     if args.q_init:
         with tempfile.TemporaryDirectory() as tmp:
@@ -164,7 +317,7 @@ def main() -> None:
         print(f"shaping overhead: {100 * overhead[args.n_samples[0]]:.1f}%", flush=True)
     if args.no_sb3:
         return
-    res = alternate({"ours": lambda: ours(frames, args.warmup), "sb3": lambda: sb3(frames, args.warmup)},
+    res = alternate({"ours": lambda: ours(frames, args.warmup), "sb3": lambda: sb3(frames, args.warmup, DEVICE)},
                     args.repeats)
     print(f"ours/sb3 frames/s ratio: {statistics.median(res['ours']) / statistics.median(res['sb3']):.2f}")
 

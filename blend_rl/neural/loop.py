@@ -32,7 +32,7 @@ from torchrl.envs import EnvBase, Transform
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from blend_rl.neural.checkpoint import Checkpointer, capture_rng, restore_rng
-from blend_rl.neural.demos import behaviour_cloning_loss, online_batch_size, pretrain, select_loss_keys
+from blend_rl.neural.demos import LOSS_KEYS, behaviour_cloning_loss, online_batch_size, pretrain, select_loss_keys
 from blend_rl.neural.envs import RAW_REWARD_KEY, TERMS_KEY, env_factory, time_limit
 from blend_rl.neural.losses import Algorithm
 
@@ -137,6 +137,44 @@ def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None,
     return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity, device=torch.device(device)),
                                   sampler=RandomSampler(), batch_size=online_batch_size(algo_cfg),
                                   transform=transform)
+
+
+class LeanSampler:
+    """``rb.sample()`` for the keys the loss reads, into preallocated batch tensors.
+
+    The same indices as ``rb.sample()`` (``storage._rand_given_ndim``: ``torch.randint`` on the storage's generator
+    and device), gathered by one ``index_select(out=...)`` per key (the loss keys, and the raw reward of env-side
+    shaping when the storage holds it) into a batch tensordict built once; no tensordict indexing of every stored
+    key, no sampler / transform machinery per update. Only for a plain uniform buffer: a replay-buffer transform
+    (``shaping.where=replay``) or demonstrations take ``rb.sample()``. The batch is overwritten by the next call
+    (the loop is done with it by then: its update has run backward).
+    """
+
+    def __init__(self, rb: TensorDictReplayBuffer):
+        self.rb, self.n = rb, int(rb._batch_size)
+        self._storage = None  # the storage's tensordict the gathers read from (a restored buffer may replace it)
+
+    @staticmethod
+    def applies(rb: TensorDictReplayBuffer) -> bool:
+        return (isinstance(rb.storage, LazyTensorStorage) and isinstance(rb.sampler, RandomSampler)
+                and len(rb._transform) == 0 and rb._batch_size is not None)
+
+    def _build(self, stored: TensorDictBase) -> None:
+        keys = list(LOSS_KEYS) + ([("next", RAW_REWARD_KEY)] if RAW_REWARD_KEY in stored.get("next").keys() else [])
+        self._pairs = [(stored.get(k), k) for k in keys]
+        self.batch = TensorDict({k: torch.empty((self.n, *src.shape[1:]), dtype=src.dtype, device=src.device)
+                                 for src, k in self._pairs}, [self.n], device=stored.device)
+        self._pairs = [(src, self.batch.get(k)) for src, k in self._pairs]
+        self._storage = stored
+
+    def __call__(self) -> TensorDictBase:
+        storage = self.rb.storage
+        if storage._storage is not self._storage:
+            self._build(storage._storage)
+        idx = storage._rand_given_ndim(self.n)
+        for src, dst in self._pairs:
+            torch.index_select(src, 0, idx, out=dst)
+        return self.batch
 
 
 def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | None, frames_done: int, seed: int):
@@ -444,6 +482,7 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
     # collector sends the weights itself before each batch.
     multi = int(cfg.collector.num_workers) > 1 and cfg.collector.get("backend", "local") == "local"
     tracker, stats = EpisodeTracker(), LossStats()
+    lean = LeanSampler(rb) if LeanSampler.applies(rb) else None  # a plain buffer: only the loss keys, preallocated
     t0 = time.perf_counter()  # start of the wall-clock slice not yet added to state.elapsed_s
 
     def checkpoint_now() -> None:
@@ -506,7 +545,9 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             n_demo, weight = demo_rb.batch_size, float(a.bc_weight)  # the demonstrations are the last rows
             extra = {"loss_bc": lambda b: weight * behaviour_cloning_loss(algo, b[-n_demo:])}
         for _ in range(k):
-            if demo_rb is None:
+            if lean is not None and demo_rb is None:
+                sample = lean().to(device)  # the storage is on the device already: no transfer
+            elif demo_rb is None:
                 sample = rb.sample().to(device)  # the replay-buffer transform (shaping on sample) runs here
             else:  # a fixed share of every batch from the demonstrations (blend_rl.neural.demos)
                 online = select_loss_keys(rb.sample()).to(device)  # make_replay_buffer left room for the demos

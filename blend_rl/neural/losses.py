@@ -14,6 +14,7 @@ sub-policies trained at the same alpha have MaxEnt-consistent soft values) or a 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -24,7 +25,6 @@ from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import TanhNormal
 from torchrl.objectives import LossModule, SACLoss, SoftUpdate, ValueEstimators
-from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 
 from blend_rl.neural.envs import check_finite_bounds
@@ -41,6 +41,25 @@ ADAM_KWARGS: dict = {"fused": True}
 # parameters runs addmm and is faster here: +6 % loop frames per CPU-second (51.9 -> 55.0, 3 alternated pairs, with
 # fused Adam on both sides). The parameters stay stacked, so checkpoints and SoftUpdate are unchanged.
 SAC_DEACTIVATE_VMAP = True
+LOG_2, LOG_SQRT_2PI = math.log(2.0), math.log(math.sqrt(2 * math.pi))
+
+
+class _SafeTanh(torch.autograd.Function):
+    """TorchRL's ``safetanh_noeps`` (``tanh`` clamped to ``+-(1 - resolution)``; gradient ``1 - out^2`` of the
+    clamped output) in the old ``forward(ctx, ...)`` form: ``Function.apply`` then skips binding the arguments to
+    the signature of ``forward`` (``inspect.signature``, ~0.1 ms a call on the CPU), the same numbers."""
+
+    @staticmethod
+    def forward(ctx, x):
+        lim = 1.0 - torch.finfo(x.dtype).resolution
+        out = x.tanh().clamp(-lim, lim)
+        ctx.save_for_backward(out)
+        return out
+
+    @staticmethod
+    def backward(ctx, grad):
+        (out,) = ctx.saved_tensors
+        return grad * (1 - out.pow(2))
 DETERMINISTIC_TYPES = (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN)
 
 
@@ -185,6 +204,16 @@ class LeanSACLoss(SACLoss):
         # obs -> (loc, scale); held in a tuple so that it is not registered twice (the state dict stays SACLoss's)
         self._actor_net = (actor_network.module[0].module,)
         self._dist_kwargs = dict(actor_network.module[-1].distribution_kwargs)  # the TanhNormal's low / high
+        # The TanhNormal's affine map tanh -> [low, high], decided once here instead of in every TanhNormal built
+        # per update (whose constructor checks high > low and high != 1 on the tensors: a device sync on a GPU).
+        device = next(iter(actor_network.parameters())).device
+        low = torch.as_tensor(self._dist_kwargs.get("low", -1.0), dtype=torch.float32).to(device)
+        high = torch.as_tensor(self._dist_kwargs.get("high", 1.0), dtype=torch.float32).to(device)
+        self._affine = bool((high != 1.0).any() or (low != -1.0).any())
+        # not persistent: the state dict stays SACLoss's
+        self.register_buffer("_act_mid", (high + low) / 2, persistent=False)
+        self.register_buffer("_act_half", (high - low) / 2, persistent=False)
+        self.register_buffer("_act_log_half", ((high - low) / 2).abs().log(), persistent=False)
         # Q-nets: the template's layer sequence, applied with the stacked parameters (one slice per net).
         template = next(m for m in qvalue_network.modules() if isinstance(m, torch.nn.Sequential))
         prefix = next(name for name, m in qvalue_network.named_modules() if m is template)
@@ -200,11 +229,29 @@ class LeanSACLoss(SACLoss):
             else:
                 raise ValueError(f"LeanSACLoss cannot run a Q-net layer {type(child).__name__} with parameters")
 
+    def _q_slices(self, params: TensorDictBase, detach: bool = False) -> list:
+        """Per layer of the Q-net template: ``(kind, weights, biases, module)`` with one view per net, or the
+        activation module. ``unbind``: one view per net, whose backward stacks the nets' gradients in one op (indexing
+        ``[k]`` would write each net's gradient into a zero tensor of the whole stack and add them up). The stacked
+        leaves are looked up once per parameter set (they are updated in place: optimiser steps, soft updates,
+        ``load_state_dict``), not by key on every call."""
+        cache = self.__dict__.setdefault("_leaf_cache", {})
+        hit = cache.get(id(params))
+        if hit is None or hit[0] is not params:
+            leaves = [(kind, params.get(a), params.get(b), m) if kind != "act" else a
+                      for kind, a, b, m in self._q_layers]
+            cache[id(params)] = hit = (params, leaves)
+        if detach:
+            return [(layer[0], tuple(t.detach() for t in layer[1].unbind(0)), tuple(t.detach() for t in
+                     layer[2].unbind(0)), layer[3]) if isinstance(layer, tuple) else layer for layer in hit[1]]
+        return [(layer[0], layer[1].unbind(0), layer[2].unbind(0), layer[3]) if isinstance(layer, tuple) else layer
+                for layer in hit[1]]
+
     def _q_all(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """``(K, B)``: every Q-net's value at ``(observation, action)``."""
+        """``(K, B)``: every Q-net's value at ``(observation, action)``; ``params``: a stacked parameter set, or its
+        :meth:`_q_slices`."""
         x0 = torch.cat([observation, action], dim=-1)
-        # (kind, weight, bias, module) with weight and bias stacked over the K nets; the activation module otherwise
-        layers = [(kind, params.get(a), params.get(b), m) if kind != "act" else a for kind, a, b, m in self._q_layers]
+        layers = params if isinstance(params, list) else self._q_slices(params)
         out = []
         for k in range(self.num_qvalue_nets):
             x = x0
@@ -225,8 +272,18 @@ class LeanSACLoss(SACLoss):
     def _sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """A reparameterised action of the TanhNormal policy and its log-probability (as ``SACLoss`` draws it)."""
         loc, scale = self._actor_net[0](observation)
-        dist = TanhNormal(loc, scale, **self._dist_kwargs)
-        return compute_rsample_log_prob(dist)
+        # TanhNormal.rsample_and_log_prob written out (the same draws and operations, no distribution objects):
+        # u = loc + scale * eps, a = mid + half * safe_tanh(u),
+        # log pi = sum_d [log N(u; loc, scale) - log|d tanh/du| - log|half|]
+        eps = torch.empty_like(loc).normal_()  # torch.distributions' _standard_normal
+        u = loc + eps * scale
+        action = _SafeTanh.apply(u)
+        log_normal = -((u - loc) ** 2) / (2 * scale**2) - scale.log() - LOG_SQRT_2PI
+        log_det = 2.0 * (LOG_2 - u - torch.nn.functional.softplus(-2.0 * u))  # D.TanhTransform's
+        if self._affine:
+            action = self._act_mid + self._act_half * action
+            log_det = log_det + self._act_log_half
+        return action, log_normal.sum(-1) - log_det.sum(-1)
 
     def log_prob(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """``log pi(action | observation)`` of the TanhNormal actor, per row (behaviour cloning reads this).
@@ -272,7 +329,8 @@ class LeanSACLoss(SACLoss):
         obs = tensordict.get("observation")
         new_action, log_prob = self._sample(obs)
         log_prob = log_prob.reshape(-1)
-        min_q = self._q_all(self._cached_detached_qvalue_params, obs, new_action).min(0)[0]
+        # the critic's parameters detached (SACLoss: _cached_detached_qvalue_params): no gradient to the critic
+        min_q = self._q_all(self._q_slices(self.qvalue_network_params, detach=True), obs, new_action).min(0)[0]
         loss_actor = (alpha * log_prob - min_q).mean()
         loss_alpha = self._alpha_loss(log_prob.detach()).mean()
         tensordict.set(self.tensor_keys.priority, (pred.detach() - target).abs().max(0)[0])
@@ -335,6 +393,29 @@ class Algorithm:
         return float(self.loss.alpha)
 
 
+class ForeachSoftUpdate(SoftUpdate):
+    """TorchRL's ``SoftUpdate`` (``target.lerp_(source, 1 - eps)`` per parameter) as one ``torch._foreach_lerp_``
+    over all target parameters: the same numbers, one kernel launch per update instead of one per tensor and no
+    tensordict traversal. The source / target lists are collected at the first step; ``load_state_dict`` of the
+    loss copies into those same tensors, so they stay valid after a resume."""
+
+    _pairs: tuple[list[torch.Tensor], list[torch.Tensor]] | None = None
+
+    def step(self) -> None:
+        if not self.initialized:
+            raise RuntimeError(f"{type(self).__name__} must be initialized (init_()) before calling step()")
+        if self._pairs is None:
+            sources, targets = [], []
+            for key, param in self._sources.items(True, True):
+                target = self._targets.get(("target_" + key[0], *key[1:]))
+                if target.requires_grad:
+                    raise RuntimeError("the target parameter is part of a graph.")
+                sources.append(param.data)
+                targets.append(target.data)
+            self._pairs = (sources, targets)
+        torch._foreach_lerp_(self._pairs[1], self._pairs[0], 1 - self.eps)
+
+
 def _check_common(algo_cfg: DictConfig) -> None:
     if algo_cfg.prioritized:
         raise ValueError("algo.prioritized=true is unavailable: TorchRL's prioritized replay needs its C++ extension, "
@@ -386,7 +467,7 @@ def make_sac(algo_cfg: DictConfig, sig: dict, device: torch.device, q_prior=None
     }
     if algo_cfg.learn_alpha:
         optimizers["alpha"] = torch.optim.Adam([loss.log_alpha], lr=algo_cfg.alpha_lr, **ADAM_KWARGS)
-    return Algorithm("sac", loss, actor, optimizers, SoftUpdate(loss, tau=float(algo_cfg.tau)), q_prior)
+    return Algorithm("sac", loss, actor, optimizers, ForeachSoftUpdate(loss, tau=float(algo_cfg.tau)), q_prior)
 
 
 def make_soft_q(algo_cfg: DictConfig, sig: dict, device: torch.device, q_prior=None) -> Algorithm:
@@ -405,7 +486,7 @@ def make_soft_q(algo_cfg: DictConfig, sig: dict, device: torch.device, q_prior=N
     optimizers = {"qvalue": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.lr,
                                              **ADAM_KWARGS)}
     return Algorithm("soft_q", loss, BoltzmannPolicy(qnet, float(temperature), q_prior=q_prior), optimizers,
-                     SoftUpdate(loss, tau=float(algo_cfg.tau)), q_prior)
+                     ForeachSoftUpdate(loss, tau=float(algo_cfg.tau)), q_prior)
 
 
 ALGORITHMS = {"sac": make_sac, "soft_q": make_soft_q}
