@@ -1,6 +1,7 @@
 """What a ``python train.py experiment=drum_sac`` run costs on this machine, phase by phase, at each thread count.
 
     python bench/drum_training.py [--threads 1 2] [--repeats 2] [--updates 300] [--frames 1000] [--demos 16]
+                                  [--device cpu|cuda]
 
 The four phases of the real run, each timed through the code the run itself uses, with the run's own config
 (``conf/experiment/drum_sac.yaml``):
@@ -18,6 +19,9 @@ cancels in the medians). Each side's projection is start-up + ``pretrain_updates
 ``frames`` / frames-per-second + evaluations: the wall clock a whole run would take here. The last line is the
 ratio of the projected times of the last and the first thread count. Run it on an otherwise idle machine: a second
 busy process on a 2-core box makes 2 threads collapse (OpenMP spin-waits).
+
+``--device cuda``: networks, losses and replay on the GPU (envs on the CPU), the card named in the first line;
+without a CUDA GPU it says so in one line and measures nothing.
 """
 
 from __future__ import annotations
@@ -41,12 +45,14 @@ from loop_timing import timed_train  # noqa: E402  (bench/loop_timing.py)
 from blend_rl.config import register_configs  # noqa: E402
 
 register_configs()
+DEVICE = "cpu"  # --device
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storage allocation) clutter the table
 
 
 def make_cfg(overrides: list[str]):
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return compose(config_name="config", overrides=["experiment=drum_sac", "progress=false", *overrides])
+        return compose(config_name="config", overrides=["experiment=drum_sac", "progress=false", f"device={DEVICE}",
+                                                         *overrides])
 
 
 class Phases:
@@ -78,7 +84,8 @@ class Phases:
         from blend_rl.neural.loop import TrainingState, make_replay_buffer
 
         cfg = make_cfg([f"algo.frames={frames or 1000}"])
-        return TrainingState(algo=self.algo, replay_buffer=make_replay_buffer(cfg.algo))
+        rb = make_replay_buffer(cfg.algo, device=torch.device(cfg.device))
+        return TrainingState(algo=self.algo, replay_buffer=rb)
 
     def pretrain(self, updates: int) -> float:
         """Pre-training updates per second (after 20 untimed ones)."""
@@ -132,10 +139,18 @@ def main() -> None:
     p.add_argument("--updates", type=int, default=300, help="timed pre-training updates per measurement")
     p.add_argument("--frames", type=int, default=1000, help="timed online frames per measurement")
     p.add_argument("--demos", type=int, default=16, help="demonstrations replayed for the start-up estimate")
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
+                   help="where networks, losses and replay live (envs step on the CPU)")
     p.add_argument("--no-eval", action="store_true", help="skip timing the evaluation (the projection then omits it)")
     args = p.parse_args()
     if any(t < 1 for t in args.threads):
         p.error("--threads must be >= 1")
+    global DEVICE
+    if args.device == "cuda" and not torch.cuda.is_available():
+        sys.exit(f"--device cuda: not measured: torch {torch.__version__} sees no CUDA GPU on this machine; run it "
+                 f"on a machine with one (or use --device cpu)")
+    DEVICE = args.device
+    print(f"device: {args.device} ({torch.cuda.get_device_name(0) if args.device == 'cuda' else 'CPU'})", flush=True)
     torch.set_num_threads(args.threads[0])
     ph = Phases(args.demos)
     a = ph.full.algo

@@ -275,7 +275,8 @@ def main() -> None:
     p.add_argument("--no-sb3", action="store_true", help="skip the SB3 comparison (shaping only; no ratio line)")
     p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
                    help="where the networks, losses and replay live (ours, minimal and SB3); envs step on the CPU")
-    p.add_argument("--update-chunks", type=int, default=20, help="alternated chunks per side of the update timing")
+    p.add_argument("--update-chunks", type=int, default=None,
+                   help="alternated chunks per side of the update timing (default 20; 4 with --quick)")
     p.add_argument("--update-chunk", type=int, default=50, help="updates per chunk of the update timing")
     args = p.parse_args()
     global DEVICE
@@ -290,7 +291,7 @@ def main() -> None:
     frames = 2_000 if args.quick else args.frames
     print(f"SAC HalfCheetah-v5 on {args.device} ({card}), {frames} timed frames after {args.warmup} random + "
           f"{WARMUP_UPDATES} warm-up frames, torch threads {torch.get_num_threads()}", flush=True)
-    chunks = 4 if args.quick else args.update_chunks
+    chunks = args.update_chunks or (4 if args.quick else 20)
     ratio = update_cost(torch.device(args.device), chunks, args.update_chunk)
     print(f"ours/minimal update cost: {ratio:.3f}", flush=True)
 

@@ -51,6 +51,10 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
         raise BlendError(str(exc)) from exc
     if "device" in cfg:
         cfg.device = str(device)  # device=auto resolved once: everything after this sees cpu or cuda
+    algo = cfg.get("algo")
+    if algo is not None and algo.get("cudagraphs", False) and device.type != "cuda":
+        raise BlendError(f"algo.cudagraphs=true captures the update's GPU kernels: it needs device=cuda (or "
+                         f"device=auto on a machine with a GPU); this run's device is {device}")
     torch.set_num_threads(int(cfg.threads))
     torch.manual_seed(int(cfg.seed))
     run_dir = Path(run_dir) if run_dir is not None else run_dir_from_hydra()

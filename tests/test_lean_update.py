@@ -21,7 +21,7 @@ ALGO = OmegaConf.create({"name": "sac", "hidden": [32, 32], "activation": "relu"
                          "num_qvalue_nets": 2, "loss_function": "l2", "alpha": 0.2, "learn_alpha": False,
                          "min_alpha": None, "target_entropy": None, "gamma": 0.97, "tau": 0.05, "actor_lr": 1e-3,
                          "critic_lr": 1e-3, "alpha_lr": 1e-3, "batch_size": 32, "buffer_size": 1000, "frames": 1000,
-                         "prioritized": False, "demos": None, "demo_ratio": 0.0})
+                         "prioritized": False, "demos": None, "demo_ratio": 0.0, "grad_clip": None})
 
 
 def _transitions(n=200):
@@ -97,3 +97,63 @@ def test_lean_updates_give_the_parameters_of_torchrls_reference_path(learn_alpha
         torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-6, msg=key)
         moved += int("target" in key and not torch.equal(got, start[key]))
     assert moved > 0  # the targets did move (the soft update ran)
+
+
+def _algo_and_buffer(cfg):
+    torch.manual_seed(0)
+    algo = make_algorithm(cfg, SIG)
+    rb = make_replay_buffer(cfg)
+    rb.extend(_transitions())
+    return algo, LeanSampler(rb)
+
+
+def _run_updates(step, sampler, n=3):
+    for i in range(n):
+        torch.manual_seed(200 + i)
+        step(sampler(), i)
+
+
+def test_graph_update_is_update_without_the_host_check():
+    """algo.cudagraphs captures graph_update: on the CPU (no capture) it gives update()'s parameters."""
+    from blend_rl.neural.loop import graph_update
+
+    ref, ref_rb = _algo_and_buffer(ALGO)
+    _run_updates(lambda b, f: update(ref, b, grad_clip=None, frames=f), ref_rb)
+    algo, rb = _algo_and_buffer(ALGO)
+    fn = graph_update(algo, grad_clip=None)
+    _run_updates(lambda b, f: fn(b), rb)
+    for (key, want), got in zip(ref.loss.state_dict().items(), algo.loss.state_dict().values(), strict=True):
+        torch.testing.assert_close(got, want, rtol=0, atol=0, msg=key)
+
+
+def test_cudagraphs_without_cuda_is_refused_before_any_work(tmp_path):
+    from conftest import compose_config
+
+    from blend_rl.config import register_configs
+    from blend_rl.run import BlendError, run
+
+    register_configs()
+    cfg = compose_config(["experiment=sac_gym", "env=pusher", "device=cpu", "algo.cudagraphs=true"])
+    with pytest.raises(BlendError, match=r"algo.cudagraphs=true .* needs device=cuda"):
+        run(cfg, run_dir=tmp_path / "run")
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow  # compiles the loss with inductor (C++ codegen): minutes on a shared CPU
+def test_compiled_loss_gives_the_eager_parameters(monkeypatch):
+    """algo.compile=true: torch.compile of the loss (forward and backward), the same updates as eager (with
+    inductor's random numbers from torch's own generator, so that both draw the same actions)."""
+    import torch._inductor.config as inductor
+
+    from blend_rl.neural.loop import make_update_step
+
+    monkeypatch.setattr(inductor, "fallback_random", True)
+
+    cfg = OmegaConf.create({"algo": ALGO, "device": "cpu"})
+    ref, ref_rb = _algo_and_buffer(ALGO)
+    _run_updates(make_update_step(cfg, ref), ref_rb)
+    algo, rb = _algo_and_buffer(ALGO)
+    compiled = OmegaConf.merge(cfg, {"algo": {"compile": True}})
+    _run_updates(make_update_step(compiled, algo), rb)
+    for (key, want), got in zip(ref.loss.state_dict().items(), algo.loss.state_dict().values(), strict=True):
+        torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-5, msg=key)

@@ -81,6 +81,9 @@ class OffPolicyConfig:
     pretrain_updates: int = 0
     pretrain_log_every: int = 1_000
     bc_weight: float = 0.0
+    compile: bool = False
+    compile_mode: Optional[str] = None
+    cudagraphs: bool = False
 
 
 @dataclass

@@ -326,6 +326,75 @@ def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, f
     return out.detach()
 
 
+def graph_update(algo: Algorithm, *, grad_clip: float | None, loss=None) -> Callable[[TensorDictBase], TensorDictBase]:
+    """The update :func:`update` does (sum of the ``loss_*`` terms, one backward, every optimiser, the target
+    update) as one function of the batch with no host synchronisation inside, which ``algo.cudagraphs`` captures;
+    the finite-loss check is the caller's, on its output."""
+
+    def step(batch: TensorDictBase) -> TensorDictBase:
+        out = (algo.loss if loss is None else loss)(batch)
+        total = sum(out.get(k) for k in out.keys() if k.startswith("loss_"))
+        for opt in algo.optimizers.values():
+            opt.zero_grad(set_to_none=True)
+        total.backward()
+        for opt in algo.optimizers.values():
+            if grad_clip is not None:
+                torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], float(grad_clip))
+            opt.step()
+        algo.target_updater.step()
+        return out.detach()
+
+    return step
+
+
+def make_update_step(cfg: DictConfig, algo: Algorithm) -> Callable[..., TensorDictBase]:
+    """``step(batch, frames, extra=None) -> loss outputs``: :func:`update` as ``algo.compile`` / ``algo.cudagraphs``
+    ask (both off by default).
+
+    ``algo.compile``: ``torch.compile`` of the loss module's forward (its backward is compiled with it), mode
+    ``algo.compile_mode``; the optimisers stay eager (fused Adam). ``algo.cudagraphs`` (device=cuda only, refused
+    earlier otherwise by :func:`blend_rl.run.run`): tensordict's ``CudaGraphModule`` over :func:`graph_update`,
+    replayed after 5 warm-up calls; the finite-loss check runs on its output, so a non-finite update has been
+    applied when it stops the run. Updates with extra terms (behaviour cloning) take the eager :func:`update`.
+    """
+    a = cfg.algo
+    grad_clip = a.grad_clip
+    loss = None
+    if a.get("compile", False):
+        loss = torch.compile(algo.loss.forward, mode=a.get("compile_mode"))
+
+    def eager(batch, frames, extra=None):
+        return update(algo, batch, grad_clip=grad_clip, frames=frames, extra=extra,
+                      loss=loss if extra is None else None)
+
+    if not a.get("cudagraphs", False):
+        return eager
+    from tensordict.nn import CudaGraphModule
+
+    captured = CudaGraphModule(graph_update(algo, grad_clip=grad_clip, loss=loss), warmup=5, in_keys=[],
+                               out_keys=[], device=torch.device(cfg.device))
+
+    def step(batch, frames, extra=None):
+        if extra is not None:
+            return eager(batch, frames, extra)
+        out = captured(batch)
+        check_finite(out, frames, applied=True)
+        return out
+
+    return step
+
+
+def check_finite(out: TensorDictBase, frames: int, *, applied: bool = False) -> None:
+    """Raise :class:`NonFiniteLossError` naming the non-finite ``loss_*`` terms of ``out``."""
+    bad = [f"{k}={out.get(k).item():g}" for k in out.keys() if k.startswith("loss_")
+           and not bool(torch.isfinite(out.get(k)))]
+    if bad:
+        when = "after applying this update (algo.cudagraphs)" if applied else "before applying this update"
+        raise NonFiniteLossError(
+            f"non-finite loss at frame {frames}: {', '.join(bad)}. The run stopped {when}; the last good checkpoint "
+            f"in <run>/checkpoints/ is kept. Lower the learning rates, set algo.grad_clip, or check the env's rewards.")
+
+
 # -------------------------------------------------------------------------------------------------- evaluation
 
 
@@ -402,17 +471,19 @@ class LossStats:
     """Means of the loss module's scalar outputs over a logging interval."""
 
     def __init__(self):
-        self.values: dict[str, list[torch.Tensor]] = {}
+        self.outputs: list[TensorDictBase] = []  # kept as they come (one list append per update), read at pop()
 
     def add(self, out: TensorDictBase) -> None:
-        for k, v in out.items():
-            if isinstance(v, torch.Tensor) and v.numel() == 1:
-                self.values.setdefault(k, []).append(v.reshape(()))
+        self.outputs.append(out)
 
     def pop(self) -> dict[str, float]:
-        means = {k: float(torch.stack(v).float().mean()) for k, v in self.values.items() if v}
-        self.values = {}
-        return means
+        values: dict[str, list[torch.Tensor]] = {}
+        for out in self.outputs:
+            for k, v in out.items():
+                if isinstance(v, torch.Tensor) and v.numel() == 1:
+                    values.setdefault(k, []).append(v.reshape(()))
+        self.outputs = []
+        return {k: float(torch.stack(v).float().mean()) for k, v in values.items() if v}
 
 
 # ----------------------------------------------------------------------------------------------------- SIGTERM
@@ -483,6 +554,7 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
     multi = int(cfg.collector.num_workers) > 1 and cfg.collector.get("backend", "local") == "local"
     tracker, stats = EpisodeTracker(), LossStats()
     lean = LeanSampler(rb) if LeanSampler.applies(rb) else None  # a plain buffer: only the loss keys, preallocated
+    update_step = make_update_step(cfg, algo)  # update(), or compiled / CUDA-graphed (algo.compile, algo.cudagraphs)
     t0 = time.perf_counter()  # start of the wall-clock slice not yet added to state.elapsed_s
 
     def checkpoint_now() -> None:
@@ -555,7 +627,7 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             if RAW_REWARD_KEY in sample.get("next").keys():
                 stats.add(TensorDict({"shaping_reward_raw": sample.get(("next", RAW_REWARD_KEY)).mean(),
                                       "shaping_reward": sample.get(("next", "reward")).mean()}, []))
-            out = update(algo, sample, grad_clip=a.grad_clip, frames=state.frames, extra=extra)
+            out = update_step(sample, state.frames, extra)
             state.updates += 1
             stats.add(out)
             if on_update is not None:

@@ -333,7 +333,8 @@ class LeanSACLoss(SACLoss):
         min_q = self._q_all(self._q_slices(self.qvalue_network_params, detach=True), obs, new_action).min(0)[0]
         loss_actor = (alpha * log_prob - min_q).mean()
         loss_alpha = self._alpha_loss(log_prob.detach()).mean()
-        tensordict.set(self.tensor_keys.priority, (pred.detach() - target).abs().max(0)[0])
+        # No TD error written back into the batch (SACLoss's td_error): it only feeds prioritized replay, which the
+        # loop refuses (algo.prioritized=true), and the batch is the LeanSampler's preallocated one.
         return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_alpha": loss_alpha,
                            "alpha": alpha, "entropy": -log_prob.detach().mean()}, [])
 
@@ -416,6 +417,12 @@ class ForeachSoftUpdate(SoftUpdate):
         torch._foreach_lerp_(self._pairs[1], self._pairs[0], 1 - self.eps)
 
 
+def _adam_kwargs(algo_cfg: DictConfig) -> dict:
+    """:data:`ADAM_KWARGS`, plus ``capturable`` (step count on the device) when ``algo.cudagraphs`` captures the
+    optimiser steps in a CUDA graph."""
+    return {**ADAM_KWARGS, "capturable": True} if algo_cfg.get("cudagraphs", False) else dict(ADAM_KWARGS)
+
+
 def _check_common(algo_cfg: DictConfig) -> None:
     if algo_cfg.prioritized:
         raise ValueError("algo.prioritized=true is unavailable: TorchRL's prioritized replay needs its C++ extension, "
@@ -459,14 +466,14 @@ def make_sac(algo_cfg: DictConfig, sig: dict, device: torch.device, q_prior=None
                    action_spec=action_box(sig).to(device),
                    target_entropy="auto" if algo_cfg.target_entropy is None else float(algo_cfg.target_entropy))
     loss.make_value_estimator(ValueEstimators.TD0, gamma=float(algo_cfg.gamma))
+    adam = _adam_kwargs(algo_cfg)
     optimizers = {
-        "actor": torch.optim.Adam(list(loss.actor_network_params.values(True, True)), lr=algo_cfg.actor_lr,
-                                  **ADAM_KWARGS),
+        "actor": torch.optim.Adam(list(loss.actor_network_params.values(True, True)), lr=algo_cfg.actor_lr, **adam),
         "critic": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.critic_lr,
-                                   **ADAM_KWARGS),
+                                   **adam),
     }
     if algo_cfg.learn_alpha:
-        optimizers["alpha"] = torch.optim.Adam([loss.log_alpha], lr=algo_cfg.alpha_lr, **ADAM_KWARGS)
+        optimizers["alpha"] = torch.optim.Adam([loss.log_alpha], lr=algo_cfg.alpha_lr, **adam)
     return Algorithm("sac", loss, actor, optimizers, ForeachSoftUpdate(loss, tau=float(algo_cfg.tau)), q_prior)
 
 
@@ -484,7 +491,7 @@ def make_soft_q(algo_cfg: DictConfig, sig: dict, device: torch.device, q_prior=N
                      loss_function=algo_cfg.loss_function, q_prior=q_prior)
     temperature = algo_cfg.alpha if algo_cfg.explore_temperature is None else algo_cfg.explore_temperature
     optimizers = {"qvalue": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.lr,
-                                             **ADAM_KWARGS)}
+                                             **_adam_kwargs(algo_cfg))}
     return Algorithm("soft_q", loss, BoltzmannPolicy(qnet, float(temperature), q_prior=q_prior), optimizers,
                      ForeachSoftUpdate(loss, tau=float(algo_cfg.tau)), q_prior)
 

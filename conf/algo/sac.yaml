@@ -28,6 +28,12 @@ actor_lr: 3.0e-4             # Adam learning rate of the actor
 critic_lr: 3.0e-4            # Adam learning rate of the Q-nets
 alpha_lr: 3.0e-4             # Adam learning rate of log(alpha) (when learn_alpha)
 grad_clip: null              # clip each optimiser's gradient norm to this value (null = no clipping)
+compile: false               # torch.compile the loss (forward and backward) of every update; off by default (not
+                             # measured on a GPU here; on the CPU it only adds compile time)
+compile_mode: null           # torch.compile mode (null = torch's default; reduce-overhead, max-autotune, ...)
+cudagraphs: false            # capture the whole update (loss, backward, Adam, target update) as a CUDA graph
+                             # (tensordict's CudaGraphModule); needs device=cuda; the finite-loss check then runs
+                             # after the update is applied; off by default (not measured on a GPU here)
 prioritized: false           # prioritized replay: unavailable here (TorchRL's C++ extension does not load)
 eval_every: 10000            # frames between deterministic evaluations on the separate eval env
 eval_episodes: 5             # episodes per evaluation (mean return is logged)
