@@ -234,18 +234,26 @@ class LeanSACLoss(SACLoss):
         activation module. ``unbind``: one view per net, whose backward stacks the nets' gradients in one op (indexing
         ``[k]`` would write each net's gradient into a zero tensor of the whole stack and add them up). The stacked
         leaves are looked up once per parameter set (they are updated in place: optimiser steps, soft updates,
-        ``load_state_dict``), not by key on every call."""
+        ``load_state_dict``), not by key on every call. Views that carry no gradient (``detach``, or parameters
+        that do not require one: the targets) are views of that same storage, so they are made once and kept; a
+        parameter set whose storage moved (``.to(device)``) is looked up again."""
         cache = self.__dict__.setdefault("_leaf_cache", {})
-        hit = cache.get(id(params))
-        if hit is None or hit[0] is not params:
+        key = (id(params), detach)
+        hit = cache.get(key)
+        if hit is None or hit[0] is not params or hit[1] != hit[2].data_ptr():
             leaves = [(kind, params.get(a), params.get(b), m) if kind != "act" else a
                       for kind, a, b, m in self._q_layers]
-            cache[id(params)] = hit = (params, leaves)
-        if detach:
-            return [(layer[0], tuple(t.detach() for t in layer[1].unbind(0)), tuple(t.detach() for t in
-                     layer[2].unbind(0)), layer[3]) if isinstance(layer, tuple) else layer for layer in hit[1]]
+            first = next(layer[1] for layer in leaves if isinstance(layer, tuple))
+            frozen = detach or not first.requires_grad
+            views = None
+            if frozen:  # no autograd: the same views serve every call
+                views = [(layer[0], layer[1].detach().unbind(0), layer[2].detach().unbind(0), layer[3])
+                         if isinstance(layer, tuple) else layer for layer in leaves]
+            cache[key] = hit = (params, first.data_ptr(), first, leaves, views)
+        if hit[4] is not None:
+            return hit[4]
         return [(layer[0], layer[1].unbind(0), layer[2].unbind(0), layer[3]) if isinstance(layer, tuple) else layer
-                for layer in hit[1]]
+                for layer in hit[3]]
 
     def _q_all(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """``(K, B)``: every Q-net's value at ``(observation, action)``; ``params``: a stacked parameter set, or its
