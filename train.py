@@ -23,10 +23,11 @@ except KeyboardInterrupt:
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 @task
-def main(cfg: DictConfig) -> None:
+def main(cfg: DictConfig) -> float:
+    from blend_rl.objective import objective
     from blend_rl.run import run
 
-    run(cfg)
+    return objective(run(cfg))  # what sweepers optimise (hydra/sweeper=optuna): the final evaluation return
 
 
 if __name__ == "__main__":

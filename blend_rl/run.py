@@ -256,6 +256,18 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
             raise BlendError(f"unknown experiment_name {cfg.experiment_name!r}; valid: {sorted(experiments)}")
         if cfg.threads < 1:
             raise BlendError(f"threads must be >= 1 (got {cfg.threads})")
+        from blend_rl.device import resolve_device
+
+        try:
+            device = resolve_device(cfg.get("device"))
+        except ValueError as exc:
+            raise BlendError(str(exc)) from exc
+        if "device" in cfg:
+            cfg.device = str(device)  # device=auto resolved once: everything after this sees cpu or cuda
+        algo = cfg.get("algo")
+        if algo is not None and algo.get("cudagraphs", False) and device.type != "cuda":
+            raise BlendError(f"algo.cudagraphs=true captures the update's GPU kernels: it needs device=cuda (or "
+                             f"device=auto on a machine with a GPU); this run's device is {device}")
         resume = cfg.get("resume")
         if not resume and _requeued_into_own_run(out_dir):
             # A requeued Slurm job (preemption, or a timeout with max_num_timeout > 0) starts again with its

@@ -39,7 +39,7 @@ __all__ = ["RULES", "Range", "check_keys", "schema_label", "validate_config"]
 #: Runner names of ``experiment_name`` (blend_rl.run dispatches on them) and what kind of run each is.
 TABULAR_RUNNERS = ("taxi_blend",)
 NEURAL_RUNNERS = ("neural", "neural_blend")
-DEVICES = "cpu, cuda, cuda:N, mps or auto"
+DEVICES = "cpu, cuda, cuda:N or auto"  # what blend_rl.device.resolve_device accepts
 
 
 @dataclass(frozen=True)
@@ -399,8 +399,8 @@ def _example(schema: type, key: str, rule: Range) -> str:
 
 
 def check_device(device: Any, key: str = "device") -> None:
-    """``cpu``, ``auto``, ``cuda``, ``cuda:N`` or ``mps``, and the accelerator must be there (torch is imported only
-    to ask about an accelerator)."""
+    """``cpu``, ``auto``, ``cuda`` or ``cuda:N`` (:func:`blend_rl.device.resolve_device` resolves it at the start
+    of the run), and the GPU must be there (torch is imported only to ask about one)."""
     d = str(device)
     if d in ("cpu", "auto"):
         return
@@ -419,12 +419,6 @@ def check_device(device: Any, key: str = "device") -> None:
         if d.startswith("cuda:") and int(d[5:]) >= n:
             raise BlendError(f"{key}={d}: this machine has {n} CUDA device(s) (cuda:0..cuda:{n - 1}): set "
                              f"{key}=cuda:0")
-        return
-    if d == "mps":
-        import torch
-
-        if not torch.backends.mps.is_available():
-            raise BlendError(f"{key}=mps: Apple's MPS backend is not available here: set {key}=cpu (or {key}=auto)")
         return
     raise BlendError(f"{key}={d} is not a device: choose {DEVICES} (e.g. {key}=cuda for a GPU)")
 

@@ -89,7 +89,14 @@ def write_video(
                     p.stdin.close()
                 except BrokenPipeError:  # ffmpeg ended early: its exit status and message say why
                     pass
+                except BaseException:  # a frame that fails (or Ctrl-C): stop ffmpeg, keep nothing
+                    p.kill()
+                    raise
                 finally:
+                    try:
+                        p.stdin.close()  # (again: harmless) ffmpeg ends at the end of its input
+                    except OSError:
+                        pass
                     code = p.wait()
             if code != 0:
                 message = log_path.read_text(errors="replace").strip()

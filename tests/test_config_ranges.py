@@ -68,7 +68,7 @@ def test_non_finite_weights_and_penalties_are_refused(overrides, message):
 
 
 def test_devices():
-    assert refused(["device=gpu"]) == ("device=gpu is not a device: choose cpu, cuda, cuda:N, mps or auto "
+    assert refused(["device=gpu"]) == ("device=gpu is not a device: choose cpu, cuda, cuda:N or auto "
                                        "(e.g. device=cuda for a GPU)")
     for ok in ("cpu", "auto"):
         validate_config(compose_config([f"device={ok}"]))
@@ -119,7 +119,7 @@ def test_appended_unknown_keys_are_refused_naming_the_schema():
     assert refused(["+algo.alfa=0.5"]) == (
         "algo.alfa=0.5 is not a key of the algo schema TabularSoftQConfig (blend_rl/config.py): did you mean "
         "algo.alpha? its keys are name, alpha, gamma, steps, subpolicy_steps, lr, lr_schedule, lr_power, lr_min, "
-        "explore_temperature, eval_every (`python train.py --help` documents each)")
+        "explore_temperature, eval_every, subpolicy_start (`python train.py --help` documents each)")
     # a Taxi run names the Taxi (tabular) root schema and its keys, not the drum one
     assert refused(["+foo=1"]) == (
         "foo=1 is not a key of the top-level schema of a tabular run (Config, blend_rl/config.py): its keys are env, "

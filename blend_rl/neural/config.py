@@ -81,6 +81,9 @@ class OffPolicyConfig:
     pretrain_updates: int = 0
     pretrain_log_every: int = 1_000
     bc_weight: float = 0.0
+    compile: bool = False
+    compile_mode: Optional[str] = None
+    cudagraphs: bool = False
 
 
 @dataclass
@@ -114,6 +117,7 @@ class CollectorConfig:
     launcher: str = "mp"
     tcp_port: Optional[int] = None
     slurm: Dict[str, Any] = field(default_factory=dict)
+    ray: Dict[str, Any] = field(default_factory=dict)  # backend=ray: ray.init arguments (conf/collector/ray.yaml)
 
 
 @dataclass

@@ -292,4 +292,9 @@ def make_shaping(cfg: DictConfig, *, env_signature: dict | None = None, device: 
     from blend_rl.neural.checkpoint import load_policy
     from blend_rl.shaping.factory import make_value_shaping
 
-    return make_value_shaping(cfg, env_signature=env_signature, load_policy=load_policy, device=device)
+    # Envs step on the CPU: a collector-side transform (shaping.where=env) holds its sub-policies there, a
+    # replay-buffer one (where=replay) on the learner's device, beside the storage it samples from.
+    shaping = cfg.get("shaping")
+    where = shaping.get("where", "env") if shaping is not None else "env"
+    return make_value_shaping(cfg, env_signature=env_signature, load_policy=load_policy,
+                              device="cpu" if where == "env" else device)

@@ -33,7 +33,7 @@ from torchrl.envs import EnvBase, Transform
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from blend_rl.neural.checkpoint import Checkpointer, capture_rng, restore_rng
-from blend_rl.neural.demos import behaviour_cloning_loss, online_batch_size, select_loss_keys
+from blend_rl.neural.demos import LOSS_KEYS, behaviour_cloning_loss, online_batch_size, select_loss_keys
 from blend_rl.neural.envs import RAW_REWARD_KEY, TERMS_KEY, env_factory, time_limit
 from blend_rl.neural.losses import Algorithm
 from blend_rl.run_folder import end_unscoped_stop, note_stop, stop_requested
@@ -128,14 +128,58 @@ class TrainingState:
 # ------------------------------------------------------------------------------------------------- factories
 
 
-def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None) -> TensorDictReplayBuffer:
-    """Uniform replay on ``LazyTensorStorage`` of ``min(buffer_size, frames)`` transitions (CPU)."""
+def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None,
+                       device: str | torch.device = "cpu") -> TensorDictReplayBuffer:
+    """Uniform replay on ``LazyTensorStorage`` of ``min(buffer_size, frames)`` transitions on ``device``.
+
+    On a GPU the storage lives there: each collected batch crosses once (``extend``), and sampled batches and the
+    replay-buffer transform (shaping on sample) stay on the device, with no transfer per update.
+    """
     if algo_cfg.buffer_size < algo_cfg.batch_size:
         raise ValueError(f"algo.buffer_size={algo_cfg.buffer_size} is smaller than algo.batch_size="
                          f"{algo_cfg.batch_size}")
     capacity = int(min(algo_cfg.buffer_size, max(algo_cfg.frames, algo_cfg.batch_size)))
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity), sampler=RandomSampler(),
-                                  batch_size=online_batch_size(algo_cfg), transform=transform)
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity, device=torch.device(device)),
+                                  sampler=RandomSampler(), batch_size=online_batch_size(algo_cfg),
+                                  transform=transform)
+
+
+class LeanSampler:
+    """``rb.sample()`` for the keys the loss reads, into preallocated batch tensors.
+
+    The same indices as ``rb.sample()`` (``storage._rand_given_ndim``: ``torch.randint`` on the storage's generator
+    and device), gathered by one ``index_select(out=...)`` per key (the loss keys, and the raw reward of env-side
+    shaping when the storage holds it) into a batch tensordict built once; no tensordict indexing of every stored
+    key, no sampler / transform machinery per update. Only for a plain uniform buffer: a replay-buffer transform
+    (``shaping.where=replay``) or demonstrations take ``rb.sample()``. The batch is overwritten by the next call
+    (the loop is done with it by then: its update has run backward).
+    """
+
+    def __init__(self, rb: TensorDictReplayBuffer):
+        self.rb, self.n = rb, int(rb._batch_size)
+        self._storage = None  # the storage's tensordict the gathers read from (a restored buffer may replace it)
+
+    @staticmethod
+    def applies(rb: TensorDictReplayBuffer) -> bool:
+        return (isinstance(rb.storage, LazyTensorStorage) and isinstance(rb.sampler, RandomSampler)
+                and len(rb._transform) == 0 and rb._batch_size is not None)
+
+    def _build(self, stored: TensorDictBase) -> None:
+        keys = list(LOSS_KEYS) + ([("next", RAW_REWARD_KEY)] if RAW_REWARD_KEY in stored.get("next").keys() else [])
+        self._pairs = [(stored.get(k), k) for k in keys]
+        self.batch = TensorDict({k: torch.empty((self.n, *src.shape[1:]), dtype=src.dtype, device=src.device)
+                                 for src, k in self._pairs}, [self.n], device=stored.device)
+        self._pairs = [(src, self.batch.get(k)) for src, k in self._pairs]
+        self._storage = stored
+
+    def __call__(self) -> TensorDictBase:
+        storage = self.rb.storage
+        if storage._storage is not self._storage:
+            self._build(storage._storage)
+        idx = storage._rand_given_ndim(self.n)
+        for src, dst in self._pairs:
+            torch.index_select(src, 0, idx, out=dst)
+        return self.batch
 
 
 def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | None, frames_done: int, seed: int):
@@ -165,12 +209,14 @@ def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | Non
                   auto_register_policy_transforms=False)
     if backend == "distributed":
         return _distributed_collector(cfg, policy, env_fns, kwargs, frames_done)
+    if backend == "ray":
+        return _ray_collector(cfg, policy, env_fns, kwargs, frames_done)
     if len(env_fns) == 1:
         return Collector(env_fns[0](), policy, **kwargs)
     return MultiSyncCollector(env_fns, policy, **kwargs)
 
 
-COLLECTOR_BACKENDS = ("local", "distributed")
+COLLECTOR_BACKENDS = ("local", "distributed", "ray")
 DISTRIBUTED_LAUNCHERS = ("mp", "submitit")
 
 
@@ -196,6 +242,40 @@ def _distributed_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frame
     return DistributedSyncCollector(env_fns, policy, **kwargs, collector_kwargs=collector_kwargs,
                                     launcher=str(c.launcher), tcp_port=str(port), backend="gloo",
                                     slurm_kwargs=dict(c.get("slurm") or {}) or None)
+
+
+def _ray_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frames_done: int):
+    """TorchRL's ``RayCollector``: one remote collector (an env and a copy of the policy) per worker, as Ray actors.
+
+    ``collector.ray`` holds ``ray.init`` arguments (``{}``: a local instance of this machine, or the cluster in
+    ``RAY_ADDRESS``; ``{address: auto}``: the cluster this node belongs to; when a Ray launcher job runs this
+    process, Ray is initialised already and the collectors join that cluster). Each remote collector takes one CPU.
+    The policy's weights go to the remote collectors after every batch (``update_after_each_batch``), so they act
+    at most one batch behind the learner (harmless off-policy). Like the distributed collector it needs a finite
+    frame budget (its iterator stops at ``total_frames``; -1 would yield nothing): what is left of ``algo.frames``.
+    Needs the cluster extra (``ray``).
+    """
+    try:
+        import ray  # noqa: F401
+        from torchrl.collectors.distributed import RayCollector
+    except ImportError as exc:
+        raise ValueError(f"collector.backend=ray needs Ray: pip install -e \".[cluster]\" ({exc})") from exc
+    c = cfg.collector
+    if torch.device(cfg.device).type != "cpu":
+        raise ValueError(f"collector.backend=ray runs CPU copies of the policy on its workers; use device=cpu "
+                         f"(got device={cfg.device})")
+    n = int(c.num_workers)
+    init = dict(c.get("ray") or {})
+    fpb = int(c.frames_per_batch)
+    left = max(fpb, int(math.ceil((int(cfg.algo.frames) - int(frames_done)) / fpb)) * fpb)
+    collector = RayCollector(env_fns, policy, frames_per_batch=fpb, total_frames=left,
+                        init_random_frames=kwargs["init_random_frames"], exploration_type=kwargs["exploration_type"],
+                        env_device="cpu", storing_device="cpu", policy_device="cpu",
+                        collector_kwargs={"auto_register_policy_transforms": False},
+                        ray_init_config=init or None, remote_configs={"num_cpus": 1, "num_gpus": 0},
+                        num_collectors=n, sync=True, update_after_each_batch=True)
+    collector.update_policy_weights_(policy)  # the remote copies start from the learner's weights
+    return collector
 
 
 def _free_port() -> int:
@@ -251,13 +331,93 @@ def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, f
     return out.detach()
 
 
+def graph_update(algo: Algorithm, *, grad_clip: float | None, loss=None) -> Callable[[TensorDictBase], TensorDictBase]:
+    """The update :func:`update` does (sum of the ``loss_*`` terms, one backward, every optimiser, the target
+    update) as one function of the batch with no host synchronisation inside, which ``algo.cudagraphs`` captures;
+    the finite-loss check is the caller's, on its output."""
+
+    def step(batch: TensorDictBase) -> TensorDictBase:
+        out = (algo.loss if loss is None else loss)(batch)
+        total = sum(out.get(k) for k in out.keys() if k.startswith("loss_"))
+        for opt in algo.optimizers.values():
+            opt.zero_grad(set_to_none=True)
+        total.backward()
+        for opt in algo.optimizers.values():
+            if grad_clip is not None:
+                torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], float(grad_clip))
+            opt.step()
+        algo.target_updater.step()
+        return out.detach()
+
+    return step
+
+
+def make_update_step(cfg: DictConfig, algo: Algorithm) -> Callable[..., TensorDictBase]:
+    """``step(batch, frames, extra=None) -> loss outputs``: :func:`update` as ``algo.compile`` / ``algo.cudagraphs``
+    ask (both off by default).
+
+    ``algo.compile``: ``torch.compile`` of the loss module's forward (its backward is compiled with it), mode
+    ``algo.compile_mode``; the optimisers stay eager (fused Adam). ``algo.cudagraphs`` (device=cuda only, refused
+    earlier otherwise by :func:`blend_rl.run.run`): tensordict's ``CudaGraphModule`` over :func:`graph_update`,
+    replayed after 5 warm-up calls; the finite-loss check runs on its output, so a non-finite update has been
+    applied when it stops the run. Updates with extra terms (behaviour cloning) take the eager :func:`update`.
+    """
+    a = cfg.algo
+    grad_clip = a.grad_clip
+    loss = None
+    if a.get("compile", False):
+        loss = torch.compile(algo.loss.forward, mode=a.get("compile_mode"))
+
+    def eager(batch, frames, extra=None):
+        return update(algo, batch, grad_clip=grad_clip, frames=frames, extra=extra,
+                      loss=loss if extra is None else None)
+
+    if not a.get("cudagraphs", False):
+        return eager
+    from tensordict.nn import CudaGraphModule
+
+    captured = CudaGraphModule(graph_update(algo, grad_clip=grad_clip, loss=loss), warmup=5, in_keys=[],
+                               out_keys=[], device=torch.device(cfg.device))
+
+    def step(batch, frames, extra=None):
+        if extra is not None:
+            return eager(batch, frames, extra)
+        out = captured(batch)
+        check_finite(out, frames, applied=True)
+        return out
+
+    return step
+
+
+def check_finite(out: TensorDictBase, frames: int, *, applied: bool = False) -> None:
+    """Raise :class:`NonFiniteLossError` naming the non-finite ``loss_*`` terms of ``out``."""
+    bad = [f"{k}={out.get(k).item():g}" for k in out.keys() if k.startswith("loss_")
+           and not bool(torch.isfinite(out.get(k)))]
+    if bad:
+        when = "after applying this update (algo.cudagraphs)" if applied else "before applying this update"
+        raise NonFiniteLossError(
+            f"non-finite loss at frame {frames}: {', '.join(bad)}. The run stopped {when}; the last good checkpoint "
+            f"in <run>/checkpoints/ is kept. Lower the learning rates, set algo.grad_clip, or check the env's rewards.")
+
+
 # -------------------------------------------------------------------------------------------------- evaluation
+
+
+def on_env_device(policy, env: EnvBase):
+    """``policy`` as the CPU env's rollout needs it: as it is when both share a device, else a wrapper that moves
+    each step's tensordict to the policy's device and the result back (one transfer each way per step)."""
+    param = next(iter(policy.parameters()), None) if hasattr(policy, "parameters") else None
+    if param is None or param.device == env.device:
+        return policy
+    device, env_device = param.device, env.device
+    return lambda td: policy(td.to(device)).to(env_device)
 
 
 @torch.no_grad()
 def evaluate(policy, env: EnvBase, episodes: int) -> dict:
     """Mean return, full-reward return (sum of all terms) and length of ``episodes`` deterministic episodes."""
     limit = time_limit(env)
+    policy = on_env_device(policy, env)
     returns, full, lengths = [], [], []
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(int(episodes)):
@@ -316,17 +476,19 @@ class LossStats:
     """Means of the loss module's scalar outputs over a logging interval."""
 
     def __init__(self):
-        self.values: dict[str, list[torch.Tensor]] = {}
+        self.outputs: list[TensorDictBase] = []  # kept as they come (one list append per update), read at pop()
 
     def add(self, out: TensorDictBase) -> None:
-        for k, v in out.items():
-            if isinstance(v, torch.Tensor) and v.numel() == 1:
-                self.values.setdefault(k, []).append(v.reshape(()))
+        self.outputs.append(out)
 
     def pop(self) -> dict[str, float]:
-        means = {k: float(torch.stack(v).float().mean()) for k, v in self.values.items() if v}
-        self.values = {}
-        return means
+        values: dict[str, list[torch.Tensor]] = {}
+        for out in self.outputs:
+            for k, v in out.items():
+                if isinstance(v, torch.Tensor) and v.numel() == 1:
+                    values.setdefault(k, []).append(v.reshape(()))
+        self.outputs = []
+        return {k: float(torch.stack(v).float().mean()) for k, v in values.items() if v}
 
 
 # ----------------------------------------------------------------------------------------------------- SIGTERM
@@ -460,6 +622,8 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
     # collector sends the weights itself before each batch.
     multi = int(cfg.collector.num_workers) > 1 and cfg.collector.get("backend", "local") == "local"
     tracker, stats = EpisodeTracker(), LossStats()
+    lean = LeanSampler(rb) if LeanSampler.applies(rb) else None  # a plain buffer: only the loss keys, preallocated
+    update_step = make_update_step(cfg, algo)  # update(), or compiled / CUDA-graphed (algo.compile, algo.cudagraphs)
     t0 = time.perf_counter()  # start of the wall-clock slice not yet added to state.elapsed_s
 
     def checkpoint_now() -> None:
@@ -524,15 +688,17 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             n_demo, weight = demo_rb.batch_size, float(a.bc_weight)  # the demonstrations are the last rows
             extra = {"loss_bc": lambda b: weight * behaviour_cloning_loss(algo, b[-n_demo:])}
         for _ in range(k):
-            if demo_rb is None:
+            if lean is not None and demo_rb is None:
+                sample = lean().to(device)  # the storage is on the device already: no transfer
+            elif demo_rb is None:
                 sample = rb.sample().to(device)  # the replay-buffer transform (shaping on sample) runs here
             else:  # a fixed share of every batch from the demonstrations (blend_rl.neural.demos)
-                online = select_loss_keys(rb.sample())  # make_replay_buffer left room for the demonstrations
-                sample = torch.cat([online, select_loss_keys(demo_rb.sample())]).to(device)
+                online = select_loss_keys(rb.sample()).to(device)  # make_replay_buffer left room for the demos
+                sample = torch.cat([online, select_loss_keys(demo_rb.sample()).to(device)])
             if RAW_REWARD_KEY in sample.get("next").keys():
                 stats.add(TensorDict({"shaping_reward_raw": sample.get(("next", RAW_REWARD_KEY)).mean(),
                                       "shaping_reward": sample.get(("next", "reward")).mean()}, []))
-            out = update(algo, sample, grad_clip=a.grad_clip, frames=state.frames, extra=extra)
+            out = update_step(sample, state.frames, extra)
             state.updates += 1
             stats.add(out)
             if on_update is not None:
