@@ -7,9 +7,9 @@ import torch
 from conftest import compose_config
 from tensordict import TensorDict
 
-from blend_rl.schema import register_configs
 from blend_rl.device import resolve_device
 from blend_rl.run import BlendError, run
+from blend_rl.schema import register_configs
 
 torch.set_num_threads(1)
 register_configs()

@@ -129,8 +129,8 @@ def test_graph_update_is_update_without_the_host_check():
 def test_cudagraphs_without_cuda_is_refused_before_any_work(tmp_path):
     from conftest import compose_config
 
-    from blend_rl.schema import register_configs
     from blend_rl.run import BlendError, run
+    from blend_rl.schema import register_configs
 
     register_configs()
     cfg = compose_config(["experiment=sac_gym", "env=pusher", "device=cpu", "algo.cudagraphs=true"])
