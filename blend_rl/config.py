@@ -65,6 +65,13 @@ class ShapingConfig:
     entropy_correction: bool = False  # q_init / q_sum: sum_i Q_i - (n - 1) Q_0
     weights: Optional[List[float]] = None  # value / value_corrected: Phi = sum_i beta_i V_i (null: all 1)
     scale_fade: Optional[List[float]] = None  # value / value_corrected: [start, end] over which Phi fades to 0
+    # neural gpi: successor critics per sub-policy and sub-reward (blend_rl/neural/gpi.py)
+    gpi_frames: int = 2000  # task-env frames collected by the sub-policies (the mode's cost)
+    gpi_steps: int = 2000  # Adam updates of each sub-policy's critics
+    gpi_batch_size: int = 256
+    gpi_hidden: List[int] = field(default_factory=lambda: [64, 64])
+    gpi_lr: float = 1.0e-3
+    gpi_tau: float = 0.01  # target-network Polyak rate
 
 
 @dataclass

@@ -142,7 +142,12 @@ RULES: dict[str, dict[str, Range]] = {
     "CheckpointConfig": {"every": at_least(0, "a checkpoint interval in frames (0: only at the end)"),
                          "pretrain_every": at_least(0, "a checkpoint interval in pre-training updates"),
                          "keep": at_least(1, "a number of checkpoints kept")},
-    "ShapingConfig": {"n_samples": at_least(1, "a number of action samples")},
+    "ShapingConfig": {"n_samples": at_least(1, "a number of action samples"),
+                      "gpi_frames": at_least(1, "a number of frames for the gpi critics"),
+                      "gpi_steps": at_least(1, "a number of critic updates"),
+                      "gpi_batch_size": at_least(1, "a batch size"),
+                      "gpi_lr": positive("a positive learning rate"),
+                      "gpi_tau": Range(0, 1, low_open=True, what="a target-network Polyak rate")},
     "LoggerConfig": {"flush_secs": positive("a positive flush interval in seconds")},
     "DrumEnvConfig": {
         "dof": at_least(1, "a number of arm joints"),

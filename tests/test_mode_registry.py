@@ -38,8 +38,9 @@ def test_learners_and_report_read_the_registry():
 
 def test_mode_availability_is_checked_per_learner():
     assert check_modes(["none", "gpi"], "tabular") == ["none", "gpi"]
-    with pytest.raises(ValueError, match="'gpi' is not available for neural runs"):
-        check_modes(["gpi"], "neural")
+    assert check_modes(["gpi"], "neural") == ["gpi"]  # neural GPI: blend_rl/neural/gpi.py
+    with pytest.raises(ValueError, match="'advantage' is not available for tabular runs"):
+        check_modes(["advantage"], "tabular")
     with pytest.raises(ValueError, match="unknown shaping mode"):
         check_modes(["gpj"], "tabular")
 

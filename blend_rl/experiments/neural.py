@@ -232,7 +232,8 @@ def task_summary(cfg: DictConfig, evals: list[dict]) -> dict:
 
 
 def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict:
-    """``shaping=q_sum`` / ``shaping=max_q``: evaluate the composed sub-policies as they stand (no training)."""
+    """``shaping=q_sum`` / ``max_q`` / ``gpi``: evaluate the composed sub-policies as they stand (no training of a
+    learner; ``gpi`` first fits its successor critics on ``shaping.gpi_frames`` frames, reported as its cost)."""
     from blend_rl.neural.checkpoint import load_policy
     from blend_rl.neural.envs import EVAL_SEED_OFFSET, make_env
     from blend_rl.neural.loop import evaluate
@@ -243,10 +244,19 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
         raise ValueError(f"shaping={mode} composes sub-policies: list their run folders in shaping.subpolicies, "
                          "e.g. shaping.subpolicies=[outputs/reach,outputs/push] (produce each with "
                          "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)")
-    policy = make_composed_policy(cfg, mode, env_signature=sig, load_policy=load_policy, device=cfg.device)
+    t0 = time.perf_counter()
+    cost = None
+    if mode == "gpi":  # the sub-policies' values on the task reward: critics fitted off-policy first
+        from blend_rl.neural.gpi import make_gpi_policy
+
+        policy, cost = make_gpi_policy(cfg, sig, device=cfg.device)
+        log.info("gpi: successor critics of %d sub-policies on %s fitted from %d frames (%d updates, last TD "
+                 "errors %s)", len(runs), cost["cumulants"], cost["frames"], cost["updates"],
+                 [f"{x:.3g}" for x in cost["loss"]])
+    else:
+        policy = make_composed_policy(cfg, mode, env_signature=sig, load_policy=load_policy, device=cfg.device)
     eval_env = make_env(cfg.env, seed=int(cfg.seed) + EVAL_SEED_OFFSET)
     evaluator = make_evaluator(cfg)
-    t0 = time.perf_counter()
     figures, video = {}, None
     try:
         ev = evaluate(policy, eval_env, cfg.algo.eval_episodes)
@@ -266,12 +276,17 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
     if video is not None:
         logger.video("eval/video", video, 0, fps=evaluator.fps)
     budget = int(cfg.algo.frames)
+    # gpi's cost: the frames its critics were fitted on (the curve starts there) and their updates
+    spent = 0 if cost is None else int(cost["frames"])
+    zero_shot = {"subpolicies": [str(r) for r in runs]}
+    if cost is not None:
+        zero_shot["gpi"] = cost
     metrics = {
         "algo": cfg.algo.name, "env": cfg.env.name, "subreward": cfg.env.get("subreward"), "seed": int(cfg.seed),
-        "x_unit": "frames", "optimal_return": None, "budget": budget, "status": "completed", "frames": 0,
-        "updates": 0, "episodes": int(cfg.algo.eval_episodes), "resumed_from": None,
-        "elapsed_s": time.perf_counter() - t0, "zero_shot": {"subpolicies": [str(r) for r in runs]},
-        "evals": [{"frames": 0, **ev}],
+        "x_unit": "frames", "optimal_return": None, "budget": budget, "status": "completed", "frames": spent,
+        "updates": 0 if cost is None else int(cost["updates"]), "episodes": int(cfg.algo.eval_episodes),
+        "resumed_from": None, "elapsed_s": time.perf_counter() - t0, "zero_shot": zero_shot,
+        "evals": [{"frames": spent, **ev}],
         # a flat curve over the budget: the baseline does not learn
         "modes": {mode: {"auc": ev["return"], "final_return": ev["return"], "best_return": ev["return"]}},
     }
@@ -279,7 +294,7 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
     with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["mode", "frame", "return"])
-        w.writerows([[mode, 0, ev["return"]], [mode, budget, ev["return"]]])
+        w.writerows([[mode, spent, ev["return"]], [mode, max(budget, spent), ev["return"]]])
     atomic_write_json(run_dir / "metrics.json", metrics)
     logger.hparams(cfg, {f"hparams/{mode}/final_return": ev["return"]})
     logger.close()
@@ -291,9 +306,12 @@ def summary_table(metrics: dict) -> str:
     sub = f", sub-reward {metrics['subreward']}" if metrics.get("subreward") else ""
     if metrics.get("zero_shot"):
         mode, entry = next(iter(metrics["modes"].items()))
+        gpi = metrics["zero_shot"].get("gpi")
+        cost = ("no training" if gpi is None else
+                f"critics fitted on {gpi['frames']} frames ({gpi['updates']} updates)")
         return (f"{mode} (zero-shot) of {len(metrics['zero_shot']['subpolicies'])} {metrics['algo']} sub-policies on "
                 f"{metrics['env']} (seed {metrics['seed']}): return {entry['final_return']:.2f} over "
-                f"{metrics['episodes']} deterministic episodes, no training")
+                f"{metrics['episodes']} deterministic episodes, {cost}")
     head = (f"{metrics['algo']} on {metrics['env']}{sub} (seed {metrics['seed']}): {metrics['status']} at "
             f"{metrics['frames']}/{metrics['budget']} frames, {metrics['updates']} updates, "
             f"{metrics['frames_per_s']:.0f} frames/s, {metrics['updates_per_s']:.0f} updates/s, alpha "

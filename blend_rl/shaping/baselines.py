@@ -6,7 +6,8 @@
   ``shaping.zero_reward``) ``argmax_a [sum_i Q_i - (n - 1) Q_0](s, a)``: each ``Q_i`` carries its own entropy bonus;
 * ``max_q``: ``argmax_a max_i Q_i(s, a)``, each ``Q_i`` on its own sub-reward. This is *not* generalised policy
   improvement (Barreto et al. 2017), which needs every sub-policy's value on the task reward; the tabular learner
-  has that as ``gpi`` (:mod:`blend_rl.shaping.modes`).
+  has that as ``gpi`` (:mod:`blend_rl.shaping.modes`), and so has the neural learner (:class:`GPIPolicy` over the
+  per-sub-reward critics of :mod:`blend_rl.neural.gpi`).
 
 Discrete actions are maximised exactly. For continuous actions the argmax runs over candidates: ``n_candidates``
 samples from every sub-policy plus each sub-policy's own deterministic action, scored by the combined critics (the
@@ -63,27 +64,70 @@ class ComposedPolicy:
             return q.max(0).values
         return q.sum(0) if q0 is None else q.sum(0) - (q.shape[0] - 1) * q0
 
-    @torch.no_grad()
-    def act(self, obs: torch.Tensor) -> torch.Tensor:
-        if self.discrete:
-            q0 = None if self.zero is None else self.zero.q_all(obs)
-            return self._combine(torch.stack([p.q_all(obs) for p in self.policies]), q0).argmax(-1)
+    def candidates(self, obs: torch.Tensor) -> torch.Tensor:
+        """``(C, ..., d)`` continuous candidates: ``k`` samples of every sub-policy, then its deterministic action."""
         cands = []
         for p in self.policies:
             cands.append(p.sample(obs, self.k))  # (k, ..., d)
             with set_exploration_type(ExplorationType.DETERMINISTIC):
                 cands.append(p.sample(obs, 1))
-        cands = torch.cat(cands)  # (C, ..., d)
-        obs_c = obs.unsqueeze(0).expand(cands.shape[0], *obs.shape)
-        q0 = None if self.zero is None else self.zero.q(obs_c, cands)
-        score = self._combine(torch.stack([p.q(obs_c, cands) for p in self.policies]), q0)  # (C, ...)
+        return torch.cat(cands)
+
+    @staticmethod
+    def pick(cands: torch.Tensor, score: torch.Tensor) -> torch.Tensor:
+        """The candidate of the highest ``score`` (``(C, ...)``) per state."""
         best = score.argmax(0)  # (...)
         index = best.reshape(1, *best.shape, 1).expand(1, *best.shape, cands.shape[-1])
         return cands.gather(0, index)[0]
 
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.discrete:
+            q0 = None if self.zero is None else self.zero.q_all(obs)
+            return self._combine(torch.stack([p.q_all(obs) for p in self.policies]), q0).argmax(-1)
+        cands = self.candidates(obs)  # (C, ..., d)
+        obs_c = obs.unsqueeze(0).expand(cands.shape[0], *obs.shape)
+        q0 = None if self.zero is None else self.zero.q(obs_c, cands)
+        score = self._combine(torch.stack([p.q(obs_c, cands) for p in self.policies]), q0)  # (C, ...)
+        return self.pick(cands, score)
+
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         tensordict.set(self.action_key, self.act(tensordict.get(self.observation_key)))
         return tensordict
+
+
+class GPIPolicy(ComposedPolicy):
+    """Generalised policy improvement (Barreto et al. 2017; max-ent: Hunt et al. 2019): act by
+    ``argmax_a max_i Q^{pi_i}_r(s, a)``, every sub-policy's value on the TASK reward.
+
+    ``task_critics[i]`` gives ``Q^{pi_i}_r`` of ``policies[i]`` through ``task_value(obs)`` (discrete: ``(..., A)``)
+    or ``task_value(obs, action)`` (continuous: ``(...)``); the neural layer learns them
+    (:class:`blend_rl.neural.gpi.SuccessorCritics`: ``sum_j Psi_ij + H_i``). Discrete actions are maximised
+    exactly; continuous ones over the candidates of :meth:`ComposedPolicy.candidates` (``n_candidates`` samples of
+    every sub-policy plus its deterministic action), scored by the maximum over the sub-policies.
+    """
+
+    def __init__(self, policies, task_critics, n_candidates: int = 4, observation_key="observation",
+                 action_key="action"):
+        policies, task_critics = list(policies), list(task_critics)
+        if not policies:
+            raise ValueError("shaping=gpi needs at least one sub-policy (shaping.subpolicies)")
+        if len(task_critics) != len(policies):
+            raise ValueError(f"GPI needs one task critic per sub-policy: {len(policies)} sub-policies, "
+                             f"{len(task_critics)} critics")
+        super().__init__(policies, "max_q", n_candidates, observation_key, action_key)
+        self.critics = task_critics
+
+    def score(self, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        """``max_i Q^{pi_i}_r``: discrete ``(..., A)`` (``action=None``), continuous ``(...)`` at ``action``."""
+        return torch.stack([c.task_value(obs, action) for c in self.critics]).max(0).values
+
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.discrete:
+            return self.score(obs).argmax(-1)
+        cands = self.candidates(obs)
+        return self.pick(cands, self.score(obs.unsqueeze(0).expand(cands.shape[0], *obs.shape), cands))
 
 
 class SumQPrior:

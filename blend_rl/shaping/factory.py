@@ -80,7 +80,7 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
                              dist_kwargs, fixed_noise(n_samples, first.signature["action_dim"]).to(first.device))
 
 
-NEURAL_MODES = (*SHAPING_MODES, "q_init")  # the zero-shot q_sum / max_q are run by blend_rl.experiments.neural
+NEURAL_MODES = (*SHAPING_MODES, "q_init")  # the zero-shot q_sum / max_q / gpi are run by blend_rl.experiments.neural
 TABULAR_ONLY_OPTIONS = ("entropy_correction", "weights", "scale_fade")  # neural: q_sum / q_init take entropy_correction
 
 
@@ -129,6 +129,14 @@ def make_composed_policy(cfg, mode: str, *, env_signature: dict | None, load_pol
     policies = [load_policy(r, device, signature=env_signature, **learner_checks(cfg)) for r in runs]
     zero = load_policy(sh.zero_reward, device, signature=env_signature, **learner_checks(cfg)) if correct else None
     return ComposedPolicy(policies, mode, n_candidates=int(sh.get("n_samples", 4)), zero_policy=zero)
+
+
+def load_subpolicies(cfg, *, env_signature: dict | None, load_policy, device: str = "cpu") -> list:
+    """The frozen sub-policies of ``shaping.subpolicies``, each checked against the learner's discount (and fixed
+    temperature) and the env's layout (``shaping=gpi``: :func:`blend_rl.neural.gpi.make_gpi_policy`)."""
+    check_neural_options(cfg.shaping)
+    runs = _subpolicy_runs(cfg.shaping)
+    return [load_policy(r, device, signature=env_signature, **learner_checks(cfg)) for r in runs]
 
 
 def _subpolicy_runs(sh) -> list:

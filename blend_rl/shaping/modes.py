@@ -64,10 +64,11 @@ _ENTRIES = (
     Mode("max_q", "zero_shot", ("subpolicies",), True, True, False,
          "act by max_i Q_i, each sub-policy's value on its OWN sub-reward (not GPI: the values are on different "
          "rewards)"),
-    Mode("gpi", "zero_shot", ("subpolicies", "evaluations"), True, False, False,
+    Mode("gpi", "zero_shot", ("subpolicies", "evaluations"), True, True, False,
          "generalised policy improvement (Barreto et al. 2017; max-ent: Hunt et al. 2019): act by "
          "max_i Q^{pi_i}_r, every sub-policy evaluated on the TASK reward, Q^{pi_i}_r = sum_j Q^{pi_i}_{r_j} + "
-         "its entropy term once"),
+         "its entropy term once (neural: critics per sub-reward fitted off-policy, shaping.gpi_frames / "
+         "gpi_steps; SAC: best of n_samples candidates per sub-policy)"),
 )
 
 REGISTRY: dict[str, Mode] = {m.name: m for m in _ENTRIES}
