@@ -186,3 +186,24 @@ def test_gpi_end_to_end_on_pusher(tmp_path):
     assert rows[0] == "mode,frame,return" and rows[1].startswith("gpi,60,")
     with pytest.raises(BlendError, match="gamma="):
         run(compose_config(over + ["algo.gamma=0.9"]), run_dir=tmp_path / "bad")
+
+
+@pytest.mark.slow
+def test_gpi_end_to_end_on_taxi_soft_q(tmp_path):
+    """The discrete path: two tiny soft-Q sub-policies on one-hot Taxi (walls, task), then shaping=gpi (exact
+    expectation over next actions, argmax over all actions)."""
+    tiny = ["experiment=sac_gym", "algo=soft_q", "env=taxi_onehot", "algo.hidden=[16]", "algo.batch_size=16",
+            "algo.frames=120", "algo.init_random_frames=40", "algo.eval_every=60", "algo.eval_episodes=1",
+            "algo.log_every=40", "env.time_limit=30", "checkpoint.every=60", "collector.frames_per_batch=20",
+            "progress=false"]
+    for name in ("walls", "task"):
+        run(compose_config(tiny + [f"env.subreward={name}"]), run_dir=tmp_path / name)
+    metrics = run(compose_config(tiny + ["shaping=gpi", f"shaping.subpolicies=[{tmp_path / 'walls'},"
+                                         f"{tmp_path / 'task'}]", "shaping.gpi_frames=50", "shaping.gpi_steps=10",
+                                         "shaping.gpi_batch_size=16"]), run_dir=tmp_path / "gpi")
+    assert metrics["frames"] == 50 and metrics["updates"] == 20
+    assert metrics["zero_shot"]["gpi"]["cumulants"] == ["walls", "task"]
+    assert all(x == x for x in metrics["zero_shot"]["gpi"]["loss"])  # finite TD errors
+    rows = (tmp_path / "gpi" / "curves.csv").read_text().splitlines()
+    assert rows[1:] == [f"gpi,50,{metrics['modes']['gpi']['final_return']}",
+                        f"gpi,120,{metrics['modes']['gpi']['final_return']}"]
