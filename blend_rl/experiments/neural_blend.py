@@ -7,7 +7,7 @@ One Hydra job (one seed) does what the Taxi experiment does, with the neural loo
    ``algo.demos``, or ``<algo.subpolicy_demos>_<name>.npz`` of its own for each ``env.subrewards`` sub-policy);
 2. one composite learner per mode of ``shaping.modes`` in ``<run>/modes/<mode>/``, shaped by the frozen
    sub-policies (``value``, ``value_corrected``, ``log_policy``, ``advantage``), warm-started from their summed
-   critics (``q_init``), from scratch (``none``), or zero-shot (``q_sum``, ``max_q``);
+   critics (``q_init``), from scratch (``none``), or zero-shot (``q_sum``, ``max_q``, ``gpi``);
 3. ``<run>/metrics.json`` gathers every mode (the report reads it like a Taxi run) plus each nested run's folder;
    ``<run>/curves.csv`` holds every mode's evaluation curve.
 
@@ -164,8 +164,9 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         w = csv.writer(f)
         w.writerow(["mode", "frame", "return"])
         for mode, r in finished.items():
-            if r.get("zero_shot"):  # flat: the baseline does not learn
-                w.writerows([[mode, 0, r["modes"][mode]["final_return"]],
+            if r.get("zero_shot"):  # flat: the baseline does not learn (gpi: from the frames its critics cost)
+                start = int(r["evals"][0]["frames"]) if r.get("evals") else 0
+                w.writerows([[mode, start, r["modes"][mode]["final_return"]],
                              [mode, int(cfg.algo.frames), r["modes"][mode]["final_return"]]])
             else:
                 w.writerows([mode, int(e["frames"]), float(e["return"])] for e in r["evals"])
