@@ -5,8 +5,8 @@
 The four phases of the real run, each timed through the code the run itself uses, with the run's own config
 (``conf/experiment/drum_sac.yaml``):
 
-1. start-up: replaying the planner demonstrations through the training env (:func:`blend_rl.neural.demos.demo_buffer`,
-   ``--demos`` of them, scaled to the file's count);
+1. start-up: replaying the planner demonstrations through the training env
+   (:func:`blend_rl.neural.demo_replay.demo_buffer`, ``--demos`` of them, scaled to the file's count);
 2. pre-training: :func:`blend_rl.neural.loop.pretrain` updates (critic loss + behaviour cloning, batch 256);
 3. online: frames of :func:`blend_rl.neural.loop.train` (collector, mixed demonstration batches, one update per
    frame), timed from the first update to the last as in ``bench/sac_throughput.py``;
@@ -54,8 +54,8 @@ class Phases:
 
     def __init__(self, n_demos: int):
         from blend_rl.drum.config import drumkit_options
-        from blend_rl.drum.planner_demos import load_demos
-        from blend_rl.neural.demos import demo_buffer
+        from blend_rl.drum.planner_demonstrations import load_demos
+        from blend_rl.neural.demo_replay import demo_buffer
         from blend_rl.neural.envs import env_signature, make_env
         from blend_rl.neural.losses import make_algorithm
 

@@ -260,7 +260,7 @@ def log_policy_term(cfg, subpolicies: list[str], reference: str | None = None, *
         if not cfg.algo.get("demos"):
             raise BlendError("algo.demos=null: log-policy-term reads the run's demonstrations; give --reference "
                              "<run folder> to play that policy's episodes instead")
-        from blend_rl.neural.demos import demo_buffer
+        from blend_rl.neural.demo_replay import demo_buffer
 
         with open_dict(cfg):
             cfg.algo.demo_limit = demo_limit

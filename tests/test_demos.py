@@ -1,4 +1,5 @@
-"""Scripted drumming teacher (blend_rl.drum.demos) and stroke-ProMP fitting (blend_rl.drum.fit_skills)."""
+"""Scripted drumming teacher (blend_rl.drum.teacher), its data (blend_rl.drum.stroke_demonstrations) and
+stroke-ProMP fitting (blend_rl.drum.fit_skills)."""
 
 from __future__ import annotations
 
@@ -9,18 +10,17 @@ import numpy as np
 import pytest
 import torch
 
-from blend_rl.drum.demos import (
-    REGENERATE_HINT,
-    DemoDataError,
-    Demonstrations,
-    TeacherConfig,
-    generate_demonstrations,
-    load_demonstrations,
-)
-from blend_rl.drum.demos import main as demos_main
 from blend_rl.drum.fit_skills import fit_stroke_skills
 from blend_rl.drum.fit_skills import main as fit_main
 from blend_rl.drum.skills import StrokeSkills
+from blend_rl.drum.stroke_demonstrations import (
+    REGENERATE_HINT,
+    DemoDataError,
+    Demonstrations,
+    load_demonstrations,
+)
+from blend_rl.drum.teacher import TeacherConfig, generate_demonstrations
+from blend_rl.drum.teacher import main as demos_main
 from blend_rl.envs.drumkit import wam
 from blend_rl.envs.drumkit.kinematics import tip_position
 

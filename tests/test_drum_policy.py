@@ -140,7 +140,7 @@ def policy_run(tmp_path_factory):
 def test_shipped_planner_demos_replay_to_the_planners_performance():
     from blend_rl.drum.config import drumkit_options
     from blend_rl.drum.metrics import evaluate_performance
-    from blend_rl.drum.planner_demos import load_demos
+    from blend_rl.drum.planner_demonstrations import load_demos
     from blend_rl.drum.policy import make_drum_env
     from blend_rl.envs.drumkit.score import Note, Score
 
@@ -162,7 +162,7 @@ def test_shipped_planner_demos_replay_to_the_planners_performance():
 @pytest.mark.slow
 def test_planner_demos_round_trip_and_refuse_other_settings(tmp_path):
     from blend_rl.drum.config import drumkit_options
-    from blend_rl.drum.planner_demos import DemoError, load_demos, make_planner_demos, save_demos
+    from blend_rl.drum.planner_demonstrations import DemoError, load_demos, make_planner_demos, save_demos
 
     cfg = compose_config(["experiment=drum_sac", "env.random_duration_s=1.5"])
     tcfg = compose_config(["experiment=drum_trajopt", "algo.iterations=100", "algo.calibration_iterations=30"])
@@ -176,7 +176,7 @@ def test_planner_demos_round_trip_and_refuse_other_settings(tmp_path):
     assert back["meta"]["env"]["control_hz"] == 50.0
     with pytest.raises(DemoError, match=r"other env settings \(control_hz: file 50.0, run 100.0\).*planner_demos"):
         load_demos(path, {**options, "control_hz": 100.0})
-    with pytest.raises(DemoError, match="does not exist.*python -m blend_rl.drum.planner_demos"):
+    with pytest.raises(DemoError, match="does not exist.*python -m blend_rl.drum.planner_demonstrations"):
         load_demos(tmp_path / "missing.npz")
     (tmp_path / "bad.npz").write_bytes(b"junk")
     with pytest.raises(DemoError, match="cannot read"):
@@ -184,7 +184,7 @@ def test_planner_demos_round_trip_and_refuse_other_settings(tmp_path):
     with pytest.raises(DemoError, match="action_mode=absolute"):
         make_planner_demos({**options, "action_mode": "delta"}, {}, n_scores=1)
     # --merge: two files of the same settings concatenate (parts recorded); other settings are refused
-    from blend_rl.drum.planner_demos import main, merge_demos
+    from blend_rl.drum.planner_demonstrations import main, merge_demos
 
     assert main(["--merge", str(path), str(path), "--out", str(tmp_path / "m.npz")]) == 0
     merged = load_demos(tmp_path / "m.npz", options)
@@ -198,7 +198,7 @@ def test_planner_demos_round_trip_and_refuse_other_settings(tmp_path):
 
 
 def test_planner_demo_overrides_go_to_the_env_or_the_planner():
-    from blend_rl.drum.planner_demos import split_overrides
+    from blend_rl.drum.planner_demonstrations import split_overrides
 
     env, planner = split_overrides(["env.random_sustain_prob=1.0", "algo.follow_velocity=false", "seed=3",
                                     "+algo.timing_iterations=2"])
@@ -211,7 +211,7 @@ def test_subskill_demos_play_only_their_pad_and_keep_the_whole_score(tmp_path):
     from omegaconf import OmegaConf
 
     from blend_rl.drum.config import drumkit_options
-    from blend_rl.drum.planner_demos import DemoError, _one, make_planner_demos
+    from blend_rl.drum.planner_demonstrations import DemoError, _one, make_planner_demos
     from blend_rl.drum.policy import make_drum_env
     from blend_rl.envs.drumkit.score import Note, Score
 
@@ -234,7 +234,7 @@ def test_subskill_demos_play_only_their_pad_and_keep_the_whole_score(tmp_path):
 
 
 def test_demo_share_of_the_batch():
-    from blend_rl.neural.demos import online_batch_size
+    from blend_rl.neural.demo_replay import online_batch_size
 
     assert online_batch_size(compose_config(["experiment=drum_sac"]).algo) == 192
     assert online_batch_size(compose_config(["experiment=drum_sac", "algo.demos=null"]).algo) == 256
@@ -244,8 +244,8 @@ def test_demo_share_of_the_batch():
 
 
 def test_demo_limit_takes_the_first_demonstrations():
-    from blend_rl.drum.planner_demos import load_demos
-    from blend_rl.neural.demos import demo_buffer
+    from blend_rl.drum.planner_demonstrations import load_demos
+    from blend_rl.neural.demo_replay import demo_buffer
 
     rb = demo_buffer(compose_config(["experiment=drum_sac", "algo.demo_limit=2"]))
     steps = [len(a) for a in load_demos(DEMOS)["actions"][:2]]
@@ -268,8 +268,8 @@ class _LinearValue:
 def test_demonstrations_are_shaped_in_batched_passes(monkeypatch):
     """Env-side value shaping reaches the demonstrations too, applied to the replayed batch in chunks: every
     transition gets r + gamma (1 - terminated) Phi(s') - Phi(s) of its own raw reward, which it keeps."""
-    import blend_rl.neural.demos as demos_module
-    from blend_rl.neural.demos import demo_buffer
+    import blend_rl.neural.demo_replay as demos_module
+    from blend_rl.neural.demo_replay import demo_buffer
     from blend_rl.shaping.transform import ValueShaping
 
     monkeypatch.setattr(demos_module, "SHAPING_CHUNK", 100)  # several chunks, the last one partial
@@ -419,7 +419,7 @@ def test_validation_figures_repeat_for_the_same_policy():
 
 @pytest.mark.slow
 def test_drum_blend_trains_subskills_then_every_mode(tmp_path):
-    from blend_rl.drum.planner_demos import load_demos, save_demos
+    from blend_rl.drum.planner_demonstrations import load_demos, save_demos
 
     # each pad's sub-policy imitates its own file (algo.subpolicy_demos=<prefix>): here the tom's holds 2 scores
     demos = load_demos(DEMOS)
@@ -456,4 +456,4 @@ def test_drum_blend_refuses_missing_subskill_demos_before_training(tmp_path):
               f"algo.subpolicy_demos={tmp_path / 'none'}", f"hydra.run.dir={tmp_path / 'run'}")
     assert out.returncode == 2 and not (tmp_path / "run" / "subpolicies").exists()
     assert f"no demonstration file ['{tmp_path / 'none'}_snare.npz', '{tmp_path / 'none'}_tom.npz']" in out.stderr
-    assert "python -m blend_rl.drum.planner_demos --play-pads snare" in out.stderr
+    assert "python -m blend_rl.drum.planner_demonstrations --play-pads snare" in out.stderr

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from blend_rl.drum.demos import DemoDataError, Demonstrations, load_demonstrations
+from blend_rl.drum.stroke_demonstrations import DemoDataError, Demonstrations, load_demonstrations
 from blend_rl.envs.drumkit.skills import StrokeSkills
 from blend_rl.promp import ProMP
 
@@ -134,7 +134,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m blend_rl.drum.fit_skills", description="Fit per-pad stroke ProMPs from demonstrations."
     )
-    parser.add_argument("--demos", default="data/drum/demos.npz", help="demonstrations (.npz from blend_rl.drum.demos)")
+    parser.add_argument("--demos", default="data/drum/demos.npz",
+                        help="demonstrations (.npz from blend_rl.drum.teacher)")
     parser.add_argument("--out", default="data/drum/skills.pt", help="output StrokeSkills file (.pt)")
     parser.add_argument("--n-basis", type=int, default=DEFAULT_N_BASIS)
     parser.add_argument("--cov-reg", type=float, default=DEFAULT_COV_REG)

@@ -8,7 +8,7 @@ name and never imports this package itself. Its parts:
 * the reward terms: the per-pad split of ``info["pad_reward_terms"]`` (``vaj`` and per pad ``promp_<pad>``,
   ``hit_<pad>``, ``wrong_<pad>``), what ``env.subrewards`` groups into one sub-reward per pad;
 * the evaluator: :class:`~blend_rl.drum.policy.DrumEvaluator` (the fixed validation scores, ``eval/drum/*``);
-* the demonstrations: the planner's (``algo.demos``, :mod:`blend_rl.drum.planner_demos`);
+* the demonstrations: the planner's (``algo.demos``, :mod:`blend_rl.drum.planner_demonstrations`);
 * the summary: final / best validation F1 and the frames to each of :data:`F1_LEVELS`.
 """
 
@@ -58,7 +58,7 @@ def make_evaluator(cfg: Any):
 
 def demonstrations(cfg: Any) -> Demonstrations:
     """The planner demonstrations of ``algo.demos``, refused (ValueError) when made for other env settings."""
-    from blend_rl.drum.planner_demos import DemoError, load_demos
+    from blend_rl.drum.planner_demonstrations import DemoError, load_demos
 
     try:
         demos = load_demos(cfg.algo.demos, drumkit_options(cfg.env))
@@ -68,7 +68,7 @@ def demonstrations(cfg: Any) -> Demonstrations:
     episodes = [({"score": [[float(t), pads[int(p)], int(v)] for t, p, v in score]}, actions)
                 for score, actions in zip(demos["scores"], demos["actions"], strict=True)]
     return Demonstrations(episodes, source=str(demos["path"]),
-                          remake=f"python -m blend_rl.drum.planner_demos --out {cfg.algo.demos}")
+                          remake=f"python -m blend_rl.drum.planner_demonstrations --out {cfg.algo.demos}")
 
 
 def drum_summary(evals: list[dict]) -> dict:

@@ -127,8 +127,8 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     purge = None if payload is None else (resumed_from or state.pretrained) + 1
     logger = Logger(run_dir, cfg.logger.backends, cfg.logger.flush_secs, purge_step=purge)
     demo_rb = None
-    if cfg.algo.get("demos"):  # demonstrations: a buffer of their own, pre-training once (blend_rl/neural/demos.py)
-        from blend_rl.neural.demos import demo_buffer, online_batch_size
+    if cfg.algo.get("demos"):  # demonstrations: a buffer of their own, pre-training once (neural/demo_replay.py)
+        from blend_rl.neural.demo_replay import demo_buffer, online_batch_size
 
         demo_rb = demo_buffer(cfg, transforms=env_transforms, rb_transform=rb_transform)
         todo = int(cfg.algo.pretrain_updates) - state.pretrained

@@ -108,8 +108,9 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         if missing:
             raise ValueError(
                 f"algo.subpolicy_demos={sub_demos}: no demonstration file {[f'{sub_demos}_{n}.npz' for n in missing]} "
-                f"for sub-policies {missing}; plan them, e.g. for a drum pad: python -m blend_rl.drum.planner_demos "
-                f"--play-pads {missing[0]} --out {sub_demos}_{missing[0]}.npz (or set algo.subpolicy_demos=null)")
+                f"for sub-policies {missing}; plan them, e.g. for a drum pad: "
+                f"python -m blend_rl.drum.planner_demonstrations --play-pads {missing[0]} "
+                f"--out {sub_demos}_{missing[0]}.npz (or set algo.subpolicy_demos=null)")
     source = cfg.shaping.get("subpolicies")
     if source is not None and not isinstance(source, str):
         raise ValueError(f"shaping.subpolicies={source!r}: a blend experiment takes one run folder of the same "

@@ -33,7 +33,7 @@ from torchrl.envs import EnvBase, Transform
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from blend_rl.neural.checkpoint import Checkpointer, capture_rng, restore_rng
-from blend_rl.neural.demos import behaviour_cloning_loss, online_batch_size, select_loss_keys
+from blend_rl.neural.demo_replay import behaviour_cloning_loss, online_batch_size, select_loss_keys
 from blend_rl.neural.envs import RAW_REWARD_KEY, TERMS_KEY, env_factory, time_limit
 from blend_rl.neural.losses import Algorithm
 from blend_rl.run_folder import end_unscoped_stop, note_stop, stop_requested
@@ -65,7 +65,7 @@ class TrainingState:
     last_checkpoint: int = 0
     elapsed_s: float = 0.0  # wall-clock training time over all sessions of this run
     evals: list = field(default_factory=list)  # [{"frames", "return", "return_full", "length"}]
-    pretrained: int = 0  # demonstration pre-training updates done (blend_rl.neural.demos)
+    pretrained: int = 0  # demonstration pre-training updates done (blend_rl.neural.demo_replay)
     pretrain_s: float = 0.0  # wall-clock time of those updates (also counted in elapsed_s)
     demo_rb: TensorDictReplayBuffer | None = None  # demonstrations (rebuilt on resume, never checkpointed)
 
@@ -449,7 +449,7 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
             figures go to ``eval/<env kind>/<name>`` and into the evaluation history, the video (``(T, H, W, 3)``
             uint8 or None) to ``eval/video``.
         on_eval: called after every evaluation with the state and its ``evals`` entry.
-        pretrain_rb: the demonstrations (:func:`blend_rl.neural.demos.demo_buffer`): before the first frame, the
+        pretrain_rb: the demonstrations (:func:`blend_rl.neural.demo_replay.demo_buffer`): before the first frame, the
             loop does what is left of ``algo.pretrain_updates`` pre-training updates on them, writing a checkpoint
             every ``checkpoint.pretrain_every`` updates (a resume goes on from the last one) and stopping at SIGTERM.
     """
@@ -526,7 +526,7 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
         for _ in range(k):
             if demo_rb is None:
                 sample = rb.sample().to(device)  # the replay-buffer transform (shaping on sample) runs here
-            else:  # a fixed share of every batch from the demonstrations (blend_rl.neural.demos)
+            else:  # a fixed share of every batch from the demonstrations (blend_rl.neural.demo_replay)
                 online = select_loss_keys(rb.sample())  # make_replay_buffer left room for the demonstrations
                 sample = torch.cat([online, select_loss_keys(demo_rb.sample())]).to(device)
             if RAW_REWARD_KEY in sample.get("next").keys():

@@ -33,7 +33,7 @@ __all__ = ["Demonstrations", "Task", "get_task", "register_task", "registered_ta
 
 @dataclass(frozen=True)
 class Demonstrations:
-    """Demonstrations to replay through a run's own training env (:func:`blend_rl.neural.demos.demo_buffer`).
+    """Demonstrations to replay through a run's own training env (:func:`blend_rl.neural.demo_replay.demo_buffer`).
 
     ``episodes``: per demonstration, the ``make_env`` options that fix its episode (e.g. ``{"score": notes}``) and
     its actions ``(T, action_dim)``; ``source``: where they came from (named by messages); ``remake``: the command

@@ -32,7 +32,7 @@ prioritized: false           # prioritized replay: unavailable here (TorchRL's C
 eval_every: 10000            # frames between deterministic evaluations on the separate eval env
 eval_episodes: 5             # episodes per evaluation (mean return is logged)
 log_every: 1000              # frames between train/ and time/ scalars (losses averaged over the interval)
-demos: null                  # demonstration file replayed into a second buffer (drum kit: python -m blend_rl.drum.planner_demos)
+demos: null                  # demonstration file replayed into a second buffer (drum kit: python -m blend_rl.drum.planner_demonstrations)
 demo_limit: null             # use only the first N demonstrations of the file (quick runs, tests); null = all
 demo_ratio: 0.25             # share of every batch drawn from the demonstrations (when demos is set)
 pretrain_updates: 0          # updates on demonstrations before the first frame: critic loss + behaviour cloning (SAC)

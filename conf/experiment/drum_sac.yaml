@@ -34,7 +34,7 @@ algo:
                              # dominate; a learned one chasing -dim(A) nats drove the arm into noise (measured)
   init_random_frames: 0      # no uniform random actions: the pre-trained actor explores from the start
   demos: data/drum/planner_demos.npz  # trajectory-optimiser performances of 192 random scores, 64 of them
-                             # sustained patterns (python -m blend_rl.drum.planner_demos; data/drum/README.md);
+                             # sustained patterns (python -m blend_rl.drum.planner_demonstrations; data/drum/README.md);
                              # null = learn from scratch (RESULTS.md: far slower)
   demo_ratio: 0.25           # a quarter of every batch from the demonstrations
   pretrain_updates: 80000    # critic loss + behaviour cloning on the demonstrations before the first frame

@@ -488,7 +488,7 @@ class DrumKitEnv(gym.Env):
         if skills.dof != self.dof:
             raise ValueError(
                 f"skills are for a {skills.dof}-dof arm but the env's arm has dof={self.dof}; make matching ones with "
-                f"`python -m blend_rl.drum.demos --dof {self.dof} --out data/drum/demos_{self.dof}dof.npz` and "
+                f"`python -m blend_rl.drum.teacher --dof {self.dof} --out data/drum/demos_{self.dof}dof.npz` and "
                 f"`python -m blend_rl.drum.fit_skills --demos data/drum/demos_{self.dof}dof.npz --out "
                 f"data/drum/skills_{self.dof}dof.pt`, then pass env.skills=data/drum/skills_{self.dof}dof.pt")
         if not set(skills.pads) & set(self.pad_names):

@@ -1,8 +1,10 @@
 """Planner demonstrations for the drumming policy: trajectory optimisation on random scores, as policy actions.
 
-``python -m blend_rl.drum.planner_demos [--scores 24] [--seed 7] [--jobs 2] [--out data/drum/planner_demos.npz]``
-``python -m blend_rl.drum.planner_demos --play-pads snare --out data/drum/planner_demos_snare.npz`` (a subskill)
-``python -m blend_rl.drum.planner_demos --merge a.npz b.npz --out data/drum/planner_demos.npz``
+``python -m blend_rl.drum.planner_demonstrations [--scores 24] [--seed 7] [--jobs 2]
+[--out data/drum/planner_demos.npz]``
+``python -m blend_rl.drum.planner_demonstrations --play-pads snare --out data/drum/planner_demos_snare.npz``
+(a subskill)
+``python -m blend_rl.drum.planner_demonstrations --merge a.npz b.npz --out data/drum/planner_demos.npz``
 (``env.*`` overrides set the policy's env and score generator, ``algo.*`` ones the planner's settings.)
 
 Learning the score-conditioned policy from scratch needs far more SAC updates than two CPU cores give in an hour
@@ -13,7 +15,7 @@ optimisation per score. This module runs it on random training scores (the gener
 target-rate bound, and stores what a policy in ``env.action_mode=absolute`` would have to output to play the same
 targets. ``experiment=drum_sac`` with ``algo.demos=<file>`` replays them through its own training env (so rewards,
 sub-rewards and observations are the run's own), pre-trains on them and keeps them in a second replay buffer
-(:mod:`blend_rl.neural.demos`).
+(:mod:`blend_rl.neural.demo_replay`).
 
 Subskill demonstrations (``--play-pads snare``): the planner plays only that pad's notes of each two-pad score and
 the file stores the whole score, so a per-pad sub-policy (``experiment=drum_blend``, ``algo.subpolicy_demos``) sees
@@ -160,7 +162,7 @@ def load_demos(path: str | Path, env_options: Mapping[str, Any] | None = None) -
     """Read a demonstration file; with ``env_options``, refuse one made for other env settings (DemoError)."""
     from blend_rl.paths import resolve_path
 
-    hint = f"make one with `python -m blend_rl.drum.planner_demos --out {path}`"
+    hint = f"make one with `python -m blend_rl.drum.planner_demonstrations --out {path}`"
     p = resolve_path(path)
     if not p.is_file():
         raise DemoError(f"demonstration file {path} does not exist; {hint}")
