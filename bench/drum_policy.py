@@ -75,7 +75,7 @@ def main(argv=None) -> int:
     from blend_rl.drum.policy import make_drum_env, play_policy, shipped_policy_dir
     from blend_rl.drum.trajopt import DrumSetup, TrajOptSettings, optimise_score
     from blend_rl.envs.drumkit.score import load_score
-    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.neural.saved_policy import load_policy
 
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--run", default=None, help="policy run folder (default: the shipped policy)")
@@ -92,7 +92,7 @@ def main(argv=None) -> int:
     run = Path(args.run) if args.run else shipped_policy_dir()
     train_cfg = load_saved_config(run / ".hydra" / "config.yaml")  # data: its resolvers are never evaluated
     options = drumkit_options(train_cfg.env)
-    from blend_rl.neural.checkpoint import BEST_POLICY_FILE, POLICY_FILE
+    from blend_rl.neural.saved_policy import BEST_POLICY_FILE, POLICY_FILE
 
     file = BEST_POLICY_FILE if args.policy == "best" else POLICY_FILE
     policy = load_policy(run, filename=file)

@@ -158,8 +158,8 @@ def _shaped_env_parts(cfg, mode: str, subpolicies: list[str], zero_reward: str |
 
     from omegaconf import open_dict
 
-    from blend_rl.neural.checkpoint import load_policy
     from blend_rl.neural.envs import env_signature, make_env
+    from blend_rl.neural.saved_policy import load_policy
     from blend_rl.shaping.factory import make_value_shaping
 
     cfg = copy.deepcopy(cfg)
@@ -201,15 +201,14 @@ def shaping_term(cfg, subpolicies: list[str], reference: str, *, episodes: int =
     the potential ``Phi = sum_i V_i`` explains, along the reference policy's episodes (deterministic)."""
     import torch
 
-    from blend_rl.neural.checkpoint import load_policy
-    from blend_rl.shaping.factory import soft_value_of
+    from blend_rl.neural.saved_policy import load_policy
 
     torch.manual_seed(0)
     policy = load_policy(reference)
     cfg, transforms = _shaped_env_parts(cfg, "value", subpolicies)
     k = int(cfg.shaping.n_samples)  # the estimator Phi uses, for V and each V_i too
-    v_ref = soft_value_of(policy, k)
-    v_subs = [soft_value_of(load_policy(run), k) for run in subpolicies]
+    v_ref = policy.soft_value(k)
+    v_subs = [load_policy(run).soft_value(k) for run in subpolicies]
     td = _play(cfg, policy.actor, transforms=transforms, episodes=episodes, env_seed=env_seed, max_steps=max_steps,
                deterministic=True)
     with torch.no_grad():
@@ -247,8 +246,7 @@ def log_policy_term(cfg, subpolicies: list[str], reference: str | None = None, *
     import torch
     from omegaconf import open_dict
 
-    from blend_rl.neural.checkpoint import load_policy
-    from blend_rl.shaping.factory import soft_value_of
+    from blend_rl.neural.saved_policy import load_policy
 
     torch.manual_seed(0)
     cfg, transforms = _shaped_env_parts(cfg, "log_policy", subpolicies)
@@ -274,7 +272,7 @@ def log_policy_term(cfg, subpolicies: list[str], reference: str | None = None, *
     adv_sum, phi, phi_next = 0.0, 0.0, 0.0
     for run in subpolicies:
         policy = load_policy(run)
-        value = soft_value_of(policy, int(cfg.shaping.n_samples))
+        value = policy.soft_value(int(cfg.shaping.n_samples))
         with torch.no_grad():
             alpha_logp = (policy.alpha * policy.log_prob(obs, act)).flatten().numpy()
             v = value.value(obs).flatten().numpy()
@@ -299,7 +297,7 @@ def q_init_term(cfg, subpolicies: list[str], reference: str, *, episodes: int = 
     import torch
     from scipy.stats import spearmanr
 
-    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.neural.saved_policy import load_policy
     from blend_rl.shaping.baselines import SumQPrior
 
     torch.manual_seed(0)
@@ -349,11 +347,10 @@ def oracle_term(cfg, oracle: str, players: list[str], *, episodes: int = 3, env_
     (sampling its actions as it did while training), with ``Phi = V``'s mean and spread on the visited states."""
     import torch
 
-    from blend_rl.neural.checkpoint import load_policy
-    from blend_rl.shaping.factory import soft_value_of
+    from blend_rl.neural.saved_policy import load_policy
 
     ref = load_policy(oracle)
-    phi = soft_value_of(ref, int(cfg.shaping.n_samples))
+    phi = ref.soft_value(int(cfg.shaping.n_samples))
     lines = []
     for name, player, deterministic in [(f"{oracle} (deterministic)", ref, True),
                                         *((run, load_policy(run), False) for run in players)]:

@@ -25,7 +25,7 @@ from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from blend_rl.neural import load_policy
-from blend_rl.shaping import ValueShaping, soft_value_of
+from blend_rl.shaping import ValueShaping
 
 GAMMA = 0.99  # the composite's discount: the sub-policies were trained with the same one (load_policy checks it)
 
@@ -39,7 +39,7 @@ def main() -> None:
 
     # 1. frozen sub-policies from their run folders -> one potential-based shaping transform
     runs = subpolicy_runs(args.subpolicies)
-    values = [soft_value_of(load_policy(run, gamma=GAMMA), n_samples=4) for run in runs]
+    values = [load_policy(run, gamma=GAMMA).soft_value(n_samples=4) for run in runs]
     shaping = ValueShaping(values, gamma=GAMMA, mode="value")
 
     # 2. your own env, with shaping as its last transform (evaluate on an env without it)

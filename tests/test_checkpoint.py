@@ -353,3 +353,29 @@ def test_saving_a_policy_draws_no_random_numbers(tmp_path):
     stacked = state.algo.loss.qvalue_network_params
     assert len(saved["q"]) == stacked.shape[0]
     assert all(torch.equal(a, b) for a, b in zip(saved["q"][0].values(), stacked[0].flatten_keys().values()))
+
+
+def test_a_saved_policy_gives_its_soft_value_and_actor_parts(tmp_path):
+    """policy.pt round trip through blend_rl.neural.saved_policy (re-exported by checkpoint): LoadedPolicy.soft_value
+    is the fixed-noise mean of Q - alpha log pi, actor_parts the modules the actor runs."""
+    from blend_rl.neural import checkpoint, saved_policy
+    from blend_rl.shaping.transform import fixed_noise
+
+    assert checkpoint.load_policy is saved_policy.load_policy and checkpoint.LoadedPolicy is saved_policy.LoadedPolicy
+    cfg, state = small_state()
+    sig = {"observation_key": "observation", "observation_dim": 3, "action_kind": "continuous", "action_dim": 2,
+           "action_low": [-1.0, -1.0], "action_high": [1.0, 1.0]}
+    saved_policy.save_policy(tmp_path, state.algo, cfg, sig, 0)
+    policy = saved_policy.load_policy(tmp_path, signature=sig)
+    obs = torch.randn(5, 3)
+    parts = policy.actor_parts
+    loc, scale = parts.net(obs)
+    assert torch.equal(loc, parts.param_extractor(parts.mlp(obs))[0]) and loc.shape == (5, 2)
+    assert torch.allclose(policy._dist(obs).loc, loc)  # the parts are the modules the actor itself runs
+    assert set(parts.distribution_kwargs) >= {"low", "high"}
+    value = policy.soft_value(8)
+    eps = fixed_noise(8, 2)  # the same base noise: a = tanh(loc + scale * eps) in the box
+    actions = torch.tanh(loc + scale * eps.unsqueeze(1))
+    expected = (policy.q(obs, actions) - policy.alpha * policy.log_prob(obs, actions)).mean(0)
+    assert torch.allclose(value.value(obs), expected, atol=1e-5)
+    assert not torch.allclose(policy.soft_value(1).value(obs), expected, atol=1e-5)  # K matters

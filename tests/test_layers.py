@@ -242,6 +242,21 @@ def test_playing_a_policy_does_not_import_the_optimiser():
     assert found == [], f"importing blend_rl.drum.policy can import the trajectory optimiser: {found}"
 
 
+def test_loading_a_policy_does_not_import_training():
+    """neural/saved_policy.py (policy.pt, load_policy) stands on neural/files.py, not on the training checkpoints or
+    the loop: neural/checkpoint.py re-exports it, so the edge may only go that way."""
+    graph = imports(annotations=False)
+    assert "blend_rl.neural.saved_policy" in graph["blend_rl.neural.checkpoint"]  # the check sees the re-export
+    seen, todo = set(), ["blend_rl.neural.saved_policy"]  # its own imports, transitively (not the lazy package
+    while todo:  # __init__'s, which names every public module)
+        v = todo.pop()
+        if v not in seen:
+            seen.add(v)
+            todo += list(graph.get(v, {}))
+    found = sorted(seen & {"blend_rl.neural.checkpoint", "blend_rl.neural.loop"})
+    assert found == [], f"importing blend_rl.neural.saved_policy imports training modules: {found}"
+
+
 @pytest.mark.parametrize("source, problem", [
     ("from blend_rl.drum.config import drumkit_options\n", "blend_rl.neural.x (layer neural, line 1) imports "
                                                            "blend_rl.drum.config (layer drum)"),

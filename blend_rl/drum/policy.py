@@ -230,7 +230,7 @@ def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: boo
     from blend_rl.drum.metrics import summary_line
     from blend_rl.envs.drumkit.score import load_score
     from blend_rl.errors import BlendError
-    from blend_rl.neural.checkpoint import PolicyError, load_policy
+    from blend_rl.neural.saved_policy import PolicyError, load_policy
 
     t_start = time.perf_counter()
     check_out(cfg, run_dir)
@@ -240,7 +240,7 @@ def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: boo
         raise BlendError(f"cannot build the drum kit of {run_dir}/.hydra/config.yaml: {exc}") from exc
     try:
         try:
-            from blend_rl.neural.checkpoint import BEST_POLICY_FILE, POLICY_FILE
+            from blend_rl.neural.saved_policy import BEST_POLICY_FILE, POLICY_FILE
 
             which = str(cfg.get("policy", "final"))  # checked by check_evaluate_config
             policy_file = BEST_POLICY_FILE if which == "best" else POLICY_FILE

@@ -10,7 +10,10 @@ Modules, in the order a run uses them:
 * :mod:`~blend_rl.neural.losses`      ``SoftQLoss`` (discrete actions), and ``make_algorithm(cfg, env)``, which
   wraps it or TorchRL's ``SACLoss`` with its optimisers and target-network updater;
 * :mod:`~blend_rl.neural.loop`        the one off-policy loop and ``TrainingState``;
-* :mod:`~blend_rl.neural.checkpoint`  atomic checkpoints, resume, ``policy.pt`` and ``load_policy(run_dir)``.
+* :mod:`~blend_rl.neural.checkpoint`  atomic training checkpoints, resume;
+* :mod:`~blend_rl.neural.saved_policy` ``policy.pt``, ``load_policy(run_dir)`` -> ``LoadedPolicy`` (with
+  ``soft_value(n_samples)`` and ``actor_parts``);
+* :mod:`~blend_rl.neural.demo_replay` demonstrations replayed through the training env, behaviour cloning.
 
 * :mod:`~blend_rl.neural.task`        the task interface: how an application (the drum kit) plugs into the loop,
   looked up by ``env.kind``.
@@ -22,7 +25,7 @@ for TorchRL's import time.
 from importlib import import_module
 
 # The public names, imported on first use (so the line above stays true).
-_PUBLIC = {"load_policy": "blend_rl.neural.checkpoint", "LoadedPolicy": "blend_rl.neural.checkpoint",
+_PUBLIC = {"load_policy": "blend_rl.neural.saved_policy", "LoadedPolicy": "blend_rl.neural.saved_policy",
            "make_env": "blend_rl.neural.envs"}
 __all__ = sorted(_PUBLIC)
 

@@ -3,7 +3,7 @@
 The gymnasium branch of ``evaluate.py`` (the drumming runs have their own, :mod:`blend_rl.drum.policy` and
 :func:`blend_rl.experiments.drum_trajopt.evaluate_run`), like rl-zoo3's ``enjoy`` or CleanRL's ``--capture-video``:
 
-* the policy of a finished run folder (``policy.pt``, :func:`blend_rl.neural.checkpoint.load_policy`) plays
+* the policy of a finished run folder (``policy.pt``, :func:`blend_rl.neural.saved_policy.load_policy`) plays
   ``episodes`` deterministic episodes (SAC: the actor's mode; soft-Q: greedy in its Q-values) in the run's own env
   (:func:`blend_rl.neural.envs.make_env` on its ``.hydra/config.yaml``: the same reward, sub-reward and time
   limit as its training-time evaluations), seeded with ``seed`` (episode ``i`` is the ``i``-th reset of that
@@ -40,7 +40,7 @@ VIDEO_KINDS = ("gym",)
 
 
 class GreedyPolicy:
-    """``td -> td`` with ``"action"``: the deterministic action of a :class:`~blend_rl.neural.checkpoint.LoadedPolicy`
+    """``td -> td`` with ``"action"``: the deterministic action of a :class:`~blend_rl.neural.saved_policy.LoadedPolicy`
     (SAC: the TanhNormal actor's mode under ``ExplorationType.DETERMINISTIC``; soft-Q: ``argmax_a Q(s, a)``, the
     warm-start prior included), as the training loop's evaluations act."""
 
@@ -141,8 +141,8 @@ def _env_for_evaluation(env_cfg, render: tuple[int, int] | None):
 def evaluate_gym_run(cfg: Any, run_dir: Path, train_cfg: Any, *, say: Callable[[str], None]) -> dict:
     """``python evaluate.py run=<neural run>`` on a gymnasium env (see the module docstring); returns eval.json."""
     from blend_rl.errors import BlendError
-    from blend_rl.neural.checkpoint import BEST_POLICY_FILE, POLICY_FILE, PolicyError, load_policy
     from blend_rl.neural.envs import env_signature, make_env
+    from blend_rl.neural.saved_policy import BEST_POLICY_FILE, POLICY_FILE, PolicyError, load_policy
 
     t_start = time.perf_counter()
     kind, name = train_cfg.env.get("kind"), train_cfg.env.get("name")

@@ -28,7 +28,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 
 from blend_rl.neural.envs import check_finite_bounds
-from blend_rl.neural.networks import action_box, make_actor, make_discrete_q, make_qvalue
+from blend_rl.neural.networks import action_box, actor_parts, make_actor, make_discrete_q, make_qvalue
 
 LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
 # Adam options of every optimiser. ``fused=True`` (CPU fused Adam, torch >= 2.4) does each parameter's whole Adam
@@ -183,8 +183,9 @@ class LeanSACLoss(SACLoss):
         self._q_prior = (q_prior,) if q_prior is not None else ()  # a tuple: not registered as a submodule
         # The actor's parameters *are* actor_network_params (shared storage), so its own modules run as they are.
         # obs -> (loc, scale); held in a tuple so that it is not registered twice (the state dict stays SACLoss's)
-        self._actor_net = (actor_network.module[0].module,)
-        self._dist_kwargs = dict(actor_network.module[-1].distribution_kwargs)  # the TanhNormal's low / high
+        parts = actor_parts(actor_network)
+        self._actor_net = (parts.net,)
+        self._dist_kwargs = parts.distribution_kwargs  # the TanhNormal's low / high
         # Q-nets: the template's layer sequence, applied with the stacked parameters (one slice per net).
         template = next(m for m in qvalue_network.modules() if isinstance(m, torch.nn.Sequential))
         prefix = next(name for name, m in qvalue_network.named_modules() if m is template)

@@ -7,12 +7,13 @@
 * :func:`make_discrete_q`: ``observation -> action_value`` of shape ``(..., A)`` for soft Q-learning.
 
 The architecture is fully described by ``(hidden, activation)`` and the env signature, which is what
-``policy.pt`` stores so that :func:`blend_rl.neural.checkpoint.load_policy` can rebuild the same modules.
+``policy.pt`` stores so that :func:`blend_rl.neural.saved_policy.load_policy` can rebuild the same modules.
+:func:`actor_parts` is the one place that knows how the actor's modules nest.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import torch
 from tensordict.nn import TensorDictModule
@@ -53,6 +54,23 @@ def make_actor(sig: dict, hidden: Sequence[int], activation: str) -> Probabilist
     return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=box, distribution_class=TanhNormal,
                               distribution_kwargs={"low": box.space.low, "high": box.space.high},
                               return_log_prob=False)
+
+
+class ActorParts(NamedTuple):
+    """The modules of a :func:`make_actor` actor: ``net = Sequential(mlp, param_extractor)`` maps an observation to
+    ``(loc, scale)``; ``distribution_kwargs`` are the ``TanhNormal``'s ``low`` / ``high``."""
+
+    net: nn.Sequential
+    mlp: nn.Module
+    param_extractor: nn.Module
+    distribution_kwargs: dict
+
+
+def actor_parts(actor: ProbabilisticActor) -> ActorParts:
+    """The parts of an actor built by :func:`make_actor` (the losses' and the fused potential's way in, instead of
+    reaching into ``actor.module[0].module``)."""
+    net = actor.module[0].module
+    return ActorParts(net, net[0], net[1], dict(actor.module[-1].distribution_kwargs))
 
 
 class StateActionMLP(nn.Module):

@@ -2,7 +2,8 @@
 
 * :class:`ValueShaping` (TorchRL ``Transform``): ``value``, ``value_corrected``, ``log_policy``, ``advantage``;
 * :class:`DiscreteSoftQValue`, :class:`SACSoftValue`: a sub-policy seen through its soft value and log-policy;
-* :func:`soft_value_of`: the soft value of a policy loaded with :func:`blend_rl.neural.load_policy`;
+* :func:`soft_value_of`: ``policy.soft_value(n_samples)`` of a policy loaded with :func:`blend_rl.neural.load_policy`
+  (kept for older callers; :meth:`LoadedPolicy.soft_value` is the public way);
 * :class:`PotentialShaping`: the same potential as a plain ``gymnasium.Wrapper`` (Stable-Baselines3, CleanRL).
 """
 

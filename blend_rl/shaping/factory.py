@@ -24,9 +24,7 @@ from omegaconf import ListConfig
 from blend_rl.shaping.baselines import SumQPrior, check_fade
 from blend_rl.shaping.transform import (
     SHAPING_MODES,
-    DiscreteSoftQValue,
     FusedSACPotential,
-    SACSoftValue,
     ValueShaping,
     fixed_noise,
 )
@@ -34,22 +32,11 @@ from blend_rl.shaping.transform import (
 WHERE = ("env", "replay")
 
 
-class _LoadedSACValue(SACSoftValue):
-    """A SAC sub-policy's soft value, with the loaded policy's own (clamped, bounded) log-probability."""
-
-    def __init__(self, policy, n_samples: int):
-        super().__init__(policy._dist, policy.q, policy.alpha, n_samples, policy.signature["action_dim"])
-        self._policy = policy
-
-    def log_prob(self, obs, action):
-        return self._policy.log_prob(obs, action)
-
-
 def soft_value_of(policy, n_samples: int):
-    """Wrap a :class:`~blend_rl.neural.checkpoint.LoadedPolicy` as a :class:`~blend_rl.shaping.transform.SoftValue`."""
-    if policy.discrete:
-        return DiscreteSoftQValue(policy.q_all, policy.alpha)
-    return _LoadedSACValue(policy, n_samples)
+    """``policy.soft_value(n_samples)``: the soft value of a :class:`~blend_rl.neural.saved_policy.LoadedPolicy`
+    (kept as a function for older callers; :meth:`~blend_rl.neural.saved_policy.LoadedPolicy.soft_value` is the
+    public way)."""
+    return policy.soft_value(n_samples)
 
 
 def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None:
@@ -68,15 +55,15 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
     def arch(p):
         sig = p.signature
         return (sig["observation_dim"], sig["action_dim"], tuple(sig["action_low"]), tuple(sig["action_high"]),
-                len(p.q_nets), layers(p.actor.module[0].module[0]), layers(m for q in p.q_nets for m in q.mlp))
+                len(p.q_nets), layers(p.actor_parts.mlp), layers(m for q in p.q_nets for m in q.mlp))
 
     if any(arch(p) != arch(first) or p.device != first.device for p in policies):
         return None
-    actor_seq = first.actor.module[0].module  # Sequential(MLP obs -> 2 * action_dim, NormalParamExtractor)
-    dist_kwargs = dict(first.actor.module[-1].distribution_kwargs)
-    return FusedSACPotential([p.actor.module[0].module[0] for p in policies], actor_seq[1],
+    parts = first.actor_parts  # MLP obs -> 2 * action_dim, NormalParamExtractor, the TanhNormal's low / high
+    return FusedSACPotential([p.actor_parts.mlp for p in policies], parts.param_extractor,
                              [[q.mlp for q in p.q_nets] for p in policies], [p.alpha for p in policies], coefs,
-                             dist_kwargs, fixed_noise(n_samples, first.signature["action_dim"]).to(first.device))
+                             parts.distribution_kwargs,
+                             fixed_noise(n_samples, first.signature["action_dim"]).to(first.device))
 
 
 NEURAL_MODES = (*SHAPING_MODES, "q_init")  # the zero-shot q_sum / gpi are run by blend_rl.experiments.neural
@@ -97,7 +84,7 @@ def make_q_prior(cfg, *, env_signature: dict | None, load_policy, device: str = 
     Each sub-policy must fit the env (signature), the learner's algorithm and its discount (``Q_i`` is a sum of
     discounted rewards: at another ``gamma`` it is on another scale). ``shaping.prior_fade`` sets its fade
     (:class:`SumQPrior`); it is refused for every other mode, where it would do nothing. ``load_policy``: what
-    loads a sub-policy's run folder (:func:`blend_rl.neural.checkpoint.load_policy`; shaping sits below neural).
+    loads a sub-policy's run folder (:func:`blend_rl.neural.saved_policy.load_policy`; shaping sits below neural).
     """
     sh = cfg.get("shaping")
     if sh is None:
@@ -123,7 +110,7 @@ def make_q_prior(cfg, *, env_signature: dict | None, load_policy, device: str = 
 def make_value_shaping(cfg, *, env_signature: dict | None, load_policy, device: str = "cpu"):
     """``(train-env transforms, replay-buffer transform)`` for ``cfg.shaping``; ``(None, None)`` for ``none``.
 
-    ``load_policy``: what loads a sub-policy's run folder (:func:`blend_rl.neural.checkpoint.load_policy`)."""
+    ``load_policy``: what loads a sub-policy's run folder (:func:`blend_rl.neural.saved_policy.load_policy`)."""
     sh = cfg.get("shaping")
     modes = list(sh.modes) if sh is not None and sh.get("modes") is not None else ["none"]
     if modes == ["none"]:

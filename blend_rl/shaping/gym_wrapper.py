@@ -10,8 +10,8 @@ For a Stable-Baselines3, CleanRL or any other gymnasium user::
 Each step's reward becomes ``r + gamma (1 - terminated) Phi(s') - Phi(s)`` with ``Phi = sum_i w_i V_i`` (minus
 ``(sum_i w_i - 1) V_0`` when a zero-reward policy is given: the entropy correction of ``shaping=value_corrected``).
 These are the numbers of :class:`~blend_rl.shaping.transform.ValueShaping` in blend_rl's own loop (the same soft
-values, :func:`~blend_rl.shaping.factory.soft_value_of`): ``Phi`` is 0 at terminal states and is kept through a
-time-limit truncation, which the learner bootstraps. Potential-based shaping with a fixed ``Phi`` leaves the
+values, :meth:`~blend_rl.neural.saved_policy.LoadedPolicy.soft_value`): ``Phi`` is 0 at terminal states and is kept
+through a time-limit truncation, which the learner bootstraps. Potential-based shaping with a fixed ``Phi`` leaves the
 optimal policy unchanged (Ng, Harada and Russell 1999; the maximum-entropy case: the thesis *Will it Blend?
 Learning to Coexecute Subskills*, Atashak, TU Darmstadt, 2022), so the learner can use any discount, but the
 shaping terms cancel along a trajectory only at the sub-policies' ``gamma``: pass the learner's.
@@ -72,14 +72,12 @@ class PotentialShaping(gym.Wrapper):
         ``n_samples`` is the number of fixed-noise action samples in a SAC sub-policy's soft value (so that
         ``Phi`` is a deterministic function of the state). A policy of another discount than ``gamma`` is refused.
         """
-        from blend_rl.shaping.factory import soft_value_of
-
         for i, p in enumerate([*policies, *([zero_policy] if zero_policy is not None else [])]):
             if getattr(p, "gamma", None) is not None and abs(float(p.gamma) - float(gamma)) > 1e-12:
                 raise ValueError(f"sub-policy {i} was trained with gamma={float(p.gamma):g}, but the shaping uses "
                                  f"gamma={float(gamma):g}: its soft values are on another scale; pass its gamma")
-        values = [soft_value_of(p, n_samples) for p in policies]
-        zero = None if zero_policy is None else soft_value_of(zero_policy, n_samples)
+        values = [p.soft_value(n_samples) for p in policies]
+        zero = None if zero_policy is None else zero_policy.soft_value(n_samples)
         return cls(env, values, gamma=gamma, weights=weights, zero_value=zero, obs_fn=obs_fn)
 
     @torch.no_grad()
