@@ -44,7 +44,6 @@ class DemoDataError(ValueError):
     """Demonstration data that cannot be used (bad shapes, NaN, too few demos, missing pads/styles)."""
 
 
-
 def _nested(value: Any, name: str) -> dict[str, dict[str, np.ndarray]]:
     out: dict[str, dict[str, np.ndarray]] = {}
     for pad, per in value.items():
