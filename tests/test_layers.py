@@ -28,7 +28,7 @@ LAYER_OF = (
     ("blend_rl.experiments.drum_trajopt", "experiments"),  # the drum application's runner (and evaluate.py's)
     ("blend_rl.experiments", "runners"),  # the generic runners: taxi_blend, neural, neural_blend
     *((f"blend_rl.{m}", "base") for m in ("errors", "paths", "config", "curves", "video", "logging", "run_folder",
-                                          "promp")),
+                                          "promp", "device")),
     *((f"blend_rl.{m}", "entry") for m in ("run", "report", "cli", "validate", "callbacks", "schema")),
     ("blend_rl", "entry"),  # the package root: `import blend_rl` registers the env and the tasks
 )
@@ -240,6 +240,21 @@ def test_playing_a_policy_does_not_import_the_optimiser():
     assert "blend_rl.drum.trajopt.objective" in reachable(graph, "blend_rl.experiments.drum_trajopt")  # the check sees
     found = sorted(m for m in reachable(graph, "blend_rl.drum.policy") if m.startswith("blend_rl.drum.trajopt"))
     assert found == [], f"importing blend_rl.drum.policy can import the trajectory optimiser: {found}"
+
+
+def test_loading_a_policy_does_not_import_training():
+    """neural/saved_policy.py (policy.pt, load_policy) stands on neural/files.py, not on the training checkpoints or
+    the loop: neural/checkpoint.py re-exports it, so the edge may only go that way."""
+    graph = imports(annotations=False)
+    assert "blend_rl.neural.saved_policy" in graph["blend_rl.neural.checkpoint"]  # the check sees the re-export
+    seen, todo = set(), ["blend_rl.neural.saved_policy"]  # its own imports, transitively (not the lazy package
+    while todo:  # __init__'s, which names every public module)
+        v = todo.pop()
+        if v not in seen:
+            seen.add(v)
+            todo += list(graph.get(v, {}))
+    found = sorted(seen & {"blend_rl.neural.checkpoint", "blend_rl.neural.loop"})
+    assert found == [], f"importing blend_rl.neural.saved_policy imports training modules: {found}"
 
 
 @pytest.mark.parametrize("source, problem", [
