@@ -63,15 +63,15 @@ def study_learners(root: str | Path) -> dict[str, dict[int, Path]]:
     root = Path(root)
     out: dict[str, dict[int, Path]] = {}
     for run in collect_runs(root):
-        if run.get("subreward"):
+        if run.subreward:
             continue
-        for mode in run["modes"]:
+        for mode in run.modes:
             if mode in ZERO_SHOT:
                 continue
-            nested = (run["metrics"].get("runs") or {}).get(mode)
-            folder = run["run_dir"] if nested is None else (
-                _resolve_run_folder(nested, run, root) or run["run_dir"] / "modes" / mode)
-            out.setdefault(mode, {}).setdefault(run["seed"], Path(folder))
+            nested = (run.metrics.get("runs") or {}).get(mode)
+            folder = run.run_dir if nested is None else (
+                _resolve_run_folder(nested, run, root) or run.run_dir / "modes" / mode)
+            out.setdefault(mode, {}).setdefault(run.seed, Path(folder))
     return {m: dict(sorted(out[m].items())) for m in _ordered_modes(out)}
 
 

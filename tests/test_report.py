@@ -152,7 +152,7 @@ def test_map_walls_agree_with_the_exact_model():
 @pytest.mark.slow
 def test_collect_and_aggregate_groups(multirun):
     runs = report.collect_runs(multirun)
-    assert [(r["algo"], r["seed"]) for r in runs] == [("soft_vi", 0)] + [("tabular_soft_q", s) for s in range(3)]
+    assert [(r.algo, r.seed) for r in runs] == [("soft_vi", 0)] + [("tabular_soft_q", s) for s in range(3)]
     groups = report.aggregate(runs)
     assert [(g["algo"], g["env"], g["n_seeds"]) for g in groups] == [("soft_vi", "taxi", 1),
                                                                       ("tabular_soft_q", "taxi", 3)]
@@ -161,7 +161,7 @@ def test_collect_and_aggregate_groups(multirun):
     assert set(q["ratios"]["steps_to_99pct"]) == set(ALL_MODES) - {"none"}
     assert q["best_blend"] in ("value", "value_corrected", "log_policy")
     assert q["curves"]["none"]["runs"].shape[0] == 3
-    auc = [r["modes"]["none"]["auc"] for r in runs[1:]]
+    auc = [r.modes["none"]["auc"] for r in runs[1:]]
     assert q["stats"]["none"]["auc"]["mean"] == pytest.approx(np.mean(auc))
 
 
@@ -198,12 +198,12 @@ def test_single_seed_group_has_no_cis(written):
 def test_never_reached_is_reported_as_censored(written, multirun):
     md = written[0].read_text()
     q = _group_section(md, "tabular_soft_q")
-    runs = [r for r in report.collect_runs(multirun) if r["algo"] == "tabular_soft_q"]
+    runs = [r for r in report.collect_runs(multirun) if r.algo == "tabular_soft_q"]
     censored = [(m, k) for m in ALL_MODES for k in ("steps_to_99pct", "steps_to_95pct")
-                if any(r["modes"][m][k] is None for r in runs)]
+                if any(r.modes[m][k] is None for r in runs)]
     assert censored, "5000 steps should leave some threshold unreached"
     for mode, key in censored:
-        n_reached = sum(r["modes"][mode][key] is not None for r in runs)
+        n_reached = sum(r.modes[mode][key] is not None for r in runs)
         row = _row(q, mode, "### Per-mode results")
         reached, mean = (row[1], row[2]) if key == "steps_to_99pct" else (row[4], row[5])
         assert reached == f"{n_reached}/3"
@@ -267,8 +267,8 @@ def test_passenger_equal_to_destination_is_an_input_error(multirun, tmp_path, ca
 def test_metrics_contract_fields_survive(multirun):
     data = json.loads((multirun / "q" / "0" / "metrics.json").read_text())
     run_ = report.collect_runs(multirun / "q" / "0")[0]
-    assert run_["budget"] == data["budget"] == 5000 and run_["x_unit"] == "steps"
-    assert set(run_["curves"]) == set(data["modes"])
+    assert run_.budget == data["budget"] == 5000 and run_.x_unit == "steps"
+    assert set(run_.curves) == set(data["modes"])
 
 
 # ---------------------------------------------------------------------------------------------------- neural runs
@@ -406,10 +406,10 @@ def test_taxi_threshold_free_metric(written, multirun):
     q = _group_section(md, "tabular_soft_q")
     head = "### Steps to reach the unshaped run's final evaluation return (paired per seed)"
     assert q.index("### Ratio of steps-to-threshold") < q.index(head) < q.index("### Figures")
-    runs = [r for r in report.collect_runs(multirun) if r["algo"] == "tabular_soft_q"]
+    runs = [r for r in report.collect_runs(multirun) if r.algo == "tabular_soft_q"]
     g = next(x for x in report.aggregate(runs) if x["algo"] == "tabular_soft_q")
     for mode in ALL_MODES:
-        want = [steps_to(*r["curves"][mode], r["curves"]["none"][1][-1]) for r in runs]
+        want = [steps_to(*r.curves[mode], r.curves["none"][1][-1]) for r in runs]
         assert g["to_none_final"][mode]["summary"]["values"] == want
         assert _row(q, mode, head)[4].endswith("(0, 1, 2)")
     assert _row(q, "none", head)[5] == "1 (reference)"

@@ -60,7 +60,7 @@ def _strip(md: str) -> list[str]:
 def test_single_mode_jobs_pair_by_seed_like_a_multi_mode_job(taxi_rounds, tmp_path):
     sweep, joint = taxi_rounds
     runs = report.collect_runs(sweep)
-    assert sorted((r["seed"], tuple(r["modes"])) for r in runs) == [(0, ("none",)), (0, ("value",)),
+    assert sorted((r.seed, tuple(r.modes)) for r in runs) == [(0, ("none",)), (0, ("value",)),
                                                                     (1, ("none",)), (1, ("value",))]
     (g,), (h,) = report.aggregate(runs, sweep), report.aggregate(report.collect_runs(joint), joint)
     assert (g["n_runs"], g["n_rows"], h["n_runs"], h["n_rows"]) == (4, 2, 2, 2)

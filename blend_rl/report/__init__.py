@@ -51,6 +51,7 @@ from blend_rl.report.aggregate import (
 from blend_rl.report.cli import main
 from blend_rl.report.collect import (
     NoRunsError,
+    Run,
     _collect,
     _read_config,
     _read_curves,
@@ -80,7 +81,7 @@ from blend_rl.report.stats import (
 
 __all__ = [
     "BLEND_MODES", "COMPARE_F1_LEVELS", "F1_LEVELS", "LOCATIONS", "MIN_VERDICT_SEEDS", "MODE_ORDER", "THRESHOLDS",
-    "ZERO_SHOT", "NoRunsError", "aggregate", "bootstrap_ci", "collect_runs", "compare_main", "compare_rounds",
+    "ZERO_SHOT", "NoRunsError", "Run", "aggregate", "bootstrap_ci", "collect_runs", "compare_main", "compare_rounds",
     "iqm", "main", "paired_ratio", "plot_curves", "plot_f1_curves", "plot_policy_map", "summarize_values",
     "write_report",
     # private helpers other modules and tests use

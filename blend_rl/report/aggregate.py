@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from blend_rl.curves import steps_to
-from blend_rl.report.collect import _resolve_run_folder, _shown
+from blend_rl.report.collect import Run, _resolve_run_folder, _shown
 from blend_rl.report.modes import BLEND_MODES, MODE_ORDER, ZERO_SHOT
 from blend_rl.report.stats import _mean_stat, bootstrap_ci, paired_ratio, summarize_values
 
@@ -22,7 +22,7 @@ THRESHOLDS = (("steps_to_99pct", 0.99, "99 %"), ("steps_to_95pct", 0.95, "95 %")
 _IGNORED_CONFIG_KEYS = ("seed", "progress", "threads", "device", "logger.")
 
 
-def _seed_rows(runs: list[dict]) -> list[dict]:
+def _seed_rows(runs: list[Run]) -> list[dict]:
     """Pair runs across folders by seed: ``[{"seed": s, "modes": {mode: run}}]``, sorted by seed.
 
     A mode's value for seed ``s`` comes from whichever folder holds that mode for ``s`` (a Taxi folder holds all
@@ -31,10 +31,10 @@ def _seed_rows(runs: list[dict]) -> list[dict]:
     """
     rows: list[dict] = []
     for r in runs:
-        for mode in r["modes"]:
-            row = next((w for w in rows if w["seed"] == r["seed"] and mode not in w["modes"]), None)
+        for mode in r.modes:
+            row = next((w for w in rows if w["seed"] == r.seed and mode not in w["modes"]), None)
             if row is None:
-                row = {"seed": r["seed"], "modes": {}}
+                row = {"seed": r.seed, "modes": {}}
                 rows.append(row)
             row["modes"][mode] = r
     rows.sort(key=lambda w: w["seed"])  # stable: rows of one seed keep their folder order
@@ -47,16 +47,16 @@ def _to_none_final(row: dict, mode: str):
     ``x`` is None when never reached (censored at ``budget``); returns None when either curve is missing.
     """
     run, base = row["modes"].get(mode), row["modes"].get("none")
-    if run is None or base is None or mode not in run["curves"] or "none" not in base["curves"]:
+    if run is None or base is None or mode not in run.curves or "none" not in base.curves:
         return None
-    x, y = run["curves"][mode]
-    target = float(base["curves"]["none"][1][-1])
-    return steps_to(x, y, target), run["budget"]
+    x, y = run.curves[mode]
+    target = float(base.curves["none"][1][-1])
+    return steps_to(x, y, target), run.budget
 
 
-def _final_f1(run: dict, mode: str, scored: list[tuple[int, float]]) -> float:
+def _final_f1(run: Run, mode: str, scored: list[tuple[int, float]]) -> float:
     """The run's final validation F1: its ``metrics.json`` summary, else its last scored evaluation (nan: none)."""
-    value = run["modes"][mode].get("final_f1")
+    value = run.modes[mode].get("final_f1")
     if value is None:
         value = scored[-1][1] if scored else math.nan
     return float(value)
@@ -83,7 +83,7 @@ def _ordered_modes(modes) -> list[str]:
 
 def _curve_stack(runs, mode):
     """``(x, Y)`` with one row of ``Y`` per run having the mode; interpolated onto a common grid if needed."""
-    pairs = [r["curves"][mode] for r in runs if mode in r["curves"]]
+    pairs = [r.curves[mode] for r in runs if mode in r.curves]
     if not pairs:
         return None, None, False
     x0 = pairs[0][0]
@@ -97,7 +97,7 @@ def _curve_stack(runs, mode):
 _SUBPOLICY_KEYS = ("shaping.modes", "shaping.subpolicies", "shaping.zero_reward")
 
 
-def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
+def _neural_subpolicies(runs: list[Run], root: Path | None = None) -> dict:
     """Sub-policies' own training cost from the runs' ``.hydra/config.yaml`` (``shaping.subpolicies``).
 
     Returns ``{"known": bool, "reason", "folders": [{"path", "name", "budget", "x_unit"}], "total", "x_unit"}``:
@@ -105,21 +105,21 @@ def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
     """
     lists, reasons = [], []
     for r in runs:
-        if set(r["modes"]) <= {"none"}:  # learning from scratch uses no sub-policy
+        if set(r.modes) <= {"none"}:  # learning from scratch uses no sub-policy
             continue
-        nested = (r.get("subpolicies") or {}).get("runs")
+        nested = (r.subpolicies or {}).get("runs")
         if nested:  # a blend experiment's metrics.json names the sub-policy runs of all its modes
             lists.append((r, list(nested.values())))
             continue
-        cfg = r["config"]
+        cfg = r.config
         if cfg is None:
-            reasons.append(f"no readable .hydra/config.yaml in `{r['run_dir']}`")
+            reasons.append(f"no readable .hydra/config.yaml in `{r.run_dir}`")
             continue
         sub = cfg.get("shaping.subpolicies")
         if isinstance(sub, str):
             sub = [sub]
         if not sub:
-            reasons.append(f"`shaping.subpolicies` is empty in `{r['run_dir']}`")
+            reasons.append(f"`shaping.subpolicies` is empty in `{r.run_dir}`")
             continue
         lists.append((r, list(sub)))
     if not lists:
@@ -130,7 +130,7 @@ def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
         for p in sub:
             found = _resolve_run_folder(p, r, root)
             if found is None:
-                reasons.append(f"sub-policy folder `{p}` (from `{r['run_dir']}`) has no reachable metrics.json")
+                reasons.append(f"sub-policy folder `{p}` (from `{r.run_dir}`) has no reachable metrics.json")
                 continue
             key = found.resolve()
             seen[key] = seen.get(key, 0) + 1
@@ -154,14 +154,14 @@ def _neural_subpolicies(runs: list[dict], root: Path | None = None) -> dict:
 _NO_F1 = object()  # a run without validation F1 figures (not a drumming run)
 
 
-def _f1_evals(run: dict, mode: str, root: Path | None = None) -> list[tuple[int, float]]:
+def _f1_evals(run: Run, mode: str, root: Path | None = None) -> list[tuple[int, float]]:
     """``[(frames, validation F1)]`` of ``mode`` in ``run``, from its stored evaluations (empty: none stored).
 
     A one-mode neural run stores its own; a blend experiment's folder names its nested run per mode
     (``metrics.json`` ``runs``), whose evaluations are read.
     """
-    metrics = run["metrics"]
-    evals = metrics.get("evals") if len(run["modes"]) == 1 else None
+    metrics = run.metrics
+    evals = metrics.get("evals") if len(run.modes) == 1 else None
     nested = (metrics.get("runs") or {}).get(mode)
     if evals is None and nested is not None:
         folder = _resolve_run_folder(nested, run, root) or _resolve_run_folder(Path("modes") / mode, run, None)
@@ -173,7 +173,7 @@ def _f1_evals(run: dict, mode: str, root: Path | None = None) -> list[tuple[int,
     return [(int(e["frames"]), float(e["f1"])) for e in evals or [] if e.get("f1") is not None]
 
 
-def _frames_to_f1(run: dict, mode: str, level: float, scored: list[tuple[int, float]]):
+def _frames_to_f1(run: Run, mode: str, level: float, scored: list[tuple[int, float]]):
     """Frames at which ``mode``'s validation F1 in ``run`` first reached ``level`` (None: never).
 
     Read off the stored evaluations ``scored`` (:func:`_f1_evals`); falls back to the ``frames_to_f1_<level>``
@@ -182,7 +182,7 @@ def _frames_to_f1(run: dict, mode: str, level: float, scored: list[tuple[int, fl
     if scored:
         return next((x for x, f1 in scored if f1 >= level), None)
     key = f"frames_to_f1_{level:g}"
-    entry = run["modes"][mode]
+    entry = run.modes[mode]
     return entry[key] if key in entry else _NO_F1
 
 
@@ -212,21 +212,21 @@ def _f1_curves(evals: dict, modes: list[str]) -> dict:
     return out
 
 
-def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> dict:
+def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> dict:
     first = runs[0]
     notes = []
-    seeds = [r["seed"] for r in runs]
+    seeds = [r.seed for r in runs]
     rows = _seed_rows(runs)
     row_seeds = [w["seed"] for w in rows]
     if len(set(row_seeds)) < len(row_seeds):
         dup = sorted({s for s in row_seeds if row_seeds.count(s) > 1})
         notes.append(f"seed(s) {dup} appear in more than one run folder; every folder counts as one sample.")
-    budgets = sorted({r["budget"] for r in runs})
+    budgets = sorted({r.budget for r in runs})
     if len(budgets) > 1:
         notes.append(f"runs have different budgets {budgets}; never-reached values are censored at each run's own "
                      f"budget.")
-    known = [r["optimal_return"] for r in runs if r["optimal_return"] is not None]
-    optimum = first["optimal_return"]
+    known = [r.optimal_return for r in runs if r.optimal_return is not None]
+    optimum = first.optimal_return
     if known and len(known) < len(runs):
         notes.append("some runs of this group give an optimal return and some do not: it is treated as unknown.")
         optimum = None
@@ -234,12 +234,12 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
         optima = sorted({round(v, 9) for v in known})
         if len(optima) > 1:
             notes.append(f"runs disagree on the optimal return {optima}; the first run's is used.")
-    configs = [r for r in runs if r["config"] is not None]
+    configs = [r for r in runs if r.config is not None]
     if len(configs) > 1:
-        keys = sorted(set().union(*(r["config"] for r in configs)))
+        keys = sorted(set().union(*(r.config for r in configs)))
 
         def _differs(k, rs):
-            return len({json.dumps(r["config"].get(k), sort_keys=True, default=str) for r in rs}) > 1
+            return len({json.dumps(r.config.get(k), sort_keys=True, default=str) for r in rs}) > 1
 
         differ = [k for k in keys if not k.startswith((*_IGNORED_CONFIG_KEYS, "hydra", "shaping."))
                   and _differs(k, configs)]
@@ -247,7 +247,7 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
         # only between folders holding the same modes.
         by_modes: dict[tuple, list] = {}
         for r in configs:
-            by_modes.setdefault(tuple(sorted(r["modes"])), []).append(r)
+            by_modes.setdefault(tuple(sorted(r.modes)), []).append(r)
         # The sub-policy folders differ by nature (one set per seed, or one shared set): the sub-policy line says
         # which, so they are no config difference.
         differ += sorted({k for rs in by_modes.values() if len(rs) > 1 for k in keys
@@ -255,7 +255,7 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
         if differ:
             notes.append("runs of this group differ in config key(s) " + ", ".join(f"`{k}`" for k in differ)
                          + " besides the seed: they are pooled as if they were seeds of one experiment.")
-    modes = _ordered_modes(m for r in runs for m in r["modes"])
+    modes = _ordered_modes(m for r in runs for m in r.modes)
     thresholds = THRESHOLDS if optimum is not None else ()
 
     per_mode = {}
@@ -263,10 +263,10 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
         rs = [w["modes"][mode] for w in rows if mode in w["modes"]]
         entry = {"n": len(rs)}
         for key, _, _ in thresholds:
-            entry[key] = summarize_values([r["modes"][mode].get(key) for r in rs], [r["budget"] for r in rs])
-        entry["auc"] = summarize_values([r["modes"][mode]["auc"] for r in rs])
-        entry["final_return"] = summarize_values([r["modes"][mode]["final_return"] for r in rs])
-        gaps = [r["modes"][mode]["potential_gap"] for r in rs if "potential_gap" in r["modes"][mode]]
+            entry[key] = summarize_values([r.modes[mode].get(key) for r in rs], [r.budget for r in rs])
+        entry["auc"] = summarize_values([r.modes[mode]["auc"] for r in rs])
+        entry["final_return"] = summarize_values([r.modes[mode]["final_return"] for r in rs])
+        gaps = [r.modes[mode]["potential_gap"] for r in rs if "potential_gap" in r.modes[mode]]
         if gaps:
             entry["potential_gap"] = float(np.mean(gaps))
         per_mode[mode] = entry
@@ -281,10 +281,10 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
                 ws = [w for w in rows if mode in w["modes"] and "none" in w["modes"]]
                 if not ws:
                     continue
-                ratios[key][mode] = paired_ratio([w["modes"][mode]["modes"][mode].get(key) for w in ws],
-                                                 [w["modes"]["none"]["modes"]["none"].get(key) for w in ws],
-                                                 [w["modes"][mode]["budget"] for w in ws],
-                                                 [w["modes"]["none"]["budget"] for w in ws])
+                ratios[key][mode] = paired_ratio([w["modes"][mode].modes[mode].get(key) for w in ws],
+                                                 [w["modes"]["none"].modes["none"].get(key) for w in ws],
+                                                 [w["modes"][mode].budget for w in ws],
+                                                 [w["modes"]["none"].budget for w in ws])
 
     # Threshold-free: x to reach the final return of the same seed's `none` run.
     to_none = {}
@@ -301,7 +301,7 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
                 base = [_to_none_final(w, "none") for w, _ in pairs]
                 entry["ratio"] = paired_ratio(vals, [v for v, _ in base], budg, [b for _, b in base])
             else:  # seeds whose return is already at its final value at the first evaluation (e.g. an idle arm)
-                entry["at_first_eval"] = sum(v is not None and v <= w["modes"]["none"]["curves"]["none"][0][0]
+                entry["at_first_eval"] = sum(v is not None and v <= w["modes"]["none"].curves["none"][0][0]
                                              for w, (v, _) in pairs)
             to_none[mode] = entry
 
@@ -322,14 +322,14 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
             if not ws:
                 continue
             vals = [reach[i, mode] for i, _ in ws]
-            budg = [w["modes"][mode]["budget"] for _, w in ws]
+            budg = [w["modes"][mode].budget for _, w in ws]
             entry = {"summary": summarize_values(vals, budg),
                      "final_f1": float(np.mean([_final_f1(w["modes"][mode], mode, evals[i, mode]) for i, w in ws]))}
             base = [(i, w) for i, w in ws if (i, "none") in reach]
             if mode != "none" and base:
                 entry["ratio"] = paired_ratio([reach[i, mode] for i, _ in base], [reach[i, "none"] for i, _ in base],
-                                              [w["modes"][mode]["budget"] for _, w in base],
-                                              [w["modes"]["none"]["budget"] for _, w in base])
+                                              [w["modes"][mode].budget for _, w in base],
+                                              [w["modes"]["none"].budget for _, w in base])
             drum[key][mode] = entry
 
     curves, regridded = {}, False
@@ -346,7 +346,7 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
     identical = bool(curves) and all(len(c["runs"]) > 1 and np.all(np.ptp(c["runs"], axis=0) == 0)
                                      for c in curves.values())
     if identical:
-        notes.append(f"all {len(runs)} runs give identical curves: the seed changes nothing for `{first['algo']}` "
+        notes.append(f"all {len(runs)} runs give identical curves: the seed changes nothing for `{first.algo}` "
                      f"here (deterministic), so the CIs collapse to a point and the seeds are not independent "
                      f"samples.")
 
@@ -372,22 +372,22 @@ def _group(runs: list[dict], root: Path | None = None, f1_levels=F1_LEVELS) -> d
             best_by = "auc"
     neural = optimum is None
     return {
-        "algo": first["algo"], "env": first["env"], "subreward": first.get("subreward"),
-        "x_unit": first["x_unit"], "n_runs": len(runs), "n_rows": len(rows),
+        "algo": first.algo, "env": first.env, "subreward": first.subreward,
+        "x_unit": first.x_unit, "n_runs": len(runs), "n_rows": len(rows),
         "seeds": seeds, "n_seeds": len(set(seeds)), "optimal_return": optimum,
         "budgets": budgets, "modes": modes, "stats": per_mode, "ratios": ratios, "to_none_final": to_none,
         "drum": drum, "f1_levels": tuple(f1_levels) if drum else (),
         "f1_curves": _f1_curves(evals, modes) if drum else {},
         "curves": curves, "best_blend": best, "best_by": best_by, "notes": notes, "runs": runs, "rows": rows,
-        "first_run": min(runs, key=lambda r: (not (r["run_dir"] / "subpolicies.pt").is_file(), r["seed"],
-                                              str(r["run_dir"]))),
+        "first_run": min(runs, key=lambda r: (not (r.run_dir / "subpolicies.pt").is_file(), r.seed,
+                                              str(r.run_dir))),
         # single-mode folders: the `none` ones name no sub-policies, the shaped ones of the same sweep do
-        "subpolicies": next((r["subpolicies"] for r in runs if r["subpolicies"]), None), "taxi": not neural,
+        "subpolicies": next((r.subpolicies for r in runs if r.subpolicies), None), "taxi": not neural,
         "subpolicy_cost": _neural_subpolicies(runs, root) if neural else None,
     }
 
 
-def aggregate(runs: list[dict], root=None, f1_levels=F1_LEVELS) -> list[dict]:
+def aggregate(runs: list[Run], root=None, f1_levels=F1_LEVELS) -> list[dict]:
     """Group ``runs`` (from :func:`collect_runs`) by ``(algo, env)`` and compute every statistic of the report.
 
     Runs trained on a sub-reward (``metrics.json`` ``subreward``, neural sub-policies) form groups of their own.
@@ -408,7 +408,7 @@ def aggregate(runs: list[dict], root=None, f1_levels=F1_LEVELS) -> list[dict]:
     used for the policy map), ``taxi`` (optimum known: tabular Taxi) and ``subpolicy_cost`` (neural groups: see
     :func:`_neural_subpolicies`).
     """
-    groups: dict[tuple[str, str, str], list[dict]] = {}
+    groups: dict[tuple[str, str, str], list[Run]] = {}
     for r in runs:  # a run trained on a sub-reward (a neural sub-policy) is not a seed of the full-reward group
-        groups.setdefault((r["algo"], r["env"], r.get("subreward") or ""), []).append(r)
+        groups.setdefault((r.algo, r.env, r.subreward or ""), []).append(r)
     return [_group(groups[k], None if root is None else Path(root), f1_levels) for k in sorted(groups)]

@@ -8,11 +8,31 @@ from __future__ import annotations
 import csv
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from blend_rl.errors import BlendError
+
+
+@dataclass(eq=False)
+class Run:
+    """One run folder as the report reads it (:func:`collect_runs`); compared by identity."""
+
+    run_dir: Path
+    algo: str
+    env: str
+    seed: int
+    x_unit: str  # "steps" (Taxi) or "frames" (neural runs)
+    optimal_return: float | None  # None: unknown (neural runs)
+    subreward: str | None  # a sub-policy trained on one sub-reward: a group of its own
+    budget: int
+    modes: dict  # metrics.json's per-mode entries
+    subpolicies: dict | None  # metrics.json's "subpolicies"
+    metrics: dict  # the whole metrics.json
+    curves: dict  # {mode: (x, returns)} from curves.csv, empty if absent
+    config: dict | None  # the flattened .hydra/config.yaml, None if absent or unreadable
 
 
 class NoRunsError(BlendError):
@@ -62,7 +82,7 @@ def _read_config(run_dir: Path):
 _REQUIRED = ("algo", "env", "seed", "optimal_return", "budget", "modes")
 
 
-def _collect(root) -> tuple[list[dict], list[str]]:
+def _collect(root) -> tuple[list[Run], list[str]]:
     root = Path(root)
     runs, skipped = [], []
     found = sorted(root.rglob("metrics.json"))
@@ -99,36 +119,33 @@ def _collect(root) -> tuple[list[dict], list[str]]:
             curve_problem = "no curves.csv"
         if curve_problem:
             skipped.append(f"{run_dir}: {curve_problem}; its curves are left out of the plot")
-        runs.append({
-            "run_dir": run_dir,
-            "algo": str(metrics["algo"]),
-            "env": str(metrics["env"]),
-            "seed": int(metrics["seed"]),
-            "x_unit": metrics.get("x_unit", "steps"),
-            "optimal_return": None if metrics["optimal_return"] is None else float(metrics["optimal_return"]),
-            "subreward": metrics.get("subreward"),
-            "budget": int(metrics["budget"]),
-            "modes": metrics["modes"],
-            "subpolicies": metrics.get("subpolicies"),
-            "metrics": metrics,
-            "curves": curves,
-            "config": _read_config(run_dir),
-        })
+        runs.append(Run(
+            run_dir=run_dir,
+            algo=str(metrics["algo"]),
+            env=str(metrics["env"]),
+            seed=int(metrics["seed"]),
+            x_unit=metrics.get("x_unit", "steps"),
+            optimal_return=None if metrics["optimal_return"] is None else float(metrics["optimal_return"]),
+            subreward=metrics.get("subreward"),
+            budget=int(metrics["budget"]),
+            modes=metrics["modes"],
+            subpolicies=metrics.get("subpolicies"),
+            metrics=metrics,
+            curves=curves,
+            config=_read_config(run_dir),
+        ))
     for marker in sorted(root.rglob("FAILED")):  # failed before writing any metrics.json
         if marker.parent not in run_dirs and not any(p in run_dirs for p in marker.parent.parents):
             first = next(iter(marker.read_text().splitlines()), "")
             skipped.append(f"{marker.parent}: failed run ({first[:200]}); remove it with `rm -r {marker.parent}`")
-    runs.sort(key=lambda r: (r["algo"], r["env"], r["seed"], str(r["run_dir"])))
+    runs.sort(key=lambda r: (r.algo, r.env, r.seed, str(r.run_dir)))
     return runs, skipped
 
 
-def collect_runs(root) -> list[dict]:
-    """Every run below ``root``: one dict per folder holding a ``metrics.json``, sorted by (algo, env, seed).
+def collect_runs(root) -> list[Run]:
+    """Every run below ``root``: one :class:`Run` per folder holding a ``metrics.json``, sorted by (algo, env, seed).
 
-    Keys: ``run_dir`` (Path), ``algo``, ``env``, ``seed``, ``x_unit``, ``optimal_return``, ``budget``, ``modes``
-    (``metrics.json``'s per-mode entries), ``subpolicies``, ``metrics`` (the whole file), ``curves``
-    (``{mode: (x, returns)}`` from ``curves.csv``, empty if absent) and ``config`` (the flattened
-    ``.hydra/config.yaml`` or None). Unreadable ``metrics.json`` files are skipped with a warning on stderr.
+    Unreadable ``metrics.json`` files are skipped with a warning on stderr.
     """
     runs, skipped = _collect(root)
     for line in skipped:
@@ -136,17 +153,17 @@ def collect_runs(root) -> list[dict]:
     return runs
 
 
-def _resolve_run_folder(p, run: dict, root: Path | None):
+def _resolve_run_folder(p, run: Run, root: Path | None):
     """The folder ``p`` (as written in a run's config) that holds a ``metrics.json``, or None."""
     p = Path(str(p)).expanduser()
     if p.is_absolute():
         cands = [p]
     else:
         cands = [Path.cwd() / p]
-        hydra_cwd = _hydra_cwd(run["run_dir"])
+        hydra_cwd = _hydra_cwd(run.run_dir)
         if hydra_cwd:
             cands.insert(0, Path(hydra_cwd) / p)
-        cands += [a / p for a in [run["run_dir"], *run["run_dir"].parents]]
+        cands += [a / p for a in [run.run_dir, *run.run_dir.parents]]
         if root is not None:
             cands.append(root / p)
     return next((c for c in cands if (c / "metrics.json").is_file()), None)

@@ -43,9 +43,9 @@ def _round_learners(root, mode: str, f1_levels) -> dict:
             values = [f for _, f in scored]
             reach = {label: _frames_to_f1(run, mode, lv, scored) for label, lv in levels}
         else:
-            values = list(run["curves"][mode][1]) if mode in run["curves"] else []
-            reach = {label: run["modes"][mode].get(key) for label, key in levels}
-        seeds[w["seed"]] = (run["budget"], reach, values)
+            values = list(run.curves[mode][1]) if mode in run.curves else []
+            reach = {label: run.modes[mode].get(key) for label, key in levels}
+        seeds[w["seed"]] = (run.budget, reach, values)
     return {"seeds": seeds, "metric": "F1" if drum else "return", "levels": [label for label, _ in levels],
             "unit": g["x_unit"], "key": (g["algo"], g["env"])}
 

@@ -368,7 +368,7 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
         got, problems = _collect(r)
         runs += got
         skipped += problems
-    runs.sort(key=lambda r: (r["algo"], r["env"], r["seed"], str(r["run_dir"])))
+    runs.sort(key=lambda r: (r.algo, r.env, r.seed, str(r.run_dir)))
     root = roots[0]
     if not runs:
         extra = f" ({len(skipped)} unreadable: {'; '.join(skipped)})" if skipped else ""
@@ -395,7 +395,7 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
         except (OSError, RuntimeError, ValueError, KeyError, pickle.UnpicklingError) as exc:  # unreadable tables
             map_path, missing = None, [f"could not read the Q-tables ({type(exc).__name__}: {exc})"]
         if map_path is not None:
-            map_note = (f"greedy action in each taxi cell of seed {first['seed']} (`{first['run_dir']}`), passenger "
+            map_note = (f"greedy action in each taxi cell of seed {first.seed} (`{first.run_dir}`), passenger "
                         f"{where}, destination {destination}; arrows are moves, P/D pick-up/drop-off; red arrows "
                         f"drive into a wall (no move, wall penalty), orange letters are illegal pick-ups/drop-offs. "
                         f"Panels: each sub-policy, the naive Q-sum (argmax of Σ Q_i, i.e. the average's argmax), "
@@ -404,7 +404,7 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
                 map_note += " Missing: " + "; ".join(missing) + "."
             map_png = map_path.name
         else:
-            map_note, map_png = "; ".join(missing) + f" in `{first['run_dir']}`.", None
+            map_note, map_png = "; ".join(missing) + f" in `{first.run_dir}`.", None
         lines += _group_markdown(g, curve_png, map_png, map_note)
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines).rstrip() + "\n")

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from blend_rl.curves import threshold
+from blend_rl.report.collect import Run
 from blend_rl.report.modes import ZERO_SHOT
 from blend_rl.run_folder import atomic_write
 
@@ -148,16 +149,16 @@ def _illegal_table():
     return (model.terms["illegal"][:, :, 0] != 0).numpy()
 
 
-def _policy_tables(run: dict):
+def _policy_tables(run: Run):
     """``[(label, (S, A) Q-table, return or None)]``: sub-policies, their Q-sum and the blended composite."""
     import torch
 
     from blend_rl.tabular.store import COMPOSITE_FILE, SUBPOLICY_FILE, load_composite
 
-    run_dir = run["run_dir"]
+    run_dir = run.run_dir
     tables, missing = [], []
-    sub_ret = (run.get("subpolicies") or {}).get("returns", {})
-    modes = run["modes"]
+    sub_ret = (run.subpolicies or {}).get("returns", {})
+    modes = run.modes
     if (run_dir / SUBPOLICY_FILE).is_file():
         data = torch.load(run_dir / SUBPOLICY_FILE, map_location="cpu", weights_only=True)
         q = data["q"].double()
@@ -180,7 +181,7 @@ def _policy_tables(run: dict):
     return tables, missing
 
 
-def plot_policy_map(run: dict, path, passenger: str = "R", destination: str = "B") -> tuple[Path | None, list]:
+def plot_policy_map(run: Run, path, passenger: str = "R", destination: str = "B") -> tuple[Path | None, list]:
     """Greedy action per taxi cell for one passenger location (``R``/``G``/``Y``/``B``/``taxi``) and destination.
 
     One panel per sub-policy, the Q-sum and the blended policy; red arrows drive into a wall, orange letters are
@@ -249,7 +250,7 @@ def plot_policy_map(run: dict, path, passenger: str = "R", destination: str = "B
         title = label if ret is None else f"{label}\nreturn {ret:.1f}"
         ax.set_title(f"{title}\n{n_wall} into a wall, {n_illegal} illegal P/D", fontsize=9)
     where = "in the taxi" if pas == IN_TAXI else f"at {passenger}"
-    fig.suptitle(f"{run['algo']} on {run['env']}, seed {run['seed']}: greedy action per taxi cell", fontsize=11)
+    fig.suptitle(f"{run.algo} on {run.env}, seed {run.seed}: greedy action per taxi cell", fontsize=11)
     fig.supxlabel(f"passenger {where} (dashed magenta), destination {destination} (green); P/D = pick-up/drop-off; "
                   f"red = drives into a wall, orange = illegal pick-up/drop-off", fontsize=9)
     path = Path(path)
