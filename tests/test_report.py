@@ -465,3 +465,27 @@ def test_drum_best_mode_by_final_f1_and_the_idle_return_note(tmp_path):
     md = report.write_report(tmp_path, tmp_path / "out", f1_levels=(0.5,)).read_text()
     assert "best blending mode: `value_corrected`** by mean final validation F1 (0.150; `none`: 0.200)" in md
     assert "Note: in 2 of 2 seeds `none`'s first evaluation already has a return at least its final one" in md
+
+
+def test_report_package_modules_have_one_job_and_plots_alone_import_matplotlib():
+    import ast
+
+    package = REPO / "blend_rl" / "report"
+    modules = sorted(package.glob("*.py"))
+    assert {p.stem for p in modules} >= {"stats", "collect", "aggregate", "plots", "markdown", "compare", "__main__"}
+    for path in modules:
+        tree = ast.parse(path.read_text())
+        assert ast.get_docstring(tree), f"{path.name}: no docstring saying its job"
+        assert len(path.read_text().splitlines()) <= 600, f"{path.name}: over 600 lines"
+        mpl = [n.lineno for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
+               and any((a.name if isinstance(n, ast.Import) else n.module or "").startswith("matplotlib")
+                       for a in n.names)]
+        assert not mpl or path.name == "plots.py", f"{path.name} imports matplotlib (lines {mpl}): only plots.py may"
+
+
+def test_run_record_is_typed():
+    import dataclasses
+
+    assert dataclasses.is_dataclass(report.Run)
+    assert {f.name for f in dataclasses.fields(report.Run)} >= {"run_dir", "algo", "env", "seed", "budget", "modes",
+                                                                 "curves", "config"}
