@@ -1,6 +1,7 @@
 """The mode names the report knows: their order in tables and plots, the zero-shot ones, the blending ones.
 
-Every other module of :mod:`blend_rl.report` takes mode names from here (one place to add a mode).
+Every other module of :mod:`blend_rl.report` takes the mode lists from here; a new mode also gets a colour in
+:data:`blend_rl.report.plots._COLORS`.
 """
 
 from __future__ import annotations
