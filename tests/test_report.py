@@ -152,7 +152,7 @@ def test_map_walls_agree_with_the_exact_model():
 @pytest.mark.slow
 def test_collect_and_aggregate_groups(multirun):
     runs = report.collect_runs(multirun)
-    assert [(r["algo"], r["seed"]) for r in runs] == [("soft_vi", 0)] + [("tabular_soft_q", s) for s in range(3)]
+    assert [(r.algo, r.seed) for r in runs] == [("soft_vi", 0)] + [("tabular_soft_q", s) for s in range(3)]
     groups = report.aggregate(runs)
     assert [(g["algo"], g["env"], g["n_seeds"]) for g in groups] == [("soft_vi", "taxi", 1),
                                                                       ("tabular_soft_q", "taxi", 3)]
@@ -161,7 +161,7 @@ def test_collect_and_aggregate_groups(multirun):
     assert set(q["ratios"]["steps_to_99pct"]) == set(ALL_MODES) - {"none"}
     assert q["best_blend"] in ("value", "value_corrected", "log_policy")
     assert q["curves"]["none"]["runs"].shape[0] == 3
-    auc = [r["modes"]["none"]["auc"] for r in runs[1:]]
+    auc = [r.modes["none"]["auc"] for r in runs[1:]]
     assert q["stats"]["none"]["auc"]["mean"] == pytest.approx(np.mean(auc))
 
 
@@ -198,12 +198,12 @@ def test_single_seed_group_has_no_cis(written):
 def test_never_reached_is_reported_as_censored(written, multirun):
     md = written[0].read_text()
     q = _group_section(md, "tabular_soft_q")
-    runs = [r for r in report.collect_runs(multirun) if r["algo"] == "tabular_soft_q"]
+    runs = [r for r in report.collect_runs(multirun) if r.algo == "tabular_soft_q"]
     censored = [(m, k) for m in ALL_MODES for k in ("steps_to_99pct", "steps_to_95pct")
-                if any(r["modes"][m][k] is None for r in runs)]
+                if any(r.modes[m][k] is None for r in runs)]
     assert censored, "5000 steps should leave some threshold unreached"
     for mode, key in censored:
-        n_reached = sum(r["modes"][mode][key] is not None for r in runs)
+        n_reached = sum(r.modes[mode][key] is not None for r in runs)
         row = _row(q, mode, "### Per-mode results")
         reached, mean = (row[1], row[2]) if key == "steps_to_99pct" else (row[4], row[5])
         assert reached == f"{n_reached}/3"
@@ -267,8 +267,8 @@ def test_passenger_equal_to_destination_is_an_input_error(multirun, tmp_path, ca
 def test_metrics_contract_fields_survive(multirun):
     data = json.loads((multirun / "q" / "0" / "metrics.json").read_text())
     run_ = report.collect_runs(multirun / "q" / "0")[0]
-    assert run_["budget"] == data["budget"] == 5000 and run_["x_unit"] == "steps"
-    assert set(run_["curves"]) == set(data["modes"])
+    assert run_.budget == data["budget"] == 5000 and run_.x_unit == "steps"
+    assert set(run_.curves) == set(data["modes"])
 
 
 # ---------------------------------------------------------------------------------------------------- neural runs
@@ -406,10 +406,10 @@ def test_taxi_threshold_free_metric(written, multirun):
     q = _group_section(md, "tabular_soft_q")
     head = "### Steps to reach the unshaped run's final evaluation return (paired per seed)"
     assert q.index("### Ratio of steps-to-threshold") < q.index(head) < q.index("### Figures")
-    runs = [r for r in report.collect_runs(multirun) if r["algo"] == "tabular_soft_q"]
+    runs = [r for r in report.collect_runs(multirun) if r.algo == "tabular_soft_q"]
     g = next(x for x in report.aggregate(runs) if x["algo"] == "tabular_soft_q")
     for mode in ALL_MODES:
-        want = [steps_to(*r["curves"][mode], r["curves"]["none"][1][-1]) for r in runs]
+        want = [steps_to(*r.curves[mode], r.curves["none"][1][-1]) for r in runs]
         assert g["to_none_final"][mode]["summary"]["values"] == want
         assert _row(q, mode, head)[4].endswith("(0, 1, 2)")
     assert _row(q, "none", head)[5] == "1 (reference)"
@@ -465,3 +465,27 @@ def test_drum_best_mode_by_final_f1_and_the_idle_return_note(tmp_path):
     md = report.write_report(tmp_path, tmp_path / "out", f1_levels=(0.5,)).read_text()
     assert "best blending mode: `value_corrected`** by mean final validation F1 (0.150; `none`: 0.200)" in md
     assert "Note: in 2 of 2 seeds `none`'s first evaluation already has a return at least its final one" in md
+
+
+def test_report_package_modules_have_one_job_and_plots_alone_import_matplotlib():
+    import ast
+
+    package = REPO / "blend_rl" / "report"
+    modules = sorted(package.glob("*.py"))
+    assert {p.stem for p in modules} >= {"stats", "collect", "aggregate", "plots", "markdown", "compare", "__main__"}
+    for path in modules:
+        tree = ast.parse(path.read_text())
+        assert ast.get_docstring(tree), f"{path.name}: no docstring saying its job"
+        assert len(path.read_text().splitlines()) <= 600, f"{path.name}: over 600 lines"
+        mpl = [n.lineno for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
+               and any((a.name if isinstance(n, ast.Import) else n.module or "").startswith("matplotlib")
+                       for a in n.names)]
+        assert not mpl or path.name == "plots.py", f"{path.name} imports matplotlib (lines {mpl}): only plots.py may"
+
+
+def test_run_record_is_typed():
+    import dataclasses
+
+    assert dataclasses.is_dataclass(report.Run)
+    assert {f.name for f in dataclasses.fields(report.Run)} >= {"run_dir", "algo", "env", "seed", "budget", "modes",
+                                                                 "curves", "config"}
