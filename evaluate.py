@@ -41,5 +41,9 @@ def main(cfg: DictConfig) -> None:
 
 if __name__ == "__main__":
     # every file is written whole or not at all (blend_rl.run_folder.atomic_write)
-    entry_point(main, config_name="evaluate", prog="evaluate.py",
-                ctrl_c_message="the files written so far are whole, the one under way was not written")
+    entry_point(
+        main,
+        config_name="evaluate",
+        prog="evaluate.py",
+        ctrl_c_message="the files written so far are whole, the one under way was not written",
+    )

@@ -31,5 +31,9 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
-    entry_point(main, config_name="config", prog="train.py",
-                ctrl_c_message="outside the training itself: nothing was being trained")
+    entry_point(
+        main,
+        config_name="config",
+        prog="train.py",
+        ctrl_c_message="outside the training itself: nothing was being trained",
+    )

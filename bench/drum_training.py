@@ -51,8 +51,9 @@ logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storag
 
 def make_cfg(overrides: list[str]):
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return compose(config_name="config", overrides=["experiment=drum_sac", "progress=false", f"device={DEVICE}",
-                                                         *overrides])
+        return compose(
+            config_name="config", overrides=["experiment=drum_sac", "progress=false", f"device={DEVICE}", *overrides]
+        )
 
 
 class Phases:
@@ -77,8 +78,11 @@ class Phases:
         self.demo_rb = demo_buffer(self.cfg)
         n = min(n_demos, self.n_file)
         self.startup_s = (time.perf_counter() - t0) * self.n_file / n
-        print(f"start-up: {n} of {self.n_file} demonstrations replayed in {time.perf_counter() - t0:.1f} s "
-              f"(~{self.startup_s:.0f} s for all)", flush=True)
+        print(
+            f"start-up: {n} of {self.n_file} demonstrations replayed in {time.perf_counter() - t0:.1f} s "
+            f"(~{self.startup_s:.0f} s for all)",
+            flush=True,
+        )
 
     def state(self, frames: int = 0):
         from blend_rl.neural.loop import TrainingState, make_replay_buffer
@@ -93,11 +97,16 @@ class Phases:
 
         a = self.cfg.algo
         state = self.state()
-        pretrain(state, self.demo_rb, 20, batch_size=int(a.batch_size), device=self.cfg.device,
-                 grad_clip=a.grad_clip)
+        pretrain(state, self.demo_rb, 20, batch_size=int(a.batch_size), device=self.cfg.device, grad_clip=a.grad_clip)
         t0 = time.perf_counter()
-        pretrain(state, self.demo_rb, 20 + updates, batch_size=int(a.batch_size), device=self.cfg.device,
-                 grad_clip=a.grad_clip)
+        pretrain(
+            state,
+            self.demo_rb,
+            20 + updates,
+            batch_size=int(a.batch_size),
+            device=self.cfg.device,
+            grad_clip=a.grad_clip,
+        )
         return updates / (time.perf_counter() - t0)
 
     def online(self, frames: int) -> float:
@@ -139,24 +148,33 @@ def main() -> None:
     p.add_argument("--updates", type=int, default=300, help="timed pre-training updates per measurement")
     p.add_argument("--frames", type=int, default=1000, help="timed online frames per measurement")
     p.add_argument("--demos", type=int, default=16, help="demonstrations replayed for the start-up estimate")
-    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
-                   help="where networks, losses and replay live (envs step on the CPU)")
+    p.add_argument(
+        "--device",
+        default="cpu",
+        choices=["cpu", "cuda"],
+        help="where networks, losses and replay live (envs step on the CPU)",
+    )
     p.add_argument("--no-eval", action="store_true", help="skip timing the evaluation (the projection then omits it)")
     args = p.parse_args()
     if any(t < 1 for t in args.threads):
         p.error("--threads must be >= 1")
     global DEVICE
     if args.device == "cuda" and not torch.cuda.is_available():
-        sys.exit(f"--device cuda: not measured: torch {torch.__version__} sees no CUDA GPU on this machine; run it "
-                 f"on a machine with one (or use --device cpu)")
+        sys.exit(
+            f"--device cuda: not measured: torch {torch.__version__} sees no CUDA GPU on this machine; run it "
+            f"on a machine with one (or use --device cpu)"
+        )
     DEVICE = args.device
     print(f"device: {args.device} ({torch.cuda.get_device_name(0) if args.device == 'cuda' else 'CPU'})", flush=True)
     torch.set_num_threads(args.threads[0])
     ph = Phases(args.demos)
     a = ph.full.algo
     n_evals = int(a.frames) // int(a.eval_every) + 1
-    print(f"experiment=drum_sac: {int(a.pretrain_updates)} pre-training updates, {int(a.frames)} frames, {n_evals} "
-          f"evaluations; {args.updates} updates and {args.frames} frames per measurement", flush=True)
+    print(
+        f"experiment=drum_sac: {int(a.pretrain_updates)} pre-training updates, {int(a.frames)} frames, {n_evals} "
+        f"evaluations; {args.updates} updates and {args.frames} frames per measurement",
+        flush=True,
+    )
     rates: dict[int, dict[str, list[float]]] = {t: {"pretrain": [], "online": [], "eval": []} for t in args.threads}
     for r in range(args.repeats):
         for t in args.threads:
@@ -167,18 +185,27 @@ def main() -> None:
             rates[t]["online"].append(fps)
             if ev is not None:
                 rates[t]["eval"].append(ev)
-            print(f"  run {r + 1}/{args.repeats}, {t} thread(s): pre-training {ups:.1f} updates/s, online {fps:.1f} "
-                  f"frames/s" + (f", one evaluation {ev:.1f} s" if ev is not None else ""), flush=True)
+            print(
+                f"  run {r + 1}/{args.repeats}, {t} thread(s): pre-training {ups:.1f} updates/s, online {fps:.1f} "
+                f"frames/s" + (f", one evaluation {ev:.1f} s" if ev is not None else ""),
+                flush=True,
+            )
     projected = {}
     for t in args.threads:
         ups, fps = statistics.median(rates[t]["pretrain"]), statistics.median(rates[t]["online"])
         ev = statistics.median(rates[t]["eval"]) if rates[t]["eval"] else 0.0
-        parts = {"start-up": ph.startup_s, "pre-training": int(a.pretrain_updates) / ups,
-                 "online": int(a.frames) / fps, "evaluations": n_evals * ev}
+        parts = {
+            "start-up": ph.startup_s,
+            "pre-training": int(a.pretrain_updates) / ups,
+            "online": int(a.frames) / fps,
+            "evaluations": n_evals * ev,
+        }
         projected[t] = sum(parts.values())
-        print(f"{t} thread(s): pre-training {ups:.1f} updates/s, online {fps:.1f} frames/s; projected run "
-              f"{projected[t] / 60:.1f} min (" + ", ".join(f"{k} {v / 60:.1f}" for k, v in parts.items()) + ")",
-              flush=True)
+        print(
+            f"{t} thread(s): pre-training {ups:.1f} updates/s, online {fps:.1f} frames/s; projected run "
+            f"{projected[t] / 60:.1f} min (" + ", ".join(f"{k} {v / 60:.1f}" for k, v in parts.items()) + ")",
+            flush=True,
+        )
     first, last = args.threads[0], args.threads[-1]
     print(f"projected run time, {last} / {first} thread(s): {projected[last] / projected[first]:.2f}")
 

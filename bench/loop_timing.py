@@ -47,8 +47,15 @@ def timed_train(cfg, state, collector, eval_env, *, start_frame: int = 0) -> tup
         marks["end"] = now
 
     try:
-        train(cfg, state, collector=collector, eval_env=eval_env, logger=NullLogger(),
-              checkpointer=NullCheckpointer(), on_update=on_update)
+        train(
+            cfg,
+            state,
+            collector=collector,
+            eval_env=eval_env,
+            logger=NullLogger(),
+            checkpointer=NullCheckpointer(),
+            on_update=on_update,
+        )
     finally:
         collector.shutdown()
         eval_env.close()

@@ -60,9 +60,21 @@ def make_cfg(overrides: list[str]):
 
 
 def base_overrides(frames_total: int, warmup: int) -> list[str]:
-    return ["experiment=sac_gym", "env=halfcheetah", "threads=1", "seed=0", f"algo.frames={frames_total}",
-            f"algo.init_random_frames={warmup}", "algo.eval_every=100000000", "algo.eval_episodes=1",
-            "algo.log_every=1000", "checkpoint.every=0", "progress=false", "logger.backends=[]", f"device={DEVICE}"]
+    return [
+        "experiment=sac_gym",
+        "env=halfcheetah",
+        "threads=1",
+        "seed=0",
+        f"algo.frames={frames_total}",
+        f"algo.init_random_frames={warmup}",
+        "algo.eval_every=100000000",
+        "algo.eval_episodes=1",
+        "algo.log_every=1000",
+        "checkpoint.every=0",
+        "progress=false",
+        "logger.backends=[]",
+        f"device={DEVICE}",
+    ]
 
 
 def ours(frames: int, warmup: int, extra: list[str] | None = None) -> float:
@@ -119,8 +131,10 @@ class MinimalSAC:
         self.critic_opt = torch.optim.Adam(self.q_params, lr=a.critic_lr, fused=fused)
         self.alpha, self.gamma, self.tau = float(a.alpha), float(a.gamma), float(a.tau)
         data = rb.storage[: len(rb)].to(device)
-        self.data = [data.get(k).reshape(len(rb), -1).float() for k in
-                     ("observation", "action", ("next", "observation"), ("next", "reward"))]
+        self.data = [
+            data.get(k).reshape(len(rb), -1).float()
+            for k in ("observation", "action", ("next", "observation"), ("next", "reward"))
+        ]
         self.data.append((~data.get(("next", "terminated"))).reshape(len(rb), -1).float())
         self.n, self.batch = len(rb), int(a.batch_size)
         self.buf = [torch.empty(self.batch, t.shape[1], device=device) for t in self.data]
@@ -207,8 +221,10 @@ def update_cost(device: torch.device, chunks: int, chunk: int) -> float:
     unit = "ms (synchronised wall clock)" if cuda else "CPU-ms"
     for name, values in times.items():
         med = statistics.median(values)
-        print(f"{name} update: median {1e3 * med:.3f} {unit} ({1 / med:.1f} updates/s) over {chunks} chunks of "
-              f"{chunk}", flush=True)
+        print(
+            f"{name} update: median {1e3 * med:.3f} {unit} ({1 / med:.1f} updates/s) over {chunks} chunks of {chunk}",
+            flush=True,
+        )
     return statistics.median(times["ours"]) / statistics.median(times["minimal"])
 
 
@@ -218,9 +234,23 @@ def sb3(frames: int, warmup: int, device: str = "cpu") -> float:
 
     torch.manual_seed(0)
     env = gym.make("HalfCheetah-v5")
-    model = SAC("MlpPolicy", env, learning_rate=3e-4, buffer_size=1_000_000, learning_starts=warmup, batch_size=256,
-                tau=0.005, gamma=0.99, train_freq=1, gradient_steps=1, ent_coef=0.2,
-                policy_kwargs={"net_arch": [256, 256]}, device=device, seed=0, verbose=0)
+    model = SAC(
+        "MlpPolicy",
+        env,
+        learning_rate=3e-4,
+        buffer_size=1_000_000,
+        learning_starts=warmup,
+        batch_size=256,
+        tau=0.005,
+        gamma=0.99,
+        train_freq=1,
+        gradient_steps=1,
+        ent_coef=0.2,
+        policy_kwargs={"net_arch": [256, 256]},
+        device=device,
+        seed=0,
+        verbose=0,
+    )
     model.learn(warmup + WARMUP_UPDATES)
     t0, c0 = time.perf_counter(), time.process_time()
     model.learn(frames, reset_num_timesteps=False)
@@ -259,8 +289,11 @@ def alternate(sides: dict, repeats: int) -> dict[str, list[float]]:
             cpu[name].append(fpc)
             print(f"  run {r + 1}/{repeats} {name}: {fps:.1f} frames/s ({fpc:.1f} frames per CPU-s)", flush=True)
     for name, values in results.items():
-        print(f"{name}: median {statistics.median(values):.1f} frames/s, {statistics.median(cpu[name]):.1f} frames "
-              f"per CPU-s over {len(values)} runs", flush=True)
+        print(
+            f"{name}: median {statistics.median(values):.1f} frames/s, {statistics.median(cpu[name]):.1f} frames "
+            f"per CPU-s over {len(values)} runs",
+            flush=True,
+        )
     return results
 
 
@@ -271,28 +304,46 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=2, help="runs per side, alternated")
     p.add_argument("--quick", action="store_true", help="2000 timed frames per run (a smoke test)")
     p.add_argument("--shaping", action="store_true", help="also measure the ValueShaping overhead of our loop")
-    p.add_argument("--n-samples", type=int, nargs="+", default=[4],
-                   help="shaping.n_samples values to measure (the first is the headline)")
+    p.add_argument(
+        "--n-samples",
+        type=int,
+        nargs="+",
+        default=[4],
+        help="shaping.n_samples values to measure (the first is the headline)",
+    )
     p.add_argument("--q-init", action="store_true", help="also measure the warm start shaping=q_init's overhead")
     p.add_argument("--no-sb3", action="store_true", help="skip the SB3 comparison (shaping only; no ratio line)")
-    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
-                   help="where the networks, losses and replay live (ours, minimal and SB3); envs step on the CPU")
-    p.add_argument("--update-chunks", type=int, default=None,
-                   help="alternated chunks per side of the update timing (default 20; 4 with --quick)")
+    p.add_argument(
+        "--device",
+        default="cpu",
+        choices=["cpu", "cuda"],
+        help="where the networks, losses and replay live (ours, minimal and SB3); envs step on the CPU",
+    )
+    p.add_argument(
+        "--update-chunks",
+        type=int,
+        default=None,
+        help="alternated chunks per side of the update timing (default 20; 4 with --quick)",
+    )
     p.add_argument("--update-chunk", type=int, default=50, help="updates per chunk of the update timing")
     args = p.parse_args()
     global DEVICE
     if args.device == "cuda":
         if not torch.cuda.is_available():
-            sys.exit(f"--device cuda: not measured: torch {torch.__version__} sees no CUDA GPU on this machine; run it "
-                     f"on a machine with one (or use --device cpu)")
+            sys.exit(
+                f"--device cuda: not measured: torch {torch.__version__} sees no CUDA GPU on this machine; run it "
+                f"on a machine with one (or use --device cpu)"
+            )
         card = torch.cuda.get_device_name(0)
     else:
         card = "CPU"
     DEVICE = args.device
     frames = 2_000 if args.quick else args.frames
-    print(f"SAC HalfCheetah-v5 on {args.device} ({card}), {frames} timed frames after {args.warmup} random + "
-          f"{WARMUP_UPDATES} warm-up frames, torch threads {torch.get_num_threads()}", flush=True)
+    print(
+        f"SAC HalfCheetah-v5 on {args.device} ({card}), {frames} timed frames after {args.warmup} random + "
+        f"{WARMUP_UPDATES} warm-up frames, torch threads {torch.get_num_threads()}",
+        flush=True,
+    )
     chunks = args.update_chunks or (4 if args.quick else 20)
     ratio = update_cost(torch.device(args.device), chunks, args.update_chunk)
     print(f"ours/minimal update cost: {ratio:.3f}", flush=True)
@@ -301,8 +352,10 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             warm = ["shaping=q_init", f"shaping.subpolicies=[{','.join(make_subpolicies(Path(tmp)))}]"]
             print("shaping=q_init, 2 SAC sub-policies:", flush=True)
-            res = alternate({"ours": lambda: ours(frames, args.warmup),
-                             "ours+q_init": lambda: ours(frames, args.warmup, warm)}, args.repeats)
+            res = alternate(
+                {"ours": lambda: ours(frames, args.warmup), "ours+q_init": lambda: ours(frames, args.warmup, warm)},
+                args.repeats,
+            )
             slower = statistics.median(res["ours"]) / statistics.median(res["ours+q_init"]) - 1.0
             print(f"q_init overhead: {100 * slower:.1f}%", flush=True)
     if args.shaping:
@@ -312,16 +365,22 @@ def main() -> None:
             for k in args.n_samples:
                 shaped = ["shaping=value", f"shaping.subpolicies=[{','.join(subs)}]", f"shaping.n_samples={k}"]
                 print(f"shaping=value, 2 SAC sub-policies, shaping.n_samples={k}:", flush=True)
-                res = alternate({"ours": lambda: ours(frames, args.warmup),
-                                 "ours+shaping": lambda sh=shaped: ours(frames, args.warmup, sh)}, args.repeats)
+                res = alternate(
+                    {
+                        "ours": lambda: ours(frames, args.warmup),
+                        "ours+shaping": lambda sh=shaped: ours(frames, args.warmup, sh),
+                    },
+                    args.repeats,
+                )
                 overhead[k] = statistics.median(res["ours"]) / statistics.median(res["ours+shaping"]) - 1.0
                 print(f"shaping overhead (n_samples={k}): {100 * overhead[k]:.1f}%", flush=True)
         # the first --n-samples value (default 4, conf/shaping/value.yaml's) is the headline number
         print(f"shaping overhead: {100 * overhead[args.n_samples[0]]:.1f}%", flush=True)
     if args.no_sb3:
         return
-    res = alternate({"ours": lambda: ours(frames, args.warmup), "sb3": lambda: sb3(frames, args.warmup, DEVICE)},
-                    args.repeats)
+    res = alternate(
+        {"ours": lambda: ours(frames, args.warmup), "sb3": lambda: sb3(frames, args.warmup, DEVICE)}, args.repeats
+    )
     print(f"ours/sb3 frames/s ratio: {statistics.median(res['ours']) / statistics.median(res['sb3']):.2f}")
 
 

@@ -55,9 +55,11 @@ POTENTIAL_ROWS = ("value", "value_corrected", "value[0,1]", "value_corrected~fad
 def variants(budget):
     """(label prefix, overrides, modes) run beside ``shaping=all``; labels are ``mode + suffix``."""
     third = budget // 3
-    return (("+ec", ["shaping.entropy_correction=true"], ["q_init", "q_sum"]),
-            ("[0,1]", ["shaping.weights=[0,1]"], ["value"]),
-            ("~fade", [f"shaping.scale_fade=[{third},{2 * third}]"], ["value_corrected"]))
+    return (
+        ("+ec", ["shaping.entropy_correction=true"], ["q_init", "q_sum"]),
+        ("[0,1]", ["shaping.weights=[0,1]"], ["value"]),
+        ("~fade", [f"shaping.scale_fade=[{third},{2 * third}]"], ["value_corrected"]),
+    )
 
 
 def config(overrides):
@@ -124,8 +126,15 @@ def value_errors(seeds):
     exact = exact_subpolicies("taxi")
     out = {}
     for start in ("env", "uniform"):
-        cfg = config(["experiment=taxi_blend", "progress=false", "algo.steps=1000", f"algo.subpolicy_start={start}",
-                      "shaping.modes=[value]"])
+        cfg = config(
+            [
+                "experiment=taxi_blend",
+                "progress=false",
+                "algo.steps=1000",
+                f"algo.subpolicy_start={start}",
+                "shaping.modes=[value]",
+            ]
+        )
         model = make_model(cfg.env)
         split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
         subs = blend(cfg, model, split, make_tabular_algo(cfg.algo, model), seeds, ["value"]).subpolicies
@@ -139,9 +148,13 @@ def value_errors(seeds):
                 vl, ve = soft_value(learned, exact.alpha), soft_value(ex, exact.alpha)
                 row[name] = (float(vl[st].mean()), float(ve[st].mean()), float((vl[live] - ve[live]).abs().mean()))
             out[start][seed] = row
-            print(f"value errors, sub-policies from {start} starts, seed {seed}: " + "; ".join(
-                f"V_{n} at the starts {a:.1f} (exact {b:.1f}), mean |error| over non-terminal states {c:.1f}"
-                for n, (a, b, c) in row.items()))
+            print(
+                f"value errors, sub-policies from {start} starts, seed {seed}: "
+                + "; ".join(
+                    f"V_{n} at the starts {a:.1f} (exact {b:.1f}), mean |error| over non-terminal states {c:.1f}"
+                    for n, (a, b, c) in row.items()
+                )
+            )
     return out
 
 
@@ -153,10 +166,14 @@ def table(title, x, curves, model, budget, fraction, unit, seeds):
     """Print one table; returns {label: {steps, ratio, frac}}."""
     opt = optimal_return(model, model.reward())
     target = threshold(opt, fraction)
-    print(f"\n## {title}\n{unit} to {fraction:.0%} of the optimal return {opt:.3f} (budget {budget}); "
-          f"zero-shot: greedy return / |optimal|")
-    print(f"{'mode':<22}{'reached':>8}{'mean':>10}{'IQM':>10}{'ratio/none':>12}  {'95% CI':<16}{'verdict':<26}"
-          f"{'final ret':>10}")
+    print(
+        f"\n## {title}\n{unit} to {fraction:.0%} of the optimal return {opt:.3f} (budget {budget}); "
+        f"zero-shot: greedy return / |optimal|"
+    )
+    print(
+        f"{'mode':<22}{'reached':>8}{'mean':>10}{'IQM':>10}{'ratio/none':>12}  {'95% CI':<16}{'verdict':<26}"
+        f"{'final ret':>10}"
+    )
     steps = {m: [steps_to(x, c, target) for c in cs] for m, cs in curves.items()}
     out = {}
     for label, cs in curves.items():
@@ -172,8 +189,10 @@ def table(title, x, curves, model, budget, fraction, unit, seeds):
             r = paired_ratio(v, steps["none"], [budget] * len(v), [budget] * len(v))
             entry["ratio"] = {k: r[k] for k in ("ratio", "ci", "kind", "verdict")}
             mark = {"exact": "", "lower": ">=", "upper": "<=", "unknown": "?"}[r["kind"]]
-            line += (f"{mark + format(r['ratio'], '.2f'):>12}  [{r['ci'][0]:.2f}, {r['ci'][1]:.2f}]"
-                     f"{'':<4}{r['verdict'][:25]:<26}")
+            line += (
+                f"{mark + format(r['ratio'], '.2f'):>12}  [{r['ci'][0]:.2f}, {r['ci'][1]:.2f}]"
+                f"{'':<4}{r['verdict'][:25]:<26}"
+            )
         else:
             line += f"{'':>12}  {'':<16}{'':<26}"
         line += f"{final:>10.2f}"
@@ -196,11 +215,17 @@ def main(argv=None):
     ap.add_argument("--envs", default="taxi,taxi_noisy")
     ap.add_argument("--sources", default="exact,learned,uniform")
     ap.add_argument("--dropoff-nonterminal", action="store_true")
-    ap.add_argument("--zero-shot-only", default="",
-                    help="comma list of envs whose tabular soft Q tables hold only the zero-shot rows (no learning)")
+    ap.add_argument(
+        "--zero-shot-only",
+        default="",
+        help="comma list of envs whose tabular soft Q tables hold only the zero-shot rows (no learning)",
+    )
     ap.add_argument("--json", type=Path, default=None, help="also write every figure here")
-    ap.add_argument("--value-errors", action="store_true",
-                    help="only compare the learned sub-policies' values with the exact ones (deterministic Taxi)")
+    ap.add_argument(
+        "--value-errors",
+        action="store_true",
+        help="only compare the learned sub-policies' values with the exact ones (deterministic Taxi)",
+    )
     args = ap.parse_args(argv)
     seeds = list(range(args.seeds))
     if args.value_errors:
@@ -221,27 +246,54 @@ def main(argv=None):
             elif source == "uniform":
                 base = base + ["algo.subpolicy_start=uniform"]
             t0 = time.perf_counter()
-            x, curves, model, algo, subs = run_setting(base, seeds, loaded,
-                                                       zero_shot_only=env in args.zero_shot_only.split(","))
+            x, curves, model, algo, subs = run_setting(
+                base, seeds, loaded, zero_shot_only=env in args.zero_shot_only.split(",")
+            )
             el = time.perf_counter() - t0
             starts = "uniform" if source == "uniform" else "Taxi"
-            sub_txt = ("exact (soft VI)" if source == "exact" else
-                       f"learned, {algo.subpolicy_budget} steps each from {starts} starts, not counted")
+            sub_txt = (
+                "exact (soft VI)"
+                if source == "exact"
+                else f"learned, {algo.subpolicy_budget} steps each from {starts} starts, not counted"
+            )
             key = f"tabular_soft_q/{env}/{source}"
-            results[key] = table(f"tabular soft Q-learning, {env}, sub-policies {sub_txt} ({len(seeds)} seeds, "
-                                 f"{el:.0f} s)", x, curves, model, algo.composite_budget, fraction, "env steps",
-                                 seeds)
+            results[key] = table(
+                f"tabular soft Q-learning, {env}, sub-policies {sub_txt} ({len(seeds)} seeds, {el:.0f} s)",
+                x,
+                curves,
+                model,
+                algo.composite_budget,
+                fraction,
+                "env steps",
+                seeds,
+            )
             sys.stdout.flush()
         vi_base = [f"env={env}", "algo=soft_vi", "shaping=all", "progress=false"]
         x, curves, model, algo, _ = run_setting(vi_base, [0])
-        results[f"soft_vi/{env}"] = table(f"soft value iteration, {env} (exact, seed-independent)", x, curves, model,
-                                          algo.composite_budget, 0.99, "iterations", [0])
+        results[f"soft_vi/{env}"] = table(
+            f"soft value iteration, {env} (exact, seed-independent)",
+            x,
+            curves,
+            model,
+            algo.composite_budget,
+            0.99,
+            "iterations",
+            [0],
+        )
         if args.dropoff_nonterminal and env == "taxi":
-            x, curves, model, algo, _ = run_setting(vi_base, [0], loaded=exact_subpolicies(env, nonterminal_dropoff),
-                                                    model_fn=nonterminal_dropoff)
+            x, curves, model, algo, _ = run_setting(
+                vi_base, [0], loaded=exact_subpolicies(env, nonterminal_dropoff), model_fn=nonterminal_dropoff
+            )
             results[f"soft_vi/{env}/dropoff_nonterminal"] = table(
-                f"soft value iteration, {env} with a non-terminal drop-off (absorbing zero-reward state)", x, curves,
-                model, algo.composite_budget, 0.99, "iterations", [0])
+                f"soft value iteration, {env} with a non-terminal drop-off (absorbing zero-reward state)",
+                x,
+                curves,
+                model,
+                algo.composite_budget,
+                0.99,
+                "iterations",
+                [0],
+            )
         sys.stdout.flush()
 
     print("\n## Targets")
@@ -249,11 +301,13 @@ def main(argv=None):
         r = results.get(f"tabular_soft_q/{env}/exact")
         if r is None:
             continue
-        for mode in (("gpi", "q_sum+ec") if env == "taxi" else ("gpi",)):
+        for mode in ("gpi", "q_sum+ec") if env == "taxi" else ("gpi",):
             fr = r[mode]["reaches_threshold"]
-            claims.append(f"zero-shot {mode}, exact sub-policies, {env}: return {r[mode]['final_return'][0]:.3f} "
-                          f"(optimal {r['_optimal']:.3f}); >= {need:.0%} of optimal: "
-                          f"{'MET' if all(fr) else 'NOT MET'}")
+            claims.append(
+                f"zero-shot {mode}, exact sub-policies, {env}: return {r[mode]['final_return'][0]:.3f} "
+                f"(optimal {r['_optimal']:.3f}); >= {need:.0%} of optimal: "
+                f"{'MET' if all(fr) else 'NOT MET'}"
+            )
     for source in ("uniform", "learned"):
         r = results.get(f"tabular_soft_q/taxi/{source}")
         if r is None:
@@ -261,12 +315,15 @@ def main(argv=None):
         cands = {m: r[m]["ratio"] for m in POTENTIAL_ROWS if m in r}
         m, rr = min(cands.items(), key=lambda kv: kv[1]["ratio"])
         ok = rr["ratio"] <= 0.5 and rr["ci"][1] < 1 and rr["kind"] in ("exact", "upper")
-        claims.append(f"tabular soft Q, {source} sub-policies, deterministic Taxi: best potential-based mode {m} needs "
-                      f"{rr['ratio']:.2f}x the steps of none to 99 % (CI [{rr['ci'][0]:.2f}, {rr['ci'][1]:.2f}], "
-                      f"{rr['kind']}); target <= 0.5 with CI below 1: {'MET' if ok else 'NOT MET'}")
+        claims.append(
+            f"tabular soft Q, {source} sub-policies, deterministic Taxi: best potential-based mode {m} needs "
+            f"{rr['ratio']:.2f}x the steps of none to 99 % (CI [{rr['ci'][0]:.2f}, {rr['ci'][1]:.2f}], "
+            f"{rr['kind']}); target <= 0.5 with CI below 1: {'MET' if ok else 'NOT MET'}"
+        )
     for c in claims:
         print("- " + c)
     if args.json is not None:
+
         def clean(o):
             if isinstance(o, dict):
                 return {k: clean(v) for k, v in o.items()}
@@ -275,6 +332,7 @@ def main(argv=None):
             if isinstance(o, (np.floating, np.integer)):
                 return o.item()
             return o
+
         args.json.write_text(json.dumps(clean({"results": results, "claims": claims}), indent=1) + "\n")
 
 

@@ -38,8 +38,15 @@ def ours(steps_total: int, n_learners: int) -> float:
     env = VecTabularEnv(model, n_learners, rngs, np.arange(n_learners))
     steps = steps_total // n_learners
     t0 = time.perf_counter()
-    train_soft_q(learner, env, spec, steps, [np.random.default_rng(100 + i) for i in range(n_learners)],
-                 eval_every=10**12, streams=np.arange(n_learners))
+    train_soft_q(
+        learner,
+        env,
+        spec,
+        steps,
+        [np.random.default_rng(100 + i) for i in range(n_learners)],
+        eval_every=10**12,
+        streams=np.arange(n_learners),
+    )
     return steps * n_learners / (time.perf_counter() - t0)
 
 

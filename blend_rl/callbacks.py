@@ -59,8 +59,12 @@ class ValidateCallback(Callback):
             try:
                 job_cfg = loader.load_sweep_config(config, list(job))
             except Exception as exc:  # noqa: BLE001 - a value Hydra cannot compose: worded as train.py words it
-                refuse(BlendError(f"job #{i} of the sweep ({' '.join(job)}): "
-                                  f"{composition_message(exc, list(job), str(config.hydra.job.config_name))}"))
+                refuse(
+                    BlendError(
+                        f"job #{i} of the sweep ({' '.join(job)}): "
+                        f"{composition_message(exc, list(job), str(config.hydra.job.config_name))}"
+                    )
+                )
             try:
                 validate_config(job_cfg)
             except BlendError as exc:
@@ -114,8 +118,11 @@ def writable_problem(folder: str | Path, key: str = "hydra.run.dir") -> str | No
             f.flush()
             os.fsync(f.fileno())
     except OSError as exc:
-        fix = "free some space, or choose another folder" if exc.errno in (errno.ENOSPC, errno.EDQUOT) else \
-            "choose another folder"
+        fix = (
+            "free some space, or choose another folder"
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT)
+            else "choose another folder"
+        )
         return f"cannot write {folder}: {exc.strerror or os.strerror(exc.errno or errno.EIO)} ({fix}: {key}=...)"
     return None
 

@@ -22,8 +22,9 @@ import functools
 import os
 import re
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from blend_rl.errors import BlendError
 
@@ -66,8 +67,14 @@ def ctrl_c(message: str) -> None:
     sys.exit(130)
 
 
-def entry_point(main: Callable, *, config_name: str, prog: str, argv: list[str] | None = None,
-                ctrl_c_message: str = "nothing was being trained") -> Any:
+def entry_point(
+    main: Callable,
+    *,
+    config_name: str,
+    prog: str,
+    argv: list[str] | None = None,
+    ctrl_c_message: str = "nothing was being trained",
+) -> Any:
     """Run the ``@hydra.main`` function ``main`` for ``sys.argv``, answering ``--help`` and wording rejected input;
     a Ctrl-C that reaches here ends with ``ctrl_c_message`` and exit 130."""
     try:
@@ -154,8 +161,11 @@ def composition_message(exc: BaseException, overrides: list[str], config_name: s
         if isinstance(schema, type) and dataclasses.is_dataclass(schema) and key in schema.__dataclass_fields__:
             f = schema.__dataclass_fields__[key]
             label, _ = schema_label(schema, path, kind)
-            default = f.default if f.default is not dataclasses.MISSING else (
-                f.default_factory() if f.default_factory is not dataclasses.MISSING else None)  # type: ignore[misc]
+            default = (
+                f.default
+                if f.default is not dataclasses.MISSING
+                else (f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+            )  # type: ignore[misc]
             fix = f"give {_type_name(f.type)} (key of {label}), e.g. {full}={_yaml(default)}"
         shown = f"={value}" if value is not None else ""
         return f"{full}{shown}: {why}; {fix}"
@@ -165,12 +175,16 @@ def composition_message(exc: BaseException, overrides: list[str], config_name: s
         group, _, option = missing.rpartition("/")
         options = group_options(group) if group else []
         if options:
-            return (f"Could not find '{missing}': {group}={option} is not an option of group {group}; choose one of "
-                    f"{', '.join(options)} (conf/{group}/)")
+            return (
+                f"Could not find '{missing}': {group}={option} is not an option of group {group}; choose one of "
+                f"{', '.join(options)} (conf/{group}/)"
+            )
         return " ".join(line.strip() for line in text.splitlines()[:1])
     if isinstance(exc, OverrideParseException):
-        return f"cannot parse the override ({text.splitlines()[0]}); write key=value, e.g. algo.alpha=0.1 " \
-               "(quote lists and values with spaces: 'shaping.modes=[none,value]')"
+        return (
+            f"cannot parse the override ({text.splitlines()[0]}); write key=value, e.g. algo.alpha=0.1 "
+            "(quote lists and values with spaces: 'shaping.modes=[none,value]')"
+        )
     first = [line.strip() for line in text.splitlines() if line.strip()]
     return " ".join(first[:3]) if first else type(exc).__name__
 
@@ -247,8 +261,9 @@ def entry_groups(config_name: str) -> list[str]:
     """
     if config_name != "config":
         return []
-    return sorted(p.name for p in CONF.iterdir() if p.is_dir() and p.name not in ("hydra", "schema")
-                  and any(p.glob("*.yaml")))
+    return sorted(
+        p.name for p in CONF.iterdir() if p.is_dir() and p.name not in ("hydra", "schema") and any(p.glob("*.yaml"))
+    )
 
 
 _KEY = re.compile(r"^(\s*)(-\s+)?([A-Za-z_/@][\w/@ ]*?):(\s|$)(.*)$")
@@ -264,7 +279,7 @@ def _split_comment(rest: str) -> tuple[str, str]:
         elif ch in "'\"":
             quote = ch
         elif ch == "#" and (i == 0 or rest[i - 1] in " \t"):
-            return rest[:i].strip(), rest[i + 1:].strip()
+            return rest[:i].strip(), rest[i + 1 :].strip()
     return rest.strip(), ""
 
 
@@ -402,8 +417,9 @@ def help_text(config_name: str, overrides: list[str], *, prog: str) -> str:
         width = max(len(g) for g in groups)
         for g in groups:
             opts = ", ".join(("*" + o) if o == choices.get(g) else o for o in group_options(g))
-            comment = group_comments.get(g) or (_description(g, choices[g]) if choices.get(g) else
-                                                "not used by this experiment")
+            comment = group_comments.get(g) or (
+                _description(g, choices[g]) if choices.get(g) else "not used by this experiment"
+            )
             note = f"  # {comment}" if comment else ""
             out.append(f"  {g.ljust(width)}  {opts}{note}")
         out.append("")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Optional
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
 
@@ -25,7 +25,7 @@ class TaxiEnvConfig:
     wall_penalty: float = -100.0
     time_limit: int = 200
     # Empty here on purpose: YAML dicts merge into defaults, so each env file must spell out its whole split.
-    subrewards: Dict[str, Dict[str, float]] = field(default_factory=dict)
+    subrewards: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 @dataclass
@@ -49,51 +49,51 @@ class TabularSoftQConfig:
     lr_schedule: str = "visit"
     lr_power: float = 0.5
     lr_min: float = 0.0
-    explore_temperature: Optional[float] = None
+    explore_temperature: float | None = None
     eval_every: int = 1000
     subpolicy_start: str = "env"  # env | uniform: where sub-policy training episodes start
 
 
 @dataclass
 class ShapingConfig:
-    modes: List[str] = field(default_factory=lambda: ["none"])
+    modes: list[str] = field(default_factory=lambda: ["none"])
     subpolicies: Any = None  # tabular: one run folder; neural: a list of run folders
-    zero_reward: Optional[str] = None
+    zero_reward: str | None = None
     where: str = "env"
     n_samples: int = 4
-    prior_fade: Optional[List[int]] = None  # neural q_init: [start, end] frames over which the warm start fades out
+    prior_fade: list[int] | None = None  # neural q_init: [start, end] frames over which the warm start fades out
     entropy_correction: bool = False  # q_init / q_sum: sum_i Q_i - (n - 1) Q_0
-    weights: Optional[List[float]] = None  # value / value_corrected: Phi = sum_i beta_i V_i (null: all 1)
-    scale_fade: Optional[List[float]] = None  # value / value_corrected: [start, end] over which Phi fades to 0
+    weights: list[float] | None = None  # value / value_corrected: Phi = sum_i beta_i V_i (null: all 1)
+    scale_fade: list[float] | None = None  # value / value_corrected: [start, end] over which Phi fades to 0
     # neural gpi: successor critics per sub-policy and sub-reward (blend_rl/neural/gpi.py)
     gpi_frames: int = 2000  # task-env frames collected by the sub-policies (the mode's cost)
     gpi_steps: int = 2000  # Adam updates of each sub-policy's critics
     gpi_batch_size: int = 256
-    gpi_hidden: List[int] = field(default_factory=lambda: [64, 64])
+    gpi_hidden: list[int] = field(default_factory=lambda: [64, 64])
     gpi_lr: float = 1.0e-3
     gpi_tau: float = 0.01  # target-network Polyak rate
 
 
 @dataclass
 class WandbConfig:
-    project: Optional[str] = None  # None: offline run in <run>/wandb/ (blend_rl/logging.py)
-    entity: Optional[str] = None
-    group: Optional[str] = None
-    name: Optional[str] = None
-    tags: List[str] = field(default_factory=list)
-    mode: Optional[str] = None  # online | offline | disabled; None: WANDB_MODE, else online iff project is set
+    project: str | None = None  # None: offline run in <run>/wandb/ (blend_rl/logging.py)
+    entity: str | None = None
+    group: str | None = None
+    name: str | None = None
+    tags: list[str] = field(default_factory=list)
+    mode: str | None = None  # online | offline | disabled; None: WANDB_MODE, else online iff project is set
 
 
 @dataclass
 class MlflowConfig:
-    tracking_uri: Optional[str] = None  # None: the file store <run>/mlruns/
+    tracking_uri: str | None = None  # None: the file store <run>/mlruns/
     experiment: str = "blend_rl"
-    name: Optional[str] = None
+    name: str | None = None
 
 
 @dataclass
 class LoggerConfig:
-    backends: List[str] = field(default_factory=lambda: ["tensorboard"])
+    backends: list[str] = field(default_factory=lambda: ["tensorboard"])
     flush_secs: int = 10
     wandb: WandbConfig = field(default_factory=WandbConfig)
     mlflow: MlflowConfig = field(default_factory=MlflowConfig)

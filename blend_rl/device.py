@@ -32,8 +32,10 @@ def resolve_device(name: str | torch.device | None) -> torch.device:
         raise ValueError(f"device={name!r}: only CPU and CUDA devices are supported; choose {DEVICE_CHOICES}")
     if device.type == "cuda":
         if not torch.cuda.is_available():
-            raise ValueError(f"device={name!r} but torch sees no CUDA GPU (this torch build: {torch.__version__}); "
-                             f"use device=auto or device=cpu")
+            raise ValueError(
+                f"device={name!r} but torch sees no CUDA GPU (this torch build: {torch.__version__}); "
+                f"use device=auto or device=cpu"
+            )
         if device.index is not None and device.index >= torch.cuda.device_count():
             raise ValueError(f"device={name!r} but torch sees {torch.cuda.device_count()} GPU(s); use device=cuda")
     return device

@@ -31,8 +31,9 @@ import csv
 import os
 import secrets
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -84,8 +85,15 @@ class Logger:
             it by the interrupted run (they are about to be logged again), so curves show no doubled stretch.
     """
 
-    def __init__(self, run_dir: str | Path, backends=("tensorboard",), flush_secs: int = 10,
-                 purge_step: int | None = None, wandb: Mapping | None = None, mlflow: Mapping | None = None):
+    def __init__(
+        self,
+        run_dir: str | Path,
+        backends=("tensorboard",),
+        flush_secs: int = 10,
+        purge_step: int | None = None,
+        wandb: Mapping | None = None,
+        mlflow: Mapping | None = None,
+    ):
         unknown = sorted(set(backends) - set(BACKENDS))
         if unknown:
             raise ValueError(f"unknown logger backend(s) {unknown}; choose from {list(BACKENDS)}")
@@ -113,14 +121,19 @@ class Logger:
                 self._csv.writerow(["tag", "step", "value"])
 
     @classmethod
-    def from_config(cls, run_dir: str | Path, logger_cfg: DictConfig | Mapping,
-                    purge_step: int | None = None) -> "Logger":
+    def from_config(
+        cls, run_dir: str | Path, logger_cfg: DictConfig | Mapping, purge_step: int | None = None
+    ) -> Logger:
         """The logger a run's ``cfg.logger`` describes (backends, flush interval, W&B and MLflow options)."""
         get = logger_cfg.get
-        opts = {k: (OmegaConf.to_container(v, resolve=True) if isinstance(v, DictConfig) else v)
-                for k in ("wandb", "mlflow") if (v := get(k)) is not None}
-        return cls(run_dir, list(get("backends", ["tensorboard"])), int(get("flush_secs", 10)),
-                   purge_step=purge_step, **opts)
+        opts = {
+            k: (OmegaConf.to_container(v, resolve=True) if isinstance(v, DictConfig) else v)
+            for k in ("wandb", "mlflow")
+            if (v := get(k)) is not None
+        }
+        return cls(
+            run_dir, list(get("backends", ["tensorboard"])), int(get("flush_secs", 10)), purge_step=purge_step, **opts
+        )
 
     def scalar(self, tag: str, value: float, step: int) -> None:
         value = float(value)
@@ -222,8 +235,9 @@ class _WandbTracker(_Tracker):
         try:
             import wandb
         except ImportError as exc:
-            raise ValueError(f"logger.backends has wandb, which is not installed: pip install -e \".[wandb]\" "
-                             f"({exc})") from exc
+            raise ValueError(
+                f'logger.backends has wandb, which is not installed: pip install -e ".[wandb]" ({exc})'
+            ) from exc
         self._wandb = wandb
         project = opts.get("project")
         mode = opts.get("mode") or os.environ.get("WANDB_MODE") or ("online" if project else "offline")
@@ -233,10 +247,19 @@ class _WandbTracker(_Tracker):
         run_id = _read_id(id_file) or secrets.token_hex(4)  # W&B ids: lowercase letters and digits
         _write_id(id_file, run_id)
         settings = wandb.Settings(console="off", x_disable_stats=True, silent=True)
-        self.run = wandb.init(dir=str(run_dir), project=project or "blend_rl", entity=opts.get("entity"),
-                              group=opts.get("group"), tags=list(opts.get("tags") or []) or None,
-                              name=opts.get("name") or run_dir.name, id=run_id, mode=mode, settings=settings,
-                              resume="allow" if mode == "online" else None, reinit="create_new")
+        self.run = wandb.init(
+            dir=str(run_dir),
+            project=project or "blend_rl",
+            entity=opts.get("entity"),
+            group=opts.get("group"),
+            tags=list(opts.get("tags") or []) or None,
+            name=opts.get("name") or run_dir.name,
+            id=run_id,
+            mode=mode,
+            settings=settings,
+            resume="allow" if mode == "online" else None,
+            reinit="create_new",
+        )
         self.run.define_metric("step")
         self.run.define_metric("*", step_metric="step")
         self._step: int | None = None
@@ -279,8 +302,9 @@ class _MlflowTracker(_Tracker):
         try:
             from mlflow.tracking import MlflowClient
         except ImportError as exc:
-            raise ValueError(f"logger.backends has mlflow, which is not installed: pip install -e \".[mlflow]\" "
-                             f"({exc})") from exc
+            raise ValueError(
+                f'logger.backends has mlflow, which is not installed: pip install -e ".[mlflow]" ({exc})'
+            ) from exc
         from mlflow.entities import Metric, Param
 
         self._metric, self._param = Metric, Param
@@ -309,7 +333,7 @@ class _MlflowTracker(_Tracker):
 
     def _flush(self) -> None:
         for i in range(0, len(self._batch), 1000):  # MLflow takes at most 1000 metrics per batch
-            self.client.log_batch(self.run_id, metrics=self._batch[i:i + 1000])
+            self.client.log_batch(self.run_id, metrics=self._batch[i : i + 1000])
         self._batch = []
 
     def scalar(self, tag, value, step):
@@ -328,7 +352,7 @@ class _MlflowTracker(_Tracker):
         logged = self.client.get_run(self.run_id).data.params
         items = [self._param(k, str(v)[:6000]) for k, v in params.items() if k not in logged]
         for i in range(0, len(items), 100):
-            self.client.log_batch(self.run_id, params=items[i:i + 100])
+            self.client.log_batch(self.run_id, params=items[i : i + 100])
         now = int(time.time() * 1000)
         self.client.log_batch(self.run_id, metrics=[self._metric(k, v, now, 0) for k, v in metrics.items()])
 

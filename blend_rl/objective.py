@@ -16,7 +16,7 @@ sweeper records as a failed trial (``max_failure_rate`` decides whether the stud
 from __future__ import annotations
 
 import math
-from typing import Mapping
+from collections.abc import Mapping
 
 
 def objective(metrics: Mapping) -> float:

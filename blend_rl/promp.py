@@ -97,9 +97,7 @@ def rbf_basis(phase: Tensor | float, n_basis: int, width: float) -> tuple[Tensor
     return phi, dphi
 
 
-def _stacked_basis(
-    phase: Tensor, n_basis: int, width: float, duration: float, with_velocities: bool
-) -> Tensor:
+def _stacked_basis(phase: Tensor, n_basis: int, width: float, duration: float, with_velocities: bool) -> Tensor:
     """Rows of one joint's basis block: (..., A, n_basis) with A = 1 (positions) or 2 (+velocities)."""
     phi, dphi = rbf_basis(phase, n_basis, width)
     if not with_velocities:
@@ -182,8 +180,7 @@ def _as_cov(value: Any, dim: int, name: str, dtype: torch.dtype, device: torch.d
     if cov.shape == (dim, dim):
         return cov
     raise ValueError(
-        f"{name} must be a scalar, a vector of length {dim} or a ({dim}, {dim}) matrix, "
-        f"got shape {tuple(cov.shape)}"
+        f"{name} must be a scalar, a vector of length {dim} or a ({dim}, {dim}) matrix, got shape {tuple(cov.shape)}"
     )
 
 
@@ -208,9 +205,7 @@ def _matrix_sqrt(cov: Tensor) -> Tensor:
 def _check_finite(x: Tensor, what: str) -> None:
     if not bool(torch.isfinite(x).all()):
         n_bad = int((~torch.isfinite(x)).sum())
-        raise ValueError(
-            f"{what} contains {n_bad} NaN/inf value(s); clean or drop that demonstration before fitting"
-        )
+        raise ValueError(f"{what} contains {n_bad} NaN/inf value(s); clean or drop that demonstration before fitting")
 
 
 def _as_demo_list(items: Any, name: str) -> list[Any]:
@@ -266,8 +261,7 @@ def _prepare_demos(
             want = "(T_i, n_dof)" if n_dof is None else f"(T_i, {n_dof})"
             hint = " (for one DoF use y[:, None])" if y.ndim == 1 else ""
             raise ValueError(
-                f"demo {i} has shape {tuple(y.shape)}, expected {want} positions with T_i >= 2 time "
-                f"steps{hint}"
+                f"demo {i} has shape {tuple(y.shape)}, expected {want} positions with T_i >= 2 time steps{hint}"
             )
         if n_dof is None:
             n_dof = y.shape[1]
@@ -457,13 +451,10 @@ class ProMP:
         weights = torch.as_tensor(weights)
         k = n_dof * n_basis
         if weights.ndim != 2 or weights.shape[1] != k:
-            raise ValueError(
-                f"weights must have shape (N, {k}) = (N, n_dof * n_basis), got {tuple(weights.shape)}"
-            )
+            raise ValueError(f"weights must have shape (N, {k}) = (N, n_dof * n_basis), got {tuple(weights.shape)}")
         if weights.shape[0] < 2:
             raise ValueError(
-                "need at least 2 weight samples / demonstrations to estimate a covariance, "
-                f"got {weights.shape[0]}"
+                f"need at least 2 weight samples / demonstrations to estimate a covariance, got {weights.shape[0]}"
             )
         _check_finite(weights, "weights")
         if cov_reg < 0:
@@ -565,9 +556,7 @@ class ProMP:
 
     def basis_matrix(self, phase: Tensor | float, with_velocities: bool = True) -> Tensor:
         """``Psi(z)`` (..., D, n_weights) with this ProMP's basis and duration (see :func:`basis_matrix`)."""
-        return basis_matrix(
-            self._tensor(phase), self.n_dof, self.n_basis, self.width, self.duration, with_velocities
-        )
+        return basis_matrix(self._tensor(phase), self.n_dof, self.n_basis, self.width, self.duration, with_velocities)
 
     def marginal(
         self, phase: Tensor | float, with_velocities: bool = False, include_noise: bool = True
@@ -636,14 +625,10 @@ class ProMP:
     def sample_weights(self, n_samples: int, generator: torch.Generator | None = None) -> Tensor:
         """Draw weight vectors ``w ~ N(mu_w, Sigma_w)``: (n_samples, n_weights)."""
         factor = _matrix_sqrt(self.sigma_w)
-        eps = torch.randn(
-            n_samples, factor.shape[-1], dtype=self.dtype, device=self.device, generator=generator
-        )
+        eps = torch.randn(n_samples, factor.shape[-1], dtype=self.dtype, device=self.device, generator=generator)
         return self.mu_w + eps @ factor.transpose(0, 1)
 
-    def trajectory_from_weights(
-        self, weights: Tensor, phase: Tensor | float, with_velocities: bool = False
-    ) -> Tensor:
+    def trajectory_from_weights(self, weights: Tensor, phase: Tensor | float, with_velocities: bool = False) -> Tensor:
         """States ``Psi(z) w`` for weights (..., n_weights) at phases (T,): (..., T, D)."""
         weights = self._tensor(weights)
         phase = self._tensor(phase).reshape(-1)
@@ -756,6 +741,7 @@ class ProMP:
 
     def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None) -> ProMP:
         """Copy with parameters on ``device`` and/or in floating ``dtype``; all later outputs follow them."""
+
         def move(t: Tensor) -> Tensor:
             return t.to(device=device if device is not None else t.device, dtype=dtype or t.dtype)
 

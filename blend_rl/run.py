@@ -28,8 +28,19 @@ log = logging.getLogger(__name__)
 #: Keys a resumed run may change: the budget ...
 BUDGET_KEYS = ("algo.frames", "algo.steps", "algo.iterations", "algo.subpolicy_frames", "algo.subpolicy_steps")
 #: ... and what does not shape learning (display, hardware, logging, evaluation and checkpoint intervals).
-FREE_KEYS = ("resume", "overwrite", "progress", "threads", "device", "logger", "checkpoint", "algo.eval_every",
-             "algo.log_every", "algo.eval_episodes", "hydra")
+FREE_KEYS = (
+    "resume",
+    "overwrite",
+    "progress",
+    "threads",
+    "device",
+    "logger",
+    "checkpoint",
+    "algo.eval_every",
+    "algo.log_every",
+    "algo.eval_episodes",
+    "hydra",
+)
 #: Experiments that continue a run; the others refuse ``resume=``.
 RESUMABLE = ("taxi_blend", "neural", "neural_blend")
 #: Errors of a resumed session that refuse the resume (the run itself stays as it was, not FAILED).
@@ -43,9 +54,12 @@ def _experiments():
     from blend_rl.experiments.drum_trajopt import summary_table as drum_summary_table
     from blend_rl.experiments.taxi_blend import run_taxi_blend, summary_table
 
-    return {"taxi_blend": (run_taxi_blend, summary_table), "neural": (neural.run_neural, neural.summary_table),
-            "neural_blend": (neural_blend.run_neural_blend, neural_blend.summary_table),
-            "drum_trajopt": (run_drum_trajopt, drum_summary_table)}
+    return {
+        "taxi_blend": (run_taxi_blend, summary_table),
+        "neural": (neural.run_neural, neural.summary_table),
+        "neural_blend": (neural_blend.run_neural_blend, neural_blend.summary_table),
+        "drum_trajopt": (run_drum_trajopt, drum_summary_table),
+    }
 
 
 def run_dir_from_hydra() -> Path:
@@ -73,8 +87,10 @@ def free_key(key: str) -> bool:
 def saved_config_path(run_dir: Path) -> Path:
     """The newest saved config of a run: its last resumed session's, else the first session's."""
     hydra = run_dir / rf.HYDRA_DIR
-    sessions = sorted(hydra.glob("resume_*/config.yaml"), key=lambda p: int(p.parent.name.split("_")[1])
-                      if p.parent.name.split("_")[1].isdigit() else 0)
+    sessions = sorted(
+        hydra.glob("resume_*/config.yaml"),
+        key=lambda p: int(p.parent.name.split("_")[1]) if p.parent.name.split("_")[1].isdigit() else 0,
+    )
     return sessions[-1] if sessions else hydra / "config.yaml"
 
 
@@ -86,9 +102,11 @@ def load_saved_config(run_dir: str | Path) -> DictConfig:
     try:
         data = yaml.safe_load(path.read_text())
     except FileNotFoundError:
-        raise BlendError(f"resume={run_dir}: no {path.relative_to(run_dir)} there, so it is not a run folder of "
-                         f"train.py (every run writes its config there); give the folder that train.py printed as "
-                         f"`run folder:`") from None
+        raise BlendError(
+            f"resume={run_dir}: no {path.relative_to(run_dir)} there, so it is not a run folder of "
+            f"train.py (every run writes its config there); give the folder that train.py printed as "
+            f"`run folder:`"
+        ) from None
     except (OSError, yaml.YAMLError) as exc:
         raise BlendError(f"resume={run_dir}: cannot read {path} ({type(exc).__name__}: {exc})") from exc
     if not isinstance(data, dict):
@@ -151,8 +169,9 @@ def _touched(given: list[str], saved_choices: dict) -> list[str]:
     return paths
 
 
-def resume_config(cfg: DictConfig, run_dir: str | Path, given: list[str] | None = None,
-                  choices: dict | None = None) -> DictConfig:
+def resume_config(
+    cfg: DictConfig, run_dir: str | Path, given: list[str] | None = None, choices: dict | None = None
+) -> DictConfig:
     """The config that ``resume=<run_dir>`` continues with: the run's saved one, with a new budget if given.
 
     Args:
@@ -167,8 +186,10 @@ def resume_config(cfg: DictConfig, run_dir: str | Path, given: list[str] | None 
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
-        raise BlendError(f"resume={run_dir}: no such run folder; give the folder that train.py printed as "
-                         f"`run folder:` (outputs/<experiment>/<env>/seed<k>_<date>_<time>)")
+        raise BlendError(
+            f"resume={run_dir}: no such run folder; give the folder that train.py printed as "
+            f"`run folder:` (outputs/<experiment>/<env>/seed<k>_<date>_<time>)"
+        )
     saved = load_saved_config(run_dir)
     saved_c = OmegaConf.to_container(saved, resolve=True)
     current = OmegaConf.to_container(cfg, resolve=True)
@@ -195,7 +216,8 @@ def resume_config(cfg: DictConfig, run_dir: str | Path, given: list[str] | None 
             f"resume={run_dir}: that run does not fit this one ({head}{shown}{more}). Only the budget "
             f"({', '.join(BUDGET_KEYS)}) may change when a run is resumed. Resume it with its own options: "
             f"`python train.py {_original_overrides(run_dir)}resume={run_dir}` (or just `python train.py "
-            f"resume={run_dir}`, which reads them from its saved config), or start a new run in another folder.")
+            f"resume={run_dir}`, which reads them from its saved config), or start a new run in another folder."
+        )
     effective = saved
     for key, value in _leaves(current, "").items():
         if free_key(key) and (given is None or any(not p or key == p or key.startswith(p + ".") for p in paths)):
@@ -204,9 +226,11 @@ def resume_config(cfg: DictConfig, run_dir: str | Path, given: list[str] | None 
     OmegaConf.update(effective, "overwrite", False, force_add=True)
     name = effective.get("experiment_name")
     if name not in RESUMABLE:
-        raise BlendError(f"resume={run_dir}: experiment_name={name} cannot be resumed (it writes no checkpoints: "
-                         f"one trajectory optimisation); start it again into a new folder. Resumable: "
-                         f"{list(RESUMABLE)}")
+        raise BlendError(
+            f"resume={run_dir}: experiment_name={name} cannot be resumed (it writes no checkpoints: "
+            f"one trajectory optimisation); start it again into a new folder. Resumable: "
+            f"{list(RESUMABLE)}"
+        )
     return effective
 
 
@@ -266,14 +290,20 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
             cfg.device = str(device)  # device=auto resolved once: everything after this sees cpu or cuda
         algo = cfg.get("algo")
         if algo is not None and algo.get("cudagraphs", False) and device.type != "cuda":
-            raise BlendError(f"algo.cudagraphs=true captures the update's GPU kernels: it needs device=cuda (or "
-                             f"device=auto on a machine with a GPU); this run's device is {device}")
+            raise BlendError(
+                f"algo.cudagraphs=true captures the update's GPU kernels: it needs device=cuda (or "
+                f"device=auto on a machine with a GPU); this run's device is {device}"
+            )
         resume = cfg.get("resume")
         if not resume and _requeued_into_own_run(out_dir):
             # A requeued Slurm job (preemption, or a timeout with max_num_timeout > 0) starts again with its
             # original command line into its original folder: continue the run its earlier attempt began there.
-            log.warning("this Slurm job was requeued (SLURM_RESTART_COUNT=%s) into %s, which holds its earlier "
-                        "attempt: resuming it", os.environ["SLURM_RESTART_COUNT"], out_dir)
+            log.warning(
+                "this Slurm job was requeued (SLURM_RESTART_COUNT=%s) into %s, which holds its earlier "
+                "attempt: resuming it",
+                os.environ["SLURM_RESTART_COUNT"],
+                out_dir,
+            )
             cfg = resume_config(cfg, out_dir)
             resume = str(out_dir)
         if resume:
@@ -327,7 +357,8 @@ def _claim(cfg: DictConfig, folder: Path, *, fresh: bool, staged: Path | None) -
                 raise rf.RunFolderError(
                     f"{folder} already holds a run ({', '.join(held)}); a fresh run there would mix its files with "
                     f"that one. Continue it with `python train.py resume={folder}`, choose another folder "
-                    f"(hydra.run.dir=...), or pass overwrite=true to move the old run aside to {folder}.old-<k>")
+                    f"(hydra.run.dir=...), or pass overwrite=true to move the old run aside to {folder}.old-<k>"
+                )
             lock.release()
             old = rf.move_aside(folder)
             folder.mkdir(parents=True)
@@ -337,16 +368,21 @@ def _claim(cfg: DictConfig, folder: Path, *, fresh: bool, staged: Path | None) -
             lock = rf.FolderLock(folder).acquire()
         removed = rf.clean_temporary_files(folder)
         if removed:
-            log.warning("removed %d temporary file(s) of an interrupted write in %s: %s", len(removed), folder,
-                        ", ".join(str(p.relative_to(folder)) for p in removed[:5]))
+            log.warning(
+                "removed %d temporary file(s) of an interrupted write in %s: %s",
+                len(removed),
+                folder,
+                ", ".join(str(p.relative_to(folder)) for p in removed[:5]),
+            )
     except BaseException:
         lock.release()
         raise
     return lock
 
 
-def _run_claimed(cfg: DictConfig, folder: Path, experiments: dict, *, resumed: bool, staged: Path | None,
-                 out_dir: Path) -> dict:
+def _run_claimed(
+    cfg: DictConfig, folder: Path, experiments: dict, *, resumed: bool, staged: Path | None, out_dir: Path
+) -> dict:
     if resumed:
         session = rf.next_resume_dir(folder)
         log_path = session / rf.LOG_FILE
@@ -390,8 +426,11 @@ def _run_claimed(cfg: DictConfig, folder: Path, experiments: dict, *, resumed: b
         print(table(metrics))
         if signum is not None:
             name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
-            print(f"{name}: stopped; what was done is saved in {folder.resolve()}; continue with "
-                  f"`python train.py resume={folder.resolve()}`", file=sys.stderr)
+            print(
+                f"{name}: stopped; what was done is saved in {folder.resolve()}; continue with "
+                f"`python train.py resume={folder.resolve()}`",
+                file=sys.stderr,
+            )
             if signum == signal.SIGINT:
                 raise SystemExit(130)
         return metrics

@@ -34,8 +34,8 @@ import socket
 import sys
 import threading
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 log = logging.getLogger(__name__)
 
@@ -45,8 +45,17 @@ LOG_FILE = "train.log"
 HYDRA_DIR = ".hydra"
 STAGING_PREFIX = ".hydra-pending-"
 #: Files and folders whose presence means "a run lives here" (any experiment's results or checkpoints).
-RUN_FILES = ("metrics.json", "policy.pt", "subpolicies.pt", "composite.pt", "trajectory.npz", "curves.csv",
-             "checkpoints", "modes", "subpolicies")
+RUN_FILES = (
+    "metrics.json",
+    "policy.pt",
+    "subpolicies.pt",
+    "composite.pt",
+    "trajectory.npz",
+    "curves.csv",
+    "checkpoints",
+    "modes",
+    "subpolicies",
+)
 #: Disk errors that get one line naming the path and the cause instead of a traceback.
 DISK_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT, errno.EFBIG}
 
@@ -95,10 +104,12 @@ def clean_temporary_files(folder: str | Path) -> list[Path]:
 def mark_failed(folder: str | Path, error: str) -> None:
     """Write ``<folder>/FAILED`` (the error, then how to find and remove such folders); best effort."""
     try:
-        atomic_write_text(Path(folder) / FAILED_FILE,
-                          f"{error.rstrip()}\n\nThis run failed after it started; its files are incomplete. "
-                          f"`python -m blend_rl.report <folder>` skips it; list failed runs with "
-                          f"`find outputs multirun -name {FAILED_FILE}`.\n")
+        atomic_write_text(
+            Path(folder) / FAILED_FILE,
+            f"{error.rstrip()}\n\nThis run failed after it started; its files are incomplete. "
+            f"`python -m blend_rl.report <folder>` skips it; list failed runs with "
+            f"`find outputs multirun -name {FAILED_FILE}`.\n",
+        )
     except OSError:  # a full or read-only disk: the error line on the console is all that can be done
         pass
 
@@ -119,7 +130,7 @@ class FolderLock:
         self.path = self.folder / LOCK_FILE
         self.held = False
 
-    def acquire(self) -> "FolderLock":
+    def acquire(self) -> FolderLock:
         self.folder.mkdir(parents=True, exist_ok=True)
         me = f"{os.getpid()} {socket.gethostname()}\n"
         for _ in range(3):
@@ -134,14 +145,18 @@ class FolderLock:
                     raise RunFolderError(
                         f"{self.folder} is in use by process {pid} on host {host} (lock file {self.path}); wait "
                         f"for that run to finish, or choose another folder (hydra.run.dir=...). If that process is "
-                        f"gone, delete {self.path}.") from None
+                        f"gone, delete {self.path}."
+                    ) from None
                 if pid is not None and _alive(pid):
                     raise RunFolderError(
                         f"{self.folder} is in use by the run in process {pid} (lock file {self.path}); wait for it "
                         f"to finish, stop it (kill -TERM {pid} checkpoints and ends it), or choose another folder "
-                        f"(hydra.run.dir=...)") from None
-                warnings.warn(f"{self.path}: taking over the stale lock of process {pid}, which no longer runs "
-                              f"(killed?)", stacklevel=2)
+                        f"(hydra.run.dir=...)"
+                    ) from None
+                warnings.warn(
+                    f"{self.path}: taking over the stale lock of process {pid}, which no longer runs (killed?)",
+                    stacklevel=2,
+                )
                 self.path.unlink(missing_ok=True)
                 continue
             with os.fdopen(fd, "w") as f:
@@ -186,8 +201,11 @@ def staged_hydra_dir(output_dir: str | Path) -> Path | None:
     output_dir = Path(output_dir)
     for h in logging.getLogger().handlers:
         name = getattr(h, "baseFilename", None)
-        if name and Path(name).parent.name.startswith(STAGING_PREFIX) and Path(name).parent.parent == \
-                output_dir.resolve():
+        if (
+            name
+            and Path(name).parent.name.startswith(STAGING_PREFIX)
+            and Path(name).parent.parent == output_dir.resolve()
+        ):
             return Path(name).parent
     found = sorted(output_dir.glob(f"{STAGING_PREFIX}*"), key=lambda p: p.stat().st_mtime)
     return found[-1] if found else None

@@ -25,9 +25,10 @@ import dataclasses
 import difflib
 import math
 import zipfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
@@ -64,8 +65,10 @@ class Range:
 
     def describe(self) -> str:
         if self.low is not None and self.high is not None:
-            return f"is outside {'(' if self.low_open else '['}{_num(self.low)}, {_num(self.high)}" \
-                   f"{')' if self.high_open else ']'}"
+            return (
+                f"is outside {'(' if self.low_open else '['}{_num(self.low)}, {_num(self.high)}"
+                f"{')' if self.high_open else ']'}"
+            )
         if self.low is not None:
             return f"must be {'>' if self.low_open else '>='} {_num(self.low)}"
         return f"must be {'<' if self.high_open else '<='} {_num(self.high)}"
@@ -86,10 +89,12 @@ def unit(what: str, **kw) -> Range:
 _TEMPERATURE = positive("a positive entropy temperature")
 _DISCOUNT = Range(0, 1, low_open=True, high_open=True, what="a discount")
 _OFF_POLICY = {
-    "alpha": _TEMPERATURE, "gamma": _DISCOUNT,
+    "alpha": _TEMPERATURE,
+    "gamma": _DISCOUNT,
     "frames": positive("a positive budget of env frames"),
-    "subpolicy_frames": positive("a positive budget of env frames per sub-policy (or null: algo.frames)",
-                                 optional=True, example=10000),
+    "subpolicy_frames": positive(
+        "a positive budget of env frames per sub-policy (or null: algo.frames)", optional=True, example=10000
+    ),
     "init_random_frames": at_least(0, "a number of uniformly random first frames"),
     "batch_size": positive("a positive number of transitions per update"),
     "buffer_size": positive("a positive replay capacity"),
@@ -114,40 +119,60 @@ RULES: dict[str, dict[str, Range]] = {
     "Config": {"seed": at_least(0, "a seed"), "threads": at_least(1, "a number of torch threads")},
     "TaxiEnvConfig": _TAXI,
     "TaxiOneHotEnvConfig": _TAXI,
-    "GymEnvConfig": {"time_limit": positive("a positive episode step limit (or null: the env's own)", optional=True,
-                                            example=1000)},
-    "SoftVIConfig": {"alpha": _TEMPERATURE, "gamma": _DISCOUNT,
-                     "iterations": positive("a positive number of value-iteration sweeps"),
-                     "subpolicy_tol": positive("a positive convergence tolerance"),
-                     "max_iterations": positive("a positive sweep limit")},
-    "TabularSoftQConfig": {"alpha": _TEMPERATURE, "gamma": _DISCOUNT,
-                           "steps": positive("a positive budget of env steps per learner"),
-                           "subpolicy_steps": positive("a positive budget of env steps per sub-policy"),
-                           "lr": positive("a positive learning rate"),
-                           "lr_power": at_least(0, "a decay power"),
-                           "lr_min": at_least(0, "a learning-rate floor"),
-                           "explore_temperature": positive("a positive Boltzmann temperature (or null: alpha)",
-                                                           optional=True, example=0.1),
-                           "eval_every": positive("a positive evaluation interval in env steps")},
+    "GymEnvConfig": {
+        "time_limit": positive("a positive episode step limit (or null: the env's own)", optional=True, example=1000)
+    },
+    "SoftVIConfig": {
+        "alpha": _TEMPERATURE,
+        "gamma": _DISCOUNT,
+        "iterations": positive("a positive number of value-iteration sweeps"),
+        "subpolicy_tol": positive("a positive convergence tolerance"),
+        "max_iterations": positive("a positive sweep limit"),
+    },
+    "TabularSoftQConfig": {
+        "alpha": _TEMPERATURE,
+        "gamma": _DISCOUNT,
+        "steps": positive("a positive budget of env steps per learner"),
+        "subpolicy_steps": positive("a positive budget of env steps per sub-policy"),
+        "lr": positive("a positive learning rate"),
+        "lr_power": at_least(0, "a decay power"),
+        "lr_min": at_least(0, "a learning-rate floor"),
+        "explore_temperature": positive(
+            "a positive Boltzmann temperature (or null: alpha)", optional=True, example=0.1
+        ),
+        "eval_every": positive("a positive evaluation interval in env steps"),
+    },
     "OffPolicyConfig": _OFF_POLICY,
-    "SACConfig": {"actor_lr": positive("a positive learning rate"), "critic_lr": positive("a positive learning rate"),
-                  "alpha_lr": positive("a positive learning rate"),
-                  "min_alpha": positive("a positive temperature floor (or null: none)", optional=True, example=1e-3),
-                  "num_qvalue_nets": at_least(1, "a number of Q-nets")},
-    "SoftQConfig": {"lr": positive("a positive learning rate"),
-                    "explore_temperature": positive("a positive Boltzmann temperature (or null: alpha)",
-                                                    optional=True, example=0.1)},
-    "CollectorConfig": {"num_workers": at_least(1, "a number of env workers"),
-                        "frames_per_batch": at_least(1, "a number of frames per batch")},
-    "CheckpointConfig": {"every": at_least(0, "a checkpoint interval in frames (0: only at the end)"),
-                         "pretrain_every": at_least(0, "a checkpoint interval in pre-training updates"),
-                         "keep": at_least(1, "a number of checkpoints kept")},
-    "ShapingConfig": {"n_samples": at_least(1, "a number of action samples"),
-                      "gpi_frames": at_least(1, "a number of frames for the gpi critics"),
-                      "gpi_steps": at_least(1, "a number of critic updates"),
-                      "gpi_batch_size": at_least(1, "a batch size"),
-                      "gpi_lr": positive("a positive learning rate"),
-                      "gpi_tau": Range(0, 1, low_open=True, what="a target-network Polyak rate")},
+    "SACConfig": {
+        "actor_lr": positive("a positive learning rate"),
+        "critic_lr": positive("a positive learning rate"),
+        "alpha_lr": positive("a positive learning rate"),
+        "min_alpha": positive("a positive temperature floor (or null: none)", optional=True, example=1e-3),
+        "num_qvalue_nets": at_least(1, "a number of Q-nets"),
+    },
+    "SoftQConfig": {
+        "lr": positive("a positive learning rate"),
+        "explore_temperature": positive(
+            "a positive Boltzmann temperature (or null: alpha)", optional=True, example=0.1
+        ),
+    },
+    "CollectorConfig": {
+        "num_workers": at_least(1, "a number of env workers"),
+        "frames_per_batch": at_least(1, "a number of frames per batch"),
+    },
+    "CheckpointConfig": {
+        "every": at_least(0, "a checkpoint interval in frames (0: only at the end)"),
+        "pretrain_every": at_least(0, "a checkpoint interval in pre-training updates"),
+        "keep": at_least(1, "a number of checkpoints kept"),
+    },
+    "ShapingConfig": {
+        "n_samples": at_least(1, "a number of action samples"),
+        "gpi_frames": at_least(1, "a number of frames for the gpi critics"),
+        "gpi_steps": at_least(1, "a number of critic updates"),
+        "gpi_batch_size": at_least(1, "a batch size"),
+        "gpi_lr": positive("a positive learning rate"),
+        "gpi_tau": Range(0, 1, low_open=True, what="a target-network Polyak rate"),
+    },
     "LoggerConfig": {"flush_secs": positive("a positive flush interval in seconds")},
     "DrumEnvConfig": {
         "dof": at_least(1, "a number of arm joints"),
@@ -159,8 +184,9 @@ RULES: dict[str, dict[str, Range]] = {
         "refractory_s": at_least(0, "a refractory time in seconds"),
         "hit_tolerance_s": positive("a positive hit tolerance in seconds"),
         "hit_sigma_s": positive("a positive timing width in seconds"),
-        "velocity_sigma": positive("a positive velocity width (or null: velocity ignored)", optional=True,
-                                   example=30.0),
+        "velocity_sigma": positive(
+            "a positive velocity width (or null: velocity ignored)", optional=True, example=30.0
+        ),
         "init_noise": at_least(0, "a start-posture noise"),
         "random_duration_s": positive("a positive score length in seconds"),
         "random_off_grid_prob": unit("a probability"),
@@ -172,9 +198,12 @@ RULES: dict[str, dict[str, Range]] = {
         "eval_video_s": at_least(0, "a video length in seconds (0: none)"),
         "eval_window_s": positive("a positive onset matching window in seconds"),
     },
-    "EvaluateConfig": {"seed": at_least(0, "a seed"), "threads": at_least(1, "a number of torch threads"),
-                       "video_fps": positive("a positive frame rate"),
-                       "audio_rate": positive("a positive sample rate in Hz")},
+    "EvaluateConfig": {
+        "seed": at_least(0, "a seed"),
+        "threads": at_least(1, "a number of torch threads"),
+        "video_fps": positive("a positive frame rate"),
+        "audio_rate": positive("a positive sample rate in Hz"),
+    },
 }
 
 
@@ -251,8 +280,11 @@ def run_kind(cfg: Any) -> str:
 
 #: The root schema each kind of run is built from (the registered root extends Config by the neural keys
 #: collector / checkpoint / resume and the drum key score; a run of one kind is told about its own).
-_ROOTS = {"tabular": ("Config", "blend_rl/config.py"), "neural": ("NeuralRootConfig", "blend_rl/neural/config.py"),
-          "drum": ("DrumRootConfig", "blend_rl/drum/config.py")}
+_ROOTS = {
+    "tabular": ("Config", "blend_rl/config.py"),
+    "neural": ("NeuralRootConfig", "blend_rl/neural/config.py"),
+    "drum": ("DrumRootConfig", "blend_rl/drum/config.py"),
+}
 
 
 def root_keys(kind: str, schema: type) -> list[str]:
@@ -270,8 +302,11 @@ def root_keys(kind: str, schema: type) -> list[str]:
 def schema_label(schema: type, path: str, kind: str | None) -> tuple[str, list[str]]:
     """``(label, keys)``: how a message names the schema of the node at ``path`` and the keys to offer."""
     keys = [f.name for f in dataclasses.fields(schema)]
-    if path == "" and kind is not None and schema.__name__ in ("Config", "NeuralRootConfig", "DrumRootConfig",
-                                                                 "RootConfig"):
+    if (
+        path == ""
+        and kind is not None
+        and schema.__name__ in ("Config", "NeuralRootConfig", "DrumRootConfig", "RootConfig")
+    ):
         name, where = _ROOTS[kind]
         return f"the top-level schema of a {kind} run ({name}, {where})", root_keys(kind, schema)
     where = schema.__module__.replace(".", "/") + ".py"
@@ -288,8 +323,10 @@ def unknown_key_message(path: str, key: str, schema: type, kind: str | None, val
     hint = f"did you mean {path + '.' if path else ''}{close[0]}? " if close else ""
     shown = "" if value is None else f"={_show(value)}"
     prog = "evaluate.py" if kind == "evaluate" else "train.py"
-    return (f"{full}{shown} is not a key of {label}: {hint}its keys are {', '.join(keys)} "
-            f"(`python {prog} --help` documents each)")
+    return (
+        f"{full}{shown} is not a key of {label}: {hint}its keys are {', '.join(keys)} "
+        f"(`python {prog} --help` documents each)"
+    )
 
 
 def check_keys(cfg: Any, kind: str | None = None, path: str = "") -> None:
@@ -355,8 +392,11 @@ def check_finite(cfg: Any) -> None:
     for path, v, schema, rel in _walk_floats(cfg, ""):
         if not math.isfinite(v):
             d = _nested_default(schema, rel)
-            example = f", e.g. {path}={_show(d)} (the default)" if _is_number(d) and math.isfinite(d) else \
-                " (its comment: `python train.py --help`)"
+            example = (
+                f", e.g. {path}={_show(d)} (the default)"
+                if _is_number(d) and math.isfinite(d)
+                else " (its comment: `python train.py --help`)"
+            )
             raise BlendError(f"{path}={v} is not a finite number: give it a finite value{example}")
 
 
@@ -376,11 +416,13 @@ def check_ranges(node: Any, path: str = "") -> None:
                     raise BlendError(f"{full}=null: set {rule.what} such as {full}={_example(schema, key, rule)}")
                 continue  # a type Hydra already checked (or an interpolation): nothing to range-check
             if not math.isfinite(float(v)):
-                raise BlendError(f"{full}={v} is not a finite number: set {rule.what} such as "
-                                 f"{full}={_example(schema, key, rule)}")
+                raise BlendError(
+                    f"{full}={v} is not a finite number: set {rule.what} such as {full}={_example(schema, key, rule)}"
+                )
             if not rule.holds(float(v)):
-                raise BlendError(f"{full}={v} {rule.describe()}: set {rule.what} such as "
-                                 f"{full}={_example(schema, key, rule)}")
+                raise BlendError(
+                    f"{full}={v} {rule.describe()}: set {rule.what} such as {full}={_example(schema, key, rule)}"
+                )
     if isinstance(node, DictConfig):
         for key in node.keys():
             if path == "" and key == "hydra":
@@ -412,18 +454,21 @@ def check_device(device: Any, key: str = "device") -> None:
     if d == "cuda" or (d.startswith("cuda:") and d[5:].isdigit()):
         build = _torch_cuda_build()
         if build is None:
-            raise BlendError(f"{key}={d}: CUDA is not available here (this torch is a CPU-only build): set {key}=cpu "
-                             f"(or {key}=auto: CUDA where there is one)")
+            raise BlendError(
+                f"{key}={d}: CUDA is not available here (this torch is a CPU-only build): set {key}=cpu "
+                f"(or {key}=auto: CUDA where there is one)"
+            )
         import torch
 
         if not torch.cuda.is_available():
-            raise BlendError(f"{key}={d}: CUDA is not available here (torch {torch.__version__}, "
-                             f"{'CPU-only build' if torch.version.cuda is None else 'no GPU visible'}): "
-                             f"set {key}=cpu (or {key}=auto: CUDA where there is one)")
+            raise BlendError(
+                f"{key}={d}: CUDA is not available here (torch {torch.__version__}, "
+                f"{'CPU-only build' if torch.version.cuda is None else 'no GPU visible'}): "
+                f"set {key}=cpu (or {key}=auto: CUDA where there is one)"
+            )
         n = torch.cuda.device_count()
         if d.startswith("cuda:") and int(d[5:]) >= n:
-            raise BlendError(f"{key}={d}: this machine has {n} CUDA device(s) (cuda:0..cuda:{n - 1}): set "
-                             f"{key}=cuda:0")
+            raise BlendError(f"{key}={d}: this machine has {n} CUDA device(s) (cuda:0..cuda:{n - 1}): set {key}=cuda:0")
         return
     raise BlendError(f"{key}={d} is not a device: choose {DEVICES} (e.g. {key}=cuda for a GPU)")
 
@@ -456,10 +501,12 @@ def check_budget(cfg: Any) -> None:
     if not (_is_number(frames) and _is_number(random_frames) and _is_number(pretrain)):
         return
     if frames <= random_frames and pretrain <= 0:
-        raise BlendError(f"algo.frames={frames} <= algo.init_random_frames={random_frames}: every frame of the run "
-                         f"would be a uniformly random action and no update would train the policy; raise algo.frames "
-                         f"above {random_frames} or lower algo.init_random_frames (e.g. "
-                         f"algo.init_random_frames={min(int(random_frames), max(0, int(frames) // 10))})")
+        raise BlendError(
+            f"algo.frames={frames} <= algo.init_random_frames={random_frames}: every frame of the run "
+            f"would be a uniformly random action and no update would train the policy; raise algo.frames "
+            f"above {random_frames} or lower algo.init_random_frames (e.g. "
+            f"algo.init_random_frames={min(int(random_frames), max(0, int(frames) // 10))})"
+        )
 
 
 def check_subpolicies(cfg: Any) -> None:
@@ -469,9 +516,11 @@ def check_subpolicies(cfg: Any) -> None:
         return
     subs = _raw(shaping, "subpolicies")
     if subs is not None and not isinstance(subs, str):
-        raise BlendError(f"shaping.subpolicies={_show(subs)}: a tabular run reuses the sub-policies of ONE run folder "
-                         "(its subpolicies.pt holds all of them): set shaping.subpolicies=<run folder>, e.g. "
-                         "shaping.subpolicies=outputs/taxi_blend/taxi/seed0_<date>_<time>")
+        raise BlendError(
+            f"shaping.subpolicies={_show(subs)}: a tabular run reuses the sub-policies of ONE run folder "
+            "(its subpolicies.pt holds all of them): set shaping.subpolicies=<run folder>, e.g. "
+            "shaping.subpolicies=outputs/taxi_blend/taxi/seed0_<date>_<time>"
+        )
 
 
 def is_torch_file(path: Path) -> bool:
@@ -497,11 +546,15 @@ def check_skills(cfg: Any) -> None:
 
     path = resolve_path(skills)
     if not path.is_file():
-        raise BlendError(f"env.skills={skills}: stroke skills file {path} does not exist; make it with "
-                         f"`{SKILLS_HINT}` (or set env.skills=data/drum/skills.pt, the shipped one)")
+        raise BlendError(
+            f"env.skills={skills}: stroke skills file {path} does not exist; make it with "
+            f"`{SKILLS_HINT}` (or set env.skills=data/drum/skills.pt, the shipped one)"
+        )
     if not is_torch_file(path):
-        raise BlendError(f"env.skills={skills}: {path} is not a torch file (torch.save archive) of stroke skills; "
-                         f"remake it with `{SKILLS_HINT}` (or set env.skills=data/drum/skills.pt, the shipped one)")
+        raise BlendError(
+            f"env.skills={skills}: {path} is not a torch file (torch.save archive) of stroke skills; "
+            f"remake it with `{SKILLS_HINT}` (or set env.skills=data/drum/skills.pt, the shipped one)"
+        )
 
 
 def validate_config(cfg: Any) -> None:

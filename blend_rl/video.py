@@ -69,8 +69,22 @@ def write_video(
     tmp_video = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix or '.mp4'}")
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [ffmpeg_exe(), "-y", "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{w}x{h}", "-pix_fmt",
-                   "rgb24", "-r", str(Fraction(fps).limit_denominator()), "-i", "-"]
+            cmd = [
+                ffmpeg_exe(),
+                "-y",
+                "-f",
+                "rawvideo",
+                "-vcodec",
+                "rawvideo",
+                "-s",
+                f"{w}x{h}",
+                "-pix_fmt",
+                "rgb24",
+                "-r",
+                str(Fraction(fps).limit_denominator()),
+                "-i",
+                "-",
+            ]
             out = ["-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "20"]
             if w % 2 or h % 2:  # yuv420p needs even sizes (imageio-ffmpeg's macro_block_size=2)
                 out += ["-vf", f"scale={w + w % 2}:{h + h % 2}"]
@@ -81,8 +95,12 @@ def write_video(
                 out += ["-acodec", "aac", "-map", "0:v:0", "-map", "1:a:0", "-shortest"]
             log_path = Path(tmp) / "ffmpeg.log"
             with open(log_path, "wb") as log_file:
-                p = subprocess.Popen([*cmd, *out, "-v", "error", "-f", "mp4", str(tmp_video)],
-                                     stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=log_file)
+                p = subprocess.Popen(
+                    [*cmd, *out, "-v", "error", "-f", "mp4", str(tmp_video)],
+                    stdin=subprocess.PIPE,
+                    stdout=subprocess.DEVNULL,
+                    stderr=log_file,
+                )
                 try:
                     for frame in frames:
                         p.stdin.write(np.ascontiguousarray(frame[..., :3], dtype=np.uint8).tobytes())
@@ -140,8 +158,9 @@ def gif_bytes(frames: np.ndarray, fps: float) -> bytes:
     delay_ms = max(10, int(round(100.0 / float(fps))) * 10)
     images = [Image.fromarray(np.ascontiguousarray(f[..., :3])) for f in frames]
     out = io.BytesIO()
-    images[0].save(out, format="GIF", save_all=True, append_images=images[1:], duration=delay_ms, loop=0,
-                   optimize=False)
+    images[0].save(
+        out, format="GIF", save_all=True, append_images=images[1:], duration=delay_ms, loop=0, optimize=False
+    )
     return out.getvalue()
 
 

@@ -39,8 +39,16 @@ def main() -> None:
     _, shaped, *_, info = env.step(env.action_space.sample())
     print(f"first step: env reward {info['reward_raw']:.3f}, shaped {shaped:.3f}, Phi(s0) {info['shaping_phi']:.3f}")
 
-    model = SAC("MlpPolicy", env, gamma=GAMMA, learning_starts=100, batch_size=64, seed=0,
-                policy_kwargs={"net_arch": [64, 64]}, verbose=0)
+    model = SAC(
+        "MlpPolicy",
+        env,
+        gamma=GAMMA,
+        learning_starts=100,
+        batch_size=64,
+        seed=0,
+        policy_kwargs={"net_arch": [64, 64]},
+        verbose=0,
+    )
     model.learn(total_timesteps=args.timesteps)
     print(f"SAC trained {model.num_timesteps} steps on the shaped Pusher-v5")
 

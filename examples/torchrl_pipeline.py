@@ -47,20 +47,27 @@ def main() -> None:
     obs_dim, act_dim = env.observation_spec["observation"].shape[-1], env.action_spec.shape[-1]
 
     # 3. your own agent: TorchRL's SAC, built the usual way
-    net = torch.nn.Sequential(MLP(in_features=obs_dim, out_features=2 * act_dim, num_cells=[64, 64]),
-                              NormalParamExtractor())
-    actor = ProbabilisticActor(TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"]),
-                               in_keys=["loc", "scale"], spec=env.action_spec, distribution_class=TanhNormal,
-                               return_log_prob=True)
-    critic = ValueOperator(MLP(in_features=obs_dim + act_dim, out_features=1, num_cells=[64, 64]),
-                           in_keys=["observation", "action"])
+    net = torch.nn.Sequential(
+        MLP(in_features=obs_dim, out_features=2 * act_dim, num_cells=[64, 64]), NormalParamExtractor()
+    )
+    actor = ProbabilisticActor(
+        TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        spec=env.action_spec,
+        distribution_class=TanhNormal,
+        return_log_prob=True,
+    )
+    critic = ValueOperator(
+        MLP(in_features=obs_dim + act_dim, out_features=1, num_cells=[64, 64]), in_keys=["observation", "action"]
+    )
     loss = SACLoss(actor, critic, num_qvalue_nets=2, fixed_alpha=True, alpha_init=0.2)
     loss.make_value_estimator(gamma=GAMMA)
     target = SoftUpdate(loss, tau=0.005)
     optim = torch.optim.Adam(loss.parameters(), lr=3e-4)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(args.frames), batch_size=64)
-    collector = Collector(env, actor, frames_per_batch=50, total_frames=args.frames,
-                          auto_register_policy_transforms=False)
+    collector = Collector(
+        env, actor, frames_per_batch=50, total_frames=args.frames, auto_register_policy_transforms=False
+    )
 
     for batch in collector:  # the reward in every stored transition is already shaped
         buffer.extend(batch.reshape(-1))
@@ -71,8 +78,10 @@ def main() -> None:
             (out["loss_actor"] + out["loss_qvalue"]).backward()
             optim.step()
             target.step()
-        print(f"frames {len(buffer):4d}: mean env reward {raw:8.3f}, shaped {shaped:8.3f}, "
-              f"mean gamma*Phi(s')-Phi(s) {(batch['next', 'shaping', 'term']).mean().item():8.3f}")
+        print(
+            f"frames {len(buffer):4d}: mean env reward {raw:8.3f}, shaped {shaped:8.3f}, "
+            f"mean gamma*Phi(s')-Phi(s) {(batch['next', 'shaping', 'term']).mean().item():8.3f}"
+        )
     collector.shutdown()
 
 

@@ -27,8 +27,10 @@ def test_a_midi_file_without_drums_says_which_channels_have_notes(tmp_path):
     path = _midi(tmp_path / "melody.mid", channel=0, n=8)
     with pytest.raises(ScoreError) as err:
         load_score(path, kit_pads=KIT)
-    assert str(err.value) == (f"score 'melody' ({path}) is empty: no notes on channel 10 (8 notes on channel 1; "
-                              "drums are read from channel 10)")
+    assert str(err.value) == (
+        f"score 'melody' ({path}) is empty: no notes on channel 10 (8 notes on channel 1; "
+        "drums are read from channel 10)"
+    )
     silent = _midi(tmp_path / "silent.mid", channel=9, n=0)
     with pytest.raises(ScoreError, match=r"no notes on channel 10 \(no notes on any channel; drums are read"):
         load_score(silent, kit_pads=KIT)
@@ -64,12 +66,20 @@ def _saved(folder: Path, text: str) -> Path:
 
 def test_saved_config_resolvers_stay_text(tmp_path, probe, monkeypatch):
     monkeypatch.setenv("BLEND_RL_TEST_SECRET", "leaked")
-    path = _saved(tmp_path, "a: ${oc.env:BLEND_RL_TEST_SECRET}\nb: ${blend_rl_test_probe:x}\nn: 3\nm: ${n}\n"
-                            "l: ['${oc.env:BLEND_RL_TEST_SECRET}', 'x ${blend_rl_test_probe:} y']\n")
+    path = _saved(
+        tmp_path,
+        "a: ${oc.env:BLEND_RL_TEST_SECRET}\nb: ${blend_rl_test_probe:x}\nn: 3\nm: ${n}\n"
+        "l: ['${oc.env:BLEND_RL_TEST_SECRET}', 'x ${blend_rl_test_probe:} y']\n",
+    )
     cfg = load_saved_config(path)
     data = OmegaConf.to_container(cfg, resolve=True)
-    assert data == {"a": "${oc.env:BLEND_RL_TEST_SECRET}", "b": "${blend_rl_test_probe:x}", "n": 3, "m": 3,
-                    "l": ["${oc.env:BLEND_RL_TEST_SECRET}", "x ${blend_rl_test_probe:} y"]}
+    assert data == {
+        "a": "${oc.env:BLEND_RL_TEST_SECRET}",
+        "b": "${blend_rl_test_probe:x}",
+        "n": 3,
+        "m": 3,
+        "l": ["${oc.env:BLEND_RL_TEST_SECRET}", "x ${blend_rl_test_probe:} y"],
+    }
     assert cfg.a == "${oc.env:BLEND_RL_TEST_SECRET}" and list(cfg.l)[1] == "x ${blend_rl_test_probe:} y"
     assert probe == []
 
@@ -84,8 +94,11 @@ def test_evaluate_report_and_resume_read_saved_configs_as_data(tmp_path, probe, 
     monkeypatch.setenv("BLEND_RL_TEST_SECRET", "drum_trajopt")
     run = tmp_path / "run"
     _saved(run, "experiment_name: ${oc.env:BLEND_RL_TEST_SECRET}\nenv:\n  kind: ${blend_rl_test_probe:}\n")
-    with pytest.raises(BlendError, match=r"is a '\$\{oc.env:BLEND_RL_TEST_SECRET\}' run on env "
-                                         r"'\$\{blend_rl_test_probe:\}', which evaluate.py does not play"):
+    with pytest.raises(
+        BlendError,
+        match=r"is a '\$\{oc.env:BLEND_RL_TEST_SECRET\}' run on env "
+        r"'\$\{blend_rl_test_probe:\}', which evaluate.py does not play",
+    ):
         _run_config(run)
     assert _read_config(run)["experiment_name"] == "${oc.env:BLEND_RL_TEST_SECRET}"
     (run / ".hydra" / "overrides.yaml").write_text("- algo.lr=${blend_rl_test_probe:}\n- resume=x\n")

@@ -33,13 +33,35 @@ from blend_rl.schema import register_configs
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 register_configs()
-TINY = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.frames=300",
-        "algo.init_random_frames=100", "algo.eval_every=100", "algo.eval_episodes=1", "algo.log_every=100",
-        "env.time_limit=50", "checkpoint.every=100", "collector.frames_per_batch=20", "progress=false"]
+TINY = [
+    "experiment=sac_gym",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.frames=300",
+    "algo.init_random_frames=100",
+    "algo.eval_every=100",
+    "algo.eval_episodes=1",
+    "algo.log_every=100",
+    "env.time_limit=50",
+    "checkpoint.every=100",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 # Subprocess runs: mostly collection (utd 0.1), a checkpoint every 200 frames, a few seconds in all.
-SUB = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.init_random_frames=100",
-       "algo.utd_ratio=0.1", "algo.eval_every=1000", "algo.eval_episodes=1", "algo.log_every=500",
-       "env.time_limit=50", "checkpoint.every=200", "collector.frames_per_batch=20", "progress=false"]
+SUB = [
+    "experiment=sac_gym",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.init_random_frames=100",
+    "algo.utd_ratio=0.1",
+    "algo.eval_every=1000",
+    "algo.eval_episodes=1",
+    "algo.log_every=500",
+    "env.time_limit=50",
+    "checkpoint.every=200",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 
 
 def make_cfg(overrides):
@@ -47,13 +69,18 @@ def make_cfg(overrides):
 
 
 def frames_of(path: Path) -> int:
-    return int(path.name[len("ckpt_"):-len(".pt")])
+    return int(path.name[len("ckpt_") : -len(".pt")])
 
 
 def start(run_dir: Path, *extra) -> subprocess.Popen:
     log = open(run_dir.parent / f"{run_dir.name}.log", "w")
-    return subprocess.Popen([sys.executable, "train.py", *SUB, f"hydra.run.dir={run_dir}", *extra], cwd=REPO,
-                            stdout=log, stderr=subprocess.STDOUT, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    return subprocess.Popen(
+        [sys.executable, "train.py", *SUB, f"hydra.run.dir={run_dir}", *extra],
+        cwd=REPO,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
 
 
 def wait_for_checkpoint(run_dir: Path, proc: subprocess.Popen, timeout: float = 120) -> Path:
@@ -99,8 +126,14 @@ def small_state():
     from blend_rl.neural.losses import make_algorithm
 
     cfg = make_cfg(TINY + ["algo.buffer_size=64", "algo.frames=64"])
-    sig = {"observation_key": "observation", "observation_dim": 3, "action_kind": "continuous", "action_dim": 2,
-           "action_low": [-1.0, -1.0], "action_high": [1.0, 1.0]}
+    sig = {
+        "observation_key": "observation",
+        "observation_dim": 3,
+        "action_kind": "continuous",
+        "action_dim": 2,
+        "action_low": [-1.0, -1.0],
+        "action_high": [1.0, 1.0],
+    }
     state = TrainingState(algo=make_algorithm(cfg.algo, sig), replay_buffer=make_replay_buffer(cfg.algo))
     return cfg, state
 
@@ -113,8 +146,12 @@ def test_checkpointer_keeps_the_newest_and_round_trips_the_buffer(tmp_path):
         state.frames += 30
         ckpt.save(state)
     names = sorted(p.name for p in (tmp_path / "checkpoints").iterdir())
-    assert names == ["ckpt_000000000090.buffer.pt", "ckpt_000000000090.pt", "ckpt_000000000120.buffer.pt",
-                     "ckpt_000000000120.pt"]
+    assert names == [
+        "ckpt_000000000090.buffer.pt",
+        "ckpt_000000000090.pt",
+        "ckpt_000000000120.buffer.pt",
+        "ckpt_000000000120.pt",
+    ]
     payload, path = load_latest_checkpoint(tmp_path, {"sig": 1})
     assert payload["frames"] == 120 and path.name == "ckpt_000000000120.pt"
     _, fresh = small_state()
@@ -139,8 +176,14 @@ def test_a_full_buffer_restored_into_a_larger_one_writes_after_the_stored_part(t
     assert state.replay_buffer.writer.state_dict()["_cursor"] != len(state.replay_buffer)  # wrapped
     saved = state.buffer_state_dict()
     big = make_cfg(TINY + ["algo.buffer_size=256", "algo.frames=256"])
-    sig = {"observation_key": "observation", "observation_dim": 3, "action_kind": "continuous", "action_dim": 2,
-           "action_low": [-1.0, -1.0], "action_high": [1.0, 1.0]}
+    sig = {
+        "observation_key": "observation",
+        "observation_dim": 3,
+        "action_kind": "continuous",
+        "action_dim": 2,
+        "action_low": [-1.0, -1.0],
+        "action_high": [1.0, 1.0],
+    }
     fresh = TrainingState(algo=make_algorithm(big.algo, sig), replay_buffer=make_replay_buffer(big.algo))
     fresh.load_buffer_state_dict(saved)
     new = torch.full((10, 3), 7.0)
@@ -157,8 +200,10 @@ class NotAllowed:
 def test_loading_never_unpickles_code_and_falls_back(tmp_path):
     cfg, state = small_state()
     Checkpointer(tmp_path, cfg, {"sig": 1}, every=10, keep=5, save_buffer=False).save(state)
-    torch.save({"format": "blend_rl.neural_checkpoint.v1", "obj": NotAllowed()},
-               tmp_path / "checkpoints" / "ckpt_000000009999.pt")
+    torch.save(
+        {"format": "blend_rl.neural_checkpoint.v1", "obj": NotAllowed()},
+        tmp_path / "checkpoints" / "ckpt_000000009999.pt",
+    )
     with pytest.warns(UserWarning, match="cannot read checkpoint .*ckpt_000000009999.pt"):
         payload, path = load_latest_checkpoint(tmp_path)
     assert path.name == "ckpt_000000000000.pt"
@@ -197,9 +242,12 @@ def test_corrupt_latest_checkpoint_resumes_from_the_previous_one(finished_run, t
 
 
 def test_a_run_of_another_env_or_algo_is_refused(finished_run, tmp_path):
-    with pytest.raises(BlendError, match=r"does not fit this one \(it is algo=sac env=halfcheetah, this run is "
-                                         r"algo=sac env=pusher.*Resume it with its own options: `python train.py "
-                                         r"experiment=sac_gym"):
+    with pytest.raises(
+        BlendError,
+        match=r"does not fit this one \(it is algo=sac env=halfcheetah, this run is "
+        r"algo=sac env=pusher.*Resume it with its own options: `python train.py "
+        r"experiment=sac_gym",
+    ):
         run(make_cfg(TINY + ["env=pusher", f"resume={finished_run}"]), run_dir=tmp_path)
     with pytest.raises(BlendError, match="this run is algo=soft_q env=taxi_onehot"):
         run(make_cfg(TINY + ["algo=soft_q", "env=taxi_onehot", f"resume={finished_run}"]), run_dir=tmp_path)
@@ -239,9 +287,20 @@ def test_kill_9_then_resume_continues_from_the_last_checkpoint(tmp_path):
     proc.wait(timeout=30)
     latest = frames_of(list_checkpoints(run_dir)[-1])
     assert 0 < latest < 3000 and not (run_dir / "metrics.json").exists()
-    out = subprocess.run([sys.executable, "train.py", *SUB, "algo.frames=3000", f"resume={run_dir}",
-                          f"hydra.run.dir={tmp_path / 'resumed'}"], cwd=REPO, capture_output=True, text=True,
-                         timeout=300)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "train.py",
+            *SUB,
+            "algo.frames=3000",
+            f"resume={run_dir}",
+            f"hydra.run.dir={tmp_path / 'resumed'}",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["resumed_from"] == latest
@@ -272,10 +331,22 @@ def test_sigterm_writes_a_checkpoint_and_exits_0(tmp_path):
 # ------------------------------------------------------------------------------ demonstration pre-training
 
 # A drumming run that pre-trains 60 updates on 4 planner demonstrations, with a checkpoint every 20 of them.
-PRETRAIN = ["experiment=drum_sac", "algo.frames=100", "algo.init_random_frames=100", "algo.eval_every=100",
-            "algo.eval_episodes=1", "algo.batch_size=32", "algo.pretrain_updates=60", "algo.demo_limit=4",
-            "algo.pretrain_log_every=20", "checkpoint.pretrain_every=20", "collector.frames_per_batch=50",
-            "env.random_duration_s=2.0", "env.eval_video_s=0", "progress=false"]
+PRETRAIN = [
+    "experiment=drum_sac",
+    "algo.frames=100",
+    "algo.init_random_frames=100",
+    "algo.eval_every=100",
+    "algo.eval_episodes=1",
+    "algo.batch_size=32",
+    "algo.pretrain_updates=60",
+    "algo.demo_limit=4",
+    "algo.pretrain_log_every=20",
+    "checkpoint.pretrain_every=20",
+    "collector.frames_per_batch=50",
+    "env.random_duration_s=2.0",
+    "env.eval_video_s=0",
+    "progress=false",
+]
 
 
 class SimulatedCrash(Exception):
@@ -344,8 +415,14 @@ def test_saving_a_policy_draws_no_random_numbers(tmp_path):
     from blend_rl.neural.checkpoint import save_policy
 
     cfg, state = small_state()
-    sig = {"observation_key": "observation", "observation_dim": 3, "action_kind": "continuous", "action_dim": 2,
-           "action_low": [-1.0, -1.0], "action_high": [1.0, 1.0]}
+    sig = {
+        "observation_key": "observation",
+        "observation_dim": 3,
+        "action_kind": "continuous",
+        "action_dim": 2,
+        "action_low": [-1.0, -1.0],
+        "action_high": [1.0, 1.0],
+    }
     before = torch.get_rng_state()
     save_policy(tmp_path, state.algo, cfg, sig, 0)  # a mid-run save (policy_best.pt) must not shift the training
     assert torch.equal(torch.get_rng_state(), before)
@@ -363,8 +440,14 @@ def test_a_saved_policy_gives_its_soft_value_and_actor_parts(tmp_path):
 
     assert checkpoint.load_policy is saved_policy.load_policy and checkpoint.LoadedPolicy is saved_policy.LoadedPolicy
     cfg, state = small_state()
-    sig = {"observation_key": "observation", "observation_dim": 3, "action_kind": "continuous", "action_dim": 2,
-           "action_low": [-1.0, -1.0], "action_high": [1.0, 1.0]}
+    sig = {
+        "observation_key": "observation",
+        "observation_dim": 3,
+        "action_kind": "continuous",
+        "action_dim": 2,
+        "action_low": [-1.0, -1.0],
+        "action_high": [1.0, 1.0],
+    }
     saved_policy.save_policy(tmp_path, state.algo, cfg, sig, 0)
     policy = saved_policy.load_policy(tmp_path, signature=sig)
     obs = torch.randn(5, 3)

@@ -25,8 +25,16 @@ def test_default_config_composes_with_types():
     cfg = make_cfg([])
     assert cfg.experiment_name == "taxi_blend"
     assert cfg.algo.name == "tabular_soft_q" and isinstance(cfg.algo.alpha, float)
-    assert list(cfg.shaping.modes) == ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "max_q",
-                                       "gpi"]
+    assert list(cfg.shaping.modes) == [
+        "none",
+        "value",
+        "value_corrected",
+        "log_policy",
+        "q_init",
+        "q_sum",
+        "max_q",
+        "gpi",
+    ]
     assert cfg.env.subrewards.walls.wall == 1.0
 
 
@@ -61,8 +69,12 @@ def test_neural_only_mode_on_taxi_names_its_tabular_equal(tmp_path):
 
 @pytest.mark.slow
 def test_unknown_shaping_mode_on_the_command_line_exits_with_a_clean_message(tmp_path):
-    out = subprocess.run([sys.executable, "train.py", "shaping.modes=[bogus]", f"hydra.run.dir={tmp_path}"] + TINY,
-                         cwd=REPO, capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "train.py", "shaping.modes=[bogus]", f"hydra.run.dir={tmp_path}"] + TINY,
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2
     assert "error: unknown shaping mode(s) ['bogus']" in out.stderr
     assert "Traceback" not in out.stderr
@@ -103,8 +115,15 @@ def test_incompatible_subpolicies_are_refused(tmp_path):
 
 
 def test_a_split_can_be_redefined_on_the_command_line(tmp_path):
-    cfg = make_cfg(TINY + ["~env.subrewards.task", "+env.subrewards.deliver={move: 1.0, dropoff: 1.0}",
-                           "+env.subrewards.legal={illegal: 1.0}", "shaping=value"])
+    cfg = make_cfg(
+        TINY
+        + [
+            "~env.subrewards.task",
+            "+env.subrewards.deliver={move: 1.0, dropoff: 1.0}",
+            "+env.subrewards.legal={illegal: 1.0}",
+            "shaping=value",
+        ]
+    )
     assert list(cfg.env.subrewards) == ["walls", "deliver", "legal"]
     metrics = run(cfg, run_dir=tmp_path)
     assert metrics["subpolicies"]["names"] == ["walls", "deliver", "legal"]

@@ -26,50 +26,90 @@ def refused(overrides) -> str:
     return str(err.value)
 
 
-@pytest.mark.parametrize("overrides, message", [
-    (["algo.steps=-10"], "algo.steps=-10 must be > 0: set a positive budget of env steps per learner such as "
-                         "algo.steps=150000"),
-    (["algo.subpolicy_steps=-5"], "algo.subpolicy_steps=-5 must be > 0: set a positive budget of env steps per "
-                                  "sub-policy such as algo.subpolicy_steps=300000"),
-    (SAC + ["algo.frames=-5"], "algo.frames=-5 must be > 0: set a positive budget of env frames such as "
-                               "algo.frames=100000"),
-    (["algo.eval_every=0"], "algo.eval_every=0 must be > 0: set a positive evaluation interval in env steps such as "
-                            "algo.eval_every=1000"),
-    (["algo.gamma=1.5"], "algo.gamma=1.5 is outside (0, 1): set a discount such as algo.gamma=0.99"),
-    (["algo.gamma=1.0"], "algo.gamma=1.0 is outside (0, 1): set a discount such as algo.gamma=0.99"),
-    (["algo=soft_vi", "algo.gamma=0"], "algo.gamma=0.0 is outside (0, 1): set a discount such as algo.gamma=0.99"),
-    (SAC + ["algo.gamma=-0.1"], "algo.gamma=-0.1 is outside (0, 1): set a discount such as algo.gamma=0.99"),
-    (SAC + ["algo.batch_size=0"], "algo.batch_size=0 must be > 0: set a positive number of transitions per update "
-                                  "such as algo.batch_size=256"),
-    (["algo.alpha=nan"], "algo.alpha=nan is not a finite number: set a positive entropy temperature such as "
-                         "algo.alpha=0.1"),
-    (["algo.alpha=-1"], "algo.alpha=-1.0 must be > 0: set a positive entropy temperature such as algo.alpha=0.1"),
-    (SAC + ["algo.alpha=0"], "algo.alpha=0.0 must be > 0: set a positive entropy temperature such as algo.alpha=0.2"),
-    (["env.rainy_probability=1.5"], "env.rainy_probability=1.5 is outside [0, 1]: set a probability that a move goes "
-                                    "where it was meant such as env.rainy_probability=1.0"),
-    (["seed=-1"], "seed=-1 must be >= 0: set a seed such as seed=0"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (
+            ["algo.steps=-10"],
+            "algo.steps=-10 must be > 0: set a positive budget of env steps per learner such as algo.steps=150000",
+        ),
+        (
+            ["algo.subpolicy_steps=-5"],
+            "algo.subpolicy_steps=-5 must be > 0: set a positive budget of env steps per "
+            "sub-policy such as algo.subpolicy_steps=300000",
+        ),
+        (
+            SAC + ["algo.frames=-5"],
+            "algo.frames=-5 must be > 0: set a positive budget of env frames such as algo.frames=100000",
+        ),
+        (
+            ["algo.eval_every=0"],
+            "algo.eval_every=0 must be > 0: set a positive evaluation interval in env steps such as "
+            "algo.eval_every=1000",
+        ),
+        (["algo.gamma=1.5"], "algo.gamma=1.5 is outside (0, 1): set a discount such as algo.gamma=0.99"),
+        (["algo.gamma=1.0"], "algo.gamma=1.0 is outside (0, 1): set a discount such as algo.gamma=0.99"),
+        (["algo=soft_vi", "algo.gamma=0"], "algo.gamma=0.0 is outside (0, 1): set a discount such as algo.gamma=0.99"),
+        (SAC + ["algo.gamma=-0.1"], "algo.gamma=-0.1 is outside (0, 1): set a discount such as algo.gamma=0.99"),
+        (
+            SAC + ["algo.batch_size=0"],
+            "algo.batch_size=0 must be > 0: set a positive number of transitions per update "
+            "such as algo.batch_size=256",
+        ),
+        (
+            ["algo.alpha=nan"],
+            "algo.alpha=nan is not a finite number: set a positive entropy temperature such as algo.alpha=0.1",
+        ),
+        (["algo.alpha=-1"], "algo.alpha=-1.0 must be > 0: set a positive entropy temperature such as algo.alpha=0.1"),
+        (
+            SAC + ["algo.alpha=0"],
+            "algo.alpha=0.0 must be > 0: set a positive entropy temperature such as algo.alpha=0.2",
+        ),
+        (
+            ["env.rainy_probability=1.5"],
+            "env.rainy_probability=1.5 is outside [0, 1]: set a probability that a move goes "
+            "where it was meant such as env.rainy_probability=1.0",
+        ),
+        (["seed=-1"], "seed=-1 must be >= 0: set a seed such as seed=0"),
+    ],
+)
 def test_out_of_range_values_name_key_value_and_fix(overrides, message):
     assert refused(overrides) == message
 
 
-@pytest.mark.parametrize("overrides, message", [
-    (["env.wall_penalty=inf"], "env.wall_penalty=inf is not a finite number: give it a finite value, e.g. "
-                               "env.wall_penalty=-100.0 (the default)"),
-    (["env.subrewards.walls.wall=nan"], "env.subrewards.walls.wall=nan is not a finite number: give it a finite value "
-                                        "(its comment: `python train.py --help`)"),
-    (DRUM + ["env.reward_weights.hit=inf"], "env.reward_weights.hit=inf is not a finite number: give it a finite "
-                                            "value, e.g. env.reward_weights.hit=10.0 (the default)"),
-    (DRUM + ["env.miss_penalty=-inf"], "env.miss_penalty=-inf is not a finite number: give it a finite value, e.g. "
-                                       "env.miss_penalty=1.0 (the default)"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (
+            ["env.wall_penalty=inf"],
+            "env.wall_penalty=inf is not a finite number: give it a finite value, e.g. "
+            "env.wall_penalty=-100.0 (the default)",
+        ),
+        (
+            ["env.subrewards.walls.wall=nan"],
+            "env.subrewards.walls.wall=nan is not a finite number: give it a finite value "
+            "(its comment: `python train.py --help`)",
+        ),
+        (
+            DRUM + ["env.reward_weights.hit=inf"],
+            "env.reward_weights.hit=inf is not a finite number: give it a finite "
+            "value, e.g. env.reward_weights.hit=10.0 (the default)",
+        ),
+        (
+            DRUM + ["env.miss_penalty=-inf"],
+            "env.miss_penalty=-inf is not a finite number: give it a finite value, e.g. "
+            "env.miss_penalty=1.0 (the default)",
+        ),
+    ],
+)
 def test_non_finite_weights_and_penalties_are_refused(overrides, message):
     assert refused(overrides) == message
 
 
 def test_devices():
-    assert refused(["device=gpu"]) == ("device=gpu is not a device: choose cpu, cuda, cuda:N or auto "
-                                       "(e.g. device=cuda for a GPU)")
+    assert refused(["device=gpu"]) == (
+        "device=gpu is not a device: choose cpu, cuda, cuda:N or auto (e.g. device=cuda for a GPU)"
+    )
     for ok in ("cpu", "auto"):
         validate_config(compose_config([f"device={ok}"]))
     import torch
@@ -88,9 +128,11 @@ def test_a_budget_that_allows_no_update_is_refused_with_both_numbers():
     assert refused(SAC + ["algo.frames=5000"]) == (
         "algo.frames=5000 <= algo.init_random_frames=5000: every frame of the run would be a uniformly random action "
         "and no update would train the policy; raise algo.frames above 5000 or lower algo.init_random_frames "
-        "(e.g. algo.init_random_frames=500)")
+        "(e.g. algo.init_random_frames=500)"
+    )
     assert "algo.frames=100 <= algo.init_random_frames=400" in refused(
-        ["experiment=taxi_blend_neural", "algo.frames=100", "algo.init_random_frames=400"])
+        ["experiment=taxi_blend_neural", "algo.frames=100", "algo.init_random_frames=400"]
+    )
     validate_config(compose_config(SAC + ["algo.frames=5001"]))
     # demonstration pre-training updates the policy before the first frame: such a run has updates
     validate_config(compose_config(DRUM + ["algo.frames=100", "algo.init_random_frames=100"]))
@@ -100,7 +142,8 @@ def test_a_list_of_tabular_subpolicies_is_refused():
     assert refused(["shaping.subpolicies=[a,b]"]) == (
         "shaping.subpolicies=[a, b]: a tabular run reuses the sub-policies of ONE run folder (its subpolicies.pt "
         "holds all of them): set shaping.subpolicies=<run folder>, e.g. "
-        "shaping.subpolicies=outputs/taxi_blend/taxi/seed0_<date>_<time>")
+        "shaping.subpolicies=outputs/taxi_blend/taxi/seed0_<date>_<time>"
+    )
 
 
 def test_drum_skills_must_be_a_torch_file(tmp_path):
@@ -108,29 +151,41 @@ def test_drum_skills_must_be_a_torch_file(tmp_path):
     assert refused(DRUM + [f"env.skills={missing}"]) == (
         f"env.skills={missing}: stroke skills file {missing} does not exist; make it with `python -m "
         "blend_rl.drum.fit_skills --demos data/drum/demos.npz --out data/drum/skills.pt` (or set "
-        "env.skills=data/drum/skills.pt, the shipped one)")
+        "env.skills=data/drum/skills.pt, the shipped one)"
+    )
     text = tmp_path / "skills.pt"
     text.write_text("not a torch file")
     assert refused(DRUM + [f"env.skills={text}"]).startswith(
-        f"env.skills={text}: {text} is not a torch file (torch.save archive) of stroke skills; remake it with")
+        f"env.skills={text}: {text} is not a torch file (torch.save archive) of stroke skills; remake it with"
+    )
 
 
 def test_appended_unknown_keys_are_refused_naming_the_schema():
     assert refused(["+algo.alfa=0.5"]) == (
         "algo.alfa=0.5 is not a key of the algo schema TabularSoftQConfig (blend_rl/config.py): did you mean "
         "algo.alpha? its keys are name, alpha, gamma, steps, subpolicy_steps, lr, lr_schedule, lr_power, lr_min, "
-        "explore_temperature, eval_every, subpolicy_start (`python train.py --help` documents each)")
+        "explore_temperature, eval_every, subpolicy_start (`python train.py --help` documents each)"
+    )
     # a Taxi run names the Taxi (tabular) root schema and its keys, not the drum one
     assert refused(["+foo=1"]) == (
         "foo=1 is not a key of the top-level schema of a tabular run (Config, blend_rl/config.py): its keys are env, "
         "algo, shaping, logger, experiment_name, seed, device, threads, progress, overwrite (`python train.py --help` "
-        "documents each)")
+        "documents each)"
+    )
     assert "top-level schema of a drum run (DrumRootConfig, blend_rl/drum/config.py)" in refused(DRUM + ["+sed=1"])
-    assert refused(SAC + ["+env.foo=1"]).startswith("env.foo=1 is not a key of the env schema GymEnvConfig "
-                                                    "(blend_rl/neural/config.py)")
+    assert refused(SAC + ["+env.foo=1"]).startswith(
+        "env.foo=1 is not a key of the env schema GymEnvConfig (blend_rl/neural/config.py)"
+    )
     # keys of a mapping (a sub-reward split) may still be added
-    validate_config(compose_config(["~env.subrewards.task", "+env.subrewards.deliver={move: 1.0, dropoff: 1.0}",
-                                    "+env.subrewards.legal={illegal: 1.0}"]))
+    validate_config(
+        compose_config(
+            [
+                "~env.subrewards.task",
+                "+env.subrewards.deliver={move: 1.0, dropoff: 1.0}",
+                "+env.subrewards.legal={illegal: 1.0}",
+            ]
+        )
+    )
 
 
 def test_typos_rejected_by_hydra_get_the_same_wording():
@@ -143,14 +198,18 @@ def test_typos_rejected_by_hydra_get_the_same_wording():
             compose_config(overrides)
         return composition_message(err.value, overrides, "config")
 
-    assert message(["sed=1"]).startswith("sed=1 is not a key of the top-level schema of a tabular run (Config, "
-                                         "blend_rl/config.py): did you mean seed?")
+    assert message(["sed=1"]).startswith(
+        "sed=1 is not a key of the top-level schema of a tabular run (Config, blend_rl/config.py): did you mean seed?"
+    )
     assert message(DRUM + ["sed=1"]).startswith("sed=1 is not a key of the top-level schema of a drum run")
     assert message(["algo.alpha=abc"]) == (
         "algo.alpha=abc: Value 'abc' of type 'str' could not be converted to Float; give a number (key of the algo "
-        "schema TabularSoftQConfig (blend_rl/config.py)), e.g. algo.alpha=0.1")
-    assert message(["algo=foo"]) == ("Could not find 'algo/foo': algo=foo is not an option of group algo; choose one "
-                                     "of sac, soft_q, soft_vi, tabular_soft_q, trajopt (conf/algo/)")
+        "schema TabularSoftQConfig (blend_rl/config.py)), e.g. algo.alpha=0.1"
+    )
+    assert message(["algo=foo"]) == (
+        "Could not find 'algo/foo': algo=foo is not an option of group algo; choose one "
+        "of sac, soft_q, soft_vi, tabular_soft_q, trajopt (conf/algo/)"
+    )
 
 
 @pytest.mark.parametrize("experiment", sorted(p.stem for p in (REPO / "conf" / "experiment").glob("*.yaml")))
@@ -167,17 +226,24 @@ def test_run_refuses_before_creating_anything(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("overrides, line", [
-    (["algo.gamma=1.5"], "error: algo.gamma=1.5 is outside (0, 1): set a discount such as algo.gamma=0.99"),
-    (["+algo.alfa=0.5"], "error: algo.alfa=0.5 is not a key of the algo schema TabularSoftQConfig"),
-    (["algo.alfa=0.5"], "error: algo.alfa=0.5 is not a key of the algo schema TabularSoftQConfig"),
-    (["algo.alpha=abc"], "error: algo.alpha=abc: Value 'abc' of type 'str' could not be converted to Float"),
-    (SAC + ["algo.frames=5000"], "error: algo.frames=5000 <= algo.init_random_frames=5000"),
-    (["device=gpu"], "error: device=gpu is not a device"),
-])
+@pytest.mark.parametrize(
+    "overrides, line",
+    [
+        (["algo.gamma=1.5"], "error: algo.gamma=1.5 is outside (0, 1): set a discount such as algo.gamma=0.99"),
+        (["+algo.alfa=0.5"], "error: algo.alfa=0.5 is not a key of the algo schema TabularSoftQConfig"),
+        (["algo.alfa=0.5"], "error: algo.alfa=0.5 is not a key of the algo schema TabularSoftQConfig"),
+        (["algo.alpha=abc"], "error: algo.alpha=abc: Value 'abc' of type 'str' could not be converted to Float"),
+        (SAC + ["algo.frames=5000"], "error: algo.frames=5000 <= algo.init_random_frames=5000"),
+        (["device=gpu"], "error: device=gpu is not a device"),
+    ],
+)
 def test_train_py_prints_one_line_exits_2_and_creates_no_folder(tmp_path, overrides, line):
-    out = subprocess.run([sys.executable, "train.py", *overrides, f"hydra.run.dir={tmp_path / 'run'}"], cwd=REPO,
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "train.py", *overrides, f"hydra.run.dir={tmp_path / 'run'}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2, out.stderr
     assert out.stderr.startswith(line) and out.stderr.count("\n") == 1, out.stderr
     assert "Traceback" not in out.stderr and out.stdout == ""
@@ -186,10 +252,15 @@ def test_train_py_prints_one_line_exits_2_and_creates_no_folder(tmp_path, overri
 
 @pytest.mark.slow
 def test_a_bad_value_in_a_sweep_is_refused_before_the_sweep_folder(tmp_path):
-    out = subprocess.run([sys.executable, "train.py", "-m", "algo.gamma=0.9,1.5", f"hydra.sweep.dir={tmp_path / 's'}"],
-                         cwd=REPO, capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "train.py", "-m", "algo.gamma=0.9,1.5", f"hydra.sweep.dir={tmp_path / 's'}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2, out.stderr
     assert out.stderr.strip().splitlines()[-1] == (
         "error: job #1 of the sweep (algo.gamma=1.5): algo.gamma=1.5 is outside (0, 1): set a discount such as "
-        "algo.gamma=0.99")
+        "algo.gamma=0.99"
+    )
     assert not (tmp_path / "s").exists()

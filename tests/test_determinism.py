@@ -13,9 +13,20 @@ torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 register_configs()
 # init 100 + (1080 - 100) frames, updates from the batch that completes the random frames: exactly 1000 updates.
-BASE = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.init_random_frames=100",
-        "algo.eval_every=100000", "algo.eval_episodes=1", "algo.log_every=500", "env.time_limit=50",
-        "checkpoint.every=0", "collector.frames_per_batch=20", "progress=false", "logger.backends=[]"]
+BASE = [
+    "experiment=sac_gym",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.init_random_frames=100",
+    "algo.eval_every=100000",
+    "algo.eval_episodes=1",
+    "algo.log_every=500",
+    "env.time_limit=50",
+    "checkpoint.every=0",
+    "collector.frames_per_batch=20",
+    "progress=false",
+    "logger.backends=[]",
+]
 
 
 def make_cfg(overrides):

@@ -13,9 +13,21 @@ from blend_rl.schema import register_configs
 
 torch.set_num_threads(1)
 register_configs()
-TINY = ["experiment=sac_gym", "env=pusher", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.frames=150",
-        "algo.init_random_frames=50", "algo.eval_every=100", "algo.eval_episodes=1", "algo.log_every=50",
-        "env.time_limit=50", "checkpoint.every=0", "collector.frames_per_batch=25", "progress=false"]
+TINY = [
+    "experiment=sac_gym",
+    "env=pusher",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.frames=150",
+    "algo.init_random_frames=50",
+    "algo.eval_every=100",
+    "algo.eval_episodes=1",
+    "algo.log_every=50",
+    "env.time_limit=50",
+    "checkpoint.every=0",
+    "collector.frames_per_batch=25",
+    "progress=false",
+]
 GPU = torch.cuda.is_available()
 
 
@@ -66,8 +78,9 @@ def test_device_auto_run_trains_everything_on_the_resolved_device(tmp_path):
     for name in ("reach", "push"):
         run(compose_config(TINY + ["device=auto", f"env.subreward={name}"]), run_dir=tmp_path / name)
         subs.append(str(tmp_path / name))
-    cfg = compose_config(TINY + ["device=auto", "shaping=value", "shaping.where=replay",
-                                 f"shaping.subpolicies=[{','.join(subs)}]"])
+    cfg = compose_config(
+        TINY + ["device=auto", "shaping=value", "shaping.where=replay", f"shaping.subpolicies=[{','.join(subs)}]"]
+    )
     metrics = run(cfg, run_dir=tmp_path / "shaped")
     assert cfg.device == str(resolve_device("auto"))  # resolved once, for everything after it
     assert metrics["status"] == "completed" and metrics["updates"] > 0

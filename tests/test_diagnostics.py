@@ -13,9 +13,21 @@ from blend_rl import diagnostics
 from blend_rl.run import run
 
 torch.set_num_threads(1)
-TINY = ["experiment=sac_gym", "env=pusher", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.frames=120",
-        "algo.init_random_frames=80", "algo.eval_every=60", "algo.eval_episodes=1", "algo.log_every=20",
-        "env.time_limit=30", "checkpoint.every=60", "collector.frames_per_batch=20", "progress=false"]
+TINY = [
+    "experiment=sac_gym",
+    "env=pusher",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.frames=120",
+    "algo.init_random_frames=80",
+    "algo.eval_every=60",
+    "algo.eval_episodes=1",
+    "algo.log_every=20",
+    "env.time_limit=30",
+    "checkpoint.every=60",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 PLAY = {"episodes": 1, "env_seed": 3, "max_steps": 30}
 
 
@@ -57,8 +69,10 @@ def test_critic_loss_per_mode_of_a_sweep(study):
 @pytest.mark.slow
 def test_td_phases_means_per_phase(study, capsys):
     pattern = str(study / "sweep" / "seed{s}_value")
-    assert diagnostics.main(["td-phases", f"value={pattern}", "--seeds", "0", "1", "--phase", "20",
-                             "--frames", "120"]) == 0
+    assert (
+        diagnostics.main(["td-phases", f"value={pattern}", "--seeds", "0", "1", "--phase", "20", "--frames", "120"])
+        == 0
+    )
     out = capsys.readouterr().out
     points = diagnostics.scalars(study / "sweep" / "seed1_value")["train/loss_qvalue"]
     last = [v for step, v in points if 100 < step <= 120]
@@ -90,9 +104,41 @@ def test_played_diagnostics_on_tiny_runs(study, capsys):
     assert len(lines) == 2 and lines[0].startswith(f"{ref} (deterministic): 30 steps")
     assert lines[1].startswith(f"{player}: 30 steps") and "soft Bellman residual |delta| mean" in lines[1]
     # the command line: the same text, and a folder without policy.pt refused in one line
-    assert diagnostics.main(["oracle-term", "--experiment", "sac_gym", "--set", *TINY[1:], "--reference", ref,
-                             "--players", player, "--episodes", "1", "--max-steps", "30"]) == 0
+    assert (
+        diagnostics.main(
+            [
+                "oracle-term",
+                "--experiment",
+                "sac_gym",
+                "--set",
+                *TINY[1:],
+                "--reference",
+                ref,
+                "--players",
+                player,
+                "--episodes",
+                "1",
+                "--max-steps",
+                "30",
+            ]
+        )
+        == 0
+    )
     assert capsys.readouterr().out.splitlines() == lines
-    assert diagnostics.main(["q-init-term", "--experiment", "sac_gym", "--set", *TINY[1:], "--reference",
-                             str(study), "--subpolicies", *subs]) == 2
+    assert (
+        diagnostics.main(
+            [
+                "q-init-term",
+                "--experiment",
+                "sac_gym",
+                "--set",
+                *TINY[1:],
+                "--reference",
+                str(study),
+                "--subpolicies",
+                *subs,
+            ]
+        )
+        == 2
+    )
     assert "no policy.pt there" in capsys.readouterr().err

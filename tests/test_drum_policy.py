@@ -21,16 +21,25 @@ from tests.conftest import compose_config
 REPO = Path(__file__).resolve().parents[1]
 SKILLS = str(REPO / "data" / "drum" / "skills.pt")
 # A few hundred frames: enough to exercise every part (updates, evaluation, video, policy.pt), not to learn.
-TINY = ["algo.frames=300", "algo.init_random_frames=100", "algo.eval_every=300", "algo.eval_episodes=1",
-        "algo.batch_size=32", "algo.pretrain_updates=20", "algo.demo_limit=8", "env.random_duration_s=2.0",
-        "progress=false"]
+TINY = [
+    "algo.frames=300",
+    "algo.init_random_frames=100",
+    "algo.eval_every=300",
+    "algo.eval_episodes=1",
+    "algo.batch_size=32",
+    "algo.pretrain_updates=20",
+    "algo.demo_limit=8",
+    "env.random_duration_s=2.0",
+    "progress=false",
+]
 DEMOS = REPO / "data" / "drum" / "planner_demos.npz"
 register_configs()
 
 
 def cli(script, *args, cwd=REPO):
-    return subprocess.run([sys.executable, str(REPO / script), *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=600)
+    return subprocess.run(
+        [sys.executable, str(REPO / script), *args], cwd=cwd, capture_output=True, text=True, timeout=600
+    )
 
 
 def eval_cfg(overrides):
@@ -46,8 +55,12 @@ def _towards(env, goal):
 
 
 def test_pad_reward_terms_split_the_reward_by_pad():
-    env = DrumKitEnv(score=[[0.5, "snare", 100], [1.2, "tom", 90]], skills=SKILLS, init_noise=0.0,
-                     reward_weights={"promp": 1e-3, "vaj": 2e-3, "hit": 10.0, "wrong": 5.0})
+    env = DrumKitEnv(
+        score=[[0.5, "snare", 100], [1.2, "tom", 90]],
+        skills=SKILLS,
+        init_noise=0.0,
+        reward_weights={"promp": 1e-3, "vaj": 2e-3, "hit": 10.0, "wrong": 5.0},
+    )
     env.reset(seed=0)
     # Strike the tom while the snare note is open: a wrong-pad hit that lands on the tom (tom's error), and the
     # snare note is then missed (snare's error).
@@ -96,8 +109,7 @@ def test_neural_drum_env_reads_pad_terms_and_trains_on_one_pad():
     from blend_rl.neural.envs import env_terms, make_env
 
     cfg = compose_config(["experiment=drum_sac", "env.random_duration_s=2.0"])
-    assert env_terms(cfg.env) == ("vaj", "promp_snare", "hit_snare", "wrong_snare", "promp_tom", "hit_tom",
-                                  "wrong_tom")
+    assert env_terms(cfg.env) == ("vaj", "promp_snare", "hit_snare", "wrong_snare", "promp_tom", "hit_tom", "wrong_tom")
     env = make_env(cfg.env, seed=0)
     check_env_specs(env)
     td = env.rollout(150)
@@ -105,8 +117,9 @@ def test_neural_drum_env_reads_pad_terms_and_trains_on_one_pad():
     total = sum(terms.get(k) for k in terms.keys())
     torch.testing.assert_close(total, td.get(("next", "reward")), rtol=1e-4, atol=1e-3)
 
-    snare = make_env(compose_config(["experiment=drum_sac", "env.random_duration_s=2.0", "env.subreward=snare"]).env,
-                     seed=0)
+    snare = make_env(
+        compose_config(["experiment=drum_sac", "env.random_duration_s=2.0", "env.subreward=snare"]).env, seed=0
+    )
     td = snare.rollout(150)
     t = td.get(("next", "reward_terms"))
     expected = t.get("promp_snare") + t.get("hit_snare") + t.get("wrong_snare") + 0.5 * t.get("vaj")
@@ -200,8 +213,9 @@ def test_planner_demos_round_trip_and_refuse_other_settings(tmp_path):
 def test_planner_demo_overrides_go_to_the_env_or_the_planner():
     from blend_rl.drum.planner_demonstrations import split_overrides
 
-    env, planner = split_overrides(["env.random_sustain_prob=1.0", "algo.follow_velocity=false", "seed=3",
-                                    "+algo.timing_iterations=2"])
+    env, planner = split_overrides(
+        ["env.random_sustain_prob=1.0", "algo.follow_velocity=false", "seed=3", "+algo.timing_iterations=2"]
+    )
     assert env == ["env.random_sustain_prob=1.0", "seed=3"]
     assert planner == ["algo.follow_velocity=false", "+algo.timing_iterations=2"]
 
@@ -216,8 +230,9 @@ def test_subskill_demos_play_only_their_pad_and_keep_the_whole_score(tmp_path):
     from blend_rl.envs.drumkit.score import Note, Score
 
     options = drumkit_options(compose_config(["experiment=drum_sac"]).env)
-    settings = OmegaConf.to_container(compose_config(["experiment=drum_trajopt", "algo.iterations=100",
-                                                      "algo.calibration_iterations=30"]).algo)
+    settings = OmegaConf.to_container(
+        compose_config(["experiment=drum_trajopt", "algo.iterations=100", "algo.calibration_iterations=30"]).algo
+    )
     notes = [[0.5, "snare", 100], [1.0, "tom", 100], [1.5, "snare", 90]]
     demo = _one((options, settings, notes, 0, ["snare"]))
     assert [int(n[1]) for n in demo["notes"]] == [0, 1, 0]  # the stored score keeps the tom note
@@ -242,7 +257,6 @@ def test_demo_share_of_the_batch():
         online_batch_size(compose_config(["experiment=drum_sac", "algo.demo_ratio=1.0"]).algo)
 
 
-
 def test_demo_limit_takes_the_first_demonstrations():
     from blend_rl.drum.planner_demonstrations import load_demos
     from blend_rl.neural.demo_replay import demo_buffer
@@ -252,6 +266,7 @@ def test_demo_limit_takes_the_first_demonstrations():
     assert len(rb) == sum(steps)  # every step of the first two performances, nothing else
     with pytest.raises(ValueError, match="demo_limit=0"):
         demo_buffer(compose_config(["experiment=drum_sac", "algo.demo_limit=0"]))
+
 
 class _LinearValue:
     """A SoftValue with a known potential, Phi(s) = 0.1 * sum(s) (what ValueShaping reads of a sub-policy)."""
@@ -311,8 +326,14 @@ def test_evaluate_plays_a_policy_run(policy_run, tmp_path):
     from blend_rl.drum.media import video_has_audio
 
     out_dir = tmp_path / "eval"
-    out = cli("evaluate.py", f"run={policy_run}", "score=[[0.0,snare,90],[0.6,tom,70]]", f"out={out_dir}",
-              "video=true", "progress=false")
+    out = cli(
+        "evaluate.py",
+        f"run={policy_run}",
+        "score=[[0.0,snare,90],[0.6,tom,70]]",
+        f"out={out_dir}",
+        "video=true",
+        "progress=false",
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "(learned policy)" in out.stdout and "F1" in out.stdout
     for name in ("hits.csv", "eval.json", "timeline.png", "performance.mp4"):
@@ -332,8 +353,18 @@ def test_policy_bench_selects_on_fresh_generator_scores(policy_run, tmp_path):
 
     figures = []
     for i in range(2):
-        out = cli("bench/drum_policy.py", "--run", str(policy_run), "--no-planner", "--plays", "1", "--generated",
-                  "3", "--out", str(tmp_path / f"b{i}.json"))
+        out = cli(
+            "bench/drum_policy.py",
+            "--run",
+            str(policy_run),
+            "--no-planner",
+            "--plays",
+            "1",
+            "--generated",
+            "3",
+            "--out",
+            str(tmp_path / f"b{i}.json"),
+        )
         assert out.returncode == 0, out.stderr[-3000:]
         assert "3 generated scores" in out.stdout
         figures.append(json.loads((tmp_path / f"b{i}.json").read_text())["summary"]["generated"])
@@ -346,8 +377,20 @@ def test_policy_bench_selects_on_fresh_generator_scores(policy_run, tmp_path):
 
 @pytest.mark.slow
 def test_training_bench_projects_a_run_from_its_phases():
-    out = cli("bench/drum_training.py", "--threads", "1", "--repeats", "1", "--updates", "5", "--frames", "20",
-              "--demos", "1", "--no-eval")
+    out = cli(
+        "bench/drum_training.py",
+        "--threads",
+        "1",
+        "--repeats",
+        "1",
+        "--updates",
+        "5",
+        "--frames",
+        "20",
+        "--demos",
+        "1",
+        "--no-eval",
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     lines = out.stdout.strip().splitlines()
     assert "80000 pre-training updates, 100000 frames" in out.stdout  # the run's own config
@@ -389,8 +432,13 @@ def test_evaluate_without_run_plays_the_shipped_policy(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     ev = json.loads((tmp_path / "outputs" / "evaluate" / "inline_0" / "eval.json").read_text())
     assert ev["source"] == "policy" and Path(ev["run"]).resolve() == shipped.resolve() and ev["n_notes"] == 3
-    again = cli("evaluate.py", "score=[[0.0,snare,90],[0.6,tom,70],[1.2,snare,110]]", "progress=false", "out=again",
-                cwd=tmp_path)
+    again = cli(
+        "evaluate.py",
+        "score=[[0.0,snare,90],[0.6,tom,70],[1.2,snare,110]]",
+        "progress=false",
+        "out=again",
+        cwd=tmp_path,
+    )
     assert again.returncode == 0, again.stderr[-3000:]
     hits = (tmp_path / "outputs" / "evaluate" / "inline_0" / "hits.csv").read_text()
     assert (tmp_path / "again" / "hits.csv").read_text() == hits  # seeded start posture: the same performance
@@ -426,11 +474,20 @@ def test_drum_blend_trains_subskills_then_every_mode(tmp_path):
     save_demos(tmp_path / "pd_snare.npz", demos)
     save_demos(tmp_path / "pd_tom.npz", {**demos, "scores": demos["scores"][:2], "actions": demos["actions"][:2]})
     run_dir = tmp_path / "blend"
-    out = cli("train.py", "experiment=drum_blend", *TINY, "env.eval_video_s=0", "shaping.modes=[none,value,q_sum]",
-              f"algo.subpolicy_demos={tmp_path / 'pd'}", f"hydra.run.dir={run_dir}")
+    out = cli(
+        "train.py",
+        "experiment=drum_blend",
+        *TINY,
+        "env.eval_video_s=0",
+        "shaping.modes=[none,value,q_sum]",
+        f"algo.subpolicy_demos={tmp_path / 'pd'}",
+        f"hydra.run.dir={run_dir}",
+    )
     assert out.returncode == 0, out.stderr[-3000:]
-    used = {name: json.loads((run_dir / "subpolicies" / name / "metrics.json").read_text())["demos"]
-            for name in ("snare", "tom")}
+    used = {
+        name: json.loads((run_dir / "subpolicies" / name / "metrics.json").read_text())["demos"]
+        for name in ("snare", "tom")
+    }
     assert [used[n]["file"] for n in ("snare", "tom")] == [str(tmp_path / f"pd_{n}.npz") for n in ("snare", "tom")]
     assert used["tom"]["transitions"] < used["snare"]["transitions"]  # 2 performances against 8 (algo.demo_limit)
     composite = json.loads((run_dir / "modes" / "none" / "metrics.json").read_text())["demos"]
@@ -452,8 +509,14 @@ def test_drum_blend_trains_subskills_then_every_mode(tmp_path):
 
 @pytest.mark.slow
 def test_drum_blend_refuses_missing_subskill_demos_before_training(tmp_path):
-    out = cli("train.py", "experiment=drum_blend", *TINY, "shaping.modes=[value]",
-              f"algo.subpolicy_demos={tmp_path / 'none'}", f"hydra.run.dir={tmp_path / 'run'}")
+    out = cli(
+        "train.py",
+        "experiment=drum_blend",
+        *TINY,
+        "shaping.modes=[value]",
+        f"algo.subpolicy_demos={tmp_path / 'none'}",
+        f"hydra.run.dir={tmp_path / 'run'}",
+    )
     assert out.returncode == 2 and not (tmp_path / "run" / "subpolicies").exists()
     assert f"no demonstration file ['{tmp_path / 'none'}_snare.npz', '{tmp_path / 'none'}_tom.npz']" in out.stderr
     assert "python -m blend_rl.drum.planner_demonstrations --play-pads snare" in out.stderr

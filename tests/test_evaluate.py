@@ -24,14 +24,18 @@ register_configs()
 
 
 def cli(script, *args, cwd=REPO):
-    return subprocess.run([sys.executable, str(REPO / script), *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=300)
+    return subprocess.run(
+        [sys.executable, str(REPO / script), *args], cwd=cwd, capture_output=True, text=True, timeout=300
+    )
 
 
 def digests(folder):
     """sha256 of every file below ``folder`` except the evaluations' own ``evaluate/`` folder."""
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file() and p.relative_to(folder).parts[0] != "evaluate"}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.relative_to(folder).parts[0] != "evaluate"
+    }
 
 
 def eval_cfg(overrides):
@@ -125,15 +129,18 @@ def test_drop_unknown_hint_works_on_evaluate(tiny_run, tmp_path):
     assert ev["source"] == "stored trajectory" and ev["f1"] == 1.0 and ev["n_notes"] == 2
 
 
-@pytest.mark.parametrize("override, message", [
-    ("window_s=-1", "window_s=-1.0: must be a positive number of seconds"),
-    ("window_s=nan", "window_s=nan: must be a positive number"),
-    ("episodes=0", "episodes=0: must be an integer >= 1"),
-    ("video_fps=0", "video_fps=0: must be an integer >= 1"),
-    ("video_width=481", "video_width=481: must be an even number of pixels"),
-    ("seed=-1", "seed=-1: must be an integer >= 0"),
-    ("policy=latest", "policy='latest': must be final (policy.pt) or best (policy_best.pt)"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("window_s=-1", "window_s=-1.0: must be a positive number of seconds"),
+        ("window_s=nan", "window_s=nan: must be a positive number"),
+        ("episodes=0", "episodes=0: must be an integer >= 1"),
+        ("video_fps=0", "video_fps=0: must be an integer >= 1"),
+        ("video_width=481", "video_width=481: must be an even number of pixels"),
+        ("seed=-1", "seed=-1: must be an integer >= 0"),
+        ("policy=latest", "policy='latest': must be final (policy.pt) or best (policy_best.pt)"),
+    ],
+)
 def test_bad_evaluate_inputs_are_refused_before_anything_runs(override, message, tmp_path):
     from blend_rl.experiments.drum_trajopt import evaluate_run
 
@@ -145,8 +152,9 @@ def test_bad_evaluate_inputs_are_refused_before_anything_runs(override, message,
 def test_bad_window_on_the_command_line_is_one_line_before_the_performance(tmp_path):
     out = cli("evaluate.py", "window_s=-1", f"out={tmp_path / 'eval'}")  # the shipped policy: never played
     assert out.returncode == 2 and "Traceback" not in out.stderr
-    assert out.stderr.strip().splitlines() == ["error: window_s=-1.0: must be a positive number of seconds (the +- "
-                                               "onset matching window, e.g. window_s=0.05)"]
+    assert out.stderr.strip().splitlines() == [
+        "error: window_s=-1.0: must be a positive number of seconds (the +- onset matching window, e.g. window_s=0.05)"
+    ]
     assert not (tmp_path / "eval").exists()
 
 
@@ -195,9 +203,20 @@ def test_folders_that_are_not_trajopt_runs(tiny_run, tmp_path):
 
 # ------------------------------------------------------------------------------------------ the gymnasium branch
 
-GYM_TINY = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.frames=200",
-            "algo.init_random_frames=100", "algo.eval_every=100", "algo.eval_episodes=1", "algo.log_every=100",
-            "env.time_limit=30", "checkpoint.every=100", "collector.frames_per_batch=20", "progress=false"]
+GYM_TINY = [
+    "experiment=sac_gym",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.frames=200",
+    "algo.init_random_frames=100",
+    "algo.eval_every=100",
+    "algo.eval_episodes=1",
+    "algo.log_every=100",
+    "env.time_limit=30",
+    "checkpoint.every=100",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 
 
 def _train(run_dir, overrides):

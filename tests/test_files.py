@@ -25,9 +25,19 @@ ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
 FULL = os.strerror(errno.ENOSPC)  # "No space left on device"
 READ_ONLY = os.strerror(errno.EROFS)  # "Read-only file system"
 TAXI = ["algo.steps=2000", "algo.subpolicy_steps=2000", "algo.eval_every=500", "shaping=value", "progress=false"]
-SUB = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.init_random_frames=100",
-       "algo.utd_ratio=0.1", "algo.eval_every=1000", "algo.eval_episodes=1", "env.time_limit=50",
-       "checkpoint.every=200", "collector.frames_per_batch=20", "progress=false"]
+SUB = [
+    "experiment=sac_gym",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.init_random_frames=100",
+    "algo.utd_ratio=0.1",
+    "algo.eval_every=1000",
+    "algo.eval_episodes=1",
+    "env.time_limit=50",
+    "checkpoint.every=200",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 
 
 def _mount_problem() -> str | None:
@@ -45,9 +55,11 @@ def _mount_problem() -> str | None:
 
 
 MOUNT_PROBLEM = _mount_problem()
-needs_tmpfs = pytest.mark.skipif(MOUNT_PROBLEM is not None,
-                                 reason=f"cannot mount a small tmpfs here ({MOUNT_PROBLEM}); the disk-full and "
-                                        f"read-only tests need one (run them as root)")
+needs_tmpfs = pytest.mark.skipif(
+    MOUNT_PROBLEM is not None,
+    reason=f"cannot mount a small tmpfs here ({MOUNT_PROBLEM}); the disk-full and "
+    f"read-only tests need one (run them as root)",
+)
 
 
 @contextlib.contextmanager
@@ -74,8 +86,9 @@ def files_below(d: Path) -> list[str]:
 
 
 def train(*args, timeout=300):
-    return subprocess.run([sys.executable, "train.py", *args], cwd=REPO, capture_output=True, text=True,
-                          timeout=timeout, env=ENV)
+    return subprocess.run(
+        [sys.executable, "train.py", *args], cwd=REPO, capture_output=True, text=True, timeout=timeout, env=ENV
+    )
 
 
 # -------------------------------------------------------------------------------------------------- the writers
@@ -136,13 +149,16 @@ def test_a_read_only_folder_is_refused_in_one_line_before_anything_runs():
         out = train(*TAXI, f"hydra.run.dir={d / 'run'}")
         assert out.returncode == 2, out.stderr[-3000:]
         assert out.stderr.strip().splitlines() == [
-            f"error: cannot write {d / 'run'}: {READ_ONLY} (choose another folder: hydra.run.dir=...)"]
+            f"error: cannot write {d / 'run'}: {READ_ONLY} (choose another folder: hydra.run.dir=...)"
+        ]
         assert files_below(d) == []
-        out = train("-m", "algo=soft_vi", "algo.iterations=3", "progress=false", "seed=0,1",
-                    f"hydra.sweep.dir={d / 'sweep'}")
+        out = train(
+            "-m", "algo=soft_vi", "algo.iterations=3", "progress=false", "seed=0,1", f"hydra.sweep.dir={d / 'sweep'}"
+        )
         assert out.returncode == 2, out.stderr[-3000:]
         assert out.stderr.strip().splitlines() == [
-            f"error: cannot write {d / 'sweep'}: {READ_ONLY} (choose another folder: hydra.sweep.dir=...)"]
+            f"error: cannot write {d / 'sweep'}: {READ_ONLY} (choose another folder: hydra.sweep.dir=...)"
+        ]
 
 
 @pytest.mark.slow
@@ -153,8 +169,8 @@ def test_a_full_disk_at_start_is_refused_in_one_line_and_leaves_nothing():
         out = train(*TAXI, f"hydra.run.dir={d / 'run'}")
         assert out.returncode == 2, out.stderr[-3000:]
         assert out.stderr.strip().splitlines() == [
-            f"error: cannot write {d / 'run'}: {FULL} (free some space, or choose another folder: "
-            f"hydra.run.dir=...)"]
+            f"error: cannot write {d / 'run'}: {FULL} (free some space, or choose another folder: hydra.run.dir=...)"
+        ]
         assert files_below(d) == ["filler"]
 
 

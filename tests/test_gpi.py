@@ -105,8 +105,16 @@ def test_learned_evaluation_tables_converge_to_the_exact_evaluation():
     model = _chain()
     w = torch.eye(2, dtype=torch.float64)
     spec = plain_spec(torch.tensor([[1.0, 1.0]], dtype=torch.float64), 4, 2, 0.9)
-    learner = TabularSoftQ(np.zeros((1, 4, 2)), 0.5, 0.9, lr=1.0, lr_schedule="visit", lr_power=0.6, total_steps=1,
-                           cumulants=w.numpy()[None])
+    learner = TabularSoftQ(
+        np.zeros((1, 4, 2)),
+        0.5,
+        0.9,
+        lr=1.0,
+        lr_schedule="visit",
+        lr_power=0.6,
+        total_steps=1,
+        cumulants=w.numpy()[None],
+    )
     rng = np.random.default_rng(0)
     env = VecTabularEnv(model, 1, [np.random.default_rng(1)])
     train_soft_q(learner, env, spec.numpy(), 60_000, [rng], eval_every=10**9)

@@ -75,8 +75,13 @@ def test_same_numbers_as_value_shaping():
     obs, _ = env.reset(seed=0)
     for a in [1, 0, 1, 1, 1]:
         next_obs, r, terminated, _, info = env.step(a)
-        expected, _ = transform.shape(torch.tensor(obs), torch.tensor([a]), torch.tensor(next_obs),
-                                      torch.tensor([info["reward_raw"]]), torch.tensor([terminated]))
+        expected, _ = transform.shape(
+            torch.tensor(obs),
+            torch.tensor([a]),
+            torch.tensor(next_obs),
+            torch.tensor([info["reward_raw"]]),
+            torch.tensor([terminated]),
+        )
         assert r == pytest.approx(float(expected), abs=1e-6)
         obs = next_obs
         if terminated:

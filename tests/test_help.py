@@ -61,40 +61,60 @@ def test_evaluate_help_shows_its_own_keys():
     text = help_text("evaluate", [], prog="evaluate.py")
     assert "== Groups ==" not in text and "schema" not in text  # evaluate composes no group
     rows = key_rows(text)
-    assert list(rows) == ["run=null", "policy=final", "score=null", "drop_unknown=null", "episodes=10", "out=null",
-                          "video=false", "video_fps=25", "video_width=480", "video_height=360", "camera=player",
-                          "audio_rate=22050", "window_s=0.05", "seed=0", "threads=1", "progress=true"]
+    assert list(rows) == [
+        "run=null",
+        "policy=final",
+        "score=null",
+        "drop_unknown=null",
+        "episodes=10",
+        "out=null",
+        "video=false",
+        "video_fps=25",
+        "video_width=480",
+        "video_height=360",
+        "camera=player",
+        "audio_rate=22050",
+        "window_s=0.05",
+        "seed=0",
+        "threads=1",
+        "progress=true",
+    ]
     assert rows["window_s=0.05"].startswith("drumming: onset matching window")
 
 
 def imported(args: list[str]) -> tuple[subprocess.CompletedProcess, set[str]]:
     """Run ``python -X importtime <args>`` and return the process and the top-level packages it imported."""
     out = subprocess.run([sys.executable, "-X", "importtime", *args], cwd=REPO, capture_output=True, text=True)
-    modules = {m.group(1).split(".")[0] for m in re.finditer(r"^import time:\s+\d+ \|\s+\d+ \|\s+(\S+)",
-                                                             out.stderr, re.M)}
+    modules = {
+        m.group(1).split(".")[0] for m in re.finditer(r"^import time:\s+\d+ \|\s+\d+ \|\s+(\S+)", out.stderr, re.M)
+    }
     return out, modules
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("args, code", [
-    (["train.py", "--help"], 0),
-    (["train.py", "experiment=drum_sac", "--help"], 0),
-    (["evaluate.py", "--help"], 0),
-    (["train.py", "algo.alfa=0.5"], 2),               # a typo
-    (["train.py", "+algo.alfa=0.5"], 2),              # an appended unknown key
-    (["train.py", "algo.alpha=abc"], 2),              # a wrong type
-    (["train.py", "algo.gamma=1.5"], 2),              # out of range
-    (["train.py", "experiment=sac_gym", "algo.frames=10"], 2),  # a budget that allows no update
-    (["train.py", "device=cuda"], 2),                 # no CUDA in this torch (CPU wheel); skipped where there is
-])
+@pytest.mark.parametrize(
+    "args, code",
+    [
+        (["train.py", "--help"], 0),
+        (["train.py", "experiment=drum_sac", "--help"], 0),
+        (["evaluate.py", "--help"], 0),
+        (["train.py", "algo.alfa=0.5"], 2),  # a typo
+        (["train.py", "+algo.alfa=0.5"], 2),  # an appended unknown key
+        (["train.py", "algo.alpha=abc"], 2),  # a wrong type
+        (["train.py", "algo.gamma=1.5"], 2),  # out of range
+        (["train.py", "experiment=sac_gym", "algo.frames=10"], 2),  # a budget that allows no update
+        (["train.py", "device=cuda"], 2),  # no CUDA in this torch (CPU wheel); skipped where there is
+    ],
+)
 def test_help_and_rejected_overrides_import_nothing_heavy(tmp_path, args, code):
     if "device=cuda" in args:
         import torch
 
         if torch.version.cuda is not None:
             pytest.skip("this torch is built with CUDA: asking it whether a GPU is there needs torch")
-    out, modules = imported(args[:1] + ([f"hydra.run.dir={tmp_path / 'run'}"] if args[0] == "train.py" else [])
-                            + args[1:])
+    out, modules = imported(
+        args[:1] + ([f"hydra.run.dir={tmp_path / 'run'}"] if args[0] == "train.py" else []) + args[1:]
+    )
     assert out.returncode == code, out.stderr[-2000:]
     assert sorted(modules & set(HEAVY)) == []
     assert {"hydra", "omegaconf", "blend_rl"} <= modules  # the measurement sees imports at all
@@ -103,8 +123,10 @@ def test_help_and_rejected_overrides_import_nothing_heavy(tmp_path, args, code):
 
 @pytest.mark.slow
 def test_blend_error_and_the_validator_import_without_torch():
-    code = ("import sys; from blend_rl.errors import BlendError; import blend_rl.validate, blend_rl.cli, "
-            "blend_rl.config; heavy = sorted(m for m in sys.modules if m.split('.')[0] in %r); print(heavy)" % (HEAVY,))
+    code = (
+        "import sys; from blend_rl.errors import BlendError; import blend_rl.validate, blend_rl.cli, "
+        f"blend_rl.config; heavy = sorted(m for m in sys.modules if m.split('.')[0] in {HEAVY!r}); print(heavy)"
+    )
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"

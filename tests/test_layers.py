@@ -27,8 +27,10 @@ LAYER_OF = (
     ("blend_rl.drum", "drum"),
     ("blend_rl.experiments.drum_trajopt", "experiments"),  # the drum application's runner (and evaluate.py's)
     ("blend_rl.experiments", "runners"),  # the generic runners: taxi_blend, neural, neural_blend
-    *((f"blend_rl.{m}", "base") for m in ("errors", "paths", "config", "curves", "video", "logging", "run_folder",
-                                          "promp", "device")),
+    *(
+        (f"blend_rl.{m}", "base")
+        for m in ("errors", "paths", "config", "curves", "video", "logging", "run_folder", "promp", "device")
+    ),
     *((f"blend_rl.{m}", "entry") for m in ("run", "report", "cli", "validate", "callbacks", "schema")),
     ("blend_rl", "entry"),  # the package root: `import blend_rl` registers the env and the tasks
 )
@@ -51,9 +53,11 @@ MAY_IMPORT = {
 
 #: Edges still against the layers, each with its reason; the test fails once one is gone (then delete it here).
 KNOWN_EXCEPTIONS = {
-    ("blend_rl.experiments.neural_blend", "blend_rl.run"):
-        "a nested run reuses the resume rule (run.config_differences / run.load_saved_config); moves out of run.py "
-        "with the resume machinery",
+    (
+        "blend_rl.experiments.neural_blend",
+        "blend_rl.run",
+    ): "a nested run reuses the resume rule (run.config_differences / run.load_saved_config); moves out of run.py "
+    "with the resume machinery",
 }
 
 #: Modules that may name a higher layer's module in a string (a registration by entry point, imported on use).
@@ -132,8 +136,9 @@ def imports(root: Path = PACKAGE, *, annotations: bool = True) -> dict[str, dict
                 for alias in node.names:  # `from blend_rl import run_folder`: the submodule itself
                     full = f"{source}.{alias.name}"
                     add(full if full in modules else source, node.lineno)
-            elif isinstance(node, ast.Constant) and isinstance(node.value, str) \
-                    and _MODULE_STRING.fullmatch(node.value):
+            elif (
+                isinstance(node, ast.Constant) and isinstance(node.value, str) and _MODULE_STRING.fullmatch(node.value)
+            ):
                 target = node.value.partition(":")[0]  # a module by its full name (not a file format's name)
                 if target in modules and (module, target) not in STRING_REGISTRATIONS:
                     add(target, node.lineno)
@@ -257,19 +262,36 @@ def test_loading_a_policy_does_not_import_training():
     assert found == [], f"importing blend_rl.neural.saved_policy imports training modules: {found}"
 
 
-@pytest.mark.parametrize("source, problem", [
-    ("from blend_rl.drum.config import drumkit_options\n", "blend_rl.neural.x (layer neural, line 1) imports "
-                                                           "blend_rl.drum.config (layer drum)"),
-    ("def f():\n    import blend_rl.envs.drumkit.wam\n", "blend_rl.neural.x (layer neural, line 2) imports "
-                                                          "blend_rl.envs.drumkit.wam (layer drumkit_env)"),
-    ("X = 'blend_rl.drum.task:TASK'\n", "blend_rl.neural.x (layer neural, line 1) imports blend_rl.drum.task "
-                                        "(layer drum)"),
-])
+@pytest.mark.parametrize(
+    "source, problem",
+    [
+        (
+            "from blend_rl.drum.config import drumkit_options\n",
+            "blend_rl.neural.x (layer neural, line 1) imports blend_rl.drum.config (layer drum)",
+        ),
+        (
+            "def f():\n    import blend_rl.envs.drumkit.wam\n",
+            "blend_rl.neural.x (layer neural, line 2) imports blend_rl.envs.drumkit.wam (layer drumkit_env)",
+        ),
+        (
+            "X = 'blend_rl.drum.task:TASK'\n",
+            "blend_rl.neural.x (layer neural, line 1) imports blend_rl.drum.task (layer drum)",
+        ),
+    ],
+)
 def test_a_back_edge_is_named(tmp_path, source, problem):
     """The checker itself: a function-level or by-name import of the application from generic code is caught."""
     root = tmp_path / "blend_rl"
-    for rel in ("__init__.py", "neural/__init__.py", "drum/__init__.py", "drum/config.py", "drum/task.py",
-                "envs/__init__.py", "envs/drumkit/__init__.py", "envs/drumkit/wam.py"):
+    for rel in (
+        "__init__.py",
+        "neural/__init__.py",
+        "drum/__init__.py",
+        "drum/config.py",
+        "drum/task.py",
+        "envs/__init__.py",
+        "envs/drumkit/__init__.py",
+        "envs/drumkit/wam.py",
+    ):
         (root / rel).parent.mkdir(parents=True, exist_ok=True)
         (root / rel).write_text("")
     (root / "neural" / "x.py").write_text(source)

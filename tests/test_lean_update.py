@@ -14,26 +14,64 @@ from blend_rl.neural.loop import LeanSampler, make_replay_buffer, update
 from blend_rl.neural.losses import ADAM_KWARGS, SAC_DEACTIVATE_VMAP, make_algorithm
 from blend_rl.neural.networks import action_box
 
-SIG = {"observation_key": "observation", "observation_dim": 11, "action_kind": "continuous", "action_dim": 3,
-       "action_low": [-1.0, -2.0, -0.5], "action_high": [1.0, 2.0, 0.5], "observation_low": None,
-       "observation_high": None}
-ALGO = OmegaConf.create({"name": "sac", "hidden": [32, 32], "activation": "relu", "critic_layer_norm": False,
-                         "num_qvalue_nets": 2, "loss_function": "l2", "alpha": 0.2, "learn_alpha": False,
-                         "min_alpha": None, "target_entropy": None, "gamma": 0.97, "tau": 0.05, "actor_lr": 1e-3,
-                         "critic_lr": 1e-3, "alpha_lr": 1e-3, "batch_size": 32, "buffer_size": 1000, "frames": 1000,
-                         "prioritized": False, "demos": None, "demo_ratio": 0.0, "grad_clip": None})
+SIG = {
+    "observation_key": "observation",
+    "observation_dim": 11,
+    "action_kind": "continuous",
+    "action_dim": 3,
+    "action_low": [-1.0, -2.0, -0.5],
+    "action_high": [1.0, 2.0, 0.5],
+    "observation_low": None,
+    "observation_high": None,
+}
+ALGO = OmegaConf.create(
+    {
+        "name": "sac",
+        "hidden": [32, 32],
+        "activation": "relu",
+        "critic_layer_norm": False,
+        "num_qvalue_nets": 2,
+        "loss_function": "l2",
+        "alpha": 0.2,
+        "learn_alpha": False,
+        "min_alpha": None,
+        "target_entropy": None,
+        "gamma": 0.97,
+        "tau": 0.05,
+        "actor_lr": 1e-3,
+        "critic_lr": 1e-3,
+        "alpha_lr": 1e-3,
+        "batch_size": 32,
+        "buffer_size": 1000,
+        "frames": 1000,
+        "prioritized": False,
+        "demos": None,
+        "demo_ratio": 0.0,
+        "grad_clip": None,
+    }
+)
 
 
 def _transitions(n=200):
     g = torch.Generator().manual_seed(1)
     low, high = torch.tensor(SIG["action_low"]), torch.tensor(SIG["action_high"])
-    return TensorDict({
-        "observation": torch.randn(n, 11, generator=g), "action": low + (high - low) * torch.rand(n, 3, generator=g),
-        "step_count": torch.arange(n).reshape(n, 1),  # a stored key the loss does not read
-        "next": TensorDict({"observation": torch.randn(n, 11, generator=g), "reward": torch.randn(n, 1, generator=g),
-                            "done": torch.zeros(n, 1, dtype=torch.bool),
-                            "terminated": torch.rand(n, 1, generator=g) < 0.2}, [n]),
-    }, [n])
+    return TensorDict(
+        {
+            "observation": torch.randn(n, 11, generator=g),
+            "action": low + (high - low) * torch.rand(n, 3, generator=g),
+            "step_count": torch.arange(n).reshape(n, 1),  # a stored key the loss does not read
+            "next": TensorDict(
+                {
+                    "observation": torch.randn(n, 11, generator=g),
+                    "reward": torch.randn(n, 1, generator=g),
+                    "done": torch.zeros(n, 1, dtype=torch.bool),
+                    "terminated": torch.rand(n, 1, generator=g) < 0.2,
+                },
+                [n],
+            ),
+        },
+        [n],
+    )
 
 
 def test_lean_sampler_draws_the_batches_of_rb_sample():
@@ -46,15 +84,22 @@ def test_lean_sampler_draws_the_batches_of_rb_sample():
         ref = rb.sample()
         torch.manual_seed(seed)
         got = lean()
-        assert set(got.keys(True, True)) == {"observation", "action", ("next", "observation"), ("next", "reward"),
-                                             ("next", "terminated"), ("next", "done")}
+        assert set(got.keys(True, True)) == {
+            "observation",
+            "action",
+            ("next", "observation"),
+            ("next", "reward"),
+            ("next", "terminated"),
+            ("next", "done"),
+        }
         for key in got.keys(True, True):
             torch.testing.assert_close(got.get(key), ref.get(key), rtol=0, atol=0)
     # a buffer with a transform (shaping on sample) keeps rb.sample()
     from torchrl.envs import Compose, RewardScaling
 
-    shaped = TensorDictReplayBuffer(storage=LazyTensorStorage(10), sampler=RandomSampler(), batch_size=4,
-                                    transform=Compose(RewardScaling(0.0, 2.0)))
+    shaped = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(10), sampler=RandomSampler(), batch_size=4, transform=Compose(RewardScaling(0.0, 2.0))
+    )
     assert not LeanSampler.applies(shaped)
 
 
@@ -64,13 +109,22 @@ def test_lean_updates_give_the_parameters_of_torchrls_reference_path(learn_alpha
     torch.manual_seed(0)
     algo = make_algorithm(cfg, SIG)
     start = {k: v.clone() for k, v in algo.loss.state_dict().items()}
-    ref = SACLoss(copy.deepcopy(algo.loss.actor_network), copy.deepcopy(algo.loss.qvalue_network), num_qvalue_nets=2,
-                  loss_function="l2", alpha_init=0.2, fixed_alpha=not learn_alpha, action_spec=action_box(SIG),
-                  deactivate_vmap=SAC_DEACTIVATE_VMAP)
+    ref = SACLoss(
+        copy.deepcopy(algo.loss.actor_network),
+        copy.deepcopy(algo.loss.qvalue_network),
+        num_qvalue_nets=2,
+        loss_function="l2",
+        alpha_init=0.2,
+        fixed_alpha=not learn_alpha,
+        action_spec=action_box(SIG),
+        deactivate_vmap=SAC_DEACTIVATE_VMAP,
+    )
     ref.make_value_estimator(ValueEstimators.TD0, gamma=0.97)
     ref.load_state_dict(algo.loss.state_dict())
-    ref_opts = [torch.optim.Adam(list(ref.actor_network_params.values(True, True)), lr=1e-3, **ADAM_KWARGS),
-                torch.optim.Adam(list(ref.qvalue_network_params.values(True, True)), lr=1e-3, **ADAM_KWARGS)]
+    ref_opts = [
+        torch.optim.Adam(list(ref.actor_network_params.values(True, True)), lr=1e-3, **ADAM_KWARGS),
+        torch.optim.Adam(list(ref.qvalue_network_params.values(True, True)), lr=1e-3, **ADAM_KWARGS),
+    ]
     if learn_alpha:
         ref_opts.append(torch.optim.Adam([ref.log_alpha], lr=1e-3, **ADAM_KWARGS))
     ref_target = SoftUpdate(ref, tau=0.05)

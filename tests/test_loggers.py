@@ -45,11 +45,11 @@ def wandb_records(run_dir: Path) -> list:
         if left < 7:  # a block's tail too short for a chunk header is padding
             pos += left
             continue
-        _crc, length, kind = struct.unpack("<IHB", data[pos:pos + 7])
+        _crc, length, kind = struct.unpack("<IHB", data[pos : pos + 7])
         if kind == 0 and length == 0:
             pos += left
             continue
-        parts += data[pos + 7:pos + 7 + length]
+        parts += data[pos + 7 : pos + 7 + length]
         pos += 7 + length
         if kind in (1, 4):
             record = pb.Record()
@@ -159,18 +159,37 @@ def test_training_run_logs_to_tensorboard_wandb_and_mlflow_at_once(tracker_env):
     pytest.importorskip("mlflow")
     run_dir = tracker_env / "run"
     env = {k: v for k, v in os.environ.items() if k not in ("WANDB_MODE", "WANDB_PROJECT", "MLFLOW_TRACKING_URI")}
-    out = subprocess.run([sys.executable, "train.py", "experiment=sac_gym", "env=pusher", "algo.hidden=[16,16]",
-                          "algo.batch_size=16", "algo.frames=200", "algo.init_random_frames=100",
-                          "algo.eval_every=100", "algo.eval_episodes=1", "algo.log_every=100", "env.time_limit=50",
-                          "collector.frames_per_batch=50", "progress=false", "logger=wandb",
-                          "logger.backends=[tensorboard,wandb,mlflow]", f"hydra.run.dir={run_dir}"],
-                         cwd=REPO, capture_output=True, text=True, timeout=600, env={**env, "OMP_NUM_THREADS": "1"})
+    out = subprocess.run(
+        [
+            sys.executable,
+            "train.py",
+            "experiment=sac_gym",
+            "env=pusher",
+            "algo.hidden=[16,16]",
+            "algo.batch_size=16",
+            "algo.frames=200",
+            "algo.init_random_frames=100",
+            "algo.eval_every=100",
+            "algo.eval_episodes=1",
+            "algo.log_every=100",
+            "env.time_limit=50",
+            "collector.frames_per_batch=50",
+            "progress=false",
+            "logger=wandb",
+            "logger.backends=[tensorboard,wandb,mlflow]",
+            f"hydra.run.dir={run_dir}",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**env, "OMP_NUM_THREADS": "1"},
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     metrics = json.loads((run_dir / "metrics.json").read_text())
     evals = {e["frames"]: e["return"] for e in metrics["evals"]}
     got = wandb_logged(run_dir)
-    assert {row["step"]: row["eval/return"] for row in got["rows"] if "eval/return" in row} == \
-        pytest.approx(evals)
+    assert {row["step"]: row["eval/return"] for row in got["rows"] if "eval/return" in row} == pytest.approx(evals)
     assert got["config"]["algo.frames"] == 200
     assert ("metrics", ["metrics.json"]) in got["artifacts"]
     from mlflow.tracking import MlflowClient

@@ -58,9 +58,18 @@ def test_options_no_selected_mode_reads_are_refused():
 
 def _saved(tmp_path, model, split, alpha=0.1, gamma=0.99):
     S, A = model.n_states, model.n_actions
-    subs = SubPolicies(names=["walls", "task"], q=torch.zeros(2, S, A), zero_q=torch.zeros(S, A), alpha=alpha,
-                       gamma=gamma, algo="soft_vi", steps=1, env={"signature": subpolicy_signature(model, split)},
-                       evals=torch.zeros(2, 3, S, A), start="uniform")
+    subs = SubPolicies(
+        names=["walls", "task"],
+        q=torch.zeros(2, S, A),
+        zero_q=torch.zeros(S, A),
+        alpha=alpha,
+        gamma=gamma,
+        algo="soft_vi",
+        steps=1,
+        env={"signature": subpolicy_signature(model, split)},
+        evals=torch.zeros(2, 3, S, A),
+        start="uniform",
+    )
     subs.save(tmp_path)
     return tmp_path
 
@@ -94,8 +103,9 @@ def test_uniform_subpolicy_starts_cover_every_nonterminal_state():
     assert int((u > 0).sum()) == 400  # 25 taxi cells x 4 destinations x (3 other places + in the taxi)
     assert torch.allclose(u[u > 0], torch.full((400,), 1 / 400, dtype=u.dtype))
     assert bool(((model.start > 0) <= (u > 0)).all())  # Taxi's own starts are among them
-    cfg = OmegaConf.create({"alpha": 0.1, "gamma": 0.99, "subpolicy_steps": 1, "steps": 1,
-                            "subpolicy_start": "uniform"})
+    cfg = OmegaConf.create(
+        {"alpha": 0.1, "gamma": 0.99, "subpolicy_steps": 1, "steps": 1, "subpolicy_start": "uniform"}
+    )
     algo = TabularSoftQLearning(cfg, model)
     assert torch.equal(algo._sub_model.start, u) and torch.equal(algo.model.start, model.start)
     cfg.subpolicy_start = "everywhere"

@@ -15,16 +15,33 @@ from blend_rl.run import BlendError, run
 from blend_rl.shaping.baselines import GPIPolicy
 
 torch.set_num_threads(1)
-SIG = {"observation_key": "observation", "observation_dim": 1, "action_kind": "continuous", "action_dim": 2,
-       "action_low": [-1.0, -1.0], "action_high": [1.0, 1.0]}
+SIG = {
+    "observation_key": "observation",
+    "observation_dim": 1,
+    "action_kind": "continuous",
+    "action_dim": 2,
+    "action_low": [-1.0, -1.0],
+    "action_high": [1.0, 1.0],
+}
 
 
 def sac_policy(seed=0, alpha=0.2, gamma=0.5, sig=SIG):
     """A frozen SAC policy (a real TanhNormal actor of random weights), as load_policy would rebuild it."""
     torch.manual_seed(seed)
     actor = make_actor(sig, [8], "tanh").eval().requires_grad_(False)
-    return LoadedPolicy(algo="sac", alpha=alpha, gamma=gamma, signature=sig, env={}, subreward=None, frames=0,
-                        path=Path("."), device=torch.device("cpu"), actor=actor, q_nets=torch.nn.ModuleList())
+    return LoadedPolicy(
+        algo="sac",
+        alpha=alpha,
+        gamma=gamma,
+        signature=sig,
+        env={},
+        subreward=None,
+        frames=0,
+        path=Path("."),
+        device=torch.device("cpu"),
+        actor=actor,
+        q_nets=torch.nn.ModuleList(),
+    )
 
 
 def soft_q_policy(q_table, alpha=0.5, gamma=0.8):
@@ -34,9 +51,19 @@ def soft_q_policy(q_table, alpha=0.5, gamma=0.8):
     with torch.no_grad():
         net.weight.copy_(q_table.T)
     sig = {"observation_key": "observation", "observation_dim": S, "action_kind": "discrete", "n_actions": A}
-    return LoadedPolicy(algo="soft_q", alpha=alpha, gamma=gamma, signature=sig, env={}, subreward=None, frames=0,
-                        path=Path("."), device=torch.device("cpu"), actor=None,
-                        q_nets=torch.nn.ModuleList([net.requires_grad_(False)]))
+    return LoadedPolicy(
+        algo="soft_q",
+        alpha=alpha,
+        gamma=gamma,
+        signature=sig,
+        env={},
+        subreward=None,
+        frames=0,
+        path=Path("."),
+        device=torch.device("cpu"),
+        actor=None,
+        q_nets=torch.nn.ModuleList([net.requires_grad_(False)]),
+    )
 
 
 def test_sac_successor_critics_converge_to_the_closed_form():
@@ -48,26 +75,34 @@ def test_sac_successor_critics_converge_to_the_closed_form():
     gen = torch.Generator().manual_seed(1)
     a = 2 * torch.rand(n, 2, generator=gen) - 1
     obs = torch.ones(n, 1)
-    data = Transitions(obs=obs, action=a, cumulants=torch.stack([a[:, 0], -a[:, 1] ** 2], -1), next_obs=obs,
-                       terminated=torch.zeros(n, dtype=torch.bool))
-    (critics,), stats = fit_successor_critics([pol], data, gamma=gamma, steps=1500, batch_size=256, hidden=[32, 32],
-                                              lr=3e-3, tau=0.05, n_samples=16, seed=0)
+    data = Transitions(
+        obs=obs,
+        action=a,
+        cumulants=torch.stack([a[:, 0], -(a[:, 1] ** 2)], -1),
+        next_obs=obs,
+        terminated=torch.zeros(n, dtype=torch.bool),
+    )
+    (critics,), stats = fit_successor_critics(
+        [pol], data, gamma=gamma, steps=1500, batch_size=256, hidden=[32, 32], lr=3e-3, tau=0.05, n_samples=16, seed=0
+    )
     torch.manual_seed(2)
     s = pol.sample(torch.ones(1), 200_000)  # (M, 2)
     g = gamma / (1 - gamma)
-    e0, e1 = s[:, 0].mean(), (-s[:, 1] ** 2).mean()
+    e0, e1 = s[:, 0].mean(), (-(s[:, 1] ** 2)).mean()
     ent = (-pol.alpha * pol.log_prob(torch.ones(1, 1).expand(len(s), 1), s)).mean()
-    grid = torch.stack(torch.meshgrid(torch.linspace(-0.9, 0.9, 7), torch.linspace(-0.9, 0.9, 7),
-                                      indexing="ij"), -1).reshape(-1, 2)
+    grid = torch.stack(
+        torch.meshgrid(torch.linspace(-0.9, 0.9, 7), torch.linspace(-0.9, 0.9, 7), indexing="ij"), -1
+    ).reshape(-1, 2)
     got = critics(torch.ones(len(grid), 1), grid)  # (3, G)
-    want = torch.stack([grid[:, 0] + g * e0, -grid[:, 1] ** 2 + g * e1, (g * ent).expand(len(grid))])
+    want = torch.stack([grid[:, 0] + g * e0, -(grid[:, 1] ** 2) + g * e1, (g * ent).expand(len(grid))])
     assert g * ent > 0.3 and stats["loss"][0] == stats["loss"][0]  # a finite last TD error (noisy targets)
     torch.testing.assert_close(got, want, atol=0.06, rtol=0.0)
     # the task value counts the entropy term once: Psi_1 + Psi_2 + H
     torch.testing.assert_close(critics.task_value(torch.ones(len(grid), 1), grid), want.sum(0), atol=0.12, rtol=0.0)
     # deterministic given the seed
-    (again,), _ = fit_successor_critics([pol], data, gamma=gamma, steps=1500, batch_size=256, hidden=[32, 32],
-                                        lr=3e-3, tau=0.05, n_samples=16, seed=0)
+    (again,), _ = fit_successor_critics(
+        [pol], data, gamma=gamma, steps=1500, batch_size=256, hidden=[32, 32], lr=3e-3, tau=0.05, n_samples=16, seed=0
+    )
     torch.testing.assert_close(again(torch.ones(len(grid), 1), grid), got, atol=0.0, rtol=0.0)
 
 
@@ -87,19 +122,30 @@ def test_soft_q_successor_critics_match_exact_policy_evaluation():
     for s in range(S):
         for a in range(A):
             if not term[s, a]:
-                P[s * A + a, nxt[s, a] * A:(nxt[s, a] + 1) * A] = pi[nxt[s, a]]
-    ent_next = torch.tensor([0.0 if term[s, a] else float(-alpha * (pi[nxt[s, a]] * logp[nxt[s, a]]).sum())
-                             for s in range(S) for a in range(A)])
+                P[s * A + a, nxt[s, a] * A : (nxt[s, a] + 1) * A] = pi[nxt[s, a]]
+    ent_next = torch.tensor(
+        [
+            0.0 if term[s, a] else float(-alpha * (pi[nxt[s, a]] * logp[nxt[s, a]]).sum())
+            for s in range(S)
+            for a in range(A)
+        ]
+    )
     rhs = torch.cat([cum.reshape(S * A, 2), gamma * ent_next[:, None]], -1)
     exact = torch.linalg.solve(torch.eye(S * A) - gamma * P, rhs).T.reshape(3, S, A)
     # data: every (s, a) once per copy, off-policy (uniform over actions)
     s_idx = torch.arange(S).repeat_interleave(A).repeat(64)
     a_idx = torch.arange(A).repeat(S).repeat(64)
     eye = torch.eye(S)
-    data = Transitions(obs=eye[s_idx], action=a_idx, cumulants=cum[s_idx, a_idx], next_obs=eye[nxt[s_idx, a_idx]],
-                       terminated=term[s_idx, a_idx])
-    (critics,), _ = fit_successor_critics([pol], data, gamma=gamma, steps=2000, batch_size=64, hidden=[32],
-                                          lr=3e-3, tau=0.05, seed=0)
+    data = Transitions(
+        obs=eye[s_idx],
+        action=a_idx,
+        cumulants=cum[s_idx, a_idx],
+        next_obs=eye[nxt[s_idx, a_idx]],
+        terminated=term[s_idx, a_idx],
+    )
+    (critics,), _ = fit_successor_critics(
+        [pol], data, gamma=gamma, steps=2000, batch_size=64, hidden=[32], lr=3e-3, tau=0.05, seed=0
+    )
     got = critics.all_actions(eye)  # (3, S, A)
     torch.testing.assert_close(got, exact, atol=0.05, rtol=0.0)
     torch.testing.assert_close(critics.task_value(eye), exact.sum(0), atol=0.1, rtol=0.0)
@@ -122,8 +168,11 @@ def test_gpi_policy_picks_the_candidate_of_the_highest_max_q():
     candidate by the larger of the two and picks the best; the policy differs from a rule on either critic alone."""
     p1, p2 = sac_policy(0), sac_policy(1)
     zero = torch.zeros(1, 3)
-    c1 = _linear_critics(SIG, [torch.tensor([[0.0, 1.0, 0.0]]), torch.tensor([[0.0, 0.0, 1.0]]), zero],
-                         [torch.zeros(1), torch.zeros(1), torch.tensor([0.3])])
+    c1 = _linear_critics(
+        SIG,
+        [torch.tensor([[0.0, 1.0, 0.0]]), torch.tensor([[0.0, 0.0, 1.0]]), zero],
+        [torch.zeros(1), torch.zeros(1), torch.tensor([0.3])],
+    )
     c2 = _linear_critics(SIG, [torch.tensor([[0.0, -2.0, 0.0]]), zero, zero], [torch.zeros(1)] * 3)
     gpi = GPIPolicy([p1, p2], [c1, c2], n_candidates=8)
     obs = torch.ones(32, 1)
@@ -138,18 +187,25 @@ def test_gpi_policy_picks_the_candidate_of_the_highest_max_q():
     assert (best != (cands[..., 0] + cands[..., 1]).argmax(0)).any() or (best != (-2 * cands[..., 0]).argmax(0)).any()
     # discrete: argmax_a max_i Q^{pi_i}_r(s, a) exactly
     dsig = {"observation_key": "observation", "observation_dim": 2, "action_kind": "discrete", "n_actions": 3}
-    d1 = _linear_critics(dsig, [torch.tensor([[1.0, 0], [0, 0], [0, 0]]), torch.zeros(3, 2)],
-                         [torch.zeros(3), torch.zeros(3)])  # Q1(s0) = [1, 0, 0], Q1(s1) = 0
-    d2 = _linear_critics(dsig, [torch.tensor([[0.0, 0], [0, 2], [0.5, 0]]), torch.zeros(3, 2)],
-                         [torch.zeros(3), torch.zeros(3)])  # Q2(s0) = [0, 0, 0.5], Q2(s1) = [0, 2, 0]
+    d1 = _linear_critics(
+        dsig, [torch.tensor([[1.0, 0], [0, 0], [0, 0]]), torch.zeros(3, 2)], [torch.zeros(3), torch.zeros(3)]
+    )  # Q1(s0) = [1, 0, 0], Q1(s1) = 0
+    d2 = _linear_critics(
+        dsig, [torch.tensor([[0.0, 0], [0, 2], [0.5, 0]]), torch.zeros(3, 2)], [torch.zeros(3), torch.zeros(3)]
+    )  # Q2(s0) = [0, 0, 0.5], Q2(s1) = [0, 2, 0]
     sq = soft_q_policy(torch.zeros(2, 3))
     dgpi = GPIPolicy([sq, sq], [d1, d2])
     assert dgpi.act(torch.eye(2)).tolist() == [0, 1]
 
 
 def test_bad_input_is_refused_in_one_line():
-    data = Transitions(obs=torch.ones(4, 1), action=torch.zeros(4, 2), cumulants=torch.zeros(4, 1),
-                       next_obs=torch.ones(4, 1), terminated=torch.zeros(4, dtype=torch.bool))
+    data = Transitions(
+        obs=torch.ones(4, 1),
+        action=torch.zeros(4, 2),
+        cumulants=torch.zeros(4, 1),
+        next_obs=torch.ones(4, 1),
+        terminated=torch.zeros(4, dtype=torch.bool),
+    )
     with pytest.raises(ValueError, match="needs at least one sub-policy"):
         fit_successor_critics([], data, gamma=0.5, steps=1)
     with pytest.raises(ValueError, match=r"gamma=0\.99, but the sub-policies were trained with gamma=\[0\.5\]"):
@@ -159,13 +215,27 @@ def test_bad_input_is_refused_in_one_line():
     with pytest.raises(ValueError, match="at least one sub-policy"):
         GPIPolicy([], [])
     with pytest.raises(BlendError, match="shaping.subpolicies"):
-        run(compose_config(["experiment=sac_gym", "env=pusher", "shaping=gpi", "progress=false"]),
-            run_dir=Path("/tmp") / "gpi_refused_never_written")
+        run(
+            compose_config(["experiment=sac_gym", "env=pusher", "shaping=gpi", "progress=false"]),
+            run_dir=Path("/tmp") / "gpi_refused_never_written",
+        )
 
 
-TINY = ["experiment=sac_gym", "env=pusher", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.frames=160",
-        "algo.init_random_frames=80", "algo.eval_every=80", "algo.eval_episodes=1", "algo.log_every=40",
-        "env.time_limit=40", "checkpoint.every=80", "collector.frames_per_batch=20", "progress=false"]
+TINY = [
+    "experiment=sac_gym",
+    "env=pusher",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.frames=160",
+    "algo.init_random_frames=80",
+    "algo.eval_every=80",
+    "algo.eval_episodes=1",
+    "algo.log_every=40",
+    "env.time_limit=40",
+    "checkpoint.every=80",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 
 
 @pytest.mark.slow
@@ -175,8 +245,14 @@ def test_gpi_end_to_end_on_pusher(tmp_path):
     for name in ("reach", "push"):
         run(compose_config(TINY + [f"env.subreward={name}"]), run_dir=tmp_path / name)
     subs = f"[{tmp_path / 'reach'},{tmp_path / 'push'}]"
-    over = TINY + ["shaping=gpi", f"shaping.subpolicies={subs}", "shaping.gpi_frames=60", "shaping.gpi_steps=20",
-                   "shaping.gpi_batch_size=16", "shaping.gpi_hidden=[16]"]
+    over = TINY + [
+        "shaping=gpi",
+        f"shaping.subpolicies={subs}",
+        "shaping.gpi_frames=60",
+        "shaping.gpi_steps=20",
+        "shaping.gpi_batch_size=16",
+        "shaping.gpi_hidden=[16]",
+    ]
     metrics = run(compose_config(over), run_dir=tmp_path / "gpi")
     assert metrics["frames"] == 60 and metrics["updates"] == 40
     assert metrics["zero_shot"]["gpi"]["cumulants"] == ["reach", "push"]
@@ -192,18 +268,42 @@ def test_gpi_end_to_end_on_pusher(tmp_path):
 def test_gpi_end_to_end_on_taxi_soft_q(tmp_path):
     """The discrete path: two tiny soft-Q sub-policies on one-hot Taxi (walls, task), then shaping=gpi (exact
     expectation over next actions, argmax over all actions)."""
-    tiny = ["experiment=sac_gym", "algo=soft_q", "env=taxi_onehot", "algo.hidden=[16]", "algo.batch_size=16",
-            "algo.frames=120", "algo.init_random_frames=40", "algo.eval_every=60", "algo.eval_episodes=1",
-            "algo.log_every=40", "env.time_limit=30", "checkpoint.every=60", "collector.frames_per_batch=20",
-            "progress=false"]
+    tiny = [
+        "experiment=sac_gym",
+        "algo=soft_q",
+        "env=taxi_onehot",
+        "algo.hidden=[16]",
+        "algo.batch_size=16",
+        "algo.frames=120",
+        "algo.init_random_frames=40",
+        "algo.eval_every=60",
+        "algo.eval_episodes=1",
+        "algo.log_every=40",
+        "env.time_limit=30",
+        "checkpoint.every=60",
+        "collector.frames_per_batch=20",
+        "progress=false",
+    ]
     for name in ("walls", "task"):
         run(compose_config(tiny + [f"env.subreward={name}"]), run_dir=tmp_path / name)
-    metrics = run(compose_config(tiny + ["shaping=gpi", f"shaping.subpolicies=[{tmp_path / 'walls'},"
-                                         f"{tmp_path / 'task'}]", "shaping.gpi_frames=50", "shaping.gpi_steps=10",
-                                         "shaping.gpi_batch_size=16"]), run_dir=tmp_path / "gpi")
+    metrics = run(
+        compose_config(
+            tiny
+            + [
+                "shaping=gpi",
+                f"shaping.subpolicies=[{tmp_path / 'walls'},{tmp_path / 'task'}]",
+                "shaping.gpi_frames=50",
+                "shaping.gpi_steps=10",
+                "shaping.gpi_batch_size=16",
+            ]
+        ),
+        run_dir=tmp_path / "gpi",
+    )
     assert metrics["frames"] == 50 and metrics["updates"] == 20
     assert metrics["zero_shot"]["gpi"]["cumulants"] == ["walls", "task"]
     assert all(x == x for x in metrics["zero_shot"]["gpi"]["loss"])  # finite TD errors
     rows = (tmp_path / "gpi" / "curves.csv").read_text().splitlines()
-    assert rows[1:] == [f"gpi,50,{metrics['modes']['gpi']['final_return']}",
-                        f"gpi,120,{metrics['modes']['gpi']['final_return']}"]
+    assert rows[1:] == [
+        f"gpi,50,{metrics['modes']['gpi']['final_return']}",
+        f"gpi,120,{metrics['modes']['gpi']['final_return']}",
+    ]

@@ -18,9 +18,20 @@ from blend_rl.schema import register_configs
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 register_configs()
-TINY = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.frames=300",
-        "algo.init_random_frames=100", "algo.eval_every=100", "algo.eval_episodes=1", "algo.log_every=100",
-        "env.time_limit=50", "checkpoint.every=100", "collector.frames_per_batch=20", "progress=false"]
+TINY = [
+    "experiment=sac_gym",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.frames=300",
+    "algo.init_random_frames=100",
+    "algo.eval_every=100",
+    "algo.eval_episodes=1",
+    "algo.log_every=100",
+    "env.time_limit=50",
+    "checkpoint.every=100",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 TAXI = ["algo=soft_q", "env=taxi_onehot", "env.time_limit=30"]
 
 
@@ -87,8 +98,12 @@ def test_taxi_is_one_hot_with_integer_actions_and_truncates_at_its_limit():
     from blend_rl.neural.envs import env_signature, make_env
 
     env = make_env(env_cfg("taxi_onehot", time_limit=30), seed=0)
-    assert env_signature(env) == {"observation_key": "observation", "observation_dim": 500,
-                                  "action_kind": "discrete", "n_actions": 6}
+    assert env_signature(env) == {
+        "observation_key": "observation",
+        "observation_dim": 500,
+        "action_kind": "discrete",
+        "n_actions": 6,
+    }
     td = env.rollout(100)
     assert td.shape == (30,) and (td["observation"].sum(-1) == 1).all()
     assert td["next", "truncated"][-1].item() and not td["next", "terminated"].any()
@@ -112,7 +127,10 @@ def test_sac_run_folder(sac_run):
     for name in (".hydra/config.yaml", "policy.pt", "metrics.json", "curves.csv"):
         assert (run_dir / name).is_file(), name
     assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == [
-        "ckpt_000000000100.pt", "ckpt_000000000200.pt", "ckpt_000000000300.pt"]
+        "ckpt_000000000100.pt",
+        "ckpt_000000000200.pt",
+        "ckpt_000000000300.pt",
+    ]
     saved = json.loads((run_dir / "metrics.json").read_text())
     assert saved["algo"] == "sac" and saved["env"] == "halfcheetah" and saved["status"] == "completed"
     assert saved["frames"] == 300 and saved["x_unit"] == "frames"
@@ -127,9 +145,18 @@ def test_sac_tensorboard_tags(sac_run):
     run_dir, _ = sac_run
     acc = scalar_tags(run_dir)
     tags = set(acc.Tags()["scalars"])
-    for tag in ("train/loss_actor", "train/loss_qvalue", "train/alpha", "train/entropy", "train/episode_return",
-                "train/episode_length", "eval/return", "eval/return_full", "time/frames_per_s",
-                "time/updates_per_s"):
+    for tag in (
+        "train/loss_actor",
+        "train/loss_qvalue",
+        "train/alpha",
+        "train/entropy",
+        "train/episode_return",
+        "train/episode_length",
+        "eval/return",
+        "eval/return_full",
+        "time/frames_per_s",
+        "time/updates_per_s",
+    ):
         assert tag in tags, tag
     assert any(t.startswith("hparams/") for t in tags)
     assert [e.step for e in acc.Scalars("eval/return")] == [0, 100, 200, 300]
@@ -153,7 +180,6 @@ def test_policy_pt_rebuilds_the_trained_sac_policy(sac_run):
     assert not torch.equal(policy.q_nets[0](obs, actions[0]), policy.q_nets[1](obs, actions[0]))
 
 
-
 @pytest.mark.slow
 def test_layer_norm_critics_train_save_resume_and_reload(tmp_path):
     """algo.critic_layer_norm: the Q-nets get LayerNorm; policy.pt rebuilds them (the loaded critic is the trained
@@ -175,6 +201,7 @@ def test_layer_norm_critics_train_save_resume_and_reload(tmp_path):
     assert any(isinstance(m, torch.nn.LayerNorm) for m in algo.loss.qvalue_network.modules())
     with pytest.raises(BlendError, match="critic_layer_norm"):
         run(make_cfg(TINY + ["algo.frames=300", f"resume={tmp_path / 'ln'}"]), run_dir=tmp_path / "x")
+
 
 def test_load_policy_refuses_missing_and_incompatible_folders(sac_run, tmp_path):
     from blend_rl.neural.checkpoint import PolicyError, load_policy
@@ -286,11 +313,11 @@ def test_shaping_seam_applies_both_transforms_and_logs_raw_and_shaped(tmp_path, 
 
 @pytest.mark.slow
 def test_multi_sync_collector(tmp_path):
-    metrics = run(make_cfg(TINY + ["collector=multi_sync", "collector.frames_per_batch=20", "algo.frames=200"]),
-                  run_dir=tmp_path)
+    metrics = run(
+        make_cfg(TINY + ["collector=multi_sync", "collector.frames_per_batch=20", "algo.frames=200"]), run_dir=tmp_path
+    )
     assert metrics["status"] == "completed" and metrics["frames"] == 200
     assert metrics["episodes"] == 4 and metrics["updates"] == 120
-
 
 
 @pytest.mark.slow
@@ -308,6 +335,7 @@ def test_distributed_collector_nodes(tmp_path):
         run(make_cfg(TINY + ["collector.backend=ray"]), run_dir=tmp_path / "bad")
     with pytest.raises(BlendError, match="collector.launcher"):
         run(make_cfg(over + ["collector.launcher=slurm"]), run_dir=tmp_path / "bad2")
+
 
 @pytest.mark.slow
 def test_pusher_trains_on_one_sub_reward_with_one_override(tmp_path):

@@ -15,9 +15,21 @@ from blend_rl.schema import register_configs
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 register_configs()
-TINY = ["experiment=sac_gym", "env=pusher", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.frames=160",
-        "algo.init_random_frames=80", "algo.eval_every=80", "algo.eval_episodes=1", "algo.log_every=40",
-        "env.time_limit=40", "checkpoint.every=80", "collector.frames_per_batch=20", "progress=false"]
+TINY = [
+    "experiment=sac_gym",
+    "env=pusher",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.frames=160",
+    "algo.init_random_frames=80",
+    "algo.eval_every=80",
+    "algo.eval_episodes=1",
+    "algo.log_every=40",
+    "env.time_limit=40",
+    "checkpoint.every=80",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 
 
 def make_cfg(overrides):
@@ -32,20 +44,28 @@ def subpolicies(tmp_path_factory):
     return root
 
 
-@pytest.mark.parametrize("mode,where", [("value", "env"), ("value_corrected", "replay"), ("log_policy", "env"),
-                                       ("advantage", "replay")])
+@pytest.mark.parametrize(
+    "mode,where", [("value", "env"), ("value_corrected", "replay"), ("log_policy", "env"), ("advantage", "replay")]
+)
 @pytest.mark.slow
 def test_composite_learns_through_value_shaping(subpolicies, tmp_path, mode, where):
     subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
     extra = [f"shaping.zero_reward={subpolicies / 'zero'}"] if mode == "value_corrected" else []
-    metrics = run(make_cfg(TINY + [f"shaping={mode}", f"shaping.subpolicies={subs}", f"shaping.where={where}",
-                                   "shaping.n_samples=4"] + extra), run_dir=tmp_path)
+    metrics = run(
+        make_cfg(
+            TINY
+            + [f"shaping={mode}", f"shaping.subpolicies={subs}", f"shaping.where={where}", "shaping.n_samples=4"]
+            + extra
+        ),
+        run_dir=tmp_path,
+    )
     assert metrics["status"] == "completed"
     acc = EventAccumulator(str(tmp_path), size_guidance={"scalars": 0})
     acc.Reload()
     tags = set(acc.Tags()["scalars"])
     assert "shaping/reward_raw_mean" in tags and "shaping/reward_mean" in tags
     assert list(metrics["modes"]) == [mode]
+
     # the composite's policy and checkpoints never contain the frozen sub-policies' weights: same size as the
     # policy of a sub-policy run (same architecture, no shaping)
     def numel(path):
@@ -112,8 +132,11 @@ def test_fused_potential_equals_the_per_network_sum(subpolicies, mode):
     plain = ValueShaping(values, gamma=0.99, mode=mode, zero_value=zero_value)
     fast = ValueShaping(values, gamma=0.99, mode=mode, zero_value=zero_value, potential_fn=fused)
     torch.manual_seed(0)
-    for shape in [(pols[0].signature["observation_dim"],), (7, pols[0].signature["observation_dim"]),
-                  (3, 2, pols[0].signature["observation_dim"])]:
+    for shape in [
+        (pols[0].signature["observation_dim"],),
+        (7, pols[0].signature["observation_dim"]),
+        (3, 2, pols[0].signature["observation_dim"]),
+    ]:
         obs = 3 * torch.randn(*shape)  # large inputs reach tanh saturation too
         a, b = plain.potential(obs), fast.potential(obs)
         assert a.shape == b.shape == shape[:-1]
@@ -125,8 +148,9 @@ def test_fused_potential_equals_the_per_network_sum(subpolicies, mode):
 @pytest.mark.parametrize("mode", ["q_sum", "max_q"])
 def test_zero_shot_baselines_are_evaluated_without_training(subpolicies, tmp_path, mode):
     subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
-    metrics = run(make_cfg(TINY + [f"shaping={mode}", f"shaping.subpolicies={subs}", "shaping.n_samples=4"]),
-                  run_dir=tmp_path)
+    metrics = run(
+        make_cfg(TINY + [f"shaping={mode}", f"shaping.subpolicies={subs}", "shaping.n_samples=4"]), run_dir=tmp_path
+    )
     assert metrics["updates"] == 0 and metrics["zero_shot"]["subpolicies"][0].endswith("reach")
     entry = metrics["modes"][mode]
     assert entry["final_return"] == entry["auc"] and entry["final_return"] < 0  # Pusher rewards are costs
@@ -142,8 +166,13 @@ def test_entropy_corrected_zero_shot_q_sum_end_to_end(subpolicies, tmp_path):
     from blend_rl.shaping.factory import make_composed_policy
 
     subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
-    over = TINY + ["shaping=q_sum", f"shaping.subpolicies={subs}", "shaping.n_samples=4",
-                   "shaping.entropy_correction=true", f"shaping.zero_reward={subpolicies / 'zero'}"]
+    over = TINY + [
+        "shaping=q_sum",
+        f"shaping.subpolicies={subs}",
+        "shaping.n_samples=4",
+        "shaping.entropy_correction=true",
+        f"shaping.zero_reward={subpolicies / 'zero'}",
+    ]
     metrics = run(make_cfg(over), run_dir=tmp_path)
     assert metrics["updates"] == 0 and metrics["modes"]["q_sum"]["final_return"] < 0
     cfg = make_cfg(over)
@@ -156,8 +185,7 @@ def test_entropy_corrected_zero_shot_q_sum_end_to_end(subpolicies, tmp_path):
     act = policy.act(obs)
     # the same candidates (same seed), scored by hand
     torch.manual_seed(4)
-    plain = make_composed_policy(make_cfg(over[:-2]), "q_sum", env_signature=reach.signature,
-                                 load_policy=load_policy)
+    plain = make_composed_policy(make_cfg(over[:-2]), "q_sum", env_signature=reach.signature, load_policy=load_policy)
     pols, zero = plain.policies, policy.zero
     cands = []
     for p in pols:
@@ -222,9 +250,17 @@ def test_entropy_corrected_q_sum_subtracts_the_zero_reward_q():
     check_neural_options(OmegaConf.create({"modes": ["q_init"], "entropy_correction": True}))
     with pytest.raises(ValueError, match="entropy_correction=True is implemented for"):
         check_neural_options(OmegaConf.create({"modes": ["value"], "entropy_correction": True}))
-    cfg = OmegaConf.create({"shaping": {"modes": ["q_sum"], "entropy_correction": True, "zero_reward": None,
-                                        "subpolicies": ["/nonexistent/a", "/nonexistent/b"]},
-                            "algo": {"gamma": 0.99, "alpha": 0.2, "learn_alpha": False}})
+    cfg = OmegaConf.create(
+        {
+            "shaping": {
+                "modes": ["q_sum"],
+                "entropy_correction": True,
+                "zero_reward": None,
+                "subpolicies": ["/nonexistent/a", "/nonexistent/b"],
+            },
+            "algo": {"gamma": 0.99, "alpha": 0.2, "learn_alpha": False},
+        }
+    )
     with pytest.raises(ValueError, match="needs shaping.zero_reward"):
         make_composed_policy(cfg, "q_sum", env_signature=None, load_policy=load_policy)
 
@@ -234,17 +270,30 @@ def test_bad_subpolicy_folders_are_refused(subpolicies, tmp_path):
     with pytest.raises(BlendError, match="does not exist"):
         run(make_cfg(TINY + ["shaping=value", f"shaping.subpolicies=[{tmp_path / 'nope'}]"]), run_dir=tmp_path / "a")
     with pytest.raises(BlendError, match="zero_reward"):
-        run(make_cfg(TINY + ["shaping=value_corrected", f"shaping.subpolicies=[{subpolicies / 'reach'}]"]),
-            run_dir=tmp_path / "b")
+        run(
+            make_cfg(TINY + ["shaping=value_corrected", f"shaping.subpolicies=[{subpolicies / 'reach'}]"]),
+            run_dir=tmp_path / "b",
+        )
     with pytest.raises(BlendError, match="one learner"):
         run(make_cfg(TINY + ["shaping=all"]), run_dir=tmp_path / "c")
 
 
 @pytest.mark.slow
 def test_taxi_blend_neural_runs_every_mode_and_resumes(tmp_path):
-    tiny = ["experiment=taxi_blend_neural", "algo.hidden=[16]", "algo.batch_size=16", "algo.frames=120",
-            "algo.init_random_frames=40", "algo.eval_every=60", "algo.eval_episodes=1", "algo.log_every=40",
-            "env.time_limit=30", "checkpoint.every=60", "collector.frames_per_batch=20", "progress=false"]
+    tiny = [
+        "experiment=taxi_blend_neural",
+        "algo.hidden=[16]",
+        "algo.batch_size=16",
+        "algo.frames=120",
+        "algo.init_random_frames=40",
+        "algo.eval_every=60",
+        "algo.eval_episodes=1",
+        "algo.log_every=40",
+        "env.time_limit=30",
+        "checkpoint.every=60",
+        "collector.frames_per_batch=20",
+        "progress=false",
+    ]
     metrics = run(make_cfg(tiny), run_dir=tmp_path)
     assert list(metrics["modes"]) == ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "max_q"]
     assert sorted(p.name for p in (tmp_path / "subpolicies").iterdir()) == ["task", "walls", "zero"]
@@ -264,10 +313,21 @@ def test_taxi_blend_neural_runs_every_mode_and_resumes(tmp_path):
 
 @pytest.mark.slow
 def test_blend_seeds_can_share_subpolicies_and_skip_them_for_none(tmp_path):
-    tiny = ["experiment=taxi_blend_neural", "algo.hidden=[16]", "algo.batch_size=16", "algo.frames=80",
-            "algo.subpolicy_frames=60", "algo.init_random_frames=40", "algo.eval_every=40", "algo.eval_episodes=1",
-            "algo.log_every=40", "env.time_limit=30", "checkpoint.every=40", "collector.frames_per_batch=20",
-            "progress=false"]
+    tiny = [
+        "experiment=taxi_blend_neural",
+        "algo.hidden=[16]",
+        "algo.batch_size=16",
+        "algo.frames=80",
+        "algo.subpolicy_frames=60",
+        "algo.init_random_frames=40",
+        "algo.eval_every=40",
+        "algo.eval_episodes=1",
+        "algo.log_every=40",
+        "env.time_limit=30",
+        "checkpoint.every=40",
+        "collector.frames_per_batch=20",
+        "progress=false",
+    ]
     first = run(make_cfg(tiny + ["shaping.modes=[value_corrected]"]), run_dir=tmp_path / "s0")
     sub = json.loads((tmp_path / "s0" / "subpolicies" / "task" / "metrics.json").read_text())
     assert sub["frames"] == 60 and first["subpolicies"]["steps"] == 60
@@ -278,18 +338,30 @@ def test_blend_seeds_can_share_subpolicies_and_skip_them_for_none(tmp_path):
     # another seed reuses the first run's sub-policies (a resume may not add modes: only the budget may change)
     stamp = (tmp_path / "s1" / "modes" / "none" / "metrics.json").stat().st_mtime_ns
     with pytest.raises(BlendError, match=r"that run does not fit this one \(shaping.modes: \['none'\] there"):
-        run(make_cfg(tiny + ["seed=1", "shaping.modes=[none,value,value_corrected]",
-                             f"shaping.subpolicies={tmp_path / 's0'}", f"resume={tmp_path / 's1'}"]),
-            run_dir=tmp_path / "ignored")
-    shared = run(make_cfg(tiny + ["seed=1", "shaping.modes=[value,value_corrected]",
-                                  f"shaping.subpolicies={tmp_path / 's0'}"]), run_dir=tmp_path / "s1_shaped")
+        run(
+            make_cfg(
+                tiny
+                + [
+                    "seed=1",
+                    "shaping.modes=[none,value,value_corrected]",
+                    f"shaping.subpolicies={tmp_path / 's0'}",
+                    f"resume={tmp_path / 's1'}",
+                ]
+            ),
+            run_dir=tmp_path / "ignored",
+        )
+    shared = run(
+        make_cfg(tiny + ["seed=1", "shaping.modes=[value,value_corrected]", f"shaping.subpolicies={tmp_path / 's0'}"]),
+        run_dir=tmp_path / "s1_shaped",
+    )
     assert list(shared["modes"]) == ["value", "value_corrected"]
     assert not (tmp_path / "s1_shaped" / "subpolicies").exists()
     assert shared["subpolicies"]["source"].startswith("reused from") and shared["subpolicies"]["steps"] == 60
     assert shared["subpolicies"]["runs"]["zero"] == str(tmp_path / "s0" / "subpolicies" / "zero")
     assert (tmp_path / "s1" / "modes" / "none" / "metrics.json").stat().st_mtime_ns == stamp  # refused: untouched
-    assert json.loads((tmp_path / "s1_shaped" / "modes" / "value" / "metrics.json").read_text())["status"] == \
-        "completed"
+    assert (
+        json.loads((tmp_path / "s1_shaped" / "modes" / "value" / "metrics.json").read_text())["status"] == "completed"
+    )
     # the report counts the shared sub-policies once and does not take the shared folder for a config difference
     from blend_rl.report import write_report
 
@@ -298,8 +370,10 @@ def test_blend_seeds_can_share_subpolicies_and_skip_them_for_none(tmp_path):
     assert "differ in config" not in md
     # a folder without finished sub-policies is named, with the command that produces it
     with pytest.raises(BlendError, match=r"holds no finished sub-policy run .*python train.py experiment="):
-        run(make_cfg(tiny + ["seed=2", "shaping.modes=[value]", f"shaping.subpolicies={tmp_path / 's1'}"]),
-            run_dir=tmp_path / "s2")
+        run(
+            make_cfg(tiny + ["seed=2", "shaping.modes=[value]", f"shaping.subpolicies={tmp_path / 's1'}"]),
+            run_dir=tmp_path / "s2",
+        )
 
 
 def _copy_subs(subpolicies, dest):
@@ -337,8 +411,9 @@ def test_warm_start_critic_starts_at_the_summed_subcritics(subpolicies):
     torch.testing.assert_close(act.grad, ref.grad)
     # without the prior the same config gives a plain critic (random output layer)
     plain = make_algorithm(cfg.algo, sig)
-    assert plain.q_prior is None and not torch.allclose(plain.loss._q_all(plain.loss.qvalue_network_params, obs,
-                                                                          act.detach()), expected.expand(2, 5))
+    assert plain.q_prior is None and not torch.allclose(
+        plain.loss._q_all(plain.loss.qvalue_network_params, obs, act.detach()), expected.expand(2, 5)
+    )
 
 
 @pytest.mark.slow
@@ -362,15 +437,27 @@ def test_entropy_corrected_warm_start(subpolicies, tmp_path):
     one = SumQPrior(pols[:1], zero_policy=zero)
     assert one.coefs == [1.0] and len(one.policies) == 1  # n = 1: nothing to correct
     subs = f"[{subpolicies / 'reach'},{subpolicies / 'push'}]"
-    run(make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies={subs}", "shaping.entropy_correction=true",
-                         f"shaping.zero_reward={subpolicies / 'zero'}"]), run_dir=tmp_path / "ec")
+    run(
+        make_cfg(
+            TINY
+            + [
+                "shaping=q_init",
+                f"shaping.subpolicies={subs}",
+                "shaping.entropy_correction=true",
+                f"shaping.zero_reward={subpolicies / 'zero'}",
+            ]
+        ),
+        run_dir=tmp_path / "ec",
+    )
     loaded = load_policy(tmp_path / "ec")
     assert loaded.prior_coefs == (1.0, 1.0, -1.0) and len(loaded.prior) == 3
     own = torch.stack([net(obs, act) for net in loaded.q_nets]).min(0).values.squeeze(-1)
     torch.testing.assert_close(loaded.q(obs, act), own + expected)
     with pytest.raises(BlendError, match="needs shaping.zero_reward"):
-        run(make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies={subs}", "shaping.entropy_correction=true"]),
-            run_dir=tmp_path / "bad")
+        run(
+            make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies={subs}", "shaping.entropy_correction=true"]),
+            run_dir=tmp_path / "bad",
+        )
 
 
 @pytest.mark.slow
@@ -383,15 +470,18 @@ def test_warm_started_run_learns_and_its_policy_file_stands_alone(subpolicies, t
 
     subs = _copy_subs(subpolicies, tmp_path / "subs")
     before = [load_policy(s) for s in subs]
-    metrics = run(make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies=[{subs[0]},{subs[1]}]"]),
-                  run_dir=tmp_path / "run")
+    metrics = run(
+        make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies=[{subs[0]},{subs[1]}]"]), run_dir=tmp_path / "run"
+    )
     assert metrics["status"] == "completed" and list(metrics["modes"]) == ["q_init"]
     # the checkpoints hold the composite's own state only (the prior is rebuilt from shaping.subpolicies on resume)
     ckpt = sorted((tmp_path / "run" / "checkpoints").glob("ckpt_*.pt"))[-1]
     sub_ckpt = sorted((subs[0] / "checkpoints").glob("ckpt_*.pt"))[-1]
     assert set(torch.load(ckpt, weights_only=True)["state"]) == set(torch.load(sub_ckpt, weights_only=True)["state"])
-    assert (torch.load(ckpt, weights_only=True)["state"]["loss"].keys()
-            == torch.load(sub_ckpt, weights_only=True)["state"]["loss"].keys())
+    assert (
+        torch.load(ckpt, weights_only=True)["state"]["loss"].keys()
+        == torch.load(sub_ckpt, weights_only=True)["state"]["loss"].keys()
+    )
     shutil.rmtree(tmp_path / "subs")
     loaded = load_policy(tmp_path / "run")
     assert len(loaded.prior) == 2
@@ -420,10 +510,22 @@ def test_warm_start_with_discrete_subpolicies_acts_on_the_summed_q(tmp_path):
     from blend_rl.neural.losses import make_algorithm
     from blend_rl.shaping.baselines import SumQPrior
 
-    tiny = ["experiment=sac_gym", "env=taxi_onehot", "algo=soft_q", "algo.hidden=[16]", "algo.batch_size=16",
-            "algo.frames=80", "algo.init_random_frames=40", "algo.eval_every=40", "algo.eval_episodes=1",
-            "algo.log_every=40", "env.time_limit=30", "checkpoint.every=40", "collector.frames_per_batch=20",
-            "progress=false"]
+    tiny = [
+        "experiment=sac_gym",
+        "env=taxi_onehot",
+        "algo=soft_q",
+        "algo.hidden=[16]",
+        "algo.batch_size=16",
+        "algo.frames=80",
+        "algo.init_random_frames=40",
+        "algo.eval_every=40",
+        "algo.eval_episodes=1",
+        "algo.log_every=40",
+        "env.time_limit=30",
+        "checkpoint.every=40",
+        "collector.frames_per_batch=20",
+        "progress=false",
+    ]
     for name in ("walls", "task"):
         run(make_cfg(tiny + [f"env.subreward={name}"]), run_dir=tmp_path / name)
     pols = [load_policy(tmp_path / n) for n in ("walls", "task")]
@@ -431,8 +533,9 @@ def test_warm_start_with_discrete_subpolicies_acts_on_the_summed_q(tmp_path):
     algo = make_algorithm(make_cfg(tiny).algo, sig, q_prior=SumQPrior(pols))
     obs = torch.eye(sig["observation_dim"])[:40]
     summed = pols[0].q_all(obs) + pols[1].q_all(obs)
-    torch.testing.assert_close(algo.loss._q(TensorDict({sig["observation_key"]: obs}, [40]),
-                                            algo.loss.qvalue_network_params), summed)
+    torch.testing.assert_close(
+        algo.loss._q(TensorDict({sig["observation_key"]: obs}, [40]), algo.loss.qvalue_network_params), summed
+    )
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         acted = algo.policy(TensorDict({sig["observation_key"]: obs}, [40])).get("action")
     assert acted.tolist() == summed.argmax(-1).tolist()
@@ -445,8 +548,10 @@ def test_warm_start_with_discrete_subpolicies_acts_on_the_summed_q(tmp_path):
 def test_warm_start_refuses_subpolicies_that_do_not_fit(subpolicies, tmp_path):
     """Q_i is a discounted sum: a sub-policy trained at another gamma is on another scale, and is refused."""
     with pytest.raises(BlendError, match="gamma"):
-        run(make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies=[{subpolicies / 'reach'}]", "algo.gamma=0.9"]),
-            run_dir=tmp_path / "a")
+        run(
+            make_cfg(TINY + ["shaping=q_init", f"shaping.subpolicies=[{subpolicies / 'reach'}]", "algo.gamma=0.9"]),
+            run_dir=tmp_path / "a",
+        )
     with pytest.raises(BlendError, match="subpolicies must list"):
         run(make_cfg(TINY + ["shaping=q_init"]), run_dir=tmp_path / "b")
 
@@ -463,7 +568,7 @@ def test_faded_warm_start_weight_follows_the_schedule(subpolicies):
     assert [prior.at_frames(f) for f in (0, 10, 20, 25, 30, 40)] == [1.0, 1.0, 0.5, 0.25, 0.0, 0.0]
     step = SumQPrior(pols, fade=(5, 5))
     assert [step.at_frames(f) for f in (5, 6)] == [1.0, 0.0]
-    assert SumQPrior(pols).at_frames(10 ** 9) == 1.0  # no fade: the warm start stays
+    assert SumQPrior(pols).at_frames(10**9) == 1.0  # no fade: the warm start stays
     for bad in ([10, 5], [1], "soon", [-1, 3]):
         with pytest.raises(ValueError, match="prior_fade"):
             check_fade(bad)
@@ -518,7 +623,11 @@ def test_faded_warm_start_run_saves_its_weight_and_drops_a_spent_prior(subpolici
 def test_prior_fade_is_refused_where_there_is_no_warm_start(subpolicies, tmp_path):
     """The key fades q_init only: set with another mode (or a tabular run) it would do nothing, so it is refused."""
     with pytest.raises(BlendError, match="prior_fade"):
-        run(make_cfg(TINY + ["shaping=value", f"shaping.subpolicies=[{subpolicies / 'reach'}]",
-                             "shaping.prior_fade=[0,100]"]), run_dir=tmp_path / "a")
+        run(
+            make_cfg(
+                TINY + ["shaping=value", f"shaping.subpolicies=[{subpolicies / 'reach'}]", "shaping.prior_fade=[0,100]"]
+            ),
+            run_dir=tmp_path / "a",
+        )
     with pytest.raises(BlendError, match="prior_fade"):
         run(make_cfg(["experiment=taxi_blend", "shaping.prior_fade=[0,100]"]), run_dir=tmp_path / "b")

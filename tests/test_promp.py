@@ -324,7 +324,10 @@ def test_save_load_round_trip(tmp_path):
     for name in ("mu_w", "sigma_w", "sigma_y"):
         torch.testing.assert_close(getattr(loaded, name), getattr(promp, name), rtol=0, atol=0)
     assert (loaded.n_dof, loaded.n_basis, loaded.width, loaded.duration) == (
-        promp.n_dof, promp.n_basis, promp.width, promp.duration
+        promp.n_dof,
+        promp.n_basis,
+        promp.width,
+        promp.duration,
     )
     y, z = torch.randn(5, 6, dtype=F64), torch.linspace(0, 1, 5, dtype=F64)
     torch.testing.assert_close(loaded.log_prob(y, z), promp.log_prob(y, z), rtol=0, atol=0)

@@ -11,8 +11,14 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _python(code: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300,
-                          env={**__import__("os").environ, "PYTHONPATH": str(REPO)})
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**__import__("os").environ, "PYTHONPATH": str(REPO)},
+    )
 
 
 @pytest.mark.slow
@@ -63,9 +69,26 @@ def test_env_class_documents_reward_and_score_options():
     from blend_rl.envs.drumkit.env import DrumKitConfig, DrumKitEnv
 
     doc = DrumKitEnv.__doc__
-    options = ("reward_weights", "skills", "vaj_alpha", "vaj_source", "hit_tolerance_s", "hit_sigma_s",
-               "velocity_sigma", "wrong_pad_penalty", "extra_hit_penalty", "miss_penalty", "score", "note_map",
-               "drop_unknown", "min_gap_s", "random_duration_s", "random_bpm_range", "random_pads", "camera")
+    options = (
+        "reward_weights",
+        "skills",
+        "vaj_alpha",
+        "vaj_source",
+        "hit_tolerance_s",
+        "hit_sigma_s",
+        "velocity_sigma",
+        "wrong_pad_penalty",
+        "extra_hit_penalty",
+        "miss_penalty",
+        "score",
+        "note_map",
+        "drop_unknown",
+        "min_gap_s",
+        "random_duration_s",
+        "random_bpm_range",
+        "random_pads",
+        "camera",
+    )
     for name in options:
         assert name in DrumKitConfig.__dataclass_fields__, name
         assert f"``{name}``" in doc, f"{name} is not documented on DrumKitEnv"

@@ -62,7 +62,7 @@ def _group_section(md: str, algo: str, env: str = "taxi") -> str:
 
 
 def _row(section: str, mode: str, table_start: str) -> list[str]:
-    table = section[section.index(table_start):]
+    table = section[section.index(table_start) :]
     for line in table.splitlines():
         if line.startswith(f"| `{mode}`"):
             return [c.strip() for c in line.strip().strip("|").split("|")]
@@ -154,8 +154,10 @@ def test_collect_and_aggregate_groups(multirun):
     runs = report.collect_runs(multirun)
     assert [(r.algo, r.seed) for r in runs] == [("soft_vi", 0)] + [("tabular_soft_q", s) for s in range(3)]
     groups = report.aggregate(runs)
-    assert [(g["algo"], g["env"], g["n_seeds"]) for g in groups] == [("soft_vi", "taxi", 1),
-                                                                      ("tabular_soft_q", "taxi", 3)]
+    assert [(g["algo"], g["env"], g["n_seeds"]) for g in groups] == [
+        ("soft_vi", "taxi", 1),
+        ("tabular_soft_q", "taxi", 3),
+    ]
     q = groups[1]
     assert q["modes"] == list(ALL_MODES)
     assert set(q["ratios"]["steps_to_99pct"]) == set(ALL_MODES) - {"none"}
@@ -181,8 +183,12 @@ def test_report_contents_and_stdout(written, multirun):
     assert "seeds: **3**" in q and "optimal return: **7.930**" in q
     row = _row(q, "none", "### Per-mode results")
     assert len(row) == 11 and re.search(r"\[.+, .+\]", row[7])  # AUC mean with a CI
-    for name in ("curves_tabular_soft_q_taxi.png", "policy_map_tabular_soft_q_taxi.png",
-                 "curves_soft_vi_taxi.png", "policy_map_soft_vi_taxi.png"):
+    for name in (
+        "curves_tabular_soft_q_taxi.png",
+        "policy_map_tabular_soft_q_taxi.png",
+        "curves_soft_vi_taxi.png",
+        "policy_map_soft_vi_taxi.png",
+    ):
         assert f"]({name})" in md
 
 
@@ -199,8 +205,12 @@ def test_never_reached_is_reported_as_censored(written, multirun):
     md = written[0].read_text()
     q = _group_section(md, "tabular_soft_q")
     runs = [r for r in report.collect_runs(multirun) if r.algo == "tabular_soft_q"]
-    censored = [(m, k) for m in ALL_MODES for k in ("steps_to_99pct", "steps_to_95pct")
-                if any(r.modes[m][k] is None for r in runs)]
+    censored = [
+        (m, k)
+        for m in ALL_MODES
+        for k in ("steps_to_99pct", "steps_to_95pct")
+        if any(r.modes[m][k] is None for r in runs)
+    ]
     assert censored, "5000 steps should leave some threshold unreached"
     for mode, key in censored:
         n_reached = sum(r.modes[mode][key] is not None for r in runs)
@@ -217,8 +227,12 @@ def test_pngs_are_valid(written):
     import matplotlib.image as mpimg
 
     out = written[0].parent
-    names = ["curves_tabular_soft_q_taxi.png", "policy_map_tabular_soft_q_taxi.png", "curves_soft_vi_taxi.png",
-             "policy_map_soft_vi_taxi.png"]
+    names = [
+        "curves_tabular_soft_q_taxi.png",
+        "policy_map_tabular_soft_q_taxi.png",
+        "curves_soft_vi_taxi.png",
+        "policy_map_soft_vi_taxi.png",
+    ]
     for name in names:
         data = (out / name).read_bytes()
         assert data[:8] == PNG_MAGIC and len(data) > 5000
@@ -253,8 +267,14 @@ def test_no_runs_exit_code_2(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_module_cli_exit_code(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "blend_rl.report", str(tmp_path)], capture_output=True, text=True,
-                          cwd=REPO, timeout=120, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-m", "blend_rl.report", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=120,
+        check=False,
+    )
     assert proc.returncode == 2
     assert "no metrics.json found anywhere below" in proc.stderr
 
@@ -286,38 +306,84 @@ NEURAL_CURVES = {  # (seed, mode) -> eval returns at frames 2000, 4000, ..., 100
 }
 
 
-def _write_neural_run(run_dir: Path, *, seed: int, mode: str, returns, subpolicies=None, subreward=None,
-                      frames: int = NEURAL_FRAMES, f1=None) -> None:
+def _write_neural_run(
+    run_dir: Path,
+    *,
+    seed: int,
+    mode: str,
+    returns,
+    subpolicies=None,
+    subreward=None,
+    frames: int = NEURAL_FRAMES,
+    f1=None,
+) -> None:
     import yaml
 
     from blend_rl.curves import auc
 
     run_dir.mkdir(parents=True)
     step = frames // len(returns)
-    evals = [{"frames": step * (i + 1), "return": float(r), "return_full": float(r) - 1.0, "length": 100.0}
-             for i, r in enumerate(returns)]
+    evals = [
+        {"frames": step * (i + 1), "return": float(r), "return_full": float(r) - 1.0, "length": 100.0}
+        for i, r in enumerate(returns)
+    ]
     for e, value in zip(evals, f1 or []):  # drumming runs: validation onset F1 per evaluation
         e["f1"] = value
     x, y = [e["frames"] for e in evals], [e["return"] for e in evals]
     metrics = {
-        "algo": "sac", "env": "pusher", "subreward": subreward, "seed": seed, "x_unit": "frames",
-        "optimal_return": None, "budget": frames, "status": "completed", "frames": frames, "updates": frames - 1000,
-        "episodes": frames // 100, "resumed_from": None, "elapsed_s": 12.5, "session_s": 12.5, "frames_per_s": 800.0,
-        "updates_per_s": 720.0, "alpha": 0.2, "checkpoint": None, "evals": evals,
+        "algo": "sac",
+        "env": "pusher",
+        "subreward": subreward,
+        "seed": seed,
+        "x_unit": "frames",
+        "optimal_return": None,
+        "budget": frames,
+        "status": "completed",
+        "frames": frames,
+        "updates": frames - 1000,
+        "episodes": frames // 100,
+        "resumed_from": None,
+        "elapsed_s": 12.5,
+        "session_s": 12.5,
+        "frames_per_s": 800.0,
+        "updates_per_s": 720.0,
+        "alpha": 0.2,
+        "checkpoint": None,
+        "evals": evals,
         "modes": {mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)}},
     }
     (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     lines = ["mode,frame,return"] + [f"{mode},{int(e['frames'])},{float(e['return'])}" for e in evals]
     (run_dir / "curves.csv").write_text("\r\n".join(lines) + "\r\n")  # csv.writer's line ends
-    cfg = {"experiment_name": "neural", "seed": seed, "device": "cpu", "progress": False, "threads": 1,
-           "resume": None,
-           "algo": {"name": "sac", "alpha": 0.2, "learn_alpha": False, "gamma": 0.99, "frames": frames,
-                    "init_random_frames": 1000, "batch_size": 256, "eval_every": step, "eval_episodes": 5},
-           "env": {"name": "pusher", "kind": "gym", "id": "Pusher-v5", "time_limit": None,
-                   "terms": ["reward_near", "reward_dist", "reward_ctrl"], "subreward": subreward},
-           "shaping": {"modes": [mode], "subpolicies": subpolicies, "zero_reward": None, "where": "env",
-                       "n_samples": 16},
-           "logger": {"backends": ["csv"], "flush_secs": 10}}
+    cfg = {
+        "experiment_name": "neural",
+        "seed": seed,
+        "device": "cpu",
+        "progress": False,
+        "threads": 1,
+        "resume": None,
+        "algo": {
+            "name": "sac",
+            "alpha": 0.2,
+            "learn_alpha": False,
+            "gamma": 0.99,
+            "frames": frames,
+            "init_random_frames": 1000,
+            "batch_size": 256,
+            "eval_every": step,
+            "eval_episodes": 5,
+        },
+        "env": {
+            "name": "pusher",
+            "kind": "gym",
+            "id": "Pusher-v5",
+            "time_limit": None,
+            "terms": ["reward_near", "reward_dist", "reward_ctrl"],
+            "subreward": subreward,
+        },
+        "shaping": {"modes": [mode], "subpolicies": subpolicies, "zero_reward": None, "where": "env", "n_samples": 16},
+        "logger": {"backends": ["csv"], "flush_secs": 10},
+    }
     (run_dir / ".hydra").mkdir()
     (run_dir / ".hydra" / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
 
@@ -328,13 +394,19 @@ def neural_multirun(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("neural")
     subs = [root / "subs" / "reach", root / "subs" / "push"]
     for i, sub in enumerate(subs):
-        _write_neural_run(sub, seed=0, mode="none", returns=[-200, -150, -120, -110, -100 - i], frames=SUB_FRAMES,
-                          subreward=sub.name)
+        _write_neural_run(
+            sub, seed=0, mode="none", returns=[-200, -150, -120, -110, -100 - i], frames=SUB_FRAMES, subreward=sub.name
+        )
     job = 0
     for seed in range(3):
         for mode in ("none", "value"):
-            _write_neural_run(root / "sweep" / str(job), seed=seed, mode=mode, returns=NEURAL_CURVES[seed, mode],
-                              subpolicies=[str(s) for s in subs])
+            _write_neural_run(
+                root / "sweep" / str(job),
+                seed=seed,
+                mode=mode,
+                returns=NEURAL_CURVES[seed, mode],
+                subpolicies=[str(s) for s in subs],
+            )
             job += 1
     return root
 
@@ -419,11 +491,14 @@ def test_taxi_threshold_free_metric(written, multirun):
 def test_drum_f1_levels_come_from_the_evaluations(tmp_path, capsys):
     # F1 per evaluation (at 2k, 4k, ..., 10k frames); the summary keys in metrics.json are absent on purpose:
     # any level the user asks for is read off the stored evaluations.
-    f1 = {(0, "none"): [0.5, 0.6, 0.72, 0.85, 0.91], (0, "value"): [0.6, 0.75, 0.9, 0.92, 0.95],
-          (1, "none"): [0.4, 0.5, 0.6, 0.65, 0.7], (1, "value"): [0.7, 0.8, 0.8, 0.85, 0.88]}
+    f1 = {
+        (0, "none"): [0.5, 0.6, 0.72, 0.85, 0.91],
+        (0, "value"): [0.6, 0.75, 0.9, 0.92, 0.95],
+        (1, "none"): [0.4, 0.5, 0.6, 0.65, 0.7],
+        (1, "value"): [0.7, 0.8, 0.8, 0.85, 0.88],
+    }
     for (seed, mode), values in f1.items():
-        _write_neural_run(tmp_path / f"s{seed}" / mode, seed=seed, mode=mode, returns=[-9, -8, -7, -6, -5],
-                          f1=values)
+        _write_neural_run(tmp_path / f"s{seed}" / mode, seed=seed, mode=mode, returns=[-9, -8, -7, -6, -5], f1=values)
     g = next(x for x in report.aggregate(report.collect_runs(tmp_path), tmp_path, f1_levels=(0.7, 0.9)))
     assert set(g["drum"]) == {"frames_to_f1_0.7", "frames_to_f1_0.9"}
     at7, at9 = g["drum"]["frames_to_f1_0.7"], g["drum"]["frames_to_f1_0.9"]
@@ -452,9 +527,11 @@ def test_drum_best_mode_by_final_f1_and_the_idle_return_note(tmp_path):
     # Learners from scratch: `none`'s return is highest at its first evaluation (an idle arm pays no effort cost),
     # so "frames to none's final return" is 2 k for every mode; the best mode must come from F1, and with no F1 level
     # reached by a blending mode, from the final F1.
-    runs = {"none": ([-5, -9, -8, -7, -6], [0.0, 0.1, 0.1, 0.2, 0.2]),
-            "value": ([-4, -9, -9, -9, -9], [0.0, 0.05, 0.1, 0.1, 0.1]),
-            "value_corrected": ([-4, -9, -9, -9, -9], [0.0, 0.1, 0.1, 0.15, 0.15])}
+    runs = {
+        "none": ([-5, -9, -8, -7, -6], [0.0, 0.1, 0.1, 0.2, 0.2]),
+        "value": ([-4, -9, -9, -9, -9], [0.0, 0.05, 0.1, 0.1, 0.1]),
+        "value_corrected": ([-4, -9, -9, -9, -9], [0.0, 0.1, 0.1, 0.15, 0.15]),
+    }
     for seed in (0, 1):
         for mode, (returns, f1) in runs.items():
             _write_neural_run(tmp_path / f"s{seed}" / mode, seed=seed, mode=mode, returns=returns, f1=f1)
@@ -477,9 +554,12 @@ def test_report_package_modules_have_one_job_and_plots_alone_import_matplotlib()
         tree = ast.parse(path.read_text())
         assert ast.get_docstring(tree), f"{path.name}: no docstring saying its job"
         assert len(path.read_text().splitlines()) <= 600, f"{path.name}: over 600 lines"
-        mpl = [n.lineno for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
-               and any((a.name if isinstance(n, ast.Import) else n.module or "").startswith("matplotlib")
-                       for a in n.names)]
+        mpl = [
+            n.lineno
+            for n in ast.walk(tree)
+            if isinstance(n, (ast.Import, ast.ImportFrom))
+            and any((a.name if isinstance(n, ast.Import) else n.module or "").startswith("matplotlib") for a in n.names)
+        ]
         assert not mpl or path.name == "plots.py", f"{path.name} imports matplotlib (lines {mpl}): only plots.py may"
 
 
@@ -487,5 +567,13 @@ def test_run_record_is_typed():
     import dataclasses
 
     assert dataclasses.is_dataclass(report.Run)
-    assert {f.name for f in dataclasses.fields(report.Run)} >= {"run_dir", "algo", "env", "seed", "budget", "modes",
-                                                                 "curves", "config"}
+    assert {f.name for f in dataclasses.fields(report.Run)} >= {
+        "run_dir",
+        "algo",
+        "env",
+        "seed",
+        "budget",
+        "modes",
+        "curves",
+        "config",
+    }

@@ -27,8 +27,14 @@ def vi_run(folder: Path, *extra):
 
 
 def train(*args, cwd=REPO, check=True):
-    out = subprocess.run([sys.executable, str(REPO / "train.py"), *args], cwd=cwd, capture_output=True, text=True,
-                         timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)})
+    out = subprocess.run(
+        [sys.executable, str(REPO / "train.py"), *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)},
+    )
     if check:
         assert out.returncode == 0, out.stderr[-3000:]
     return out
@@ -38,11 +44,15 @@ def test_a_fresh_run_into_a_folder_holding_a_run_is_refused_and_overwrite_moves_
     folder = tmp_path / "reach"
     vi_run(folder)
     before = (folder / "metrics.json").read_bytes()
-    with pytest.raises(BlendError, match=re.escape(
+    with pytest.raises(
+        BlendError,
+        match=re.escape(
             f"{folder} already holds a run (metrics.json, subpolicies.pt, composite.pt, curves.csv); a fresh run "
             f"there would mix its files with that one. Continue it with `python train.py resume={folder}`, choose "
             f"another folder (hydra.run.dir=...), or pass overwrite=true to move the old run aside to "
-            f"{folder}.old-<k>")):
+            f"{folder}.old-<k>"
+        ),
+    ):
         vi_run(folder, "seed=1")
     assert (folder / "metrics.json").read_bytes() == before  # untouched
     assert not (folder / LOCK_FILE).exists()
@@ -61,9 +71,12 @@ def test_a_folder_locked_by_a_live_process_is_refused_a_stale_lock_is_taken_over
     holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
         (folder / LOCK_FILE).write_text(f"{holder.pid} {socket.gethostname()}\n")
-        with pytest.raises(BlendError, match=rf"{folder} is in use by the run in process {holder.pid} \(lock file "
-                                             rf"{folder / LOCK_FILE}\); wait for it to finish, stop it \(kill -TERM "
-                                             rf"{holder.pid} checkpoints and ends it\), or choose another folder"):
+        with pytest.raises(
+            BlendError,
+            match=rf"{folder} is in use by the run in process {holder.pid} \(lock file "
+            rf"{folder / LOCK_FILE}\); wait for it to finish, stop it \(kill -TERM "
+            rf"{holder.pid} checkpoints and ends it\), or choose another folder",
+        ):
             vi_run(folder)
         assert not (folder / "metrics.json").exists()
     finally:
@@ -123,8 +136,9 @@ def test_checkpoints_are_pruned_by_frame_number_and_later_ones_are_dropped(tmp_p
     env = make_env(cfg.env)
     sig = env_signature(env)
     env.close()
-    state = TrainingState(algo=make_algorithm(cfg.algo, sig, torch.device("cpu")),
-                          replay_buffer=make_replay_buffer(cfg.algo))
+    state = TrainingState(
+        algo=make_algorithm(cfg.algo, sig, torch.device("cpu")), replay_buffer=make_replay_buffer(cfg.algo)
+    )
     ck = Checkpointer(tmp_path, cfg, {}, every=1000, keep=2, save_buffer=False)
     for frames in (4000, 6000, 8000):
         state.frames = frames
@@ -145,9 +159,14 @@ def test_a_run_that_fails_after_start_up_is_marked_failed_and_the_report_skips_i
     assert failed.startswith(f"error: sub-policy folder {missing} does not exist")
     assert f"error: sub-policy folder {missing} does not exist" in (folder / "train.log").read_text()
     vi_run(tmp_path / "sweep" / "good")
-    out = subprocess.run([sys.executable, "-m", "blend_rl.report", str(tmp_path / "sweep"), "--out",
-                          str(tmp_path / "report")], cwd=REPO, capture_output=True, text=True, timeout=300,
-                         env={**os.environ, "PYTHONPATH": str(REPO)})
+    out = subprocess.run(
+        [sys.executable, "-m", "blend_rl.report", str(tmp_path / "sweep"), "--out", str(tmp_path / "report")],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     text = out.stdout + out.stderr + "".join(p.read_text() for p in (tmp_path / "report").glob("*.md"))
     assert f"{folder}: failed run (error: sub-policy folder {missing} does not exist" in text
@@ -175,9 +194,11 @@ def test_folder_names_say_what_ran_and_train_log_holds_the_console(tmp_path):
 def test_a_refused_run_leaves_no_folder_and_a_second_run_into_a_run_folder_changes_nothing(tmp_path):
     out = train("resume=" + str(tmp_path / "nope"), cwd=tmp_path, check=False)
     assert out.returncode == 2
-    assert out.stderr.strip().splitlines()[-1] == (f"error: resume={tmp_path / 'nope'}: no such run folder; give the "
-                                                   f"folder that train.py printed as `run folder:` "
-                                                   f"(outputs/<experiment>/<env>/seed<k>_<date>_<time>)")
+    assert out.stderr.strip().splitlines()[-1] == (
+        f"error: resume={tmp_path / 'nope'}: no such run folder; give the "
+        f"folder that train.py printed as `run folder:` "
+        f"(outputs/<experiment>/<env>/seed<k>_<date>_<time>)"
+    )
     assert not (tmp_path / "outputs").exists()
     folder = tmp_path / "reach"
     train(*VI, f"hydra.run.dir={folder}")

@@ -10,8 +10,14 @@ from torchrl.objectives import SACLoss, ValueEstimators
 from blend_rl.neural.losses import LeanSACLoss
 from blend_rl.neural.networks import action_box, make_actor, make_qvalue
 
-SIG = {"observation_key": "observation", "observation_dim": 11, "action_kind": "continuous", "action_dim": 3,
-       "action_low": [-1.0, -2.0, -0.5], "action_high": [1.0, 2.0, 0.5]}
+SIG = {
+    "observation_key": "observation",
+    "observation_dim": 11,
+    "action_kind": "continuous",
+    "action_dim": 3,
+    "action_low": [-1.0, -2.0, -0.5],
+    "action_high": [1.0, 2.0, 0.5],
+}
 
 
 def _losses(fixed_alpha: bool, loss_function: str, layer_norm: bool = False):
@@ -19,8 +25,16 @@ def _losses(fixed_alpha: bool, loss_function: str, layer_norm: bool = False):
     actor, q = make_actor(SIG, [32, 32], "tanh"), make_qvalue(SIG, [32, 32], "tanh", layer_norm)
     built = []
     for cls in (SACLoss, LeanSACLoss):
-        loss = cls(copy.deepcopy(actor), copy.deepcopy(q), num_qvalue_nets=2, loss_function=loss_function,
-                   alpha_init=0.3, fixed_alpha=fixed_alpha, action_spec=action_box(SIG), deactivate_vmap=True)
+        loss = cls(
+            copy.deepcopy(actor),
+            copy.deepcopy(q),
+            num_qvalue_nets=2,
+            loss_function=loss_function,
+            alpha_init=0.3,
+            fixed_alpha=fixed_alpha,
+            action_spec=action_box(SIG),
+            deactivate_vmap=True,
+        )
         loss.make_value_estimator(ValueEstimators.TD0, gamma=0.97)
         built.append(loss)
     built[1].load_state_dict(built[0].state_dict())
@@ -30,14 +44,23 @@ def _losses(fixed_alpha: bool, loss_function: str, layer_norm: bool = False):
 def _batch(n=64):
     g = torch.Generator().manual_seed(1)
     low, high = torch.tensor(SIG["action_low"]), torch.tensor(SIG["action_high"])
-    return TensorDict({
-        "observation": torch.randn(n, 11, generator=g),
-        "action": low + (high - low) * torch.rand(n, 3, generator=g),
-        "next": TensorDict({"observation": torch.randn(n, 11, generator=g), "reward": torch.randn(n, 1, generator=g),
-                            "done": torch.zeros(n, 1, dtype=torch.bool),
-                            # some terminations, some truncations (done without termination is not masked)
-                            "terminated": torch.rand(n, 1, generator=g) < 0.3}, [n]),
-    }, [n])
+    return TensorDict(
+        {
+            "observation": torch.randn(n, 11, generator=g),
+            "action": low + (high - low) * torch.rand(n, 3, generator=g),
+            "next": TensorDict(
+                {
+                    "observation": torch.randn(n, 11, generator=g),
+                    "reward": torch.randn(n, 1, generator=g),
+                    "done": torch.zeros(n, 1, dtype=torch.bool),
+                    # some terminations, some truncations (done without termination is not masked)
+                    "terminated": torch.rand(n, 1, generator=g) < 0.3,
+                },
+                [n],
+            ),
+        },
+        [n],
+    )
 
 
 @pytest.mark.parametrize("fixed_alpha", [True, False])
@@ -60,8 +83,11 @@ def test_lean_sac_loss_equals_torchrl_sac_loss(fixed_alpha, loss_function, layer
     params_lean = [p for p in lean.parameters() if p.requires_grad]
     total_ref = out_ref["loss_actor"] + out_ref["loss_qvalue"] + out_ref["loss_alpha"]
     total_lean = out_lean["loss_actor"] + out_lean["loss_qvalue"] + out_lean["loss_alpha"]
-    for g_ref, g_lean in zip(torch.autograd.grad(total_ref, params_ref, allow_unused=True),
-                             torch.autograd.grad(total_lean, params_lean, allow_unused=True), strict=True):
+    for g_ref, g_lean in zip(
+        torch.autograd.grad(total_ref, params_ref, allow_unused=True),
+        torch.autograd.grad(total_lean, params_lean, allow_unused=True),
+        strict=True,
+    ):
         if g_ref is None:
             assert g_lean is None
         else:
@@ -94,8 +120,9 @@ def test_critic_loss_is_forwards_loss_qvalue_with_its_gradient(layer_norm):
     assert list(alone.keys()) == ["loss_qvalue"]
     torch.testing.assert_close(alone["loss_qvalue"], full, rtol=0, atol=0)
     params = list(lean.qvalue_network_params.values(True, True))
-    for g_full, g_alone in zip(torch.autograd.grad(full, params), torch.autograd.grad(alone["loss_qvalue"], params),
-                               strict=True):
+    for g_full, g_alone in zip(
+        torch.autograd.grad(full, params), torch.autograd.grad(alone["loss_qvalue"], params), strict=True
+    ):
         torch.testing.assert_close(g_alone, g_full, rtol=0, atol=0)
 
 

@@ -202,8 +202,11 @@ def test_not_midi_and_missing(tmp_path: Path) -> None:
 def test_inline_forms_agree() -> None:
     lists = load_score([[0.0, "snare", 100], [0.6, "tom", 90], [1.2, "snare"]], kit_pads=KIT)
     dicts = load_score(
-        [{"time_s": 1.2, "pad": "snare"}, {"time_s": 0.0, "pad": "snare", "velocity": 100},
-         {"time": 0.6, "pad": "tom", "velocity": 90.0}],
+        [
+            {"time_s": 1.2, "pad": "snare"},
+            {"time_s": 0.0, "pad": "snare", "velocity": 100},
+            {"time": 0.6, "pad": "tom", "velocity": 90.0},
+        ],
         kit_pads=KIT,
     )
     compact = load_score({"bpm": 100, "beats": [[0, "snare", 100], [1, "tom", 90], [2, "snare"]]}, kit_pads=KIT)
@@ -281,9 +284,7 @@ def test_random_score_tempo_and_grid() -> None:
         slots = np.array(score.times) / (60.0 / 90 / 2)
         np.testing.assert_allclose(slots, np.round(slots), atol=1e-6)
     # Narrow bpm range with quarters only: all gaps are whole beats of a tempo in range.
-    score = random_score(
-        np.random.default_rng(3), duration_s=20.0, bpm_range=(100, 101), grid=(1,), off_grid_prob=0.0
-    )
+    score = random_score(np.random.default_rng(3), duration_s=20.0, bpm_range=(100, 101), grid=(1,), off_grid_prob=0.0)
     assert np.diff(score.times).min() >= 60.0 / 101 - 1e-9
     # A min gap longer than a beat falls back to every k-th beat.
     slow = random_score(np.random.default_rng(4), duration_s=20.0, bpm_range=(120, 120), min_gap_s=1.0)
@@ -308,7 +309,6 @@ def test_random_score_variety_and_single_pad() -> None:
     assert solo.pads == ("snare",)
 
 
-
 def test_sustained_random_scores_hold_one_dense_pattern() -> None:
     """sustain_prob=1: no rests, every slot of one subdivision played, a sticking of groups of 1-4 per pad; the
     gap limit still holds; sustain_prob=0 leaves every seed's score unchanged (it draws nothing extra)."""
@@ -330,9 +330,13 @@ def test_sustained_random_scores_hold_one_dense_pattern() -> None:
     old = random_score(np.random.default_rng(0), duration_s=8.0, sustain_prob=0.0)
     assert len(old) == 16
     assert [(round(n.time_s, 4), n.pad, n.velocity) for n in old.notes[:3]] == [
-        (1.0815, "tom", 112), (1.3519, "tom", 105), (1.8926, "snare", 111)]
+        (1.0815, "tom", 112),
+        (1.3519, "tom", 105),
+        (1.8926, "snare", 111),
+    ]
     with pytest.raises(ScoreError, match="sustain_prob"):
         random_score(np.random.default_rng(0), duration_s=5.0, sustain_prob=2.0)
+
 
 def test_random_score_deterministic_per_seed() -> None:
     kw = {"duration_s": 15.0, "off_grid_prob": 0.3}

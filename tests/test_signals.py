@@ -19,9 +19,20 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
 # neural: mostly collection (utd 0.1), a checkpoint every 200 frames
-SUB = ["experiment=sac_gym", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.init_random_frames=100",
-       "algo.utd_ratio=0.1", "algo.eval_every=1000", "algo.eval_episodes=1", "algo.log_every=500",
-       "env.time_limit=50", "checkpoint.every=200", "collector.frames_per_batch=20", "progress=false"]
+SUB = [
+    "experiment=sac_gym",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.init_random_frames=100",
+    "algo.utd_ratio=0.1",
+    "algo.eval_every=1000",
+    "algo.eval_episodes=1",
+    "algo.log_every=500",
+    "env.time_limit=50",
+    "checkpoint.every=200",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 # tabular: a sub-policy stage of a few seconds, then a short composite stage
 TAXI = ["algo.steps=2000", "algo.subpolicy_steps=100000", "algo.eval_every=500", "shaping=value", "progress=false"]
 TRAINING_SUBS = "training the sub-policies"  # logged (into train.log) when the sub-policy stage begins
@@ -35,8 +46,14 @@ def in_log(run_dir: Path, text: str) -> bool:
 
 
 def start(run_dir: Path, *args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "train.py", *args, f"hydra.run.dir={run_dir}"], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    return subprocess.Popen(
+        [sys.executable, "train.py", *args, f"hydra.run.dir={run_dir}"],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
 
 
 def wait_for(cond, proc, timeout=240):
@@ -68,16 +85,23 @@ def test_ctrl_c_checkpoints_and_exits_130_with_one_line(tmp_path):
     rc, out, err = finish(proc)
     assert rc == 130, err[-3000:]
     assert "Traceback" not in err and "KeyboardInterrupt" not in err
-    assert err.strip().splitlines()[-1] == (f"Ctrl-C: stopped; what was done is saved in {run_dir}; continue with "
-                                            f"`python train.py resume={run_dir}`")
+    assert err.strip().splitlines()[-1] == (
+        f"Ctrl-C: stopped; what was done is saved in {run_dir}; continue with `python train.py resume={run_dir}`"
+    )
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["status"] == "preempted"
     assert int(list_checkpoints(run_dir)[-1].name[5:17]) == metrics["frames"]
     assert "Ctrl-C: stopped" in (run_dir / "train.log").read_text()
     assert not (run_dir / ".lock").exists()
     frames = metrics["frames"]
-    out = subprocess.run([sys.executable, "train.py", *SUB, f"algo.frames={frames + 200}", f"resume={run_dir}"],
-                         cwd=REPO, capture_output=True, text=True, timeout=300, env=ENV)
+    out = subprocess.run(
+        [sys.executable, "train.py", *SUB, f"algo.frames={frames + 200}", f"resume={run_dir}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=ENV,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["resumed_from"] == frames and metrics["status"] == "completed"
@@ -105,13 +129,21 @@ def test_sigterm_in_tabular_taxi_blend_keeps_the_sub_policies_and_the_resume_reu
     proc.send_signal(signal.SIGTERM)
     rc, out, err = finish(proc)
     assert rc == 0, err[-3000:]
-    assert f"stopped during the sub-policies stage (sub-policies saved in {run_dir / 'subpolicies.pt'}); " \
-           f"continue with resume={run_dir}" in out  # Hydra's console log is stdout
+    assert (
+        f"stopped during the sub-policies stage (sub-policies saved in {run_dir / 'subpolicies.pt'}); "
+        f"continue with resume={run_dir}" in out
+    )  # Hydra's console log is stdout
     assert "stopped during the sub-policies stage; its sub-policies are saved" in out
     assert (run_dir / "subpolicies.pt").is_file() and not (run_dir / "metrics.json").exists()
     saved = torch.load(run_dir / "subpolicies.pt", weights_only=True)["q"]
-    out = subprocess.run([sys.executable, "train.py", f"resume={run_dir}"], cwd=REPO, capture_output=True,
-                         text=True, timeout=300, env=ENV)
+    out = subprocess.run(
+        [sys.executable, "train.py", f"resume={run_dir}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=ENV,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert f"resume: reusing the sub-policies this run trained ({run_dir / 'subpolicies.pt'})" in out.stdout
     assert TRAINING_SUBS not in out.stdout  # not started over
@@ -123,10 +155,21 @@ def test_sigterm_in_tabular_taxi_blend_keeps_the_sub_policies_and_the_resume_reu
 
 def test_sigterm_in_a_nested_blend_run_stops_the_whole_job(tmp_path):
     run_dir = tmp_path / "blend"
-    proc = start(run_dir, "experiment=taxi_blend_neural", "shaping.modes=[none,value]", "algo.hidden=[16]",
-                 "algo.batch_size=16", "algo.frames=100000", "algo.init_random_frames=100", "algo.utd_ratio=0.1",
-                 "algo.eval_every=1000", "algo.eval_episodes=1", "checkpoint.every=200",
-                 "collector.frames_per_batch=20", "progress=false")
+    proc = start(
+        run_dir,
+        "experiment=taxi_blend_neural",
+        "shaping.modes=[none,value]",
+        "algo.hidden=[16]",
+        "algo.batch_size=16",
+        "algo.frames=100000",
+        "algo.init_random_frames=100",
+        "algo.utd_ratio=0.1",
+        "algo.eval_every=1000",
+        "algo.eval_episodes=1",
+        "checkpoint.every=200",
+        "collector.frames_per_batch=20",
+        "progress=false",
+    )
     first = run_dir / "subpolicies" / "walls"
     wait_for(lambda: bool(list_checkpoints(first)), proc)
     proc.send_signal(signal.SIGTERM)
@@ -135,8 +178,11 @@ def test_sigterm_in_a_nested_blend_run_stops_the_whole_job(tmp_path):
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["status"] == "preempted" and metrics["modes"] == {}
     assert metrics["runs_status"]["subpolicies/walls"] == "preempted"
-    assert {k: v for k, v in metrics["runs_status"].items() if k != "subpolicies/walls"} == \
-        {"subpolicies/task": "not started", "modes/none": "not started", "modes/value": "not started"}
+    assert {k: v for k, v in metrics["runs_status"].items() if k != "subpolicies/walls"} == {
+        "subpolicies/task": "not started",
+        "modes/none": "not started",
+        "modes/value": "not started",
+    }
     assert not (run_dir / "modes").exists() and not (run_dir / "subpolicies" / "task").exists()
     assert json.loads((first / "metrics.json").read_text())["status"] == "preempted"
     assert "stopped before the end: subpolicies/walls preempted" in out
@@ -151,8 +197,14 @@ def test_kill_9_leaves_a_stale_lock_that_the_resume_takes_over(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
     latest = int(list_checkpoints(run_dir)[-1].name[5:17])
-    out = subprocess.run([sys.executable, "train.py", *SUB, f"algo.frames={latest + 100}", f"resume={run_dir}"],
-                         cwd=REPO, capture_output=True, text=True, timeout=300, env=ENV)
+    out = subprocess.run(
+        [sys.executable, "train.py", *SUB, f"algo.frames={latest + 100}", f"resume={run_dir}"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=ENV,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert f"{run_dir / '.lock'}: taking over the stale lock of process {pid}, which no longer runs" in out.stderr
     assert json.loads((run_dir / "metrics.json").read_text())["resumed_from"] == latest

@@ -26,9 +26,14 @@ def chain_model(time_limit: int, n_states: int = 3, n_actions: int = 2, seed: in
 
 def test_truncation_bootstraps_and_termination_does_not():
     # One state, one action, reward 1, and every single step hits the time limit.
-    model = TabularModel(next_state=torch.zeros(1, 1, 1, dtype=torch.long), prob=torch.ones(1, 1, 1).double(),
-                         terms={"r": torch.ones(1, 1, 1).double()}, terminated=torch.zeros(1, 1, 1).bool(),
-                         start=torch.ones(1).double(), time_limit=1)
+    model = TabularModel(
+        next_state=torch.zeros(1, 1, 1, dtype=torch.long),
+        prob=torch.ones(1, 1, 1).double(),
+        terms={"r": torch.ones(1, 1, 1).double()},
+        terminated=torch.zeros(1, 1, 1).bool(),
+        start=torch.ones(1).double(),
+        time_limit=1,
+    )
     spec = plain_spec(torch.ones(1, 1).double(), 1, 1, 0.9)
     learner = TabularSoftQ(np.zeros((1, 1, 1)), alpha=0.1, gamma=0.9, lr=1.0, lr_schedule="constant")
     rng = np.random.default_rng(0)
@@ -43,8 +48,12 @@ def test_truncation_bootstraps_and_termination_does_not():
 
 
 def test_potential_is_bootstrapped_through_truncation_and_zero_at_termination():
-    spec = RewardSpec(weights=torch.ones(1, 1).double(), phi=torch.tensor([[2.0, 5.0]]).double(),
-                      bonus=torch.zeros(1, 2, 1).double(), gamma=0.5).numpy()
+    spec = RewardSpec(
+        weights=torch.ones(1, 1).double(),
+        phi=torch.tensor([[2.0, 5.0]]).double(),
+        bonus=torch.zeros(1, 2, 1).double(),
+        gamma=0.5,
+    ).numpy()
     s, a, terms, s2 = np.array([0]), np.array([0]), np.array([[1.0]]), np.array([1])
     truncated_step = spec.on_samples(s, a, terms, s2, terminated=np.array([False]))
     terminal_step = spec.on_samples(s, a, terms, s2, terminated=np.array([True]))
@@ -73,8 +82,15 @@ def test_converges_to_soft_value_iteration():
     env_rngs = [np.random.default_rng(i) for i in range(4)]
     act_rngs = [np.random.default_rng(10 + i) for i in range(4)]
     streams = np.arange(4)
-    train_soft_q(learner, VecTabularEnv(model, 4, env_rngs, streams), spec.numpy(), 5000, act_rngs,
-                 eval_every=10**9, streams=streams)
+    train_soft_q(
+        learner,
+        VecTabularEnv(model, 4, env_rngs, streams),
+        spec.numpy(),
+        5000,
+        act_rngs,
+        eval_every=10**9,
+        streams=streams,
+    )
     # deterministic transitions and lr = 1: asynchronous soft value iteration, exact at convergence
     assert np.abs(learner.q - exact.numpy()[None]).max() < 1e-6
 
@@ -87,8 +103,15 @@ def test_same_seed_same_learning_curve():
         learner = TabularSoftQ(np.zeros((2, 5, 3)), 0.5, 0.9, lr=0.5, lr_schedule="visit")
         rng = np.random.default_rng(seed)
         seen = []
-        train_soft_q(learner, VecTabularEnv(model, 2, np.random.default_rng(seed + 100)), spec.numpy(), 300, rng,
-                     eval_every=50, on_eval=lambda t, q: seen.append(q.copy()))
+        train_soft_q(
+            learner,
+            VecTabularEnv(model, 2, np.random.default_rng(seed + 100)),
+            spec.numpy(),
+            300,
+            rng,
+            eval_every=50,
+            on_eval=lambda t, q: seen.append(q.copy()),
+        )
         return np.stack(seen)
 
     assert np.array_equal(curve(3), curve(3))
@@ -104,8 +127,7 @@ def test_a_learners_curve_does_not_depend_on_its_batch_mates():
         spec = plain_spec(weights, 5, 3, 0.9)
         learner = TabularSoftQ(np.zeros((L, 5, 3)), 0.5, 0.9, lr=0.5, lr_schedule="visit")
         env = VecTabularEnv(model, L, [np.random.default_rng(7)], np.zeros(L))
-        train_soft_q(learner, env, spec.numpy(), 400, [np.random.default_rng(8)], eval_every=10**9,
-                     streams=np.zeros(L))
+        train_soft_q(learner, env, spec.numpy(), 400, [np.random.default_rng(8)], eval_every=10**9, streams=np.zeros(L))
         return learner.q[0]
 
     alone = final_q(torch.ones(1, 1).double())

@@ -41,15 +41,18 @@ def batch(terminated, truncated, reward=1.0):
     torch.manual_seed(0)
     term = torch.tensor(terminated).reshape(B, 1)
     trunc = torch.tensor(truncated).reshape(B, 1)
-    return TensorDict({
-        "observation": torch.randn(B, N_OBS),
-        "action": torch.arange(B) % N_ACT,
-        ("next", "observation"): torch.randn(B, N_OBS),
-        ("next", "reward"): torch.full((B, 1), reward),
-        ("next", "terminated"): term,
-        ("next", "truncated"): trunc,
-        ("next", "done"): term | trunc,
-    }, [B])
+    return TensorDict(
+        {
+            "observation": torch.randn(B, N_OBS),
+            "action": torch.arange(B) % N_ACT,
+            ("next", "observation"): torch.randn(B, N_OBS),
+            ("next", "reward"): torch.full((B, 1), reward),
+            ("next", "terminated"): term,
+            ("next", "truncated"): trunc,
+            ("next", "done"): term | trunc,
+        },
+        [B],
+    )
 
 
 def test_soft_bellman_target_matches_the_formula():
@@ -84,10 +87,23 @@ def test_soft_value_is_alpha_logsumexp():
 
 
 def test_gradients_reach_only_the_online_net_and_soft_update_moves_the_target():
-    cfg = OmegaConf.create(dict(name="soft_q", alpha=0.2, gamma=0.9, hidden=[8], activation="relu",
-                                loss_function="l2", tau=0.5, prioritized=False, lr=0.1, explore_temperature=None))
-    algo = make_algorithm(cfg, {"observation_key": "observation", "observation_dim": N_OBS,
-                                "action_kind": "discrete", "n_actions": N_ACT})
+    cfg = OmegaConf.create(
+        dict(
+            name="soft_q",
+            alpha=0.2,
+            gamma=0.9,
+            hidden=[8],
+            activation="relu",
+            loss_function="l2",
+            tau=0.5,
+            prioritized=False,
+            lr=0.1,
+            explore_temperature=None,
+        )
+    )
+    algo = make_algorithm(
+        cfg, {"observation_key": "observation", "observation_dim": N_OBS, "action_kind": "discrete", "n_actions": N_ACT}
+    )
     target_before = algo.loss.target_qvalue_network_params.clone()
     out = algo.loss(batch([False, False], [False, False]))
     out["loss_qvalue"].backward()
@@ -95,8 +111,12 @@ def test_gradients_reach_only_the_online_net_and_soft_update_moves_the_target():
     assert not any(t.requires_grad for t in algo.loss.target_qvalue_network_params.values(True, True))
     algo.optimizers["qvalue"].step()
     algo.target_updater.step()
-    moved = [(a - b).abs().sum().item() for a, b in zip(algo.loss.target_qvalue_network_params.values(True, True),
-                                                         target_before.values(True, True), strict=True)]
+    moved = [
+        (a - b).abs().sum().item()
+        for a, b in zip(
+            algo.loss.target_qvalue_network_params.values(True, True), target_before.values(True, True), strict=True
+        )
+    ]
     assert sum(moved) > 0
     # the collector's policy shares the online weights (no copy to keep in sync in one process)
     assert any(p is q for p in algo.policy.parameters() for q in algo.loss.qvalue_network_params.values(True, True))
@@ -118,11 +138,33 @@ def test_boltzmann_policy_samples_softmax_and_is_greedy_when_deterministic():
 
 def test_sac_loss_bootstraps_through_truncation_too():
     """The loop's SACLoss (TD0 estimator) masks by ("next", "terminated") only."""
-    cfg = OmegaConf.create(dict(name="sac", alpha=0.2, gamma=0.99, hidden=[8], activation="relu", loss_function="l2",
-                                tau=0.005, prioritized=False, learn_alpha=False, target_entropy=None, min_alpha=None,
-                                num_qvalue_nets=2, actor_lr=1e-3, critic_lr=1e-3, alpha_lr=1e-3))
-    sig = {"observation_key": "observation", "observation_dim": N_OBS, "action_kind": "continuous", "action_dim": 2,
-           "action_low": [-1.0, -1.0], "action_high": [1.0, 1.0]}
+    cfg = OmegaConf.create(
+        dict(
+            name="sac",
+            alpha=0.2,
+            gamma=0.99,
+            hidden=[8],
+            activation="relu",
+            loss_function="l2",
+            tau=0.005,
+            prioritized=False,
+            learn_alpha=False,
+            target_entropy=None,
+            min_alpha=None,
+            num_qvalue_nets=2,
+            actor_lr=1e-3,
+            critic_lr=1e-3,
+            alpha_lr=1e-3,
+        )
+    )
+    sig = {
+        "observation_key": "observation",
+        "observation_dim": N_OBS,
+        "action_kind": "continuous",
+        "action_dim": 2,
+        "action_low": [-1.0, -1.0],
+        "action_high": [1.0, 1.0],
+    }
     algo = make_algorithm(cfg, sig)
 
     def q_loss(terminated, truncated):
@@ -140,14 +182,38 @@ def test_loss_rejects_bad_settings():
         SoftQLoss(qnet(), alpha=0.1, gamma=0.9, loss_function="huber")
     with pytest.raises(ValueError, match="alpha must be > 0"):
         SoftQLoss(qnet(), alpha=0.0, gamma=0.9)
-    cfg = OmegaConf.create(dict(name="soft_q", alpha=0.2, gamma=0.9, hidden=[8], activation="relu",
-                                loss_function="l2", tau=0.5, prioritized=True, lr=0.1, explore_temperature=None))
+    cfg = OmegaConf.create(
+        dict(
+            name="soft_q",
+            alpha=0.2,
+            gamma=0.9,
+            hidden=[8],
+            activation="relu",
+            loss_function="l2",
+            tau=0.5,
+            prioritized=True,
+            lr=0.1,
+            explore_temperature=None,
+        )
+    )
     sig = {"observation_key": "observation", "observation_dim": N_OBS, "action_kind": "discrete", "n_actions": N_ACT}
     with pytest.raises(ValueError, match="prioritized replay needs its C\\+\\+ extension"):
         make_algorithm(cfg, sig)
     cfg.prioritized = False
     cfg.name = "sac"
     with pytest.raises(ValueError, match="algo=sac needs a continuous action space"):
-        make_algorithm(OmegaConf.merge(cfg, {"learn_alpha": False, "target_entropy": None, "min_alpha": None,
-                                             "num_qvalue_nets": 2, "actor_lr": 1e-3, "critic_lr": 1e-3,
-                                             "alpha_lr": 1e-3}), sig)
+        make_algorithm(
+            OmegaConf.merge(
+                cfg,
+                {
+                    "learn_alpha": False,
+                    "target_entropy": None,
+                    "min_alpha": None,
+                    "num_qvalue_nets": 2,
+                    "actor_lr": 1e-3,
+                    "critic_lr": 1e-3,
+                    "alpha_lr": 1e-3,
+                },
+            ),
+            sig,
+        )

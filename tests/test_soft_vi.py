@@ -54,8 +54,7 @@ def test_shaping_keeps_the_optimal_soft_policy(model_name, request, thesis_split
 
 def test_log_policy_reward_equals_value_shaping_when_deterministic(taxi_model, thesis_split):
     sub_q, zero_q = solve_subpolicies(taxi_model, thesis_split)
-    spec, _ = composite_specs(["value", "log_policy"], torch.ones(4, dtype=torch.float64), sub_q, zero_q, ALPHA,
-                              GAMMA)
+    spec, _ = composite_specs(["value", "log_policy"], torch.ones(4, dtype=torch.float64), sub_q, zero_q, ALPHA, GAMMA)
     r = spec.on_model(taxi_model.term_stack(), taxi_model.next_state, taxi_model.terminated)[..., 0]
     assert (r[0] - r[1]).abs().max() < 1e-8
 
@@ -91,8 +90,15 @@ def test_reproduces_issue_iteration_counts(taxi_model, thesis_split):
     rewards = spec.on_model(taxi_model.term_stack(), taxi_model.next_state, taxi_model.terminated)
     full = taxi_model.reward()
     curve = []
-    soft_value_iteration(taxi_model, rewards, ALPHA, GAMMA, iterations=30, q0=q0,
-                         callback=lambda k, q: curve.append(policy_return(taxi_model, full, greedy(q))))
+    soft_value_iteration(
+        taxi_model,
+        rewards,
+        ALPHA,
+        GAMMA,
+        iterations=30,
+        q0=q0,
+        callback=lambda k, q: curve.append(policy_return(taxi_model, full, greedy(q))),
+    )
     curve = torch.stack(curve)
     target = threshold(optimal_return(taxi_model, full), 0.99)
     got = {m: steps_to(range(31), curve[:, i].numpy(), target) for i, m in enumerate(modes)}

@@ -22,8 +22,9 @@ TINY = ["algo.steps=2000", "algo.subpolicy_steps=5000", "progress=false", "logge
 
 def _train(*overrides: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(REPO), "OMP_NUM_THREADS": "1"}
-    return subprocess.run([sys.executable, "train.py", *overrides], cwd=REPO, env=env, capture_output=True,
-                          text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, "train.py", *overrides], cwd=REPO, env=env, capture_output=True, text=True, timeout=600
+    )
 
 
 @pytest.fixture(scope="module")
@@ -52,16 +53,19 @@ def _approx(x):
 
 def _strip(md: str) -> list[str]:
     """report.md without the lines that name folders (they differ between the two layouts by construction)."""
-    return [line for line in md.splitlines()
-            if not line.startswith(("Source:", "- seeds:", "*Policy map"))]
+    return [line for line in md.splitlines() if not line.startswith(("Source:", "- seeds:", "*Policy map"))]
 
 
 @pytest.mark.slow
 def test_single_mode_jobs_pair_by_seed_like_a_multi_mode_job(taxi_rounds, tmp_path):
     sweep, joint = taxi_rounds
     runs = report.collect_runs(sweep)
-    assert sorted((r.seed, tuple(r.modes)) for r in runs) == [(0, ("none",)), (0, ("value",)),
-                                                                    (1, ("none",)), (1, ("value",))]
+    assert sorted((r.seed, tuple(r.modes)) for r in runs) == [
+        (0, ("none",)),
+        (0, ("value",)),
+        (1, ("none",)),
+        (1, ("value",)),
+    ]
     (g,), (h,) = report.aggregate(runs, sweep), report.aggregate(report.collect_runs(joint), joint)
     assert (g["n_runs"], g["n_rows"], h["n_runs"], h["n_rows"]) == (4, 2, 2, 2)
     assert [sorted(w["modes"]) for w in g["rows"]] == [["none", "value"]] * 2
@@ -98,14 +102,14 @@ def test_compare_subcommand_on_two_taxi_rounds(taxi_rounds, capsys):
 
 def _f1_round(root: Path, f1: dict, mode: str = "none") -> None:
     for seed, values in f1.items():
-        _write_neural_run(root / f"{seed}_seed={seed}", seed=seed, mode=mode, returns=[-9, -8, -7, -6, -5],
-                          f1=values)
+        _write_neural_run(root / f"{seed}_seed={seed}", seed=seed, mode=mode, returns=[-9, -8, -7, -6, -5], f1=values)
 
 
 def test_compare_drum_rounds_paired_per_seed(tmp_path, capsys):
     # F1 at 2k, 4k, ..., 10k frames; round B lacks seed 2 (left out) and reaches 0.7 sooner in both seeds
-    _f1_round(tmp_path / "a", {0: [0.5, 0.6, 0.72, 0.85, 0.91], 1: [0.4, 0.5, 0.6, 0.71, 0.8],
-                               2: [0.1, 0.2, 0.3, 0.4, 0.5]})
+    _f1_round(
+        tmp_path / "a", {0: [0.5, 0.6, 0.72, 0.85, 0.91], 1: [0.4, 0.5, 0.6, 0.71, 0.8], 2: [0.1, 0.2, 0.3, 0.4, 0.5]}
+    )
     _f1_round(tmp_path / "b", {0: [0.6, 0.75, 0.9, 0.92, 0.95], 1: [0.7, 0.8, 0.8, 0.85, 0.88]})
     text = report.compare_rounds(tmp_path / "a", tmp_path / "b", labels=("old", "new"), f1_levels=(0.7, 0.9))
     lines = text.splitlines()
@@ -137,9 +141,20 @@ def test_report_root_usage_still_works(tmp_path):
     assert (tmp_path / "out" / "report.md").is_file()
 
 
-NEURAL = ["experiment=taxi_blend_neural", "algo.hidden=[16]", "algo.batch_size=16", "algo.frames=80",
-          "algo.init_random_frames=40", "algo.eval_every=40", "algo.eval_episodes=1", "algo.log_every=40",
-          "env.time_limit=30", "checkpoint.every=40", "collector.frames_per_batch=20", "progress=false"]
+NEURAL = [
+    "experiment=taxi_blend_neural",
+    "algo.hidden=[16]",
+    "algo.batch_size=16",
+    "algo.frames=80",
+    "algo.init_random_frames=40",
+    "algo.eval_every=40",
+    "algo.eval_episodes=1",
+    "algo.log_every=40",
+    "env.time_limit=30",
+    "checkpoint.every=40",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 
 
 @pytest.mark.slow
@@ -147,16 +162,34 @@ def test_neural_study_as_two_sweeps(tmp_path):
     """The recipe of studies/*/README.md: stage 1 trains the sub-policies (one job per sub-reward), stage 2 one
     composite learner per (seed, mode) reusing them by path; the report pairs stage 2's jobs by seed."""
     stage1, stage2 = tmp_path / "stage1", tmp_path / "stage2"
-    done = _train("-m", *NEURAL, "experiment_name=neural", "shaping.modes=[none]", "algo.frames=60",
-                  "env.subreward=walls,task", f"hydra.sweep.dir={stage1}",
-                  "hydra.sweep.subdir=subpolicies/${env.subreward}")
+    done = _train(
+        "-m",
+        *NEURAL,
+        "experiment_name=neural",
+        "shaping.modes=[none]",
+        "algo.frames=60",
+        "env.subreward=walls,task",
+        f"hydra.sweep.dir={stage1}",
+        "hydra.sweep.subdir=subpolicies/${env.subreward}",
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     assert sorted(p.name for p in (stage1 / "subpolicies").iterdir()) == ["task", "walls"]
-    done = _train("-m", *NEURAL, "seed=0,1", "shaping.modes=[none],[value]", f"shaping.subpolicies={stage1}",
-                  f"hydra.sweep.dir={stage2}", "hydra.sweep.subdir=seed${seed}_${shaping.modes.0}")
+    done = _train(
+        "-m",
+        *NEURAL,
+        "seed=0,1",
+        "shaping.modes=[none],[value]",
+        f"shaping.subpolicies={stage1}",
+        f"hydra.sweep.dir={stage2}",
+        "hydra.sweep.subdir=seed${seed}_${shaping.modes.0}",
+    )
     assert done.returncode == 0, done.stderr[-2000:]
-    assert sorted(p.name for p in stage2.iterdir() if p.is_dir()) == ["seed0_none", "seed0_value", "seed1_none",
-                                                                      "seed1_value"]
+    assert sorted(p.name for p in stage2.iterdir() if p.is_dir()) == [
+        "seed0_none",
+        "seed0_value",
+        "seed1_none",
+        "seed1_value",
+    ]
     assert not (stage2 / "seed0_value" / "subpolicies").exists()  # reused from stage 1, not trained again
     (g,) = report.aggregate(report.collect_runs(stage2), stage2)
     assert (g["n_runs"], g["n_rows"]) == (4, 2) and [sorted(w["modes"]) for w in g["rows"]] == [["none", "value"]] * 2

@@ -12,8 +12,14 @@ from blend_rl.envs.taxi import SubRewards
 from blend_rl.errors import BlendError
 from blend_rl.tabular.store import SUBPOLICY_FILE, signature_problems, subpolicy_signature
 
-VI = ["algo=soft_vi", "algo.iterations=3", "algo.subpolicy_tol=1e-3", "shaping=value", "progress=false",
-      "logger.backends=[]"]
+VI = [
+    "algo=soft_vi",
+    "algo.iterations=3",
+    "algo.subpolicy_tol=1e-3",
+    "shaping=value",
+    "progress=false",
+    "logger.backends=[]",
+]
 
 
 def test_signature_tells_dynamics_rewards_and_weights_apart(taxi_model, noisy_taxi_model, thesis_split):
@@ -32,13 +38,15 @@ def test_signature_tells_dynamics_rewards_and_weights_apart(taxi_model, noisy_ta
     assert other["transitions"] == base["transitions"] and other["term_values"]["wall"] != base["term_values"]["wall"]
     assert signature_problems(base, other, {"wall_penalty": -100.0}, {"wall_penalty": -1.0}) == [
         "they were trained on another reward: reward term(s) ['wall'] take other values (env.wall_penalty -100.0 "
-        "there, -1.0 here)"]
+        "there, -1.0 here)"
+    ]
 
     moved = {"walls": {"wall": 1.0, "illegal": 1.0}, "task": {"move": 1.0, "dropoff": 1.0}}
     reweighted = subpolicy_signature(taxi_model, SubRewards(moved, taxi_model))
     assert signature_problems(base, reweighted) == [
         "their sub-rewards weigh the reward terms differently (env.subrewards: task.illegal 1.0 there, None here; "
-        "walls.illegal None there, 1.0 here)"]
+        "walls.illegal None there, 1.0 here)"
+    ]
 
     old = {k: base[k] for k in ("n_states", "n_actions", "terms", "time_limit")}  # what older files saved
     assert "no fingerprint" in signature_problems(old, base)[0]
@@ -55,14 +63,25 @@ def trained(tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("overrides, difference", [
-    (["env.wall_penalty=-1"], "reward term(s) ['wall'] take other values (env.wall_penalty -100.0 there, -1.0 here)"),
-    (["env=taxi_noisy"], "they were trained on other dynamics: the transition model differs (env.rainy_probability "
-                         "1.0 there, 0.9 here)"),
-    (["~env.subrewards.task.illegal", "+env.subrewards.walls.illegal=1.0"],
-     "their sub-rewards weigh the reward terms differently (env.subrewards: task.illegal 1.0 there, None here; "
-     "walls.illegal None there, 1.0 here)"),
-])
+@pytest.mark.parametrize(
+    "overrides, difference",
+    [
+        (
+            ["env.wall_penalty=-1"],
+            "reward term(s) ['wall'] take other values (env.wall_penalty -100.0 there, -1.0 here)",
+        ),
+        (
+            ["env=taxi_noisy"],
+            "they were trained on other dynamics: the transition model differs (env.rainy_probability "
+            "1.0 there, 0.9 here)",
+        ),
+        (
+            ["~env.subrewards.task.illegal", "+env.subrewards.walls.illegal=1.0"],
+            "their sub-rewards weigh the reward terms differently (env.subrewards: task.illegal 1.0 there, None here; "
+            "walls.illegal None there, 1.0 here)",
+        ),
+    ],
+)
 def test_reuse_with_another_reward_or_dynamics_is_refused(trained, tmp_path, overrides, difference):
     from blend_rl.run import run
 

@@ -16,17 +16,30 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 # Tiny neural runs on Pusher (the env the shipped search space is for): a few seconds of training each.
-TINY = ["experiment=sac_gym", "env=pusher", "algo.hidden=[16,16]", "algo.batch_size=16", "algo.frames=300",
-        "algo.init_random_frames=100", "algo.eval_every=150", "algo.eval_episodes=1", "algo.log_every=100",
-        "env.time_limit=50", "checkpoint.every=100", "collector.frames_per_batch=50", "progress=false"]
+TINY = [
+    "experiment=sac_gym",
+    "env=pusher",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.frames=300",
+    "algo.init_random_frames=100",
+    "algo.eval_every=150",
+    "algo.eval_episodes=1",
+    "algo.log_every=100",
+    "env.time_limit=50",
+    "checkpoint.every=100",
+    "collector.frames_per_batch=50",
+    "progress=false",
+]
 # Trial folders by number: the overrides of a sweep over many keys make a folder name too long for the filesystem.
 BY_NUMBER = "hydra.sweep.subdir=${hydra.job.num}"
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "RAY_DEDUP_LOGS": "0"}
 
 
 def train(*args, timeout=900):
-    out = subprocess.run([sys.executable, "train.py", *args], cwd=REPO, capture_output=True, text=True,
-                         timeout=timeout, env=ENV)
+    out = subprocess.run(
+        [sys.executable, "train.py", *args], cwd=REPO, capture_output=True, text=True, timeout=timeout, env=ENV
+    )
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
     return out
 
@@ -52,9 +65,24 @@ def test_ray_job_killed_mid_run_resumes_from_its_checkpoint(tmp_path):
     slow = ["algo.frames=3000", "algo.utd_ratio=0.1", "algo.eval_every=1000", "checkpoint.every=200"]
     sweep = tmp_path / "sweep"
     log = open(tmp_path / "first.log", "w")
-    proc = subprocess.Popen([sys.executable, "train.py", "-m", "seed=0", *TINY, *slow, "hydra/launcher=ray_local",
-                             f"hydra.sweep.dir={sweep}", BY_NUMBER], cwd=REPO, env=ENV, stdout=log,
-                            stderr=subprocess.STDOUT, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "train.py",
+            "-m",
+            "seed=0",
+            *TINY,
+            *slow,
+            "hydra/launcher=ray_local",
+            f"hydra.sweep.dir={sweep}",
+            BY_NUMBER,
+        ],
+        cwd=REPO,
+        env=ENV,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     run_dir = sweep / "0"
     try:
         t0 = time.monotonic()
@@ -66,10 +94,18 @@ def test_ray_job_killed_mid_run_resumes_from_its_checkpoint(tmp_path):
         os.killpg(proc.pid, signal.SIGKILL)  # the whole session: driver, Ray's own processes, the job
         proc.wait()
     assert not (run_dir / "metrics.json").exists()  # killed mid-run: no summary was written
-    killed_at = max(int(p.name[len("ckpt_"):-len(".pt")]) for p in (run_dir / "checkpoints").glob("ckpt_*.pt"))
+    killed_at = max(int(p.name[len("ckpt_") : -len(".pt")]) for p in (run_dir / "checkpoints").glob("ckpt_*.pt"))
     assert 0 < killed_at < 3000
-    train("-m", "seed=0", *TINY, *slow, "hydra/launcher=ray_local", f"resume={run_dir}",
-          f"hydra.sweep.dir={tmp_path / 'again'}", BY_NUMBER)
+    train(
+        "-m",
+        "seed=0",
+        *TINY,
+        *slow,
+        "hydra/launcher=ray_local",
+        f"resume={run_dir}",
+        f"hydra.sweep.dir={tmp_path / 'again'}",
+        BY_NUMBER,
+    )
     metrics = json.loads((run_dir / "metrics.json").read_text())
     assert metrics["status"] == "completed" and metrics["frames"] == 3000
     assert metrics["resumed_from"] >= killed_at
@@ -82,11 +118,25 @@ def test_optuna_study_finds_best_params(tmp_path):
     # algo.batch_size is one of the searched keys: a command-line value would fix it (the sweeper searches only
     # what the command line leaves open)
     tiny = [o for o in TINY if not o.startswith("algo.batch_size=")]
-    train("-m", *tiny, "hydra/sweeper=sac_search", "hydra.sweeper.n_trials=3", "hydra.sweeper.n_jobs=1",
-          "checkpoint.every=0", f"hydra.sweep.dir={tmp_path}", BY_NUMBER)
+    train(
+        "-m",
+        *tiny,
+        "hydra/sweeper=sac_search",
+        "hydra.sweeper.n_trials=3",
+        "hydra.sweeper.n_jobs=1",
+        "checkpoint.every=0",
+        f"hydra.sweep.dir={tmp_path}",
+        BY_NUMBER,
+    )
     results = yaml.safe_load((tmp_path / "optimization_results.yaml").read_text())
-    assert set(results["best_params"]) == {"algo.actor_lr", "algo.critic_lr", "algo.alpha", "algo.batch_size",
-                                           "algo.tau", "algo.utd_ratio"}
+    assert set(results["best_params"]) == {
+        "algo.actor_lr",
+        "algo.critic_lr",
+        "algo.alpha",
+        "algo.batch_size",
+        "algo.tau",
+        "algo.utd_ratio",
+    }
     trials = sorted(tmp_path.glob("[0-9]*/metrics.json"))
     assert len(trials) == 3
     finals = [json.loads(p.read_text())["modes"]["none"]["final_return"] for p in trials]

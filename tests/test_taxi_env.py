@@ -76,8 +76,7 @@ def test_subrewards_must_sum_to_reward(taxi_model):
     with pytest.raises(ValueError, match="empty"):
         SubRewards({}, taxi_model)
     # any number of groups, any weights that add up per term, is fine
-    SubRewards({"a": {"wall": 0.5}, "b": {"wall": 0.5, "move": 1.0}, "c": {"dropoff": 1.0, "illegal": 1.0}},
-               taxi_model)
+    SubRewards({"a": {"wall": 0.5}, "b": {"wall": 0.5, "move": 1.0}, "c": {"dropoff": 1.0, "illegal": 1.0}}, taxi_model)
 
 
 def test_gym_wrapper_matches_model(taxi_model):

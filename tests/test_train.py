@@ -14,8 +14,7 @@ ALL_MODES = ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum"
 
 
 def train(*args, cwd=REPO):
-    out = subprocess.run([sys.executable, "train.py", *args], cwd=cwd, capture_output=True, text=True,
-                         timeout=600)
+    out = subprocess.run([sys.executable, "train.py", *args], cwd=cwd, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     return out
 
@@ -69,8 +68,9 @@ def test_tensorboard_scalars_and_hparams(default_run):
 def test_later_run_loads_subpolicies_by_path(default_run, tmp_path):
     run_dir, _ = default_run
     second = tmp_path / "second"
-    train(*TINY, "shaping=value_corrected", f"shaping.subpolicies={run_dir}", f"hydra.run.dir={second}",
-          "progress=false")
+    train(
+        *TINY, "shaping=value_corrected", f"shaping.subpolicies={run_dir}", f"hydra.run.dir={second}", "progress=false"
+    )
     first_m = json.loads((run_dir / "metrics.json").read_text())
     second_m = json.loads((second / "metrics.json").read_text())
     assert second_m["subpolicies"]["source"] == str(run_dir)
@@ -95,29 +95,51 @@ def test_soft_vi_end_to_end(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("launcher", ["basic", "joblib"])
 def test_multirun_sweeps_seeds(launcher, tmp_path):
-    args = ["-m", "experiment=taxi_blend", "seed=0,1", "shaping=none,value", *TINY, "progress=false",
-            f"hydra.sweep.dir={tmp_path}"]
+    args = [
+        "-m",
+        "experiment=taxi_blend",
+        "seed=0,1",
+        "shaping=none,value",
+        *TINY,
+        "progress=false",
+        f"hydra.sweep.dir={tmp_path}",
+    ]
     if launcher == "joblib":
         args += ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]
     train(*args)
     runs = sorted(p.parent for p in tmp_path.glob("*/metrics.json"))
     assert len(runs) == 4
-    seen = {(json.loads((r / "metrics.json").read_text())["seed"], *json.loads((r / "metrics.json").read_text())
-             ["modes"]) for r in runs}
+    seen = {
+        (json.loads((r / "metrics.json").read_text())["seed"], *json.loads((r / "metrics.json").read_text())["modes"])
+        for r in runs
+    }
     assert seen == {(0, "none"), (1, "none"), (0, "value"), (1, "value")}
 
 
 @pytest.mark.slow
 def test_multirun_with_submitit_local(tmp_path):
     """The Slurm launcher's local twin (same submitit code path, processes on this machine)."""
-    train("-m", "seed=0,1", "shaping=none", *TINY, "progress=false", "hydra/launcher=submitit_local",
-          "hydra.launcher.timeout_min=10", f"hydra.sweep.dir={tmp_path}")
+    train(
+        "-m",
+        "seed=0,1",
+        "shaping=none",
+        *TINY,
+        "progress=false",
+        "hydra/launcher=submitit_local",
+        "hydra.launcher.timeout_min=10",
+        f"hydra.sweep.dir={tmp_path}",
+    )
     assert len(list(tmp_path.glob("*/metrics.json"))) == 2
 
 
 @pytest.mark.slow
 def test_slurm_launcher_config_composes():
-    out = subprocess.run([sys.executable, "train.py", "hydra/launcher=slurm", "--cfg", "hydra",
-                          "-p", "hydra.launcher"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, "train.py", "hydra/launcher=slurm", "--cfg", "hydra", "-p", "hydra.launcher"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     assert "SlurmLauncher" in out.stdout and "timeout_min: 240" in out.stdout

@@ -52,12 +52,19 @@ def shaping(mode="value"):
 def transitions(n=5, terminated=None):
     g = torch.Generator().manual_seed(0)
     term = torch.zeros(n, 1, dtype=torch.bool) if terminated is None else terminated
-    return TensorDict({
-        "observation": torch.randn(n, OBS, generator=g),
-        "action": torch.rand(n, ACT, generator=g) * 2 - 1,
-        "next": {"observation": torch.randn(n, OBS, generator=g), "reward": torch.randn(n, 1, generator=g),
-                 "terminated": term, "truncated": torch.ones(n, 1, dtype=torch.bool)},
-    }, batch_size=[n])
+    return TensorDict(
+        {
+            "observation": torch.randn(n, OBS, generator=g),
+            "action": torch.rand(n, ACT, generator=g) * 2 - 1,
+            "next": {
+                "observation": torch.randn(n, OBS, generator=g),
+                "reward": torch.randn(n, 1, generator=g),
+                "terminated": term,
+                "truncated": torch.ones(n, 1, dtype=torch.bool),
+            },
+        },
+        batch_size=[n],
+    )
 
 
 def expected(t, td):
@@ -125,10 +132,18 @@ def test_advantage_equals_log_policy_for_boltzmann_subpolicies():
     # identity the mode relies on and which SAC actors only approximate.
     tables = [torch.randn(4, 6, generator=torch.Generator().manual_seed(s)) for s in (1, 2)]
     subs = [DiscreteSoftQValue(lambda o, w=w: o @ w, alpha=0.3) for w in tables]
-    td = TensorDict({"observation": torch.randn(7, 4, generator=torch.Generator().manual_seed(3)),
-                     "action": torch.tensor([0, 5, 2, 3, 1, 4, 0]),
-                     "next": {"observation": torch.randn(7, 4), "reward": torch.zeros(7, 1),
-                              "terminated": torch.zeros(7, 1, dtype=torch.bool)}}, batch_size=[7])
+    td = TensorDict(
+        {
+            "observation": torch.randn(7, 4, generator=torch.Generator().manual_seed(3)),
+            "action": torch.tensor([0, 5, 2, 3, 1, 4, 0]),
+            "next": {
+                "observation": torch.randn(7, 4),
+                "reward": torch.zeros(7, 1),
+                "terminated": torch.zeros(7, 1, dtype=torch.bool),
+            },
+        },
+        batch_size=[7],
+    )
     adv = ValueShaping(subs, gamma=GAMMA, mode="advantage")(td.clone())["next", "reward"]
     lp = ValueShaping(subs, gamma=GAMMA, mode="log_policy")(td.clone())["next", "reward"]
     assert torch.allclose(adv, lp, atol=1e-5)
@@ -206,8 +221,11 @@ def test_in_env_check_specs_and_numbers(kind):
         env.set_seed(0)
         roll = env.rollout(6)
         t = env.transform
-        want = roll["next", "reward_raw"] + GAMMA * (~roll["next", "terminated"]).float() * \
-            t.potential(roll["next", "observation"])[..., None] - t.potential(roll["observation"])[..., None]
+        want = (
+            roll["next", "reward_raw"]
+            + GAMMA * (~roll["next", "terminated"]).float() * t.potential(roll["next", "observation"])[..., None]
+            - t.potential(roll["observation"])[..., None]
+        )
         assert torch.allclose(roll["next", "reward"], want, atol=1e-5)
         assert torch.allclose(roll["next", "shaping", "phi_next"][..., 0], t.potential(roll["next", "observation"]))
     finally:

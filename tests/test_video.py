@@ -71,10 +71,27 @@ def test_train_alpha_is_logged_once_per_logging_step(tmp_path):
 
     from blend_rl.run import run
 
-    run(compose_config(["experiment=sac_gym", "algo=soft_q", "env=taxi_onehot", "algo.hidden=[16,16]",
-                        "algo.batch_size=16", "algo.frames=300", "algo.init_random_frames=100", "algo.eval_every=100",
-                        "algo.eval_episodes=1", "algo.log_every=100", "env.time_limit=30", "checkpoint.every=0",
-                        "collector.frames_per_batch=20", "progress=false"]), run_dir=tmp_path)
+    run(
+        compose_config(
+            [
+                "experiment=sac_gym",
+                "algo=soft_q",
+                "env=taxi_onehot",
+                "algo.hidden=[16,16]",
+                "algo.batch_size=16",
+                "algo.frames=300",
+                "algo.init_random_frames=100",
+                "algo.eval_every=100",
+                "algo.eval_episodes=1",
+                "algo.log_every=100",
+                "env.time_limit=30",
+                "checkpoint.every=0",
+                "collector.frames_per_batch=20",
+                "progress=false",
+            ]
+        ),
+        run_dir=tmp_path,
+    )
     acc = EventAccumulator(str(tmp_path), size_guidance={"scalars": 0})
     acc.Reload()
     steps = Counter(e.step for e in acc.Scalars("train/alpha"))

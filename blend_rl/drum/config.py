@@ -15,10 +15,17 @@ module imports nothing heavy (``train.py --help`` stays fast).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, make_dataclass
-from typing import Any, Dict, List, Optional
+from typing import Any
 
-__all__ = ["NEURAL_ENV_KEYS", "SKILLS_HINT", "DrumEnvConfig", "EvaluateConfig", "TrajOptConfig", "drumkit_options",
-           "register_drum_configs"]
+__all__ = [
+    "NEURAL_ENV_KEYS",
+    "SKILLS_HINT",
+    "DrumEnvConfig",
+    "EvaluateConfig",
+    "TrajOptConfig",
+    "drumkit_options",
+    "register_drum_configs",
+]
 
 #: The command that makes ``env.skills`` (stroke ProMPs), named by the messages about a missing or unreadable one.
 SKILLS_HINT = "python -m blend_rl.drum.fit_skills --demos data/drum/demos.npz --out data/drum/skills.pt"
@@ -29,17 +36,17 @@ class DrumEnvConfig:
     name: str = "drumkit"
     kind: str = "drumkit"
     dof: int = 7
-    pads: Optional[List[Dict[str, Any]]] = None
+    pads: list[dict[str, Any]] | None = None
     control_hz: float = 100.0
     max_delta: float = 0.5
     count_in_s: float = 1.0
     tail_s: float = 0.5
-    skills: Optional[str] = "data/drum/skills.pt"
-    note_map: Optional[Dict[str, List[int]]] = None
+    skills: str | None = "data/drum/skills.pt"
+    note_map: dict[str, list[int]] | None = None
     drop_unknown: bool = False
     min_gap_s: float = 0.25
     refractory_s: float = 0.03
-    speed_range: List[float] = field(default_factory=lambda: [0.3, 3.0])
+    speed_range: list[float] = field(default_factory=lambda: [0.3, 3.0])
     vaj_alpha: float = 1.0e9
     hit_tolerance_s: float = 0.1
     render_width: int = 320
@@ -48,30 +55,31 @@ class DrumEnvConfig:
     camera: str = "side"
     # the learned-policy keys (experiment=drum_sac / drum_blend); DrumKitConfig's defaults otherwise
     action_mode: str = "delta"
-    action_range: Optional[float] = None
+    action_range: float | None = None
     n_upcoming: int = 4
     horizon_s: float = 2.0
     recent_note: bool = False
     obs_scaling: bool = False
-    reward_weights: Dict[str, float] = field(default_factory=lambda: {"promp": 1.0, "vaj": 1.0, "hit": 10.0,
-                                                                      "wrong": 10.0})
-    promp_floor: Optional[float] = None
+    reward_weights: dict[str, float] = field(
+        default_factory=lambda: {"promp": 1.0, "vaj": 1.0, "hit": 10.0, "wrong": 10.0}
+    )
+    promp_floor: float | None = None
     hit_sigma_s: float = 0.02
-    velocity_sigma: Optional[float] = None
+    velocity_sigma: float | None = None
     wrong_pad_penalty: float = 1.0
     extra_hit_penalty: float = 1.0
     miss_penalty: float = 1.0
     init_noise: float = 0.01
     random_duration_s: float = 8.0
-    random_bpm_range: List[float] = field(default_factory=lambda: [60.0, 140.0])
-    random_velocity_range: List[int] = field(default_factory=lambda: [40, 127])
-    random_grid: List[int] = field(default_factory=lambda: [1, 2, 3, 4])
+    random_bpm_range: list[float] = field(default_factory=lambda: [60.0, 140.0])
+    random_velocity_range: list[int] = field(default_factory=lambda: [40, 127])
+    random_grid: list[int] = field(default_factory=lambda: [1, 2, 3, 4])
     random_off_grid_prob: float = 0.15
     random_sustain_prob: float = 0.0
-    random_pads: Optional[List[str]] = None
+    random_pads: list[str] | None = None
     # neural runs: the reward split by pad (DrumKitEnv's info["pad_reward_terms"]) and the one to train on
-    subrewards: Dict[str, Dict[str, float]] = field(default_factory=dict)
-    subreward: Optional[str] = None
+    subrewards: dict[str, dict[str, float]] = field(default_factory=dict)
+    subreward: str | None = None
     eval_video_s: float = 4.0
     eval_window_s: float = 0.05
 
@@ -106,19 +114,19 @@ class TrajOptConfig:
     timing_window_s: float = 0.1
     follow_velocity: bool = True
     velocity_tol: float = 5.0
-    velocity_gain_range: List[float] = field(default_factory=lambda: [0.3, 2.0])
+    velocity_gain_range: list[float] = field(default_factory=lambda: [0.3, 2.0])
     linearise_every: int = 50
     log_every: int = 1
 
 
 @dataclass
 class EvaluateConfig:
-    run: Optional[str] = None
+    run: str | None = None
     policy: str = "final"
     score: Any = None
-    drop_unknown: Optional[bool] = None
+    drop_unknown: bool | None = None
     episodes: int = 10
-    out: Optional[str] = None
+    out: str | None = None
     video: bool = False
     video_fps: int = 25
     video_width: int = 480
@@ -131,7 +139,7 @@ class EvaluateConfig:
     progress: bool = True
 
 
-def drumkit_options(env_cfg: Any) -> Dict[str, Any]:
+def drumkit_options(env_cfg: Any) -> dict[str, Any]:
     """:class:`DrumKitConfig` options from an ``env=drumkit`` config or a partial mapping of its keys (missing keys
     take :class:`DrumEnvConfig`'s defaults; ``pads`` -> ``kit``; ``name`` / ``kind`` dropped)."""
     from dataclasses import asdict

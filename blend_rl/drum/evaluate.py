@@ -26,8 +26,15 @@ __all__ = ["POLICY_HINT", "record_video", "write_evaluation"]
 POLICY_HINT = "python train.py experiment=drum_sac"
 
 
-def write_evaluation(out_dir: Path, pads, score: Score, perf: Performance, *,
-                     window_s: float = DEFAULT_WINDOW_S, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def write_evaluation(
+    out_dir: Path,
+    pads,
+    score: Score,
+    perf: Performance,
+    *,
+    window_s: float = DEFAULT_WINDOW_S,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """Write ``hits.csv``, ``eval.json`` and ``timeline.png`` for one performance; returns the eval dict.
 
     ``pads``: the kit's pad names in kit order (``DrumSetup.pads``, ``DrumKitEnv.pad_names``)."""
@@ -48,8 +55,9 @@ def write_evaluation(out_dir: Path, pads, score: Score, perf: Performance, *,
     return ev
 
 
-def record_video(path: Path, setup: DrumSetup, score: Score, targets: np.ndarray, *, fps: int = 25,
-                 rate: int = 22050) -> Performance:
+def record_video(
+    path: Path, setup: DrumSetup, score: Score, targets: np.ndarray, *, fps: int = 25, rate: int = 22050
+) -> Performance:
     """Play ``targets`` in a rendering env, write ``path`` (MP4 with the synthesized hits), return the play."""
     from blend_rl.drum.media import FrameGrabber, synthesize_hits, write_video
 

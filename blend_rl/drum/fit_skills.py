@@ -134,8 +134,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m blend_rl.drum.fit_skills", description="Fit per-pad stroke ProMPs from demonstrations."
     )
-    parser.add_argument("--demos", default="data/drum/demos.npz",
-                        help="demonstrations (.npz from blend_rl.drum.teacher)")
+    parser.add_argument(
+        "--demos", default="data/drum/demos.npz", help="demonstrations (.npz from blend_rl.drum.teacher)"
+    )
     parser.add_argument("--out", default="data/drum/skills.pt", help="output StrokeSkills file (.pt)")
     parser.add_argument("--n-basis", type=int, default=DEFAULT_N_BASIS)
     parser.add_argument("--cov-reg", type=float, default=DEFAULT_COV_REG)

@@ -26,8 +26,15 @@ from blend_rl.envs.drumkit.hits import Hit
 from blend_rl.envs.drumkit.score import Score
 from blend_rl.video import ffmpeg_exe, video_has_audio, write_video, write_wav
 
-__all__ = ["FrameGrabber", "ffmpeg_exe", "plot_timeline", "synthesize_hits", "video_has_audio", "write_video",
-           "write_wav"]
+__all__ = [
+    "FrameGrabber",
+    "ffmpeg_exe",
+    "plot_timeline",
+    "synthesize_hits",
+    "video_has_audio",
+    "write_video",
+    "write_wav",
+]
 
 
 def plot_timeline(

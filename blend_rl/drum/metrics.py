@@ -76,9 +76,7 @@ def _quiet_f_measure(ref: np.ndarray, est: np.ndarray, window: float) -> tuple[f
         return mir_eval.onset.f_measure(ref, est, window=window)
 
 
-def match_notes(
-    score: Score, hits: Sequence[Hit], window_s: float = DEFAULT_WINDOW_S
-) -> dict[int, int]:
+def match_notes(score: Score, hits: Sequence[Hit], window_s: float = DEFAULT_WINDOW_S) -> dict[int, int]:
     """``{note index: hit index}`` of the per-pad maximum matching within ``+-window_s`` (see module docs)."""
     notes = score.notes
     pairs: dict[int, int] = {}

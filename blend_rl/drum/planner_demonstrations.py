@@ -34,8 +34,9 @@ import contextlib
 import json
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -68,8 +69,9 @@ def _one(args: tuple[dict, dict, list, int, list | None]) -> dict:
     setup = DrumSetup({**options, "action_mode": "delta"})  # the planner plays delta actions; same rate bound
     try:
         score = Score(tuple(Note(t, p, v) for t, p, v in notes), name=f"demo_{index}")
-        played_score = score if play_pads is None else \
-            Score(tuple(n for n in score.notes if n.pad in play_pads), name=score.name)
+        played_score = (
+            score if play_pads is None else Score(tuple(n for n in score.notes if n.pad in play_pads), name=score.name)
+        )
         center, half = _box(options, setup)
         if played_score.notes:
             result = optimise_score(setup, played_score, TrajOptSettings.from_mapping(settings))
@@ -83,8 +85,13 @@ def _one(args: tuple[dict, dict, list, int, list | None]) -> dict:
         actions = np.clip((played - center) / half, -1.0, 1.0).astype(np.float32)
     finally:
         setup.close()
-    return {"notes": [[n.time_s, setup.pads.index(n.pad), n.velocity] for n in score.notes], "actions": actions,
-            "f1": f1, "timing_mean_abs_ms": timing, "seconds": time.perf_counter() - t0}
+    return {
+        "notes": [[n.time_s, setup.pads.index(n.pad), n.velocity] for n in score.notes],
+        "actions": actions,
+        "f1": f1,
+        "timing_mean_abs_ms": timing,
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def _box(options: Mapping[str, Any], setup) -> tuple[np.ndarray, np.ndarray]:
@@ -98,9 +105,16 @@ def _box(options: Mapping[str, Any], setup) -> tuple[np.ndarray, np.ndarray]:
         env.close()
 
 
-def make_planner_demos(env_options: Mapping[str, Any], trajopt_settings: Mapping[str, Any], *, n_scores: int,
-                       seed: int = DEMO_SEED, jobs: int = 1, play_pads: list[str] | None = None,
-                       progress=None) -> dict:
+def make_planner_demos(
+    env_options: Mapping[str, Any],
+    trajopt_settings: Mapping[str, Any],
+    *,
+    n_scores: int,
+    seed: int = DEMO_SEED,
+    jobs: int = 1,
+    play_pads: list[str] | None = None,
+    progress=None,
+) -> dict:
     """Plan ``n_scores`` random training scores; returns the arrays and meta :func:`save_demos` writes.
 
     ``play_pads``: plan only the notes on these pads (subskill demonstrations); the scores keep every note.
@@ -108,8 +122,10 @@ def make_planner_demos(env_options: Mapping[str, Any], trajopt_settings: Mapping
     from blend_rl.drum.policy import make_drum_env, validation_scores
 
     if env_options.get("action_mode") != "absolute":
-        raise DemoError("planner demonstrations are actions of env.action_mode=absolute (the drum_sac setting); "
-                        f"got action_mode={env_options.get('action_mode')!r}")
+        raise DemoError(
+            "planner demonstrations are actions of env.action_mode=absolute (the drum_sac setting); "
+            f"got action_mode={env_options.get('action_mode')!r}"
+        )
     env = make_drum_env({**env_options, "skills": None})
     pads = env.pad_names
     if play_pads is not None:
@@ -120,8 +136,10 @@ def make_planner_demos(env_options: Mapping[str, Any], trajopt_settings: Mapping
         play_pads = list(play_pads)
     scores = validation_scores(env, n_scores, seed=seed)
     env.close()
-    work = [(dict(env_options), dict(trajopt_settings), [[n.time_s, n.pad, n.velocity] for n in s.notes], i,
-             play_pads) for i, s in enumerate(scores)]
+    work = [
+        (dict(env_options), dict(trajopt_settings), [[n.time_s, n.pad, n.velocity] for n in s.notes], i, play_pads)
+        for i, s in enumerate(scores)
+    ]
     results = []
     with contextlib.ExitStack() as stack:
         if jobs > 1:
@@ -136,14 +154,24 @@ def make_planner_demos(env_options: Mapping[str, Any], trajopt_settings: Mapping
             if progress:
                 progress(f"score {len(results)}/{n_scores}: F1 {r['f1']:.3f} ({r['seconds']:.0f} s)")
     match = {k: env_options.get(k) for k in MATCH_KEYS}
-    generator = {k: env_options.get(k) for k in ("random_duration_s", "random_bpm_range", "random_grid",
-                                                  "random_off_grid_prob", "random_sustain_prob")}
-    meta = {"format": FORMAT, "env": match, "pads": list(pads), "seed": int(seed), "generator": generator,
-            "play_pads": play_pads,  # null: every note played; else only these pads' notes (a subskill)
-            "planner": {"f1": [r["f1"] for r in results],
-                        "timing_mean_abs_ms": [r["timing_mean_abs_ms"] for r in results]}}
-    return {"meta": meta, "scores": [np.asarray(r["notes"], dtype=np.float64) for r in results],
-            "actions": [r["actions"] for r in results]}
+    generator = {
+        k: env_options.get(k)
+        for k in ("random_duration_s", "random_bpm_range", "random_grid", "random_off_grid_prob", "random_sustain_prob")
+    }
+    meta = {
+        "format": FORMAT,
+        "env": match,
+        "pads": list(pads),
+        "seed": int(seed),
+        "generator": generator,
+        "play_pads": play_pads,  # null: every note played; else only these pads' notes (a subskill)
+        "planner": {"f1": [r["f1"] for r in results], "timing_mean_abs_ms": [r["timing_mean_abs_ms"] for r in results]},
+    }
+    return {
+        "meta": meta,
+        "scores": [np.asarray(r["notes"], dtype=np.float64) for r in results],
+        "actions": [r["actions"] for r in results],
+    }
 
 
 def save_demos(path: str | Path, demos: dict) -> Path:
@@ -180,8 +208,11 @@ def load_demos(path: str | Path, env_options: Mapping[str, Any] | None = None) -
         raise DemoError(f"cannot read the demonstration file {p} ({type(exc).__name__}: {exc}); {hint}") from exc
     if env_options is not None:
         want = {k: env_options.get(k) for k in MATCH_KEYS}
-        diff = {k: (meta["env"].get(k), want[k]) for k in MATCH_KEYS
-                if json.dumps(meta["env"].get(k)) != json.dumps(want[k])}
+        diff = {
+            k: (meta["env"].get(k), want[k])
+            for k in MATCH_KEYS
+            if json.dumps(meta["env"].get(k)) != json.dumps(want[k])
+        }
         if diff:
             what = ", ".join(f"{k}: file {a!r}, run {b!r}" for k, (a, b) in diff.items())
             raise DemoError(f"{p} was planned for other env settings ({what}); {hint} and the run's env overrides")
@@ -196,21 +227,39 @@ def merge_demos(paths: list[str | Path]) -> dict:
     first = parts[0]["meta"]
     for part in parts[1:]:
         meta = part["meta"]
-        if json.dumps(meta["env"], sort_keys=True) != json.dumps(first["env"], sort_keys=True) \
-                or meta["pads"] != first["pads"] or meta.get("play_pads") != first.get("play_pads"):
-            raise DemoError(f"{part['path']} was planned for other env settings than {parts[0]['path']} "
-                            f"({meta['env']} / {meta['pads']} / play_pads {meta.get('play_pads')} vs {first['env']} "
-                            f"/ {first['pads']} / play_pads {first.get('play_pads')}); plan both with the same "
-                            f"overrides and --play-pads")
-    meta = {"format": FORMAT, "env": first["env"], "pads": first["pads"], "seed": first["seed"],
-            "play_pads": first.get("play_pads"),
-            "parts": [{"file": Path(p["path"]).name, "seed": p["meta"]["seed"], "scores": len(p["scores"]),
-                       **({"generator": p["meta"]["generator"]} if "generator" in p["meta"] else {})}
-                      for p in parts],
-            "planner": {k: [v for p in parts for v in p["meta"]["planner"][k]]
-                        for k in ("f1", "timing_mean_abs_ms")}}
-    return {"meta": meta, "scores": [s for p in parts for s in p["scores"]],
-            "actions": [a for p in parts for a in p["actions"]]}
+        if (
+            json.dumps(meta["env"], sort_keys=True) != json.dumps(first["env"], sort_keys=True)
+            or meta["pads"] != first["pads"]
+            or meta.get("play_pads") != first.get("play_pads")
+        ):
+            raise DemoError(
+                f"{part['path']} was planned for other env settings than {parts[0]['path']} "
+                f"({meta['env']} / {meta['pads']} / play_pads {meta.get('play_pads')} vs {first['env']} "
+                f"/ {first['pads']} / play_pads {first.get('play_pads')}); plan both with the same "
+                f"overrides and --play-pads"
+            )
+    meta = {
+        "format": FORMAT,
+        "env": first["env"],
+        "pads": first["pads"],
+        "seed": first["seed"],
+        "play_pads": first.get("play_pads"),
+        "parts": [
+            {
+                "file": Path(p["path"]).name,
+                "seed": p["meta"]["seed"],
+                "scores": len(p["scores"]),
+                **({"generator": p["meta"]["generator"]} if "generator" in p["meta"] else {}),
+            }
+            for p in parts
+        ],
+        "planner": {k: [v for p in parts for v in p["meta"]["planner"][k]] for k in ("f1", "timing_mean_abs_ms")},
+    }
+    return {
+        "meta": meta,
+        "scores": [s for p in parts for s in p["scores"]],
+        "actions": [a for p in parts for a in p["actions"]],
+    }
 
 
 def split_overrides(overrides: list[str]) -> tuple[list[str], list[str]]:
@@ -226,13 +275,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=DEMO_SEED, help="seed of the demonstration scores")
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (one score each at a time)")
     parser.add_argument("--out", default=DEFAULT_OUT, help="output .npz")
-    parser.add_argument("--play-pads", nargs="+", default=None, metavar="PAD",
-                        help="subskill demonstrations: play only these pads' notes (the file keeps every note)")
-    parser.add_argument("--merge", nargs="+", default=None, metavar="FILE",
-                        help="instead of planning: concatenate these demonstration files into --out")
-    parser.add_argument("overrides", nargs="*",
-                        help="Hydra overrides: env.* of experiment=drum_sac (e.g. env.control_hz=100), algo.* of the "
-                             "planner, experiment=drum_trajopt (e.g. algo.follow_velocity=false)")
+    parser.add_argument(
+        "--play-pads",
+        nargs="+",
+        default=None,
+        metavar="PAD",
+        help="subskill demonstrations: play only these pads' notes (the file keeps every note)",
+    )
+    parser.add_argument(
+        "--merge",
+        nargs="+",
+        default=None,
+        metavar="FILE",
+        help="instead of planning: concatenate these demonstration files into --out",
+    )
+    parser.add_argument(
+        "overrides",
+        nargs="*",
+        help="Hydra overrides: env.* of experiment=drum_sac (e.g. env.control_hz=100), algo.* of the "
+        "planner, experiment=drum_trajopt (e.g. algo.follow_velocity=false)",
+    )
     args = parser.parse_args(argv)
     try:
         return _main(args)
@@ -265,13 +327,21 @@ def _main(args) -> int:
         cfg = compose("config", overrides=["experiment=drum_sac", *env_overrides])
         tcfg = compose("config", overrides=["experiment=drum_trajopt", *planner_overrides])
     t0 = time.perf_counter()
-    demos = make_planner_demos(drumkit_options(cfg.env), OmegaConf.to_container(tcfg.algo, resolve=True),
-                               n_scores=args.scores, seed=args.seed, jobs=args.jobs, play_pads=args.play_pads,
-                               progress=lambda m: print(f"[demos] {m}", file=sys.stderr, flush=True))
+    demos = make_planner_demos(
+        drumkit_options(cfg.env),
+        OmegaConf.to_container(tcfg.algo, resolve=True),
+        n_scores=args.scores,
+        seed=args.seed,
+        jobs=args.jobs,
+        play_pads=args.play_pads,
+        progress=lambda m: print(f"[demos] {m}", file=sys.stderr, flush=True),
+    )
     path = save_demos(args.out, demos)
     f1 = demos["meta"]["planner"]["f1"]
-    print(f"{len(f1)} planner demonstrations -> {path} (mean planner F1 {np.mean(f1):.3f}, "
-          f"{time.perf_counter() - t0:.0f} s)")
+    print(
+        f"{len(f1)} planner demonstrations -> {path} (mean planner F1 {np.mean(f1):.3f}, "
+        f"{time.perf_counter() - t0:.0f} s)"
+    )
     return 0
 
 

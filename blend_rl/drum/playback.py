@@ -82,8 +82,10 @@ def play_targets(
     n = setup.n_steps(score)
     targets = np.asarray(targets, dtype=np.float64)
     if targets.shape != (n, setup.dof):
-        raise ValueError(f"targets have shape {targets.shape}, but this score needs ({n}, {setup.dof}) at "
-                         f"{1 / setup.dt:g} Hz, count-in {setup.count_in_s:g} s, tail {setup.tail_s:g} s")
+        raise ValueError(
+            f"targets have shape {targets.shape}, but this score needs ({n}, {setup.dof}) at "
+            f"{1 / setup.dt:g} Hz, count-in {setup.count_in_s:g} s, tail {setup.tail_s:g} s"
+        )
     prev = setup.ready.copy()
     max_delta = env.max_delta
 

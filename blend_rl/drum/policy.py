@@ -27,15 +27,37 @@ from blend_rl.drum.playback import Performance, play_episode
 from blend_rl.envs.drumkit.score import Score
 from blend_rl.paths import resolve_path
 
-__all__ = ["DRUM_FIGURES", "VALIDATION_SEED", "DrumEvaluator", "check_out", "evaluate_folder", "evaluate_policy_run",
-           "folder_name", "make_drum_env", "play_policy", "record_policy_video", "shipped_policy_dir",
-           "validation_scores", "video_options"]
+__all__ = [
+    "DRUM_FIGURES",
+    "VALIDATION_SEED",
+    "DrumEvaluator",
+    "check_out",
+    "evaluate_folder",
+    "evaluate_policy_run",
+    "folder_name",
+    "make_drum_env",
+    "play_policy",
+    "record_policy_video",
+    "shipped_policy_dir",
+    "validation_scores",
+    "video_options",
+]
 
 #: Seed of the validation-score generator (training scores come from the env's own, run-seeded stream).
 VALIDATION_SEED = 20_261_213
 #: Figures averaged over the validation scores (``eval/drum/<name>``; kept in every ``evals`` entry).
-DRUM_FIGURES = ("f1", "precision", "recall", "timing_mean_abs_ms", "timing_median_abs_ms", "timing_p95_abs_ms",
-                "velocity_error", "wrong_pad", "extra", "missed")
+DRUM_FIGURES = (
+    "f1",
+    "precision",
+    "recall",
+    "timing_mean_abs_ms",
+    "timing_median_abs_ms",
+    "timing_p95_abs_ms",
+    "velocity_error",
+    "wrong_pad",
+    "extra",
+    "missed",
+)
 #: The shipped default policy (a trimmed run folder: ``policy.pt`` + ``.hydra/config.yaml`` + ``metrics.json``).
 SHIPPED_POLICY = "data/drum/policy"
 
@@ -82,8 +104,15 @@ class _Actor:
         return out.get("action")[0].cpu().numpy()
 
 
-def play_policy(env, policy: Any, score: Score, *, device: str | torch.device = "cpu",
-                on_step: Callable[[int, Any], None] | None = None, seed: int | None = None) -> Performance:
+def play_policy(
+    env,
+    policy: Any,
+    score: Score,
+    *,
+    device: str | torch.device = "cpu",
+    on_step: Callable[[int, Any], None] | None = None,
+    seed: int | None = None,
+) -> Performance:
     """One deterministic performance of ``score`` by ``policy`` in ``env`` (a DrumKit-v0 from :func:`make_drum_env`).
 
     ``seed`` fixes the start posture (the noise ``env.init_noise`` of the play's reset): the same seed, the same
@@ -118,8 +147,16 @@ class DrumEvaluator:
         window_s: onset matching window for F1 / timing.
     """
 
-    def __init__(self, env_options: Mapping[str, Any], n_scores: int, *, video_s: float = 4.0, fps: int = 25,
-                 window_s: float = DEFAULT_WINDOW_S, device: str | torch.device = "cpu"):
+    def __init__(
+        self,
+        env_options: Mapping[str, Any],
+        n_scores: int,
+        *,
+        video_s: float = 4.0,
+        fps: int = 25,
+        window_s: float = DEFAULT_WINDOW_S,
+        device: str | torch.device = "cpu",
+    ):
         self.env = make_drum_env(env_options)
         self.scores = validation_scores(self.env, n_scores)
         self.video_s, self.fps, self.window_s, self.device = float(video_s), int(fps), float(window_s), device
@@ -159,16 +196,26 @@ class DrumEvaluator:
 # ------------------------------------------------------------------------------------------------ evaluate.py
 
 
-def record_policy_video(path: Path, env, policy: Any, score: Score, *, fps: int = 25, rate: int = 22050,
-                        device: str | torch.device = "cpu", seed: int | None = None) -> Performance:
+def record_policy_video(
+    path: Path,
+    env,
+    policy: Any,
+    score: Score,
+    *,
+    fps: int = 25,
+    rate: int = 22050,
+    device: str | torch.device = "cpu",
+    seed: int | None = None,
+) -> Performance:
     """Play ``score`` with ``policy`` in a rendering ``env`` (start posture of ``seed``, as :func:`play_policy`);
     write ``path`` (MP4 + synthesized hits); return the play."""
     from blend_rl.drum.media import FrameGrabber, synthesize_hits, write_video
 
     grab = FrameGrabber(fps)
     perf = play_policy(env, policy, score, device=device, on_step=grab, seed=seed)
-    audio = synthesize_hits(perf.hits, len(grab.frames) / fps, rate=rate, offset_s=float(env.config.count_in_s),
-                            pads=env.pad_names)
+    audio = synthesize_hits(
+        perf.hits, len(grab.frames) / fps, rate=rate, offset_s=float(env.config.count_in_s), pads=env.pad_names
+    )
     from blend_rl.run_folder import atomic_write
 
     with atomic_write(path) as tmp:  # no cut mp4 after a full disk or a kill
@@ -187,9 +234,11 @@ def check_out(cfg: Any, run_dir: Path) -> None:
     from blend_rl.errors import BlendError
 
     if cfg.out is not None and Path(cfg.out).resolve() == run_dir.resolve():
-        raise BlendError(f"out={cfg.out} is the run folder itself: its training-time eval.json, hits.csv and "
-                         f"timeline.png would be overwritten; leave out= unset (the evaluation then goes to "
-                         f"{run_dir / 'evaluate'}/...) or choose another folder")
+        raise BlendError(
+            f"out={cfg.out} is the run folder itself: its training-time eval.json, hits.csv and "
+            f"timeline.png would be overwritten; leave out= unset (the evaluation then goes to "
+            f"{run_dir / 'evaluate'}/...) or choose another folder"
+        )
 
 
 def evaluate_folder(cfg: Any, run_dir: Path, label: str, *, default: bool = False) -> Path:
@@ -212,8 +261,7 @@ def video_options(cfg: Any, env_options: dict[str, Any]) -> dict[str, Any]:
     return opts
 
 
-def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: bool,
-                        say: Callable[[str], None]) -> dict:
+def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: bool, say: Callable[[str], None]) -> dict:
     """``python evaluate.py [run=<policy run>] score=<file.mid>``: one performance by a learned drumming policy.
 
     Writes ``hits.csv``, ``eval.json``, ``timeline.png`` (and ``performance.mp4`` with ``video=true``) into the
@@ -265,22 +313,38 @@ def evaluate_policy_run(cfg: Any, run_dir: Path, train_cfg: Any, *, default: boo
 
                 if OmegaConf.is_config(spec):
                     spec = OmegaConf.to_container(spec, resolve=True)
-                score = load_score(spec, note_map=c.note_map, kit_pads=env.pad_names, min_gap_s=c.min_gap_s,
-                                   drop_unknown=c.drop_unknown)
+                score = load_score(
+                    spec,
+                    note_map=c.note_map,
+                    kit_pads=env.pad_names,
+                    min_gap_s=c.min_gap_s,
+                    drop_unknown=c.drop_unknown,
+                )
             except ValueError as exc:
                 raise BlendError(str(exc)) from exc
         if score.duration_s > float(c.random_duration_s) + 1e-9:
-            say(f"note: {score.name!r} lasts {score.duration_s:.1f} s, longer than the {c.random_duration_s:g} s "
-                "training scores (the policy only sees the next notes, so length alone is not a problem)")
+            say(
+                f"note: {score.name!r} lasts {score.duration_s:.1f} s, longer than the {c.random_duration_s:g} s "
+                "training scores (the policy only sees the next notes, so length alone is not a problem)"
+            )
         out_dir = evaluate_folder(cfg, run_dir, score.name, default=default)
         out_dir.mkdir(parents=True, exist_ok=True)
         files = ["hits.csv", "eval.json", "timeline.png"]
-        say(f"playing {score.name!r} ({len(score.notes)} notes, {score.duration_s:.2f} s) with the policy of "
-            f"{run_dir} ({policy.frames} training frames)")
+        say(
+            f"playing {score.name!r} ({len(score.notes)} notes, {score.duration_s:.2f} s) with the policy of "
+            f"{run_dir} ({policy.frames} training frames)"
+        )
         seed = int(cfg.get("seed", 0))  # the start posture: seed s plays as bench/drum_policy.py's play s
         if cfg.video:
-            perf = record_policy_video(out_dir / "performance.mp4", env, policy, score, fps=int(cfg.video_fps),
-                                       rate=int(cfg.audio_rate), seed=seed)
+            perf = record_policy_video(
+                out_dir / "performance.mp4",
+                env,
+                policy,
+                score,
+                fps=int(cfg.video_fps),
+                rate=int(cfg.audio_rate),
+                seed=seed,
+            )
             files.append("performance.mp4")
         else:
             perf = play_policy(env, policy, score, seed=seed)

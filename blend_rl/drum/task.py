@@ -52,8 +52,13 @@ def make_evaluator(cfg: Any):
     """The validation of a drumming policy during training (:class:`~blend_rl.drum.policy.DrumEvaluator`)."""
     from blend_rl.drum.policy import DrumEvaluator
 
-    return DrumEvaluator(drumkit_options(cfg.env), int(cfg.algo.eval_episodes), video_s=float(cfg.env.eval_video_s),
-                         window_s=float(cfg.env.eval_window_s), device=cfg.device)
+    return DrumEvaluator(
+        drumkit_options(cfg.env),
+        int(cfg.algo.eval_episodes),
+        video_s=float(cfg.env.eval_video_s),
+        window_s=float(cfg.env.eval_window_s),
+        device=cfg.device,
+    )
 
 
 def demonstrations(cfg: Any) -> Demonstrations:
@@ -65,10 +70,15 @@ def demonstrations(cfg: Any) -> Demonstrations:
     except DemoError as exc:
         raise ValueError(str(exc)) from exc
     pads = demos["meta"]["pads"]
-    episodes = [({"score": [[float(t), pads[int(p)], int(v)] for t, p, v in score]}, actions)
-                for score, actions in zip(demos["scores"], demos["actions"], strict=True)]
-    return Demonstrations(episodes, source=str(demos["path"]),
-                          remake=f"python -m blend_rl.drum.planner_demonstrations --out {cfg.algo.demos}")
+    episodes = [
+        ({"score": [[float(t), pads[int(p)], int(v)] for t, p, v in score]}, actions)
+        for score, actions in zip(demos["scores"], demos["actions"], strict=True)
+    ]
+    return Demonstrations(
+        episodes,
+        source=str(demos["path"]),
+        remake=f"python -m blend_rl.drum.planner_demonstrations --out {cfg.algo.demos}",
+    )
 
 
 def drum_summary(evals: list[dict]) -> dict:
@@ -77,13 +87,23 @@ def drum_summary(evals: list[dict]) -> dict:
     if not scored:
         return {}
     last = scored[-1]
-    out = {"final_f1": last["f1"], "best_f1": max(e["f1"] for e in scored),
-           "final_timing_mean_abs_ms": last.get("timing_mean_abs_ms"),
-           "final_velocity_error": last.get("velocity_error")}
+    out = {
+        "final_f1": last["f1"],
+        "best_f1": max(e["f1"] for e in scored),
+        "final_timing_mean_abs_ms": last.get("timing_mean_abs_ms"),
+        "final_velocity_error": last.get("velocity_error"),
+    }
     for level in F1_LEVELS:
         out[f"frames_to_f1_{level:g}"] = next((int(e["frames"]) for e in scored if e["f1"] >= level), None)
     return out
 
 
-TASK = Task("drumkit", make_env=make_env, reward_terms=pad_terms, terms_key="pad_reward_terms",
-            make_evaluator=make_evaluator, demonstrations=demonstrations, summary=drum_summary)
+TASK = Task(
+    "drumkit",
+    make_env=make_env,
+    reward_terms=pad_terms,
+    terms_key="pad_reward_terms",
+    make_evaluator=make_evaluator,
+    demonstrations=demonstrations,
+    summary=drum_summary,
+)

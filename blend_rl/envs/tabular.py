@@ -14,8 +14,8 @@ of them (see :class:`blend_rl.envs.taxi.SubRewards`).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Dict, Mapping
 
 import numpy as np
 import torch
@@ -37,7 +37,7 @@ class TabularModel:
 
     next_state: Tensor
     prob: Tensor
-    terms: Dict[str, Tensor]
+    terms: dict[str, Tensor]
     terminated: Tensor
     start: Tensor
     time_limit: int
@@ -77,7 +77,7 @@ class TabularModel:
         P.scatter_add_(2, self.next_state, self.prob)
         return P
 
-    def to(self, device: str | torch.device) -> "TabularModel":
+    def to(self, device: str | torch.device) -> TabularModel:
         return TabularModel(
             next_state=self.next_state.to(device),
             prob=self.prob.to(device),

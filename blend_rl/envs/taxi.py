@@ -20,7 +20,7 @@ Reward terms (their sum is the full reward on every transition):
 
 from __future__ import annotations
 
-from typing import Dict, Mapping
+from collections.abc import Mapping
 
 import gymnasium as gym
 import numpy as np
@@ -93,8 +93,12 @@ def make_taxi_env(
 gym.register(id="blend_rl/TaxiWalls-v0", entry_point=make_taxi_env)
 
 
-def build_taxi_model(rainy_probability: float = 1.0, wall_penalty: float = -100.0, time_limit: int = 200,
-                     device: str | torch.device = "cpu") -> TabularModel:
+def build_taxi_model(
+    rainy_probability: float = 1.0,
+    wall_penalty: float = -100.0,
+    time_limit: int = 200,
+    device: str | torch.device = "cpu",
+) -> TabularModel:
     """The exact model of :func:`make_taxi_env`, read from Taxi-v4's own transition table ``P``."""
     env = make_taxi_env(rainy_probability, wall_penalty, time_limit)
     base = env.unwrapped
@@ -111,7 +115,7 @@ def build_taxi_model(rainy_probability: float = 1.0, wall_penalty: float = -100.
                 for name, value in taxi_reward_terms(s, a, s2, r, wall_penalty).items():
                     terms[name][s, a, k] = value
             # Padding outcomes (probability 0) point back at s so that gathers stay in range.
-            next_state[s, a, len(base.P[s][a]):] = s
+            next_state[s, a, len(base.P[s][a]) :] = s
     env.close()
     t = lambda x: torch.as_tensor(x, device=device)  # noqa: E731
     return TabularModel(
@@ -148,10 +152,12 @@ class SubRewards:
 
     def __init__(self, spec: Mapping[str, Mapping[str, float]], model: TabularModel):
         if not spec:
-            raise ValueError("env.subrewards is empty: define at least one sub-reward, e.g. "
-                             "{walls: {wall: 1.0}, task: {move: 1.0, dropoff: 1.0, illegal: 1.0}}")
+            raise ValueError(
+                "env.subrewards is empty: define at least one sub-reward, e.g. "
+                "{walls: {wall: 1.0}, task: {move: 1.0, dropoff: 1.0, illegal: 1.0}}"
+            )
         self.names = list(spec)
-        self.weights: Dict[str, Dict[str, float]] = {n: {t: float(w) for t, w in spec[n].items()} for n in spec}
+        self.weights: dict[str, dict[str, float]] = {n: {t: float(w) for t, w in spec[n].items()} for n in spec}
         for name, group in self.weights.items():
             unknown = sorted(set(group) - set(model.term_names))
             if unknown:

@@ -59,8 +59,14 @@ from blend_rl.run_folder import atomic_write_json
 
 log = logging.getLogger(__name__)
 
-__all__ = ["check_evaluate_config", "evaluate_run", "record_video", "run_drum_trajopt",
-           "summary_table", "write_evaluation"]
+__all__ = [
+    "check_evaluate_config",
+    "evaluate_run",
+    "record_video",
+    "run_drum_trajopt",
+    "summary_table",
+    "write_evaluation",
+]
 
 #: Headline figures of eval.json logged as eval/<key> scalars and kept in metrics.json.
 HEADLINE = ("f1", "precision", "recall", "timing_mean_abs_ms", "timing_median_abs_ms", "timing_p95_abs_ms",
@@ -167,13 +173,12 @@ def _same_score(a: Score, b: Score) -> bool:
     )
 
 
-
-
 GYM_HINT = "python train.py experiment=sac_gym env=pusher"
 
 
 def check_evaluate_config(cfg: DictConfig) -> None:
     """Evaluate's own keys, checked before anything is loaded or played: a BlendError naming the key and the fix."""
+
     def bad(key: str, rule: str) -> BlendError:
         return BlendError(f"{key}={cfg.get(key)!r}: must be {rule}")
 
@@ -195,8 +200,10 @@ def check_evaluate_config(cfg: DictConfig) -> None:
 def _run_config(run_dir: Path) -> DictConfig:
     """The training config of a run folder evaluate.py can play (drumming or neural), or a BlendError naming the fix."""
     if not run_dir.is_dir():
-        raise BlendError(f"run folder {run_dir} does not exist; make one with `{TRAIN_HINT}` (a trajectory), "
-                         f"`{POLICY_HINT}` (a learned drumming policy) or `{GYM_HINT}` (a gymnasium policy)")
+        raise BlendError(
+            f"run folder {run_dir} does not exist; make one with `{TRAIN_HINT}` (a trajectory), "
+            f"`{POLICY_HINT}` (a learned drumming policy) or `{GYM_HINT}` (a gymnasium policy)"
+        )
     config_path = run_dir / ".hydra" / "config.yaml"
     if not config_path.is_file():
         raise BlendError(f"{run_dir} is not a run folder (it has no .hydra/config.yaml); make one with `{TRAIN_HINT}`")
@@ -209,14 +216,18 @@ def _run_config(run_dir: Path) -> DictConfig:
     kind = env.get("kind") if isinstance(env, DictConfig) else None
     if name == "neural_blend":
         what = "drum_blend" if kind == "drumkit" else "blend"
-        raise BlendError(f"{run_dir} is a {what} run holding several policies; pick one, e.g. "
-                         f"run={run_dir / 'modes' / 'value'} (or any folder under {run_dir / 'modes'} and "
-                         f"{run_dir / 'subpolicies'})")
+        raise BlendError(
+            f"{run_dir} is a {what} run holding several policies; pick one, e.g. "
+            f"run={run_dir / 'modes' / 'value'} (or any folder under {run_dir / 'modes'} and "
+            f"{run_dir / 'subpolicies'})"
+        )
     if name == "drum_trajopt" or (name == "neural" and kind in ("drumkit", "gym", "taxi_onehot")):
         return cfg
-    raise BlendError(f"{run_dir} is a {name!r} run on env {kind!r}, which evaluate.py does not play (tabular runs "
-                     f"report their exact evaluation in metrics.json); it plays runs of `{TRAIN_HINT}` (a "
-                     f"trajectory), `{POLICY_HINT}` (a drumming policy) and `{GYM_HINT}` (a gymnasium policy)")
+    raise BlendError(
+        f"{run_dir} is a {name!r} run on env {kind!r}, which evaluate.py does not play (tabular runs "
+        f"report their exact evaluation in metrics.json); it plays runs of `{TRAIN_HINT}` (a "
+        f"trajectory), `{POLICY_HINT}` (a drumming policy) and `{GYM_HINT}` (a gymnasium policy)"
+    )
 
 
 def evaluate_run(cfg: DictConfig) -> dict:

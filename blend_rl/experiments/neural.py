@@ -38,8 +38,10 @@ log = logging.getLogger(__name__)
 def _check_groups(cfg: DictConfig) -> None:
     missing = [k for k in ("collector", "checkpoint") if cfg.get(k) is None]
     if missing:
-        raise ValueError(f"experiment_name=neural needs the config groups {missing}; start from "
-                         f"`python train.py experiment=sac_gym`, which selects them")
+        raise ValueError(
+            f"experiment_name=neural needs the config groups {missing}; start from "
+            f"`python train.py experiment=sac_gym`, which selects them"
+        )
 
 
 def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
@@ -75,8 +77,13 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     if cfg.get("resume"):
         payload, ckpt_path = load_latest_checkpoint(cfg.resume, signature)
         run_dir = Path(cfg.resume)  # a resumed run goes on in its own folder: checkpoints and curves continue
-        log.info("resuming %s from %s (frame %d, %d pre-training updates)", run_dir, ckpt_path.name,
-                 payload["frames"], int(payload["state"]["counters"].get("pretrained", 0)))
+        log.info(
+            "resuming %s from %s (frame %d, %d pre-training updates)",
+            run_dir,
+            ckpt_path.name,
+            payload["frames"],
+            int(payload["state"]["counters"].get("pretrained", 0)),
+        )
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     hydra_cfg = run_dir / ".hydra" / "config.yaml"
@@ -103,23 +110,29 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         if payload["buffer"]:
             state.load_buffer_state_dict(payload.get("buffer_data") or load_buffer_file(ckpt_path, payload["buffer"]))
             if state.frames < int(cfg.algo.frames):
-                log.info("resuming %s at frame %d with its replay buffer (%d transitions), weights, optimisers, "
-                         "temperature and random-number states as checkpointed; the envs start new episodes "
-                         "(seeded %d + frames; an episode under way is not checkpointed), so the continuation is "
-                         "not bit-identical to an uninterrupted run (README, \"Faults and resuming\")", run_dir,
-                         state.frames, len(state.replay_buffer), seed)
+                log.info(
+                    "resuming %s at frame %d with its replay buffer (%d transitions), weights, optimisers, "
+                    "temperature and random-number states as checkpointed; the envs start new episodes "
+                    "(seeded %d + frames; an episode under way is not checkpointed), so the continuation is "
+                    'not bit-identical to an uninterrupted run (README, "Faults and resuming")',
+                    run_dir,
+                    state.frames,
+                    len(state.replay_buffer),
+                    seed,
+                )
         elif state.frames < int(cfg.algo.frames):
-            msg = (f"resuming {run_dir} at frame {state.frames} with an empty replay buffer (its checkpoint holds "
-                   f"none: checkpoint.save_buffer=false); learning restarts after algo.init_random_frames="
-                   f"{int(cfg.algo.init_random_frames)} new frames are collected")
+            msg = (
+                f"resuming {run_dir} at frame {state.frames} with an empty replay buffer (its checkpoint holds "
+                f"none: checkpoint.save_buffer=false); learning restarts after algo.init_random_frames="
+                f"{int(cfg.algo.init_random_frames)} new frames are collected"
+            )
             log.warning(msg)
         resumed_from = state.frames
 
     # 3. collector, eval env, logger, checkpointer; the loop
     # After a resume the envs start new episodes from new seeds (an env's internal state is not checkpointed).
     train_seed, eval_seed = seed + state.frames, seed + EVAL_SEED_OFFSET + state.frames
-    collector = make_collector(cfg, algo.policy, transforms=env_transforms, frames_done=state.frames,
-                               seed=train_seed)
+    collector = make_collector(cfg, algo.policy, transforms=env_transforms, frames_done=state.frames, seed=train_seed)
     eval_env = make_env(cfg.env, seed=eval_seed)
     evaluator = make_evaluator(cfg)
     # TensorBoard hides what the interrupted session logged after its checkpoint: past its frame, or during the
@@ -138,8 +151,14 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         # mixed into online batches only when algo.demo_ratio gives them a share
         state.demo_rb = demo_rb if online_batch_size(cfg.algo) < int(cfg.algo.batch_size) else None
     checkpointer = make_checkpointer(cfg, run_dir, signature)
-    bar = tqdm(total=int(cfg.algo.frames), initial=min(state.frames, int(cfg.algo.frames)), unit="frame",
-               disable=not cfg.progress, desc=f"{cfg.algo.name} {cfg.env.name}", dynamic_ncols=True)
+    bar = tqdm(
+        total=int(cfg.algo.frames),
+        initial=min(state.frames, int(cfg.algo.frames)),
+        unit="frame",
+        disable=not cfg.progress,
+        desc=f"{cfg.algo.name} {cfg.env.name}",
+        dynamic_ncols=True,
+    )
     on_eval = None
     if evaluator is not None:  # keep the policy of the best validation F1 (drumming evaluations are noisy)
         best = [max((e["f1"] for e in state.evals if e.get("f1") is not None), default=-1.0)]
@@ -153,8 +172,18 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         restore_rng(payload["state"]["rng"])  # on from the checkpoint's (a pre-training resume is then exact)
     t_start = time.perf_counter()
     try:
-        result = train(cfg, state, collector=collector, eval_env=eval_env, logger=logger,
-                       checkpointer=checkpointer, bar=bar, evaluator=evaluator, on_eval=on_eval, pretrain_rb=demo_rb)
+        result = train(
+            cfg,
+            state,
+            collector=collector,
+            eval_env=eval_env,
+            logger=logger,
+            checkpointer=checkpointer,
+            bar=bar,
+            evaluator=evaluator,
+            on_eval=on_eval,
+            pretrain_rb=demo_rb,
+        )
     finally:
         bar.close()
         collector.shutdown()
@@ -165,8 +194,11 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     # 4. outputs
     if result.status == "completed":
         save_policy(run_dir, algo, cfg, sig, state.frames)
-    demos_used = None if demo_rb is None else {"file": str(cfg.algo.demos), "transitions": len(demo_rb),
-                                                "pretrain_updates": state.pretrained}
+    demos_used = (
+        None
+        if demo_rb is None
+        else {"file": str(cfg.algo.demos), "transitions": len(demo_rb), "pretrain_updates": state.pretrained}
+    )
     x = [e["frames"] for e in state.evals]
     y = [e["return"] for e in state.evals]
     # ``mode``: the shaping mode of this learner (one per neural run; the report pairs runs of a sweep by seed).
@@ -193,8 +225,11 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         "demos": demos_used,  # the demonstrations this run imitated (file, transitions, pre-training updates)
         "evals": state.evals,
         # none yet when SIGTERM came during the demonstration pre-training
-        "modes": {mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)} if y else
-                  {"auc": None, "final_return": None, "best_return": None}},
+        "modes": {
+            mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)}
+            if y
+            else {"auc": None, "final_return": None, "best_return": None}
+        },
     }
     # the task's figures (drumming: the validation figures of the last evaluation and the F1 milestones)
     metrics["modes"][mode].update(task_summary(cfg, state.evals))
@@ -204,8 +239,14 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         w.writerows([mode, int(e["frames"]), float(e["return"])] for e in state.evals)
     atomic_write_json(run_dir / "metrics.json", metrics)
     if result.status == "completed":
-        logger.hparams(cfg, {f"hparams/{mode}/auc": metrics["modes"][mode]["auc"],
-                             f"hparams/{mode}/final_return": y[-1], "hparams/frames_per_s": result.frames_per_s})
+        logger.hparams(
+            cfg,
+            {
+                f"hparams/{mode}/auc": metrics["modes"][mode]["auc"],
+                f"hparams/{mode}/final_return": y[-1],
+                "hparams/frames_per_s": result.frames_per_s,
+            },
+        )
     logger.close()
     if result.status == "preempted":
         log.warning("SIGTERM: checkpoint %s written; continue with resume=%s", result.checkpoint, run_dir)
@@ -241,18 +282,25 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
 
     runs = cfg.shaping.get("subpolicies")
     if not runs or isinstance(runs, str):
-        raise ValueError(f"shaping={mode} composes sub-policies: list their run folders in shaping.subpolicies, "
-                         "e.g. shaping.subpolicies=[outputs/reach,outputs/push] (produce each with "
-                         "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)")
+        raise ValueError(
+            f"shaping={mode} composes sub-policies: list their run folders in shaping.subpolicies, "
+            "e.g. shaping.subpolicies=[outputs/reach,outputs/push] (produce each with "
+            "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)"
+        )
     t0 = time.perf_counter()
     cost = None
     if mode == "gpi":  # the sub-policies' values on the task reward: critics fitted off-policy first
         from blend_rl.neural.gpi import make_gpi_policy
 
         policy, cost = make_gpi_policy(cfg, sig, device=cfg.device)
-        log.info("gpi: successor critics of %d sub-policies on %s fitted from %d frames (%d updates, last TD "
-                 "errors %s)", len(runs), cost["cumulants"], cost["frames"], cost["updates"],
-                 [f"{x:.3g}" for x in cost["loss"]])
+        log.info(
+            "gpi: successor critics of %d sub-policies on %s fitted from %d frames (%d updates, last TD errors %s)",
+            len(runs),
+            cost["cumulants"],
+            cost["frames"],
+            cost["updates"],
+            [f"{x:.3g}" for x in cost["loss"]],
+        )
     else:
         policy = make_composed_policy(cfg, mode, env_signature=sig, load_policy=load_policy, device=cfg.device)
     eval_env = make_env(cfg.env, seed=int(cfg.seed) + EVAL_SEED_OFFSET)
@@ -282,10 +330,20 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
     if cost is not None:
         zero_shot["gpi"] = cost
     metrics = {
-        "algo": cfg.algo.name, "env": cfg.env.name, "subreward": cfg.env.get("subreward"), "seed": int(cfg.seed),
-        "x_unit": "frames", "optimal_return": None, "budget": budget, "status": "completed", "frames": spent,
-        "updates": 0 if cost is None else int(cost["updates"]), "episodes": int(cfg.algo.eval_episodes),
-        "resumed_from": None, "elapsed_s": time.perf_counter() - t0, "zero_shot": zero_shot,
+        "algo": cfg.algo.name,
+        "env": cfg.env.name,
+        "subreward": cfg.env.get("subreward"),
+        "seed": int(cfg.seed),
+        "x_unit": "frames",
+        "optimal_return": None,
+        "budget": budget,
+        "status": "completed",
+        "frames": spent,
+        "updates": 0 if cost is None else int(cost["updates"]),
+        "episodes": int(cfg.algo.eval_episodes),
+        "resumed_from": None,
+        "elapsed_s": time.perf_counter() - t0,
+        "zero_shot": zero_shot,
         "evals": [{"frames": spent, **ev}],
         # a flat curve over the budget: the baseline does not learn
         "modes": {mode: {"auc": ev["return"], "final_return": ev["return"], "best_return": ev["return"]}},
@@ -307,15 +365,18 @@ def summary_table(metrics: dict) -> str:
     if metrics.get("zero_shot"):
         mode, entry = next(iter(metrics["modes"].items()))
         gpi = metrics["zero_shot"].get("gpi")
-        cost = ("no training" if gpi is None else
-                f"critics fitted on {gpi['frames']} frames ({gpi['updates']} updates)")
-        return (f"{mode} (zero-shot) of {len(metrics['zero_shot']['subpolicies'])} {metrics['algo']} sub-policies on "
-                f"{metrics['env']} (seed {metrics['seed']}): return {entry['final_return']:.2f} over "
-                f"{metrics['episodes']} deterministic episodes, {cost}")
-    head = (f"{metrics['algo']} on {metrics['env']}{sub} (seed {metrics['seed']}): {metrics['status']} at "
-            f"{metrics['frames']}/{metrics['budget']} frames, {metrics['updates']} updates, "
-            f"{metrics['frames_per_s']:.0f} frames/s, {metrics['updates_per_s']:.0f} updates/s, alpha "
-            f"{metrics['alpha']:.3g}")
+        cost = "no training" if gpi is None else f"critics fitted on {gpi['frames']} frames ({gpi['updates']} updates)"
+        return (
+            f"{mode} (zero-shot) of {len(metrics['zero_shot']['subpolicies'])} {metrics['algo']} sub-policies on "
+            f"{metrics['env']} (seed {metrics['seed']}): return {entry['final_return']:.2f} over "
+            f"{metrics['episodes']} deterministic episodes, {cost}"
+        )
+    head = (
+        f"{metrics['algo']} on {metrics['env']}{sub} (seed {metrics['seed']}): {metrics['status']} at "
+        f"{metrics['frames']}/{metrics['budget']} frames, {metrics['updates']} updates, "
+        f"{metrics['frames_per_s']:.0f} frames/s, {metrics['updates_per_s']:.0f} updates/s, alpha "
+        f"{metrics['alpha']:.3g}"
+    )
     if metrics["status"] == "preempted":
         head += f"\ncheckpoint written; continue with resume=<run folder> ({metrics['checkpoint']})"
     evals = metrics["evals"]
@@ -325,19 +386,27 @@ def summary_table(metrics: dict) -> str:
     step = max(1, -(-len(evals) // 12))
     shown = evals[::step] if evals[-1] in evals[::step] else evals[::step] + [evals[-1]]
     drum = "f1" in evals[-1]
-    lines = [head, f"{'frames':>10}{'return':>12}{'full return':>14}{'length':>9}"
-             + (f"{'val F1':>8}{'|dt| ms':>9}" if drum else "")]
+    lines = [
+        head,
+        f"{'frames':>10}{'return':>12}{'full return':>14}{'length':>9}"
+        + (f"{'val F1':>8}{'|dt| ms':>9}" if drum else ""),
+    ]
 
     def _ms(v):
         return "n/a" if v is None else f"{v:.1f}"
 
-    lines += [f"{e['frames']:>10}{e['return']:>12.2f}{e['return_full']:>14.2f}{e['length']:>9.0f}"
-              + (f"{e['f1']:>8.3f}{_ms(e.get('timing_mean_abs_ms')):>9}" if drum else "") for e in shown]
+    lines += [
+        f"{e['frames']:>10}{e['return']:>12.2f}{e['return_full']:>14.2f}{e['length']:>9.0f}"
+        + (f"{e['f1']:>8.3f}{_ms(e.get('timing_mean_abs_ms')):>9}" if drum else "")
+        for e in shown
+    ]
     if drum:
         m = next(iter(metrics["modes"].values()))
         reach = m.get("frames_to_f1_0.9")
-        lines.append(f"validation scores: F1 {m['final_f1']:.3f} (best {m['best_f1']:.3f}), mean |timing error| "
-                     f"{_ms(m['final_timing_mean_abs_ms'])} ms, velocity error "
-                     f"{_ms(m['final_velocity_error'])}; F1 0.9 "
-                     + ("not reached" if reach is None else f"first at {reach} frames"))
+        lines.append(
+            f"validation scores: F1 {m['final_f1']:.3f} (best {m['best_f1']:.3f}), mean |timing error| "
+            f"{_ms(m['final_timing_mean_abs_ms'])} ms, velocity error "
+            f"{_ms(m['final_velocity_error'])}; F1 0.9 "
+            + ("not reached" if reach is None else f"first at {reach} frames")
+        )
     return "\n".join(lines)

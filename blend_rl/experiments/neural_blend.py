@@ -60,15 +60,18 @@ def _child(cfg: DictConfig, folder: Path, **changes) -> dict:
         diff = config_differences(saved, OmegaConf.to_container(sub, resolve=True))
         if diff:
             shown = "; ".join(f"{k}: {a!r} there, {b!r} here" for k, a, b in diff[:6])
-            raise ValueError(f"the nested run {folder} was trained with other settings ({shown}); resume the blend "
-                             f"run with its own options (resume=<run> alone), or start a new one in another folder")
+            raise ValueError(
+                f"the nested run {folder} was trained with other settings ({shown}); resume the blend "
+                f"run with its own options (resume=<run> alone), or start a new one in another folder"
+            )
     done = _finished(folder)
     if done is not None and int(done.get("frames", 0)) >= int(sub.algo.frames):
         log.info("reusing the finished run %s", folder)
         return done
     with open_dict(sub):
-        sub.resume = str(folder) if (folder / "checkpoints").is_dir() and any((folder / "checkpoints").iterdir()) \
-            else None
+        sub.resume = (
+            str(folder) if (folder / "checkpoints").is_dir() and any((folder / "checkpoints").iterdir()) else None
+        )
     return run_neural(sub, folder)
 
 
@@ -79,7 +82,8 @@ def _finished_subpolicy(folder: Path, cfg: DictConfig) -> dict:
         raise ValueError(
             f"{folder} holds no finished sub-policy run (shaping.subpolicies={cfg.shaping.subpolicies}); produce "
             f"it with: python train.py experiment=<this experiment> seed=<s> hydra.run.dir={folder.parent.parent} "
-            f"(or leave shaping.subpolicies null to train the sub-policies in this run)")
+            f"(or leave shaping.subpolicies null to train the sub-policies in this run)"
+        )
     return done
 
 
@@ -89,12 +93,16 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     modes = list(cfg.shaping.modes)
     unsupported = [m for m in modes if m not in ("none", *NEURAL_MODES, *zero_shot_modes("neural"))]
     if unsupported:
-        raise ValueError(f"shaping.modes {unsupported} are not available for neural blending; use any of "
-                         f"{['none', *NEURAL_MODES, *zero_shot_modes('neural')]}")
+        raise ValueError(
+            f"shaping.modes {unsupported} are not available for neural blending; use any of "
+            f"{['none', *NEURAL_MODES, *zero_shot_modes('neural')]}"
+        )
     fade = cfg.shaping.get("prior_fade")
     if fade is not None and "q_init" not in modes:
-        raise ValueError(f"shaping.prior_fade={fade} fades the warm start q_init, which shaping.modes={modes} "
-                         f"does not run: add q_init, or drop shaping.prior_fade (null)")
+        raise ValueError(
+            f"shaping.prior_fade={fade} fades the warm start q_init, which shaping.modes={modes} "
+            f"does not run: add q_init, or drop shaping.prior_fade (null)"
+        )
     names = list(cfg.env.subrewards or {})
     needs_subs = any(m != "none" for m in modes)
     if needs_subs and not names:
@@ -111,11 +119,14 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
                 f"algo.subpolicy_demos={sub_demos}: no demonstration file {[f'{sub_demos}_{n}.npz' for n in missing]} "
                 f"for sub-policies {missing}; plan them, e.g. for a drum pad: "
                 f"python -m blend_rl.drum.planner_demonstrations --play-pads {missing[0]} "
-                f"--out {sub_demos}_{missing[0]}.npz (or set algo.subpolicy_demos=null)")
+                f"--out {sub_demos}_{missing[0]}.npz (or set algo.subpolicy_demos=null)"
+            )
     source = cfg.shaping.get("subpolicies")
     if source is not None and not isinstance(source, str):
-        raise ValueError(f"shaping.subpolicies={source!r}: a blend experiment takes one run folder of the same "
-                         f"experiment whose trained sub-policies it reuses (null = train them here)")
+        raise ValueError(
+            f"shaping.subpolicies={source!r}: a blend experiment takes one run folder of the same "
+            f"experiment whose trained sub-policies it reuses (null = train them here)"
+        )
     sub_root = Path(source) / "subpolicies" if source else run_dir / "subpolicies"
     subs, status = {}, {}
     for name in wanted:
@@ -126,18 +137,30 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         else:
             # a subskill imitates its own demonstrations (e.g. the planner playing one pad's notes only)
             demos = {"algo.demos": f"{sub_demos}_{name}.npz"} if sub_demos and name != "zero" else {}
-            subs[name] = _child(cfg, sub_root / name, **{"env.subreward": name, "shaping.modes": ["none"],
-                                                         "shaping.subpolicies": None, "shaping.prior_fade": None,
-                                                         "algo.frames": sub_frames,
-                                                         **demos})
+            subs[name] = _child(
+                cfg,
+                sub_root / name,
+                **{
+                    "env.subreward": name,
+                    "shaping.modes": ["none"],
+                    "shaping.subpolicies": None,
+                    "shaping.prior_fade": None,
+                    "algo.frames": sub_frames,
+                    **demos,
+                },
+            )
             status[f"subpolicies/{name}"] = subs[name].get("status", "completed")
     sub_dirs = [str(sub_root / n) for n in names]
     results = {}
     for mode in modes:
         if stop_requested() or any(v != "completed" for v in status.values()):
             break  # SIGTERM / Ctrl-C: the nested run under way has checkpointed; the job stops here
-        changes = {"env.subreward": None, "shaping.modes": [mode], "shaping.subpolicies": sub_dirs,
-                   "shaping.prior_fade": fade if mode == "q_init" else None}  # it fades the warm start only
+        changes = {
+            "env.subreward": None,
+            "shaping.modes": [mode],
+            "shaping.subpolicies": sub_dirs,
+            "shaping.prior_fade": fade if mode == "q_init" else None,
+        }  # it fades the warm start only
         if mode == "value_corrected":
             changes["shaping.zero_reward"] = str(sub_root / "zero")
         results[mode] = _child(cfg, run_dir / "modes" / mode, **changes)
@@ -149,13 +172,20 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     for mode in modes:
         status.setdefault(f"modes/{mode}", "not started")
     metrics = {
-        "algo": cfg.algo.name, "env": cfg.env.name, "seed": int(cfg.seed), "x_unit": "frames",
-        "optimal_return": None, "budget": int(cfg.algo.frames),
-        "subpolicies": {"source": f"reused from {source}" if source else "trained", "algo": cfg.algo.name,
-                        # frames each sub-policy was trained for, from their own metrics when reused
-                        "steps": max((int(m.get("frames", sub_frames)) for m in subs.values()), default=sub_frames),
-                        "names": names,
-                        "runs": {n: str(sub_root / n) for n in subs}},
+        "algo": cfg.algo.name,
+        "env": cfg.env.name,
+        "seed": int(cfg.seed),
+        "x_unit": "frames",
+        "optimal_return": None,
+        "budget": int(cfg.algo.frames),
+        "subpolicies": {
+            "source": f"reused from {source}" if source else "trained",
+            "algo": cfg.algo.name,
+            # frames each sub-policy was trained for, from their own metrics when reused
+            "steps": max((int(m.get("frames", sub_frames)) for m in subs.values()), default=sub_frames),
+            "names": names,
+            "runs": {n: str(sub_root / n) for n in subs},
+        },
         "runs": {m: str(run_dir / "modes" / m) for m in modes},
         "status": "completed" if complete else "preempted",
         "runs_status": status,  # every nested run: completed, preempted (checkpointed), or not started
@@ -167,14 +197,21 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         for mode, r in finished.items():
             if r.get("zero_shot"):  # flat: the baseline does not learn (gpi: from the frames its critics cost)
                 start = int(r["evals"][0]["frames"]) if r.get("evals") else 0
-                w.writerows([[mode, start, r["modes"][mode]["final_return"]],
-                             [mode, int(cfg.algo.frames), r["modes"][mode]["final_return"]]])
+                w.writerows(
+                    [
+                        [mode, start, r["modes"][mode]["final_return"]],
+                        [mode, int(cfg.algo.frames), r["modes"][mode]["final_return"]],
+                    ]
+                )
             else:
                 w.writerows([mode, int(e["frames"]), float(e["return"])] for e in r["evals"])
     atomic_write_json(run_dir / "metrics.json", metrics)
     if not complete:
-        log.warning("stopped: %s; continue with resume=%s",
-                    ", ".join(f"{k} {v}" for k, v in status.items() if v != "completed"), run_dir)
+        log.warning(
+            "stopped: %s; continue with resume=%s",
+            ", ".join(f"{k} {v}" for k, v in status.items() if v != "completed"),
+            run_dir,
+        )
     return metrics
 
 
@@ -184,17 +221,24 @@ def summary_table(metrics: dict) -> str:
     head = f"{'mode':<16}{'final':>11}{'best':>11}{'AUC':>11}"
     if drum:
         head += f"{'F1':>7}{'|dt| ms':>9}{'frames to F1 0.9':>18}"
-    lines = [f"{metrics['algo']} blending on {metrics['env']} (seed {metrics['seed']}), sub-policies "
-             f"{metrics['subpolicies']['names']} ({metrics['subpolicies']['steps']} frames each, not counted)", head]
+    lines = [
+        f"{metrics['algo']} blending on {metrics['env']} (seed {metrics['seed']}), sub-policies "
+        f"{metrics['subpolicies']['names']} ({metrics['subpolicies']['steps']} frames each, not counted)",
+        head,
+    ]
     for mode, e in metrics["modes"].items():
         row = f"{mode:<16}{e['final_return']:>11.2f}{e['best_return']:>11.2f}{e['auc']:>11.2f}"
         if drum:
             dt = e.get("final_timing_mean_abs_ms")
             reach = e.get("frames_to_f1_0.9")
-            row += (f"{e.get('final_f1', float('nan')):>7.3f}{'n/a' if dt is None else f'{dt:.1f}':>9}"
-                    f"{'never' if reach is None else reach:>18}")
+            row += (
+                f"{e.get('final_f1', float('nan')):>7.3f}{'n/a' if dt is None else f'{dt:.1f}':>9}"
+                f"{'never' if reach is None else reach:>18}"
+            )
         lines.append(row)
     if metrics.get("status") == "preempted":
-        lines.append("stopped before the end: " + ", ".join(f"{k} {v}" for k, v in metrics["runs_status"].items()
-                                                           if v != "completed"))
+        lines.append(
+            "stopped before the end: "
+            + ", ".join(f"{k} {v}" for k, v in metrics["runs_status"].items() if v != "completed")
+        )
     return "\n".join(lines)

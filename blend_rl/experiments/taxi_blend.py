@@ -80,8 +80,20 @@ class BlendResult:
     rates: list  # (x, samples per second) during composite training
 
 
-def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, loaded: SubPolicies | None = None,
-          bar=None, on_eval=None, on_subpolicies=None, stop=None) -> BlendResult:
+def blend(
+    cfg: DictConfig,
+    model,
+    split: SubRewards,
+    algo,
+    seeds,
+    modes,
+    *,
+    loaded: SubPolicies | None = None,
+    bar=None,
+    on_eval=None,
+    on_subpolicies=None,
+    stop=None,
+) -> BlendResult:
     """Train sub-policies (unless ``loaded``) and composite learners for every seed and mode, all at once.
 
     Each seed has its own random stream, shared by all its learners; a seed's results do not depend on which other
@@ -106,28 +118,44 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
         else:
             if bar is not None:
                 bar.set_postfix_str("sub-policies")
-            log.info("training the sub-policies (%s; %s)", ", ".join(split.names),
-                     f"{algo.subpolicy_budget} steps" if algo.x_unit == "steps" else "iterated to convergence")
+            log.info(
+                "training the sub-policies (%s; %s)",
+                ", ".join(split.names),
+                f"{algo.subpolicy_budget} steps" if algo.x_unit == "steps" else "iterated to convergence",
+            )
             split_w = torch.tensor(split.weight_matrix(model.term_names), dtype=torch.float64)
             w = torch.cat([split_w, torch.zeros(1, T, dtype=torch.float64)])  # + the zero reward (entropy alone)
             n = w.shape[0]
             spec = plain_spec(w.repeat(len(seeds), 1), S, A, algo.gamma)
             row_seeds = np.repeat(seeds, n)
-            progress = (lambda k: bar.update(k * spec.n_learners)) if bar is not None and algo.x_unit == "steps" \
-                else None
+            progress = (
+                (lambda k: bar.update(k * spec.n_learners)) if bar is not None and algo.x_unit == "steps" else None
+            )
             # every sub-policy is also evaluated on every sub-reward (the cumulants of GPI), when a mode needs it
-            cumulants = split_w.expand(spec.n_learners, *split_w.shape) if any(needs(m, "evaluations")
-                                                                               for m in modes) else None
+            cumulants = (
+                split_w.expand(spec.n_learners, *split_w.shape) if any(needs(m, "evaluations") for m in modes) else None
+            )
             q = algo.subpolicies(spec, row_seeds, progress=progress, cumulants=cumulants)
             q = q.double().reshape(len(seeds), n, S, A)
             evals = None if algo.evaluations is None else algo.evaluations.double().reshape(len(seeds), n, n, S, A)
-            env_info = {"config": OmegaConf.to_container(cfg.env, resolve=True),
-                        "signature": subpolicy_signature(model, split)}
+            env_info = {
+                "config": OmegaConf.to_container(cfg.env, resolve=True),
+                "signature": subpolicy_signature(model, split),
+            }
             start = getattr(algo, "subpolicy_start", "env")
             for i, seed in enumerate(seeds):
-                subs[seed] = SubPolicies(names=split.names, q=q[i, :-1], zero_q=q[i, -1], alpha=algo.alpha,
-                                         gamma=algo.gamma, algo=algo.name, steps=algo.subpolicy_budget, env=env_info,
-                                         evals=None if evals is None else evals[i, :-1], start=start)
+                subs[seed] = SubPolicies(
+                    names=split.names,
+                    q=q[i, :-1],
+                    zero_q=q[i, -1],
+                    alpha=algo.alpha,
+                    gamma=algo.gamma,
+                    algo=algo.name,
+                    steps=algo.subpolicy_budget,
+                    env=env_info,
+                    evals=None if evals is None else evals[i, :-1],
+                    start=start,
+                )
             if on_subpolicies is not None:
                 on_subpolicies(subs)
     if stop is not None and stop():
@@ -137,9 +165,20 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
         ones = torch.ones(T, dtype=torch.float64)
         dummy = torch.zeros(1, S, A, dtype=torch.float64)
         beta = check_weights(sh.get("weights"), len(split.names))
-        parts = [composite_specs(learning, ones, subs[s].q if subs else dummy, subs[s].zero_q if subs else None,
-                                 algo.alpha, algo.gamma, weights=beta, entropy_correction=correction,
-                                 scale_fade=fade) for s in seeds]
+        parts = [
+            composite_specs(
+                learning,
+                ones,
+                subs[s].q if subs else dummy,
+                subs[s].zero_q if subs else None,
+                algo.alpha,
+                algo.gamma,
+                weights=beta,
+                entropy_correction=correction,
+                scale_fade=fade,
+            )
+            for s in seeds
+        ]
         spec, q0 = stack_specs([p[0] for p in parts]), torch.cat([p[1] for p in parts])
         t0 = time.perf_counter()
 
@@ -157,8 +196,13 @@ def blend(cfg: DictConfig, model, split: SubRewards, algo, seeds, modes, *, load
         if bar is not None:
             bar.set_postfix_str("composite: " + ",".join(learning))
         scale = spec.n_learners if algo.x_unit == "steps" else 1
-        q_final = algo.composite(spec, q0, np.repeat(seeds, len(learning)), evaluate,
-                                 progress=(lambda k: bar.update(k * scale)) if bar is not None else None)
+        q_final = algo.composite(
+            spec,
+            q0,
+            np.repeat(seeds, len(learning)),
+            evaluate,
+            progress=(lambda k: bar.update(k * scale)) if bar is not None else None,
+        )
         q_final = q_final.reshape(len(seeds), len(learning), S, A)
         for i, seed in enumerate(seeds):
             for j, mode in enumerate(learning):
@@ -178,19 +222,25 @@ def check_options(sh, modes) -> None:
     check_scale_fade(sh.get("scale_fade"))
     for key, claim in (("weights", WEIGHTED), ("scale_fade", WEIGHTED)):
         if sh.get(key) is not None and not any(m in claim for m in modes):
-            raise ValueError(f"shaping.{key}={list(sh.get(key))} applies to the potentials {list(claim)}, but "
-                             f"shaping.modes={list(modes)}: add one of them, or drop shaping.{key} (null)")
+            raise ValueError(
+                f"shaping.{key}={list(sh.get(key))} applies to the potentials {list(claim)}, but "
+                f"shaping.modes={list(modes)}: add one of them, or drop shaping.{key} (null)"
+            )
     if sh.get("entropy_correction") and not any(m in CORRECTABLE for m in modes):
-        raise ValueError(f"shaping.entropy_correction=true corrects {list(CORRECTABLE)}, but shaping.modes="
-                         f"{list(modes)}: add one of them, or set shaping.entropy_correction=false")
+        raise ValueError(
+            f"shaping.entropy_correction=true corrects {list(CORRECTABLE)}, but shaping.modes="
+            f"{list(modes)}: add one of them, or set shaping.entropy_correction=false"
+        )
 
 
 def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     """Run the experiment described by ``cfg`` into ``run_dir``; returns the ``metrics.json`` content."""
     modes = check_modes(cfg.shaping.modes)
     if cfg.shaping.get("prior_fade") is not None:
-        raise ValueError("shaping.prior_fade fades a neural warm start (experiment_name=neural); the tabular q_init "
-                         "initialises the table from sum_i Q_i once, so there is nothing to fade: drop the key")
+        raise ValueError(
+            "shaping.prior_fade fades a neural warm start (experiment_name=neural); the tabular q_init "
+            "initialises the table from sum_i Q_i once, so there is nothing to fade: drop the key"
+        )
     check_options(cfg.shaping, modes)
     model = make_model(cfg.env, cfg.device)
     split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
@@ -201,18 +251,33 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     run_dir = Path(run_dir)
     needs_subs = any(m != "none" for m in modes)
     if cfg.shaping.subpolicies is not None and needs_subs:
-        loaded = load_subpolicies(cfg.shaping.subpolicies, names=split.names,
-                                  signature=subpolicy_signature(model, split), alpha=algo.alpha, gamma=algo.gamma,
-                                  env_config=OmegaConf.to_container(cfg.env))
+        loaded = load_subpolicies(
+            cfg.shaping.subpolicies,
+            names=split.names,
+            signature=subpolicy_signature(model, split),
+            alpha=algo.alpha,
+            gamma=algo.gamma,
+            env_config=OmegaConf.to_container(cfg.env),
+        )
     elif cfg.get("resume") and needs_subs and (run_dir / SUBPOLICY_FILE).is_file():
         loaded = _own_subpolicies(run_dir, split, model, algo)
     if cfg.get("resume") and (run_dir / "metrics.json").is_file():
         done = json.loads((run_dir / "metrics.json").read_text())
-        if done.get("budget") == algo.composite_budget and list(done.get("modes", {})) == list(modes) and (
-                not needs_subs or algo.x_unit != "steps"
-                or (done.get("subpolicies") or {}).get("steps") == algo.subpolicy_budget):
-            log.warning("resume=%s: the run is complete at this budget (algo.%s=%d); nothing to do", run_dir,
-                        "steps" if algo.x_unit == "steps" else "iterations", algo.composite_budget)
+        if (
+            done.get("budget") == algo.composite_budget
+            and list(done.get("modes", {})) == list(modes)
+            and (
+                not needs_subs
+                or algo.x_unit != "steps"
+                or (done.get("subpolicies") or {}).get("steps") == algo.subpolicy_budget
+            )
+        ):
+            log.warning(
+                "resume=%s: the run is complete at this budget (algo.%s=%d); nothing to do",
+                run_dir,
+                "steps" if algo.x_unit == "steps" else "iterations",
+                algo.composite_budget,
+            )
             return done
     logger = Logger.from_config(run_dir, cfg.logger)
     learning = [m for m in modes if m in LEARNING_MODES]
@@ -231,41 +296,82 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         subs[int(cfg.seed)].save(run_dir)
 
     try:
-        result = blend(cfg, model, split, algo, [int(cfg.seed)], modes, loaded=loaded, bar=bar, on_eval=log_eval,
-                       on_subpolicies=save_subpolicies, stop=stop_requested)
+        result = blend(
+            cfg,
+            model,
+            split,
+            algo,
+            [int(cfg.seed)],
+            modes,
+            loaded=loaded,
+            bar=bar,
+            on_eval=log_eval,
+            on_subpolicies=save_subpolicies,
+            stop=stop_requested,
+        )
     except Preempted as stage:
         bar.close()
         logger.close()
         saved = (run_dir / SUBPOLICY_FILE).is_file() and cfg.shaping.subpolicies is None and needs_subs
-        log.warning("stopped during the %s stage%s; continue with resume=%s", stage.args[0],
-                    f" (sub-policies saved in {run_dir / SUBPOLICY_FILE})" if saved else "", run_dir)
-        return {"algo": algo.name, "env": cfg.env.name, "seed": int(cfg.seed), "status": "preempted",
-                "stage": stage.args[0], "subpolicies_saved": saved, "modes": {}}
+        log.warning(
+            "stopped during the %s stage%s; continue with resume=%s",
+            stage.args[0],
+            f" (sub-policies saved in {run_dir / SUBPOLICY_FILE})" if saved else "",
+            run_dir,
+        )
+        return {
+            "algo": algo.name,
+            "env": cfg.env.name,
+            "seed": int(cfg.seed),
+            "status": "preempted",
+            "stage": stage.args[0],
+            "subpolicies_saved": saved,
+            "modes": {},
+        }
     bar.close()
     source = "trained" if loaded is None or cfg.shaping.subpolicies is None else str(cfg.shaping.subpolicies)
-    return write_run(run_dir, cfg, model, split, algo, result, int(cfg.seed), modes, source,
-                     time.perf_counter() - t_start, logger)
+    return write_run(
+        run_dir, cfg, model, split, algo, result, int(cfg.seed), modes, source, time.perf_counter() - t_start, logger
+    )
 
 
 def _own_subpolicies(run_dir: Path, split, model, algo) -> SubPolicies | None:
     """The sub-policies a resumed run trained before it stopped, if they fit its config (else None: retrain)."""
     try:
-        subs = load_subpolicies(run_dir, names=split.names, signature=subpolicy_signature(model, split),
-                                alpha=algo.alpha, gamma=algo.gamma)
+        subs = load_subpolicies(
+            run_dir, names=split.names, signature=subpolicy_signature(model, split), alpha=algo.alpha, gamma=algo.gamma
+        )
     except SubPolicyError as exc:
         log.warning("resume: not reusing %s (%s); training the sub-policies again", run_dir / SUBPOLICY_FILE, exc)
         return None
     # soft VI iterates to convergence (its budget is the iterations it took); Q-learning's is its step count
     if subs.algo != algo.name or (algo.x_unit == "steps" and int(subs.steps) != int(algo.subpolicy_budget)):
-        log.warning("resume: %s holds %s sub-policies of %d steps, this run trains %s ones of %d; training them "
-                    "again", run_dir / SUBPOLICY_FILE, subs.algo, subs.steps, algo.name, algo.subpolicy_budget)
+        log.warning(
+            "resume: %s holds %s sub-policies of %d steps, this run trains %s ones of %d; training them again",
+            run_dir / SUBPOLICY_FILE,
+            subs.algo,
+            subs.steps,
+            algo.name,
+            algo.subpolicy_budget,
+        )
         return None
     log.info("resume: reusing the sub-policies this run trained (%s)", run_dir / SUBPOLICY_FILE)
     return subs
 
 
-def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, modes, source: str,
-              elapsed: float, logger: Logger | None = None) -> dict:
+def write_run(
+    run_dir,
+    cfg,
+    model,
+    split,
+    algo,
+    result: BlendResult,
+    seed: int,
+    modes,
+    source: str,
+    elapsed: float,
+    logger: Logger | None = None,
+) -> dict:
     """Write one seed of ``result`` as a run folder (metrics.json, curves.csv, tables, scalars); returns metrics.
 
     ``logger`` already holds the live evaluation scalars of a Hydra run; without one (a benchmark writing many seeds
@@ -297,8 +403,14 @@ def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, 
             returns[name] = {"own_reward": own, "full_reward": policy_return(model, full, act).item()}
             logger.scalar(f"train/sub/{name}/return", own, subs.steps)
             logger.scalar(f"train/sub/{name}/full_return", returns[name]["full_reward"], subs.steps)
-        sub_info = {"source": source, "algo": subs.algo, "steps": subs.steps, "start": subs.start, "names": subs.names,
-                    "returns": returns}
+        sub_info = {
+            "source": source,
+            "algo": subs.algo,
+            "steps": subs.steps,
+            "start": subs.start,
+            "names": subs.names,
+            "returns": returns,
+        }
     if learning:
         save_composite(run_dir, learning, torch.stack([result.q[seed, m] for m in learning]))
     for mode in (m for m in modes if m in ZERO_SHOT_MODES):
@@ -310,8 +422,9 @@ def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, 
     for mode in modes:
         entry = summarize(result.x, result.curves[seed, mode], optimal)
         if mode in ("value", "value_corrected"):
-            phi = potential(mode, subs.q, algo.alpha, subs.zero_q, check_weights(cfg.shaping.get("weights"),
-                                                                                 len(subs.names)))
+            phi = potential(
+                mode, subs.q, algo.alpha, subs.zero_q, check_weights(cfg.shaping.get("weights"), len(subs.names))
+            )
             # How far the potential is from the composite's own soft value: 0 would make learning trivial.
             entry["potential_gap"] = float(((phi - v_star).abs() * model.start).sum())
             logger.scalar(f"shaping/potential_gap/{mode}", entry["potential_gap"], 0)
@@ -334,8 +447,9 @@ def write_run(run_dir, cfg, model, split, algo, result: BlendResult, seed: int, 
         for mode in modes:
             w.writerows([mode, int(x), float(y)] for x, y in zip(result.x, result.curves[seed, mode]))
     atomic_write_json(run_dir / "metrics.json", metrics)  # last: a run with a metrics.json is complete
-    hp_metrics = {f"hparams/{m}/{k}": v for m, e in metrics_modes.items() for k, v in e.items()
-                  if isinstance(v, (int, float))}
+    hp_metrics = {
+        f"hparams/{m}/{k}": v for m, e in metrics_modes.items() for k, v in e.items() if isinstance(v, (int, float))
+    }
     logger.hparams(cfg, hp_metrics)
     logger.close()
     return metrics
@@ -345,14 +459,20 @@ def summary_table(metrics: dict) -> str:
     """A short fixed-width table of ``metrics["modes"]`` for the terminal."""
     if metrics.get("status") == "preempted":
         kept = "its sub-policies are saved" if metrics.get("subpolicies_saved") else "nothing was saved yet"
-        return (f"{metrics['algo']} on {metrics['env']} (seed {metrics['seed']}): stopped during the "
-                f"{metrics['stage']} stage; {kept}")
+        return (
+            f"{metrics['algo']} on {metrics['env']} (seed {metrics['seed']}): stopped during the "
+            f"{metrics['stage']} stage; {kept}"
+        )
     unit = metrics.get("x_unit", "steps")
-    lines = [f"{metrics['algo']} on {metrics['env']} (seed {metrics['seed']}), optimal return "
-             f"{metrics['optimal_return']:.3f}; x = {unit}",
-             f"{'mode':<16}{'to 99%':>10}{'to 95%':>10}{'AUC':>12}{'final':>12}"]
+    lines = [
+        f"{metrics['algo']} on {metrics['env']} (seed {metrics['seed']}), optimal return "
+        f"{metrics['optimal_return']:.3f}; x = {unit}",
+        f"{'mode':<16}{'to 99%':>10}{'to 95%':>10}{'AUC':>12}{'final':>12}",
+    ]
     fmt = lambda v: "never" if v is None else str(v)  # noqa: E731
     for mode, e in metrics["modes"].items():
-        lines.append(f"{mode:<16}{fmt(e['steps_to_99pct']):>10}{fmt(e['steps_to_95pct']):>10}"
-                     f"{e['auc']:>12.2f}{e['final_return']:>12.3f}")  # a space before each, to -99999
+        lines.append(
+            f"{mode:<16}{fmt(e['steps_to_99pct']):>10}{fmt(e['steps_to_95pct']):>10}"
+            f"{e['auc']:>12.2f}{e['final_return']:>12.3f}"
+        )  # a space before each, to -99999
     return "\n".join(lines)

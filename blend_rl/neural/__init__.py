@@ -25,8 +25,11 @@ for TorchRL's import time.
 from importlib import import_module
 
 # The public names, imported on first use (so the line above stays true).
-_PUBLIC = {"load_policy": "blend_rl.neural.saved_policy", "LoadedPolicy": "blend_rl.neural.saved_policy",
-           "make_env": "blend_rl.neural.envs"}
+_PUBLIC = {
+    "load_policy": "blend_rl.neural.saved_policy",
+    "LoadedPolicy": "blend_rl.neural.saved_policy",
+    "make_env": "blend_rl.neural.envs",
+}
 __all__ = sorted(_PUBLIC)
 
 

@@ -79,18 +79,26 @@ def capture_rng() -> dict:
     version, py_state, gauss_next = random.getstate()
     return {
         "torch": torch.get_rng_state(),
-        "numpy": {"keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos), "has_gauss": int(has_gauss),
-                  "cached_gaussian": float(cached)},
-        "python": {"version": int(version), "state": torch.tensor(py_state, dtype=torch.int64),
-                   "gauss_next": gauss_next},
+        "numpy": {
+            "keys": torch.from_numpy(keys.astype(np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached_gaussian": float(cached),
+        },
+        "python": {
+            "version": int(version),
+            "state": torch.tensor(py_state, dtype=torch.int64),
+            "gauss_next": gauss_next,
+        },
     }
 
 
 def restore_rng(state: dict) -> None:
     torch.set_rng_state(state["torch"])
     n = state["numpy"]
-    np.random.set_state(("MT19937", n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"],
-                         n["cached_gaussian"]))
+    np.random.set_state(
+        ("MT19937", n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"])
+    )
     p = state["python"]
     random.setstate((p["version"], tuple(int(x) for x in p["state"].tolist()), p["gauss_next"]))
 
@@ -108,11 +116,16 @@ def run_signature(cfg: DictConfig, env_sig: dict) -> dict:
         "algo": str(a.name),
         "env": OmegaConf.to_container(cfg.env, resolve=True),
         "env_signature": dict(env_sig),
-        "learner": {"alpha": float(a.alpha), "gamma": float(a.gamma), "hidden": [int(h) for h in a.hidden],
-                    "activation": str(a.activation), "learn_alpha": bool(a.get("learn_alpha", False)),
-                    "num_qvalue_nets": int(a.get("num_qvalue_nets", 1)),
-                    # only when set, so that checkpoints written before the key existed still resume
-                    **({"critic_layer_norm": True} if a.get("critic_layer_norm", False) else {})},
+        "learner": {
+            "alpha": float(a.alpha),
+            "gamma": float(a.gamma),
+            "hidden": [int(h) for h in a.hidden],
+            "activation": str(a.activation),
+            "learn_alpha": bool(a.get("learn_alpha", False)),
+            "num_qvalue_nets": int(a.get("num_qvalue_nets", 1)),
+            # only when set, so that checkpoints written before the key existed still resume
+            **({"critic_layer_norm": True} if a.get("critic_layer_norm", False) else {}),
+        },
     }
 
 
@@ -136,8 +149,9 @@ class Checkpointer:
         save_buffer: also write the replay buffer.
     """
 
-    def __init__(self, run_dir: str | Path, cfg: DictConfig, signature: dict, *, every: int, keep: int,
-                 save_buffer: bool):
+    def __init__(
+        self, run_dir: str | Path, cfg: DictConfig, signature: dict, *, every: int, keep: int, save_buffer: bool
+    ):
         if keep < 1:
             raise ValueError(f"checkpoint.keep must be >= 1 (got {keep})")
         if every < 0:
@@ -158,19 +172,27 @@ class Checkpointer:
         buffer_name = None
         if self.save_buffer:
             buffer_name = path.name.replace(".pt", ".buffer.pt")
-            atomic_save({"format": BUFFER_FORMAT, "frames": state.frames, **state.buffer_state_dict()},
-                        self.folder / buffer_name)
+            atomic_save(
+                {"format": BUFFER_FORMAT, "frames": state.frames, **state.buffer_state_dict()},
+                self.folder / buffer_name,
+            )
         state.last_checkpoint = state.frames
-        payload = {"format": CHECKPOINT_FORMAT, "frames": state.frames, "updates": state.updates,
-                   "signature": self.signature, "config": self.config, "state": state.state_dict(),
-                   "buffer": buffer_name}
+        payload = {
+            "format": CHECKPOINT_FORMAT,
+            "frames": state.frames,
+            "updates": state.updates,
+            "signature": self.signature,
+            "config": self.config,
+            "state": state.state_dict(),
+            "buffer": buffer_name,
+        }
         atomic_save(payload, path)
         self.last_path = path
         found = list_checkpoints(self.folder.parent)
         # past this one: a session that a resume fell back past (its newest checkpoint was unreadable)
         stale = [p for p in found if checkpoint_frames(p) > state.frames]
         kept = [p for p in found if checkpoint_frames(p) <= state.frames]
-        for old in stale + kept[:-self.keep]:
+        for old in stale + kept[: -self.keep]:
             old.unlink(missing_ok=True)
             old.with_name(old.name.replace(".pt", ".buffer.pt")).unlink(missing_ok=True)
         return path
@@ -194,13 +216,17 @@ def load_latest_checkpoint(run_dir: str | Path, signature: dict | None = None) -
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
-        raise CheckpointError(f"resume={run_dir}: no such run folder. Start a run with `{PRODUCE_HINT}` (its "
-                              f"checkpoints go to <run>/{CHECKPOINT_DIR}/) and resume that folder.")
+        raise CheckpointError(
+            f"resume={run_dir}: no such run folder. Start a run with `{PRODUCE_HINT}` (its "
+            f"checkpoints go to <run>/{CHECKPOINT_DIR}/) and resume that folder."
+        )
     candidates = list_checkpoints(run_dir)
     if not candidates:
-        raise CheckpointError(f"resume={run_dir}: the folder holds no {CHECKPOINT_DIR}/ckpt_*.pt, so it is not a "
-                              f"neural run that wrote a checkpoint (runs of `{PRODUCE_HINT}` write one every "
-                              f"checkpoint.every frames, on SIGTERM and at the end).")
+        raise CheckpointError(
+            f"resume={run_dir}: the folder holds no {CHECKPOINT_DIR}/ckpt_*.pt, so it is not a "
+            f"neural run that wrote a checkpoint (runs of `{PRODUCE_HINT}` write one every "
+            f"checkpoint.every frames, on SIGTERM and at the end)."
+        )
     problems = []
     for path in reversed(candidates):
         try:
@@ -215,8 +241,9 @@ def load_latest_checkpoint(run_dir: str | Path, signature: dict | None = None) -
                 # falls back to the previous checkpoint like a corrupt checkpoint does
         except Exception as exc:  # truncated zip, garbage, a pickle with code in it, wrong format
             problems.append(f"{path.name}: {type(exc).__name__}: {exc}")
-            warnings.warn(f"cannot read checkpoint {path} ({type(exc).__name__}: {exc}); trying the previous one",
-                          stacklevel=2)
+            warnings.warn(
+                f"cannot read checkpoint {path} ({type(exc).__name__}: {exc}); trying the previous one", stacklevel=2
+            )
             log.warning("cannot read checkpoint %s (%s); trying the previous one", path, exc)
             continue
         if signature is not None:
@@ -225,7 +252,8 @@ def load_latest_checkpoint(run_dir: str | Path, signature: dict | None = None) -
                 why = _describe(payload["signature"], signature, diff)
                 raise CheckpointError(
                     f"resume={run_dir}: that run does not fit this one ({why}). Resume it with its own options: "
-                    f"`python train.py {original_overrides(run_dir)}resume={run_dir}`.")
+                    f"`python train.py {original_overrides(run_dir)}resume={run_dir}`."
+                )
         return payload, path
     raise CheckpointError(f"resume={run_dir}: no checkpoint there can be read: " + "; ".join(problems))
 

@@ -16,7 +16,7 @@ top without an import cycle.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, make_dataclass
-from typing import Any, Dict, List, Optional
+from typing import Any, Optional
 
 # ---------------------------------------------------------------------------------------------------------- envs
 
@@ -28,12 +28,12 @@ class GymEnvConfig:
     name: str = "halfcheetah"
     kind: str = "gym"
     id: str = "HalfCheetah-v5"
-    time_limit: Optional[int] = None
-    make_kwargs: Dict[str, Any] = field(default_factory=dict)
-    terms: List[str] = field(default_factory=list)
+    time_limit: int | None = None
+    make_kwargs: dict[str, Any] = field(default_factory=dict)
+    terms: list[str] = field(default_factory=list)
     # Empty here on purpose: YAML dicts merge into defaults, so each env file spells out its whole split.
-    subrewards: Dict[str, Dict[str, float]] = field(default_factory=dict)
-    subreward: Optional[str] = None
+    subrewards: dict[str, dict[str, float]] = field(default_factory=dict)
+    subreward: str | None = None
 
 
 @dataclass
@@ -45,8 +45,8 @@ class TaxiOneHotEnvConfig:
     rainy_probability: float = 1.0
     wall_penalty: float = -100.0
     time_limit: int = 200
-    subrewards: Dict[str, Dict[str, float]] = field(default_factory=dict)
-    subreward: Optional[str] = None
+    subrewards: dict[str, dict[str, float]] = field(default_factory=dict)
+    subreward: str | None = None
 
 
 # ---------------------------------------------------------------------------------------------------- algorithms
@@ -60,29 +60,29 @@ class OffPolicyConfig:
     alpha: float = 0.2
     gamma: float = 0.99
     frames: int = 100_000
-    subpolicy_frames: Optional[int] = None
-    subpolicy_demos: Optional[str] = None
+    subpolicy_frames: int | None = None
+    subpolicy_demos: str | None = None
     init_random_frames: int = 5_000
     batch_size: int = 256
     buffer_size: int = 1_000_000
     utd_ratio: float = 1.0
     tau: float = 0.005
-    hidden: List[int] = field(default_factory=lambda: [256, 256])
+    hidden: list[int] = field(default_factory=lambda: [256, 256])
     activation: str = "relu"
     loss_function: str = "l2"
-    grad_clip: Optional[float] = None
+    grad_clip: float | None = None
     prioritized: bool = False
     eval_every: int = 10_000
     eval_episodes: int = 5
     log_every: int = 1_000
-    demos: Optional[str] = None
-    demo_limit: Optional[int] = None
+    demos: str | None = None
+    demo_limit: int | None = None
     demo_ratio: float = 0.25
     pretrain_updates: int = 0
     pretrain_log_every: int = 1_000
     bc_weight: float = 0.0
     compile: bool = False
-    compile_mode: Optional[str] = None
+    compile_mode: str | None = None
     cudagraphs: bool = False
 
 
@@ -90,8 +90,8 @@ class OffPolicyConfig:
 class SACConfig(OffPolicyConfig):
     name: str = "sac"
     learn_alpha: bool = False
-    target_entropy: Optional[float] = None
-    min_alpha: Optional[float] = None
+    target_entropy: float | None = None
+    min_alpha: float | None = None
     num_qvalue_nets: int = 2
     critic_layer_norm: bool = False
     actor_lr: float = 3e-4
@@ -103,7 +103,7 @@ class SACConfig(OffPolicyConfig):
 class SoftQConfig(OffPolicyConfig):
     name: str = "soft_q"
     lr: float = 3e-4
-    explore_temperature: Optional[float] = None
+    explore_temperature: float | None = None
 
 
 # ----------------------------------------------------------------------------------------- collector, checkpoint
@@ -115,9 +115,9 @@ class CollectorConfig:
     frames_per_batch: int = 50
     backend: str = "local"
     launcher: str = "mp"
-    tcp_port: Optional[int] = None
-    slurm: Dict[str, Any] = field(default_factory=dict)
-    ray: Dict[str, Any] = field(default_factory=dict)  # backend=ray: ray.init arguments (conf/collector/ray.yaml)
+    tcp_port: int | None = None
+    slurm: dict[str, Any] = field(default_factory=dict)
+    ray: dict[str, Any] = field(default_factory=dict)  # backend=ray: ray.init arguments (conf/collector/ray.yaml)
 
 
 @dataclass
@@ -139,7 +139,7 @@ def _extended_root_schema():
             # both null.
             ("collector", Any, field(default=None)),
             ("checkpoint", Any, field(default=None)),
-            ("resume", Optional[str], field(default=None)),
+            ("resume", Optional[str], field(default=None)),  # noqa: UP045 (a runtime type for OmegaConf)
         ],
         bases=(Config,),
     )

@@ -31,8 +31,14 @@ from blend_rl.neural.envs import RAW_REWARD_KEY
 from blend_rl.shaping.transform import ValueShaping
 
 #: What the losses (and the shaping statistics) read from a transition.
-LOSS_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "terminated"),
-             ("next", "done"))
+LOSS_KEYS = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "terminated"),
+    ("next", "done"),
+)
 
 
 #: Demonstration transitions per batched shaping pass (its memory: the critics' activations of
@@ -80,11 +86,15 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
     task = get_task(cfg.env.kind) if cfg.env.kind not in ("gym", "taxi_onehot") else None
     if task is None or task.demonstrations is None:
         kinds = [k for k in registered_tasks() if get_task(k).demonstrations is not None]
-        raise ValueError(f"algo.demos is available for env={' or env='.join(kinds)} (planner demonstrations); "
-                         f"env.kind is {cfg.env.kind!r}: set algo.demos=null")
+        raise ValueError(
+            f"algo.demos is available for env={' or env='.join(kinds)} (planner demonstrations); "
+            f"env.kind is {cfg.env.kind!r}: set algo.demos=null"
+        )
     if rb_transform is not None:
-        raise ValueError("algo.demos with shaping.where=replay is not supported (the demonstration buffer would need "
-                         "its own copy of the shaping transform); use shaping.where=env or algo.demos=null")
+        raise ValueError(
+            "algo.demos with shaping.where=replay is not supported (the demonstration buffer would need "
+            "its own copy of the shaping transform); use shaping.where=env or algo.demos=null"
+        )
     demos = task.demonstrations(cfg)
     limit = cfg.algo.get("demo_limit")
     if limit is not None and int(limit) < 1:
@@ -104,17 +114,20 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
         finally:
             env.close()
         if td.shape[-1] != len(acts):
-            raise ValueError(f"demonstration {i} of {demos.source} has {len(acts)} actions but its episode lasted "
-                             f"{td.shape[-1]} steps: the file was planned for other timing settings; remake it with "
-                             f"`{demos.remake}`")
+            raise ValueError(
+                f"demonstration {i} of {demos.source} has {len(acts)} actions but its episode lasted "
+                f"{td.shape[-1]} steps: the file was planned for other timing settings; remake it with "
+                f"`{demos.remake}`"
+            )
         rows.append(select_loss_keys(td))
     data = torch.cat(rows)
     if shaping is not None:  # ValueShaping.forward (the replay-side path): keeps the raw reward as RAW_REWARD_KEY
         # in chunks: the 87 k drum demonstration transitions at once would hold ~9 GB of critic activations
         data = torch.cat([select_loss_keys(shaping(chunk)) for chunk in data.split(SHAPING_CHUNK)])
     share = int(cfg.algo.batch_size) - online_batch_size(cfg.algo)
-    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(data.shape[0]), sampler=RandomSampler(),
-                                batch_size=max(1, share))
+    rb = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(data.shape[0]), sampler=RandomSampler(), batch_size=max(1, share)
+    )
     rb.extend(data)
     return rb
 

@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import torch
 from omegaconf import DictConfig, OmegaConf
@@ -80,14 +81,14 @@ class RewardTerms(Transform):
     not cover the env's reward would silently train on the wrong objective.
     """
 
-    def __init__(self, terms: Sequence[str], weights: Mapping[str, float] | None = None,
-                 check_tolerance: float = 1e-4):
+    def __init__(self, terms: Sequence[str], weights: Mapping[str, float] | None = None, check_tolerance: float = 1e-4):
         super().__init__(in_keys=[], out_keys=[])
         self.terms = list(terms)
         unknown = sorted(set(weights or {}) - set(self.terms))
         if unknown:
-            raise ValueError(f"sub-reward weights use unknown reward term(s) {unknown}; the env's terms are "
-                             f"{self.terms}")
+            raise ValueError(
+                f"sub-reward weights use unknown reward term(s) {unknown}; the env's terms are {self.terms}"
+            )
         self.weights = None if weights is None else {t: float(w) for t, w in weights.items()}
         self.check_tolerance = float(check_tolerance)
 
@@ -100,7 +101,8 @@ class RewardTerms(Transform):
             if gap > self.check_tolerance * (1.0 + reward.abs().max().item()):
                 raise ValueError(
                     f"the reward terms {self.terms} do not sum to the env reward (gap {gap:.3g} on a step with "
-                    f"reward {reward.flatten()[0].item():.4g}); list every term the env reports in env.terms")
+                    f"reward {reward.flatten()[0].item():.4g}); list every term the env reports in env.terms"
+                )
         if self.weights is not None:
             sub = torch.zeros_like(reward)
             for term, value in zip(self.terms, values, strict=True):
@@ -127,8 +129,9 @@ class OneHotObservation(Transform):
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         spec = observation_spec[self.in_keys[0]]
-        observation_spec[self.out_keys[0]] = Bounded(0.0, 1.0, (*spec.shape, self.n), dtype=torch.float32,
-                                                     device=spec.device)
+        observation_spec[self.out_keys[0]] = Bounded(
+            0.0, 1.0, (*spec.shape, self.n), dtype=torch.float32, device=spec.device
+        )
         return observation_spec
 
 
@@ -146,21 +149,26 @@ def subreward_weights(env_cfg: DictConfig) -> dict[str, float] | None:
     for name, group in split.items():
         unknown = sorted(set(group) - set(terms))
         if unknown:
-            raise ValueError(f"env.subrewards.{name} uses unknown reward term(s) {unknown}; the env's terms are "
-                             f"{terms}")
+            raise ValueError(
+                f"env.subrewards.{name} uses unknown reward term(s) {unknown}; the env's terms are {terms}"
+            )
     if split:
         totals = {t: sum(float(g.get(t, 0.0)) for g in split.values()) for t in terms}
         wrong = {t: w for t, w in totals.items() if abs(w - 1.0) > 1e-9}
         if wrong:
-            raise ValueError(f"env.subrewards do not sum to the env reward: each reward term's weights must add up "
-                             f"to 1 across the sub-rewards; these do not: {wrong} (term -> total weight)")
+            raise ValueError(
+                f"env.subrewards do not sum to the env reward: each reward term's weights must add up "
+                f"to 1 across the sub-rewards; these do not: {wrong} (term -> total weight)"
+            )
     if env_cfg.subreward is None:
         return None
     if env_cfg.subreward == "zero":  # the entropy bonus alone: V_0 for shaping=value_corrected
         return {t: 0.0 for t in terms}
     if env_cfg.subreward not in split:
-        raise ValueError(f"env.subreward={env_cfg.subreward!r} is not one of env.subrewards {sorted(split)} "
-                         "(or 'zero', the zero reward)")
+        raise ValueError(
+            f"env.subreward={env_cfg.subreward!r} is not one of env.subrewards {sorted(split)} "
+            "(or 'zero', the zero reward)"
+        )
     return {t: float(w) for t, w in split[env_cfg.subreward].items()}
 
 
@@ -174,9 +182,12 @@ def env_terms(env_cfg: DictConfig) -> tuple[str, ...]:
     if task is not None:
         return tuple(task.reward_terms(env_cfg))
     kinds = ["gym", "taxi_onehot", *registered_tasks()]
-    raise ValueError(f"env.kind={env_cfg.kind!r} has no neural env builder; neural runs take env.kind="
-                     f"{', '.join(kinds[:-1])} or {kinds[-1]} (env=halfcheetah, env=pusher, env=taxi_onehot"
-                     + "".join(f", env={k}" for k in registered_tasks()) + ")")
+    raise ValueError(
+        f"env.kind={env_cfg.kind!r} has no neural env builder; neural runs take env.kind="
+        f"{', '.join(kinds[:-1])} or {kinds[-1]} (env=halfcheetah, env=pusher, env=taxi_onehot"
+        + "".join(f", env={k}" for k in registered_tasks())
+        + ")"
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------- envs
@@ -186,8 +197,9 @@ def _base_env(env_cfg: DictConfig, options: Mapping[str, Any] | None = None) -> 
     """The ``GymEnv`` of ``cfg.env`` and the env-specific transforms that follow it (``options``: tasks only)."""
     task = get_task(env_cfg.kind) if env_cfg.kind not in ("gym", "taxi_onehot") else None
     if options and task is None:
-        raise ValueError(f"env options {sorted(options)} can only be given to env.kind="
-                         f"{' or '.join(registered_tasks())}")
+        raise ValueError(
+            f"env options {sorted(options)} can only be given to env.kind={' or '.join(registered_tasks())}"
+        )
     if env_cfg.kind == "gym":
         kwargs = dict(OmegaConf.to_container(env_cfg.make_kwargs, resolve=True) or {})
         if env_cfg.time_limit is not None:
@@ -196,9 +208,13 @@ def _base_env(env_cfg: DictConfig, options: Mapping[str, Any] | None = None) -> 
     if env_cfg.kind == "taxi_onehot":
         import blend_rl.envs.taxi  # noqa: F401  (registers blend_rl/TaxiWalls-v0)
 
-        env = GymEnv("blend_rl/TaxiWalls-v0", rainy_probability=float(env_cfg.rainy_probability),
-                     wall_penalty=float(env_cfg.wall_penalty), time_limit=int(env_cfg.time_limit),
-                     categorical_action_encoding=True)
+        env = GymEnv(
+            "blend_rl/TaxiWalls-v0",
+            rainy_probability=float(env_cfg.rainy_probability),
+            wall_penalty=float(env_cfg.wall_penalty),
+            time_limit=int(env_cfg.time_limit),
+            categorical_action_encoding=True,
+        )
         return env, [OneHotObservation(env.observation_spec["observation"].space.n)]
     if task is not None:
         return task.make_env(env_cfg, options)
@@ -206,8 +222,13 @@ def _base_env(env_cfg: DictConfig, options: Mapping[str, Any] | None = None) -> 
     raise AssertionError("unreachable")
 
 
-def make_env(env_cfg: DictConfig, *, seed: int | None = None, transforms: Sequence[Transform] | None = None,
-             options: Mapping[str, Any] | None = None) -> TransformedEnv:
+def make_env(
+    env_cfg: DictConfig,
+    *,
+    seed: int | None = None,
+    transforms: Sequence[Transform] | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> TransformedEnv:
     """Build ``cfg.env`` as a TorchRL env (see the module docstring for the transform stack).
 
     Args:
@@ -255,9 +276,12 @@ def env_signature(env: EnvBase) -> dict:
     if action.domain == "discrete":
         sig.update(action_kind="discrete", n_actions=int(action.space.n))
     else:
-        sig.update(action_kind="continuous", action_dim=int(action.shape[-1]),
-                   action_low=[float(x) for x in action.space.low.flatten()],
-                   action_high=[float(x) for x in action.space.high.flatten()])
+        sig.update(
+            action_kind="continuous",
+            action_dim=int(action.shape[-1]),
+            action_low=[float(x) for x in action.space.low.flatten()],
+            action_high=[float(x) for x in action.space.high.flatten()],
+        )
     return sig
 
 
@@ -266,15 +290,18 @@ def check_finite_bounds(sig: dict) -> None:
     if sig["action_kind"] == "continuous":
         bounds = sig["action_low"] + sig["action_high"]
         if not all(math.isfinite(b) for b in bounds):
-            raise ValueError("SAC needs finite action bounds (a TanhNormal policy squashes into the box); this env's "
-                             f"action space is [{sig['action_low']}, {sig['action_high']}]")
+            raise ValueError(
+                "SAC needs finite action bounds (a TanhNormal policy squashes into the box); this env's "
+                f"action space is [{sig['action_low']}, {sig['action_high']}]"
+            )
 
 
 # --------------------------------------------------------------------------------------------------- shaping seam
 
 
-def make_shaping(cfg: DictConfig, *, env_signature: dict | None = None, device: str = "cpu"
-                 ) -> tuple[list[Transform] | None, Transform | None]:
+def make_shaping(
+    cfg: DictConfig, *, env_signature: dict | None = None, device: str = "cpu"
+) -> tuple[list[Transform] | None, Transform | None]:
     """The reward-shaping seam of the loop: ``(train-env transforms, replay-buffer transform)``.
 
     * the env transforms are appended to the *training* env only (collector side: data enter the buffer shaped);
@@ -296,5 +323,6 @@ def make_shaping(cfg: DictConfig, *, env_signature: dict | None = None, device: 
     # replay-buffer one (where=replay) on the learner's device, beside the storage it samples from.
     shaping = cfg.get("shaping")
     where = shaping.get("where", "env") if shaping is not None else "env"
-    return make_value_shaping(cfg, env_signature=env_signature, load_policy=load_policy,
-                              device="cpu" if where == "env" else device)
+    return make_value_shaping(
+        cfg, env_signature=env_signature, load_policy=load_policy, device="cpu" if where == "env" else device
+    )

@@ -58,8 +58,9 @@ class GreedyPolicy:
             return self.policy.actor(td)
 
 
-def play_episodes(env, policy: Callable, episodes: int, *, on_step: Callable[[int, int], None] | None = None
-                  ) -> list[dict[str, float]]:
+def play_episodes(
+    env, policy: Callable, episodes: int, *, on_step: Callable[[int, int], None] | None = None
+) -> list[dict[str, float]]:
     """``episodes`` deterministic episodes of ``policy`` in the TorchRL ``env`` (from :func:`make_env`).
 
     Returns per episode ``{"return", "return_full", "length"}``. ``on_step(episode, step)`` is called after the
@@ -82,8 +83,9 @@ def play_episodes(env, policy: Callable, episodes: int, *, on_step: Callable[[in
                     on_step(i, steps[0])
             else:
                 callback = None
-            roll = env.rollout(limit, policy, callback=callback, auto_reset=False, tensordict=td,
-                               break_when_any_done=True)
+            roll = env.rollout(
+                limit, policy, callback=callback, auto_reset=False, tensordict=td, break_when_any_done=True
+            )
             if on_step is not None and steps[0] < roll.shape[-1]:  # TorchRL skips the callback after the last step
                 on_step(i, int(roll.shape[-1]))
             nxt = roll.get("next")
@@ -108,8 +110,14 @@ def return_statistics(values, seed: int = 0) -> dict[str, Any]:
         return {"mean": mean, "std": std, "ci95": [mean, mean]}
     ci = None
     for method in ("BCa", "percentile"):  # BCa is undefined for some tiny samples: fall back to the percentile CI
-        res = stats.bootstrap((x,), np.mean, confidence_level=CONFIDENCE, n_resamples=N_RESAMPLES, method=method,
-                              rng=np.random.default_rng(seed))
+        res = stats.bootstrap(
+            (x,),
+            np.mean,
+            confidence_level=CONFIDENCE,
+            n_resamples=N_RESAMPLES,
+            method=method,
+            rng=np.random.default_rng(seed),
+        )
         lo, hi = (float(v) for v in res.confidence_interval)
         if math.isfinite(lo) and math.isfinite(hi):
             ci = [lo, hi]
@@ -147,12 +155,16 @@ def evaluate_gym_run(cfg: Any, run_dir: Path, train_cfg: Any, *, say: Callable[[
     t_start = time.perf_counter()
     kind, name = train_cfg.env.get("kind"), train_cfg.env.get("name")
     if cfg.score is not None:
-        raise BlendError(f"score= plays drumming runs; {run_dir} is a {name} run: leave score out "
-                         f"(episodes={int(cfg.episodes)} episodes are played)")
+        raise BlendError(
+            f"score= plays drumming runs; {run_dir} is a {name} run: leave score out "
+            f"(episodes={int(cfg.episodes)} episodes are played)"
+        )
     video = bool(cfg.video)
     if video and kind not in VIDEO_KINDS:
-        raise BlendError(f"video=true renders MuJoCo envs (env=pusher, env=halfcheetah); {run_dir} is a {name} run "
-                         f"(env.kind={kind}), which has no rgb_array renderer here: leave video out")
+        raise BlendError(
+            f"video=true renders MuJoCo envs (env=pusher, env=halfcheetah); {run_dir} is a {name} run "
+            f"(env.kind={kind}), which has no rgb_array renderer here: leave video out"
+        )
     which = str(cfg.policy)
     policy_file = BEST_POLICY_FILE if which == "best" else POLICY_FILE
     try:
@@ -160,8 +172,11 @@ def evaluate_gym_run(cfg: Any, run_dir: Path, train_cfg: Any, *, say: Callable[[
     except PolicyError as exc:
         raise BlendError(str(exc)) from exc
     seed = int(cfg.seed)
-    out_dir = Path(cfg.out) if cfg.out is not None else (
-        run_dir / "evaluate" / f"{name}_{seed}{'_best' if which == 'best' else ''}")
+    out_dir = (
+        Path(cfg.out)
+        if cfg.out is not None
+        else (run_dir / "evaluate" / f"{name}_{seed}{'_best' if which == 'best' else ''}")
+    )
     size = (int(cfg.video_width), int(cfg.video_height))
     try:
         env = make_env(_env_for_evaluation(train_cfg.env, size if video else None), seed=seed)
@@ -169,22 +184,31 @@ def evaluate_gym_run(cfg: Any, run_dir: Path, train_cfg: Any, *, say: Callable[[
         raise BlendError(f"cannot build the env of {run_dir}/.hydra/config.yaml ({type(exc).__name__}: {exc})") from exc
     try:
         sig = env_signature(env)
-        problems = [k for k in ("observation_dim", "action_kind", "action_dim", "n_actions")
-                    if sig.get(k) != policy.signature.get(k)]
+        problems = [
+            k
+            for k in ("observation_dim", "action_kind", "action_dim", "n_actions")
+            if sig.get(k) != policy.signature.get(k)
+        ]
         if problems:
-            raise BlendError(f"the policy in {run_dir} does not fit its own env config ({', '.join(problems)} differ: "
-                             f"{ {k: policy.signature.get(k) for k in problems} } in policy.pt, "
-                             f"{ {k: sig.get(k) for k in problems} } from .hydra/config.yaml)")
+            raise BlendError(
+                f"the policy in {run_dir} does not fit its own env config ({', '.join(problems)} differ: "
+                f"{ {k: policy.signature.get(k) for k in problems} } in policy.pt, "
+                f"{ {k: sig.get(k) for k in problems} } from .hydra/config.yaml)"
+            )
         episodes = int(cfg.episodes)
-        say(f"playing {episodes} deterministic episode(s) of {name} ({train_cfg.env.get('id') or kind}) with the "
-            f"{policy.algo} policy of {run_dir} ({policy.frames} training frames), seed {seed}")
+        say(
+            f"playing {episodes} deterministic episode(s) of {name} ({train_cfg.env.get('id') or kind}) with the "
+            f"{policy.algo} policy of {run_dir} ({policy.frames} training frames), seed {seed}"
+        )
         frames: list[np.ndarray] = []
         gym_env = env.base_env._env
         on_step = None
         if video:
+
             def on_step(episode: int, _step: int) -> None:
                 if episode == 0:
                     frames.append(np.asarray(gym_env.render(), dtype=np.uint8).copy())
+
         results = play_episodes(env, GreedyPolicy(policy), episodes, on_step=on_step)
         fps = float(gym_env.metadata.get("render_fps") or 30)
     finally:
@@ -202,16 +226,32 @@ def evaluate_gym_run(cfg: Any, run_dir: Path, train_cfg: Any, *, say: Callable[[
         write_video(out_dir / "performance.mp4", frames, fps)
         files.append("performance.mp4")
     ev = {
-        "run": str(run_dir), "source": "policy", "env": name, "env_id": train_cfg.env.get("id"), "env_kind": kind,
-        "subreward": train_cfg.env.get("subreward"), "algo": policy.algo, "policy_file": policy_file,
-        "policy_frames": int(policy.frames), "seed": seed, "episodes": len(results),
-        "return_mean": stats["mean"], "return_std": stats["std"], "return_ci95": stats["ci95"],
-        "return_full_mean": stats_full["mean"], "return_full_std": stats_full["std"],
-        "return_full_ci95": stats_full["ci95"], "length_mean": float(np.mean(lengths)),
-        "returns": returns, "returns_full": full, "lengths": lengths,
+        "run": str(run_dir),
+        "source": "policy",
+        "env": name,
+        "env_id": train_cfg.env.get("id"),
+        "env_kind": kind,
+        "subreward": train_cfg.env.get("subreward"),
+        "algo": policy.algo,
+        "policy_file": policy_file,
+        "policy_frames": int(policy.frames),
+        "seed": seed,
+        "episodes": len(results),
+        "return_mean": stats["mean"],
+        "return_std": stats["std"],
+        "return_ci95": stats["ci95"],
+        "return_full_mean": stats_full["mean"],
+        "return_full_std": stats_full["std"],
+        "return_full_ci95": stats_full["ci95"],
+        "length_mean": float(np.mean(lengths)),
+        "returns": returns,
+        "returns_full": full,
+        "lengths": lengths,
         "ci": f"{int(CONFIDENCE * 100)} % BCa bootstrap of the mean over episodes, {N_RESAMPLES} resamples",
-        "video": "performance.mp4" if video else None, "video_frames": len(frames) if video else None,
-        "video_fps": fps if video else None, "elapsed_s": time.perf_counter() - t_start,
+        "video": "performance.mp4" if video else None,
+        "video_frames": len(frames) if video else None,
+        "video_fps": fps if video else None,
+        "elapsed_s": time.perf_counter() - t_start,
     }
     _write_json(out_dir / "eval.json", ev)
     print(f"\nevaluation of {run_dir} ({name}, {policy.algo}) -> {out_dir.resolve()}: {', '.join(files)}")
@@ -221,11 +261,14 @@ def evaluate_gym_run(cfg: Any, run_dir: Path, train_cfg: Any, *, say: Callable[[
 
 def summary_line(ev: dict) -> str:
     """``return <mean> +- <std> (std), 95 % CI [lo, hi] over N episodes; full return ...; length ...``."""
+
     def ci(c):
         return "no CI (1 episode)" if c is None else f"95 % CI [{c[0]:.2f}, {c[1]:.2f}]"
 
-    text = (f"return {ev['return_mean']:.2f} +- {ev['return_std']:.2f} (std), {ci(ev['return_ci95'])} over "
-            f"{ev['episodes']} episode(s)")
+    text = (
+        f"return {ev['return_mean']:.2f} +- {ev['return_std']:.2f} (std), {ci(ev['return_ci95'])} over "
+        f"{ev['episodes']} episode(s)"
+    )
     if ev.get("subreward"):
         text += f" (sub-reward {ev['subreward']}); full return {ev['return_full_mean']:.2f}"
     return text + f"; mean length {ev['length_mean']:.1f} steps"

@@ -87,7 +87,6 @@ def differences(saved: Any, current: Any, prefix: str = "") -> list[str]:
     return [] if saved == current else [f"{prefix[:-1]}: {saved!r} there, {current!r} here"]
 
 
-
 def original_overrides(run_dir: Path) -> str:
     """The command-line overrides that started ``run_dir`` (from Hydra's overrides.yaml), ending in a space."""
     path = run_dir / ".hydra" / "overrides.yaml"

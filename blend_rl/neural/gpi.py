@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import torch
 from tensordict import TensorDictBase
@@ -37,8 +37,14 @@ from torch import nn
 from blend_rl.neural.envs import TERMS_KEY, env_terms
 from blend_rl.neural.networks import mlp
 
-__all__ = ["SuccessorCritics", "Transitions", "collect_transitions", "cumulant_weights", "fit_successor_critics",
-           "make_gpi_policy"]
+__all__ = [
+    "SuccessorCritics",
+    "Transitions",
+    "collect_transitions",
+    "cumulant_weights",
+    "fit_successor_critics",
+    "make_gpi_policy",
+]
 
 
 class SuccessorCritics(nn.Module):
@@ -48,8 +54,14 @@ class SuccessorCritics(nn.Module):
     sub-policy's temperature (what its entropy term was learned at), kept for reference.
     """
 
-    def __init__(self, signature: dict, n_cumulants: int, hidden: Sequence[int] = (64, 64), activation: str = "relu",
-                 alpha: float = 0.0):
+    def __init__(
+        self,
+        signature: dict,
+        n_cumulants: int,
+        hidden: Sequence[int] = (64, 64),
+        activation: str = "relu",
+        alpha: float = 0.0,
+    ):
         super().__init__()
         if n_cumulants < 1:
             raise ValueError(f"SuccessorCritics needs at least one cumulant (sub-reward), got {n_cumulants}")
@@ -86,8 +98,9 @@ class SuccessorCritics(nn.Module):
         return (w * psi).sum(0) + h
 
     @torch.no_grad()
-    def task_value(self, obs: torch.Tensor, action: torch.Tensor | None = None,
-                   weights: torch.Tensor | None = None) -> torch.Tensor:
+    def task_value(
+        self, obs: torch.Tensor, action: torch.Tensor | None = None, weights: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """``Q^{pi}_r``: discrete, ``action=None``: ``(..., A)``; otherwise ``(...)`` at ``action``."""
         if action is None:
             return self.combine(self.all_actions(obs), weights)
@@ -119,8 +132,10 @@ def cumulant_weights(env_cfg) -> tuple[list[str], torch.Tensor]:
     subreward_weights(env_cfg)  # checks that the split is a partition of the reward
     split = OmegaConf.to_container(env_cfg.subrewards) if env_cfg.get("subrewards") is not None else {}
     if not split:
-        raise ValueError(f"shaping=gpi evaluates every sub-policy on every sub-reward, but env {env_cfg.name} "
-                         "defines no env.subrewards; give the env its sub-reward split (conf/env/<env>.yaml)")
+        raise ValueError(
+            f"shaping=gpi evaluates every sub-policy on every sub-reward, but env {env_cfg.name} "
+            "defines no env.subrewards; give the env its sub-reward split (conf/env/<env>.yaml)"
+        )
     terms = list(env_terms(env_cfg))
     w = torch.tensor([[float(group.get(t, 0.0)) for t in terms] for group in split.values()], dtype=torch.float32)
     return list(split), w
@@ -162,9 +177,14 @@ def collect_transitions(env_cfg, policies, frames: int, *, seed: int, chunk: int
         env.close()
     data = torch.cat(parts) if len(parts) > 1 else parts[0]
     raw = torch.cat([data.get(("next", TERMS_KEY, t)).reshape(-1, 1) for t in terms], dim=-1)  # (N, T)
-    return Transitions(obs=data.get("observation").float(), action=data.get("action"),
-                       cumulants=raw @ w.T, next_obs=data.get(("next", "observation")).float(),
-                       terminated=data.get(("next", "terminated")).reshape(-1).bool(), names=names)
+    return Transitions(
+        obs=data.get("observation").float(),
+        action=data.get("action"),
+        cumulants=raw @ w.T,
+        next_obs=data.get(("next", "observation")).float(),
+        terminated=data.get(("next", "terminated")).reshape(-1).bool(),
+        names=names,
+    )
 
 
 def check_policies(policies, gamma: float) -> float:
@@ -176,12 +196,16 @@ def check_policies(policies, gamma: float) -> float:
         raise ValueError("shaping=gpi composes sub-policies of one kind (all SAC or all soft-Q); got both")
     gammas = [float(p.gamma) for p in policies]
     if any(abs(g - gamma) > 1e-12 for g in gammas):
-        raise ValueError(f"shaping=gpi evaluates at gamma={gamma:g}, but the sub-policies were trained with "
-                         f"gamma={gammas}: train them at the learner's discount (algo.gamma)")
+        raise ValueError(
+            f"shaping=gpi evaluates at gamma={gamma:g}, but the sub-policies were trained with "
+            f"gamma={gammas}: train them at the learner's discount (algo.gamma)"
+        )
     alphas = [float(p.alpha) for p in policies]
     if any(abs(a - alphas[0]) > 1e-6 * max(1.0, abs(alphas[0])) for a in alphas):
-        raise ValueError(f"shaping=gpi compares max-ent values at one temperature, but the sub-policies were "
-                         f"trained at alpha={alphas}: train them at one fixed algo.alpha (algo.learn_alpha=false)")
+        raise ValueError(
+            f"shaping=gpi compares max-ent values at one temperature, but the sub-policies were "
+            f"trained at alpha={alphas}: train them at one fixed algo.alpha (algo.learn_alpha=false)"
+        )
     return alphas[0]
 
 
@@ -209,18 +233,31 @@ def _targets(policy, target: SuccessorCritics, batch: dict, gamma: float, n_samp
     return y
 
 
-def fit_successor_critics(policies, data: Transitions, *, gamma: float, steps: int, batch_size: int = 256,
-                          hidden: Sequence[int] = (64, 64), activation: str = "relu", lr: float = 1e-3,
-                          tau: float = 0.01, n_samples: int = 4, seed: int = 0,
-                          device: str | torch.device = "cpu") -> tuple[list[SuccessorCritics], dict]:
+def fit_successor_critics(
+    policies,
+    data: Transitions,
+    *,
+    gamma: float,
+    steps: int,
+    batch_size: int = 256,
+    hidden: Sequence[int] = (64, 64),
+    activation: str = "relu",
+    lr: float = 1e-3,
+    tau: float = 0.01,
+    n_samples: int = 4,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+) -> tuple[list[SuccessorCritics], dict]:
     """Soft policy evaluation of every frozen sub-policy on every cumulant of ``data`` (``steps`` Adam updates
     each); returns the frozen critics (one :class:`SuccessorCritics` per policy) and ``{"loss": [...]}`` (the last
     update's mean squared TD error per policy)."""
     policies = list(policies)
     check_policies(policies, gamma)
     if steps < 1 or batch_size < 1 or len(data) < 1:
-        raise ValueError(f"shaping=gpi needs gpi_steps >= 1, a batch >= 1 and data; got steps={steps}, "
-                         f"batch_size={batch_size}, {len(data)} transitions (shaping.gpi_frames)")
+        raise ValueError(
+            f"shaping=gpi needs gpi_steps >= 1, a batch >= 1 and data; got steps={steps}, "
+            f"batch_size={batch_size}, {len(data)} transitions (shaping.gpi_frames)"
+        )
     sig = policies[0].signature
     device = torch.device(device)
     tensors = {k: getattr(data, k).to(device) for k in ("obs", "action", "cumulants", "next_obs", "terminated")}
@@ -260,8 +297,9 @@ def make_gpi_policy(cfg, env_signature: dict, device: str = "cpu"):
 
     sh, algo = cfg.shaping, cfg.algo
     if cfg.env.get("subreward") is not None:
-        raise ValueError(f"shaping=gpi acts on the task reward, but env.subreward={cfg.env.subreward}: drop it "
-                         "(env.subreward=null)")
+        raise ValueError(
+            f"shaping=gpi acts on the task reward, but env.subreward={cfg.env.subreward}: drop it (env.subreward=null)"
+        )
     frames, steps = int(sh.get("gpi_frames", 2000)), int(sh.get("gpi_steps", 2000))
     if frames < 1 or steps < 1:
         raise ValueError(f"shaping.gpi_frames={frames} and shaping.gpi_steps={steps} must both be >= 1")
@@ -271,9 +309,18 @@ def make_gpi_policy(cfg, env_signature: dict, device: str = "cpu"):
     seed = int(cfg.seed)
     data = collect_transitions(cfg.env, policies, frames, seed=seed + 20_000)  # apart from train / eval seeds
     critics, stats = fit_successor_critics(
-        policies, data, gamma=float(algo.gamma), steps=steps, batch_size=int(sh.get("gpi_batch_size", 256)),
-        hidden=list(sh.get("gpi_hidden", [64, 64])), activation=str(algo.get("activation", "relu")),
-        lr=float(sh.get("gpi_lr", 1e-3)), tau=float(sh.get("gpi_tau", 0.01)), n_samples=int(sh.get("n_samples", 4)),
-        seed=seed, device=device)
+        policies,
+        data,
+        gamma=float(algo.gamma),
+        steps=steps,
+        batch_size=int(sh.get("gpi_batch_size", 256)),
+        hidden=list(sh.get("gpi_hidden", [64, 64])),
+        activation=str(algo.get("activation", "relu")),
+        lr=float(sh.get("gpi_lr", 1e-3)),
+        tau=float(sh.get("gpi_tau", 0.01)),
+        n_samples=int(sh.get("n_samples", 4)),
+        seed=seed,
+        device=device,
+    )
     policy = GPIPolicy(policies, critics, n_candidates=int(sh.get("n_samples", 4)))
     return policy, {"frames": len(data), "updates": steps * len(policies), "loss": stats["loss"], "cumulants": names}

@@ -21,8 +21,8 @@ import signal
 import threading
 import time
 import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import torch
 from omegaconf import DictConfig
@@ -74,10 +74,18 @@ class TrainingState:
         return {
             "loss": {k: v.detach().cpu().clone() for k, v in a.loss.state_dict().items()},
             "optimizers": {name: opt.state_dict() for name, opt in a.optimizers.items()},
-            "counters": {"frames": self.frames, "updates": self.updates, "episodes": self.episodes,
-                         "update_credit": self.update_credit, "last_eval": self.last_eval, "last_log": self.last_log,
-                         "last_checkpoint": self.last_checkpoint, "elapsed_s": self.elapsed_s,
-                         "pretrained": self.pretrained, "pretrain_s": self.pretrain_s},
+            "counters": {
+                "frames": self.frames,
+                "updates": self.updates,
+                "episodes": self.episodes,
+                "update_credit": self.update_credit,
+                "last_eval": self.last_eval,
+                "last_log": self.last_log,
+                "last_checkpoint": self.last_checkpoint,
+                "elapsed_s": self.elapsed_s,
+                "pretrained": self.pretrained,
+                "pretrain_s": self.pretrain_s,
+            },
             "evals": [dict(e) for e in self.evals],
             "rng": capture_rng(),
         }
@@ -86,15 +94,20 @@ class TrainingState:
         a = self.algo
         a.loss.load_state_dict(sd["loss"])
         if set(sd["optimizers"]) != set(a.optimizers):
-            raise ValueError(f"checkpoint optimisers {sorted(sd['optimizers'])} do not match this algorithm's "
-                             f"{sorted(a.optimizers)} (was algo.learn_alpha changed?)")
+            raise ValueError(
+                f"checkpoint optimisers {sorted(sd['optimizers'])} do not match this algorithm's "
+                f"{sorted(a.optimizers)} (was algo.learn_alpha changed?)"
+            )
         for name, opt in a.optimizers.items():
             opt.load_state_dict(sd["optimizers"][name])
         c = sd["counters"]
         self.frames, self.updates, self.episodes = int(c["frames"]), int(c["updates"]), int(c["episodes"])
         self.update_credit, self.elapsed_s = float(c["update_credit"]), float(c["elapsed_s"])
-        self.last_eval, self.last_log, self.last_checkpoint = int(c["last_eval"]), int(c["last_log"]), int(
-            c["last_checkpoint"])
+        self.last_eval, self.last_log, self.last_checkpoint = (
+            int(c["last_eval"]),
+            int(c["last_log"]),
+            int(c["last_checkpoint"]),
+        )
         self.pretrained = int(c.get("pretrained", 0))
         self.pretrain_s = float(c.get("pretrain_s", 0.0))
         self.evals = [dict(e) for e in sd["evals"]]
@@ -105,8 +118,11 @@ class TrainingState:
         rb = self.replay_buffer
         n = len(rb)
         data = rb.storage.get(torch.arange(n)) if n else None
-        return {"length": n, "data": None if data is None else data.cpu().to_dict(),
-                "writer": dict(rb.writer.state_dict())}
+        return {
+            "length": n,
+            "data": None if data is None else data.cpu().to_dict(),
+            "writer": dict(rb.writer.state_dict()),
+        }
 
     def load_buffer_state_dict(self, sd: dict) -> None:
         n = int(sd["length"])
@@ -128,20 +144,25 @@ class TrainingState:
 # ------------------------------------------------------------------------------------------------- factories
 
 
-def make_replay_buffer(algo_cfg: DictConfig, transform: Transform | None = None,
-                       device: str | torch.device = "cpu") -> TensorDictReplayBuffer:
+def make_replay_buffer(
+    algo_cfg: DictConfig, transform: Transform | None = None, device: str | torch.device = "cpu"
+) -> TensorDictReplayBuffer:
     """Uniform replay on ``LazyTensorStorage`` of ``min(buffer_size, frames)`` transitions on ``device``.
 
     On a GPU the storage lives there: each collected batch crosses once (``extend``), and sampled batches and the
     replay-buffer transform (shaping on sample) stay on the device, with no transfer per update.
     """
     if algo_cfg.buffer_size < algo_cfg.batch_size:
-        raise ValueError(f"algo.buffer_size={algo_cfg.buffer_size} is smaller than algo.batch_size="
-                         f"{algo_cfg.batch_size}")
+        raise ValueError(
+            f"algo.buffer_size={algo_cfg.buffer_size} is smaller than algo.batch_size={algo_cfg.batch_size}"
+        )
     capacity = int(min(algo_cfg.buffer_size, max(algo_cfg.frames, algo_cfg.batch_size)))
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity, device=torch.device(device)),
-                                  sampler=RandomSampler(), batch_size=online_batch_size(algo_cfg),
-                                  transform=transform)
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(capacity, device=torch.device(device)),
+        sampler=RandomSampler(),
+        batch_size=online_batch_size(algo_cfg),
+        transform=transform,
+    )
 
 
 class LeanSampler:
@@ -161,14 +182,21 @@ class LeanSampler:
 
     @staticmethod
     def applies(rb: TensorDictReplayBuffer) -> bool:
-        return (isinstance(rb.storage, LazyTensorStorage) and isinstance(rb.sampler, RandomSampler)
-                and len(rb._transform) == 0 and rb._batch_size is not None)
+        return (
+            isinstance(rb.storage, LazyTensorStorage)
+            and isinstance(rb.sampler, RandomSampler)
+            and len(rb._transform) == 0
+            and rb._batch_size is not None
+        )
 
     def _build(self, stored: TensorDictBase) -> None:
         keys = list(LOSS_KEYS) + ([("next", RAW_REWARD_KEY)] if RAW_REWARD_KEY in stored.get("next").keys() else [])
         self._pairs = [(stored.get(k), k) for k in keys]
-        self.batch = TensorDict({k: torch.empty((self.n, *src.shape[1:]), dtype=src.dtype, device=src.device)
-                                 for src, k in self._pairs}, [self.n], device=stored.device)
+        self.batch = TensorDict(
+            {k: torch.empty((self.n, *src.shape[1:]), dtype=src.dtype, device=src.device) for src, k in self._pairs},
+            [self.n],
+            device=stored.device,
+        )
         self._pairs = [(src, self.batch.get(k)) for src, k in self._pairs]
         self._storage = stored
 
@@ -193,20 +221,32 @@ def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | Non
     """
     c = cfg.collector
     if c.num_workers < 1 or c.frames_per_batch < 1:
-        raise ValueError(f"collector.num_workers and collector.frames_per_batch must be >= 1 (got {c.num_workers}, "
-                         f"{c.frames_per_batch})")
+        raise ValueError(
+            f"collector.num_workers and collector.frames_per_batch must be >= 1 (got {c.num_workers}, "
+            f"{c.frames_per_batch})"
+        )
     if c.frames_per_batch % c.num_workers:
-        raise ValueError(f"collector.frames_per_batch={c.frames_per_batch} must be a multiple of "
-                         f"collector.num_workers={c.num_workers}")
+        raise ValueError(
+            f"collector.frames_per_batch={c.frames_per_batch} must be a multiple of "
+            f"collector.num_workers={c.num_workers}"
+        )
     backend = c.get("backend", "local")
     if backend not in COLLECTOR_BACKENDS:
-        raise ValueError(f"collector.backend={backend!r}; choose one of {list(COLLECTOR_BACKENDS)} (local: in this "
-                         f"process or MultiSyncCollector workers; distributed: TorchRL's DistributedSyncCollector)")
+        raise ValueError(
+            f"collector.backend={backend!r}; choose one of {list(COLLECTOR_BACKENDS)} (local: in this "
+            f"process or MultiSyncCollector workers; distributed: TorchRL's DistributedSyncCollector)"
+        )
     env_fns = [env_factory(cfg.env, seed=seed + i, transforms=transforms) for i in range(int(c.num_workers))]
-    kwargs = dict(frames_per_batch=int(c.frames_per_batch), total_frames=-1,
-                  init_random_frames=random_frames_left(cfg, frames_done), exploration_type=ExplorationType.RANDOM,
-                  policy_device=cfg.device, env_device="cpu", storing_device="cpu",
-                  auto_register_policy_transforms=False)
+    kwargs = dict(
+        frames_per_batch=int(c.frames_per_batch),
+        total_frames=-1,
+        init_random_frames=random_frames_left(cfg, frames_done),
+        exploration_type=ExplorationType.RANDOM,
+        policy_device=cfg.device,
+        env_device="cpu",
+        storing_device="cpu",
+        auto_register_policy_transforms=False,
+    )
     if backend == "distributed":
         return _distributed_collector(cfg, policy, env_fns, kwargs, frames_done)
     if backend == "ray":
@@ -239,9 +279,16 @@ def _distributed_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frame
     port = c.get("tcp_port") or _free_port()  # a free one per run, so that parallel sweep jobs do not collide
     kwargs = {**kwargs, "total_frames": left}
     collector_kwargs = {"auto_register_policy_transforms": kwargs.pop("auto_register_policy_transforms")}
-    return DistributedSyncCollector(env_fns, policy, **kwargs, collector_kwargs=collector_kwargs,
-                                    launcher=str(c.launcher), tcp_port=str(port), backend="gloo",
-                                    slurm_kwargs=dict(c.get("slurm") or {}) or None)
+    return DistributedSyncCollector(
+        env_fns,
+        policy,
+        **kwargs,
+        collector_kwargs=collector_kwargs,
+        launcher=str(c.launcher),
+        tcp_port=str(port),
+        backend="gloo",
+        slurm_kwargs=dict(c.get("slurm") or {}) or None,
+    )
 
 
 def _ray_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frames_done: int):
@@ -259,21 +306,34 @@ def _ray_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frames_done: 
         import ray  # noqa: F401
         from torchrl.collectors.distributed import RayCollector
     except ImportError as exc:
-        raise ValueError(f"collector.backend=ray needs Ray: pip install -e \".[cluster]\" ({exc})") from exc
+        raise ValueError(f'collector.backend=ray needs Ray: pip install -e ".[cluster]" ({exc})') from exc
     c = cfg.collector
     if torch.device(cfg.device).type != "cpu":
-        raise ValueError(f"collector.backend=ray runs CPU copies of the policy on its workers; use device=cpu "
-                         f"(got device={cfg.device})")
+        raise ValueError(
+            f"collector.backend=ray runs CPU copies of the policy on its workers; use device=cpu "
+            f"(got device={cfg.device})"
+        )
     n = int(c.num_workers)
     init = dict(c.get("ray") or {})
     fpb = int(c.frames_per_batch)
     left = max(fpb, int(math.ceil((int(cfg.algo.frames) - int(frames_done)) / fpb)) * fpb)
-    collector = RayCollector(env_fns, policy, frames_per_batch=fpb, total_frames=left,
-                        init_random_frames=kwargs["init_random_frames"], exploration_type=kwargs["exploration_type"],
-                        env_device="cpu", storing_device="cpu", policy_device="cpu",
-                        collector_kwargs={"auto_register_policy_transforms": False},
-                        ray_init_config=init or None, remote_configs={"num_cpus": 1, "num_gpus": 0},
-                        num_collectors=n, sync=True, update_after_each_batch=True)
+    collector = RayCollector(
+        env_fns,
+        policy,
+        frames_per_batch=fpb,
+        total_frames=left,
+        init_random_frames=kwargs["init_random_frames"],
+        exploration_type=kwargs["exploration_type"],
+        env_device="cpu",
+        storing_device="cpu",
+        policy_device="cpu",
+        collector_kwargs={"auto_register_policy_transforms": False},
+        ray_init_config=init or None,
+        remote_configs={"num_cpus": 1, "num_gpus": 0},
+        num_collectors=n,
+        sync=True,
+        update_after_each_batch=True,
+    )
     collector.update_policy_weights_(policy)  # the remote copies start from the learner's weights
     return collector
 
@@ -295,10 +355,16 @@ def random_frames_left(cfg: DictConfig, frames_done: int) -> int:
 # ------------------------------------------------------------------------------------------------ one update
 
 
-def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, frames: int,
-           extra: dict[str, Callable[[TensorDictBase], torch.Tensor]] | None = None,
-           terms: Sequence[str] | None = None,
-           loss: Callable[[TensorDictBase], TensorDictBase] | None = None) -> TensorDictBase:
+def update(
+    algo: Algorithm,
+    batch: TensorDictBase,
+    *,
+    grad_clip: float | None,
+    frames: int,
+    extra: dict[str, Callable[[TensorDictBase], torch.Tensor]] | None = None,
+    terms: Sequence[str] | None = None,
+    loss: Callable[[TensorDictBase], TensorDictBase] | None = None,
+) -> TensorDictBase:
     """One gradient step on the sum of the ``loss_*`` terms, then the target-network update.
 
     ``extra``: additional loss terms ``{name: fn(batch) -> scalar}`` (e.g. ``loss_bc``, behaviour cloning on the
@@ -319,7 +385,8 @@ def update(algo: Algorithm, batch: TensorDictBase, *, grad_clip: float | None, f
         raise NonFiniteLossError(
             f"non-finite loss at frame {frames}: {', '.join(bad) or f'sum={total.item():g}'}. The run stopped before "
             f"applying this update; the last good checkpoint in <run>/checkpoints/ is kept. Lower the learning "
-            f"rates, set algo.grad_clip, or check the env's rewards.")
+            f"rates, set algo.grad_clip, or check the env's rewards."
+        )
     for opt in algo.optimizers.values():
         opt.zero_grad(set_to_none=True)
     total.backward()
@@ -369,15 +436,21 @@ def make_update_step(cfg: DictConfig, algo: Algorithm) -> Callable[..., TensorDi
         loss = torch.compile(algo.loss.forward, mode=a.get("compile_mode"))
 
     def eager(batch, frames, extra=None):
-        return update(algo, batch, grad_clip=grad_clip, frames=frames, extra=extra,
-                      loss=loss if extra is None else None)
+        return update(
+            algo, batch, grad_clip=grad_clip, frames=frames, extra=extra, loss=loss if extra is None else None
+        )
 
     if not a.get("cudagraphs", False):
         return eager
     from tensordict.nn import CudaGraphModule
 
-    captured = CudaGraphModule(graph_update(algo, grad_clip=grad_clip, loss=loss), warmup=5, in_keys=[],
-                               out_keys=[], device=torch.device(cfg.device))
+    captured = CudaGraphModule(
+        graph_update(algo, grad_clip=grad_clip, loss=loss),
+        warmup=5,
+        in_keys=[],
+        out_keys=[],
+        device=torch.device(cfg.device),
+    )
 
     def step(batch, frames, extra=None):
         if extra is not None:
@@ -391,13 +464,17 @@ def make_update_step(cfg: DictConfig, algo: Algorithm) -> Callable[..., TensorDi
 
 def check_finite(out: TensorDictBase, frames: int, *, applied: bool = False) -> None:
     """Raise :class:`NonFiniteLossError` naming the non-finite ``loss_*`` terms of ``out``."""
-    bad = [f"{k}={out.get(k).item():g}" for k in out.keys() if k.startswith("loss_")
-           and not bool(torch.isfinite(out.get(k)))]
+    bad = [
+        f"{k}={out.get(k).item():g}"
+        for k in out.keys()
+        if k.startswith("loss_") and not bool(torch.isfinite(out.get(k)))
+    ]
     if bad:
         when = "after applying this update (algo.cudagraphs)" if applied else "before applying this update"
         raise NonFiniteLossError(
             f"non-finite loss at frame {frames}: {', '.join(bad)}. The run stopped {when}; the last good checkpoint "
-            f"in <run>/checkpoints/ is kept. Lower the learning rates, set algo.grad_clip, or check the env's rewards.")
+            f"in <run>/checkpoints/ is kept. Lower the learning rates, set algo.grad_clip, or check the env's rewards."
+        )
 
 
 # -------------------------------------------------------------------------------------------------- evaluation
@@ -425,8 +502,9 @@ def evaluate(policy, env: EnvBase, episodes: int) -> dict:
             nxt = td.get("next")
             returns.append(float(nxt.get("reward").sum()))
             terms = nxt.get(TERMS_KEY, None)
-            full.append(float(sum(v.sum() for v in terms.values())) if terms is not None and len(terms.keys())
-                        else returns[-1])
+            full.append(
+                float(sum(v.sum() for v in terms.values())) if terms is not None and len(terms.keys()) else returns[-1]
+            )
             lengths.append(int(td.shape[-1]))
     n = max(len(returns), 1)
     return {"return": sum(returns) / n, "return_full": sum(full) / n, "length": sum(lengths) / n}
@@ -452,8 +530,11 @@ class EpisodeTracker:
         raw = (nxt.get(RAW_REWARD_KEY) if shaped else nxt.get("reward")).reshape(rows.shape).tolist()
         rew = nxt.get("reward").reshape(rows.shape).tolist()
         terms = nxt.get(TERMS_KEY, None)
-        full = (sum(v for v in terms.values()).reshape(rows.shape).tolist() if terms is not None
-                and len(terms.keys()) else raw)
+        full = (
+            sum(v for v in terms.values()).reshape(rows.shape).tolist()
+            if terms is not None and len(terms.keys())
+            else raw
+        )
         done = nxt.get("done").reshape(rows.shape).tolist()
         finished = []
         for i in range(rows.shape[0]):
@@ -494,10 +575,21 @@ class LossStats:
 # ----------------------------------------------------------------------------------------------------- SIGTERM
 
 
-def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: int, device,
-             grad_clip: float | None = None, logger=None, log_every: int = 1000,
-             checkpoint: Callable[[], None] | None = None, checkpoint_every: int = 0,
-             stop: Callable[[], bool] | None = None, progress: bool = False) -> None:
+def pretrain(
+    state,
+    demo_rb: TensorDictReplayBuffer,
+    total: int,
+    *,
+    batch_size: int,
+    device,
+    grad_clip: float | None = None,
+    logger=None,
+    log_every: int = 1000,
+    checkpoint: Callable[[], None] | None = None,
+    checkpoint_every: int = 0,
+    stop: Callable[[], bool] | None = None,
+    progress: bool = False,
+) -> None:
     """Pre-training updates on demonstration batches, from ``state.pretrained`` up to ``total``.
 
     Each one is an ordinary :func:`update` on ``loss_qvalue`` (the critic's SAC loss, computed
@@ -522,15 +614,29 @@ def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: 
     t0 = time.perf_counter()
     stats, window = LossStats(), [t0, state.pretrained]  # the current logging interval: its means, start, updates
     extra = {"loss_bc": lambda b: behaviour_cloning_loss(algo, b)}
-    bar = tqdm(total=int(total), initial=state.pretrained, unit="update", desc="pre-training", disable=not progress,
-               dynamic_ncols=True, leave=False)
+    bar = tqdm(
+        total=int(total),
+        initial=state.pretrained,
+        unit="update",
+        desc="pre-training",
+        disable=not progress,
+        dynamic_ncols=True,
+        leave=False,
+    )
     try:
         while state.pretrained < total and not (stop is not None and stop()):
             with warnings.catch_warnings():  # the buffer's batch size is the online share; here it is the whole batch
                 warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")
                 batch = demo_rb.sample(batch_size).to(device)
-            out = update(algo, batch, grad_clip=grad_clip, frames=0, extra=extra, terms=("loss_qvalue", "loss_bc"),
-                         loss=algo.loss.critic_loss)  # not forward: its actor loss would be dropped
+            out = update(
+                algo,
+                batch,
+                grad_clip=grad_clip,
+                frames=0,
+                extra=extra,
+                terms=("loss_qvalue", "loss_bc"),
+                loss=algo.loss.critic_loss,
+            )  # not forward: its actor loss would be dropped
             state.pretrained += 1
             bar.update(1)
             stats.add(out.select("loss_bc", "loss_qvalue"))
@@ -538,11 +644,18 @@ def pretrain(state, demo_rb: TensorDictReplayBuffer, total: int, *, batch_size: 
                 now, means = time.perf_counter(), stats.pop()
                 logger.scalar("pretrain/bc", means["loss_bc"], state.pretrained)
                 logger.scalar("pretrain/loss_qvalue", means["loss_qvalue"], state.pretrained)
-                logger.scalar("pretrain/updates_per_s", (state.pretrained - window[1]) / max(now - window[0], 1e-9),
-                              state.pretrained)
+                logger.scalar(
+                    "pretrain/updates_per_s",
+                    (state.pretrained - window[1]) / max(now - window[0], 1e-9),
+                    state.pretrained,
+                )
                 window[:] = [now, state.pretrained]
-            if checkpoint is not None and checkpoint_every > 0 and state.pretrained % checkpoint_every == 0 \
-                    and state.pretrained < total:
+            if (
+                checkpoint is not None
+                and checkpoint_every > 0
+                and state.pretrained % checkpoint_every == 0
+                and state.pretrained < total
+            ):
                 checkpoint()
     finally:
         bar.close()
@@ -590,11 +703,20 @@ class TrainResult:
     checkpoint: str | None  # the last checkpoint written
 
 
-def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase, logger, checkpointer: Checkpointer,
-          bar=None, on_update: Callable[[TrainingState, TensorDictBase], None] | None = None,
-          evaluator: Callable | None = None,
-          on_eval: Callable[[TrainingState, dict], None] | None = None,
-          pretrain_rb: TensorDictReplayBuffer | None = None) -> TrainResult:
+def train(
+    cfg: DictConfig,
+    state: TrainingState,
+    *,
+    collector,
+    eval_env: EnvBase,
+    logger,
+    checkpointer: Checkpointer,
+    bar=None,
+    on_update: Callable[[TrainingState, TensorDictBase], None] | None = None,
+    evaluator: Callable | None = None,
+    on_eval: Callable[[TrainingState, dict], None] | None = None,
+    pretrain_rb: TensorDictReplayBuffer | None = None,
+) -> TrainResult:
     """Run the loop until ``algo.frames`` frames or SIGTERM (see the module docstring).
 
     Args:
@@ -657,8 +779,11 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
         for key, value in stats.pop().items():
             if key == "alpha":  # the loss reports it per update; logged once below, the value at this frame
                 continue
-            logger.scalar(f"shaping/{key[len('shaping_'):]}_mean" if key.startswith("shaping_") else f"train/{key}",
-                          value, state.frames)
+            logger.scalar(
+                f"shaping/{key[len('shaping_') :]}_mean" if key.startswith("shaping_") else f"train/{key}",
+                value,
+                state.frames,
+            )
         logger.scalar("train/alpha", algo.alpha(), state.frames)
         if algo.q_prior is not None:
             logger.scalar("shaping/prior_weight", algo.q_prior.weight, state.frames)
@@ -696,8 +821,15 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
                 online = select_loss_keys(rb.sample()).to(device)  # make_replay_buffer left room for the demos
                 sample = torch.cat([online, select_loss_keys(demo_rb.sample()).to(device)])
             if RAW_REWARD_KEY in sample.get("next").keys():
-                stats.add(TensorDict({"shaping_reward_raw": sample.get(("next", RAW_REWARD_KEY)).mean(),
-                                      "shaping_reward": sample.get(("next", "reward")).mean()}, []))
+                stats.add(
+                    TensorDict(
+                        {
+                            "shaping_reward_raw": sample.get(("next", RAW_REWARD_KEY)).mean(),
+                            "shaping_reward": sample.get(("next", "reward")).mean(),
+                        },
+                        [],
+                    )
+                )
             out = update_step(sample, state.frames, extra)
             state.updates += 1
             stats.add(out)
@@ -709,10 +841,20 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
     with Preemption() as preemption:
         sync_prior()
         if pretrain_rb is not None and state.frames == 0 and state.pretrained < int(a.pretrain_updates):
-            pretrain(state, pretrain_rb, int(a.pretrain_updates), batch_size=int(a.batch_size), device=device,
-                     grad_clip=a.grad_clip, logger=logger, log_every=int(a.get("pretrain_log_every", 1000)),
-                     checkpoint=checkpoint_now, checkpoint_every=int(cfg.checkpoint.get("pretrain_every", 0)),
-                     stop=lambda: preemption.requested, progress=bool(cfg.get("progress", False)))
+            pretrain(
+                state,
+                pretrain_rb,
+                int(a.pretrain_updates),
+                batch_size=int(a.batch_size),
+                device=device,
+                grad_clip=a.grad_clip,
+                logger=logger,
+                log_every=int(a.get("pretrain_log_every", 1000)),
+                checkpoint=checkpoint_now,
+                checkpoint_every=int(cfg.checkpoint.get("pretrain_every", 0)),
+                stop=lambda: preemption.requested,
+                progress=bool(cfg.get("progress", False)),
+            )
         # frames/s and updates/s of this session count the online phase only (pre-training has its own scalars)
         session = (state.frames, state.updates, time.perf_counter())
         interval = [session[2], state.frames, state.updates]  # start of the current logging interval
@@ -741,7 +883,9 @@ def train(cfg: DictConfig, state: TrainingState, *, collector, eval_env: EnvBase
         state.elapsed_s += time.perf_counter() - t0
         checkpointer.save(state)  # at the end, and on SIGTERM: what resume continues from
     wall = max(time.perf_counter() - session[2], 1e-9)
-    return TrainResult(status="completed" if state.frames >= a.frames else "preempted",
-                       frames_per_s=(state.frames - session[0]) / wall,
-                       updates_per_s=(state.updates - session[1]) / wall,
-                       checkpoint=str(checkpointer.last_path) if checkpointer.last_path else None)
+    return TrainResult(
+        status="completed" if state.frames >= a.frames else "preempted",
+        frames_per_s=(state.frames - session[0]) / wall,
+        updates_per_s=(state.updates - session[1]) / wall,
+        checkpoint=str(checkpointer.last_path) if checkpointer.last_path else None,
+    )

@@ -60,6 +60,8 @@ class _SafeTanh(torch.autograd.Function):
     def backward(ctx, grad):
         (out,) = ctx.saved_tensors
         return grad * (1 - out.pow(2))
+
+
 DETERMINISTIC_TYPES = (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN)
 
 
@@ -113,8 +115,9 @@ class SoftQLoss(LossModule):
     qvalue_network_params: TensorDictParams
     target_qvalue_network_params: TensorDictParams
 
-    def __init__(self, qvalue_network: TensorDictModule, *, alpha: float, gamma: float, loss_function: str = "l2",
-                 q_prior=None):
+    def __init__(
+        self, qvalue_network: TensorDictModule, *, alpha: float, gamma: float, loss_function: str = "l2", q_prior=None
+    ):
         super().__init__()
         if loss_function not in LOSS_FUNCTIONS:
             raise ValueError(f"unknown loss_function {loss_function!r}; choose from {list(LOSS_FUNCTIONS)}")
@@ -132,8 +135,13 @@ class SoftQLoss(LossModule):
     @property
     def in_keys(self):
         obs = list(self.qvalue_network.in_keys)
-        return [self.tensor_keys.action, *obs, *[("next", k) for k in obs], ("next", self.tensor_keys.reward),
-                ("next", self.tensor_keys.terminated)]
+        return [
+            self.tensor_keys.action,
+            *obs,
+            *[("next", k) for k in obs],
+            ("next", self.tensor_keys.reward),
+            ("next", self.tensor_keys.terminated),
+        ]
 
     @property
     def out_keys(self):
@@ -163,8 +171,16 @@ class SoftQLoss(LossModule):
             entropy = -(log_pi.exp() * log_pi).sum(-1).mean()
         tensordict.set(self.tensor_keys.priority, td_error.pow(2))
         loss = distance_loss(q_sa, target, loss_function=self.loss_function).mean()
-        return TensorDict({"loss_qvalue": loss, "alpha": self.alpha.clone(), "entropy": entropy,
-                           "q_mean": q_sa.detach().mean(), "td_abs": td_error.abs().mean()}, [])
+        return TensorDict(
+            {
+                "loss_qvalue": loss,
+                "alpha": self.alpha.clone(),
+                "entropy": entropy,
+                "q_mean": q_sa.detach().mean(),
+                "td_abs": td_error.abs().mean(),
+            },
+            [],
+        )
 
 
 class LeanSACLoss(SACLoss):
@@ -242,19 +258,26 @@ class LeanSACLoss(SACLoss):
         key = (id(params), detach)
         hit = cache.get(key)
         if hit is None or hit[0] is not params or hit[1] != hit[2].data_ptr():
-            leaves = [(kind, params.get(a), params.get(b), m) if kind != "act" else a
-                      for kind, a, b, m in self._q_layers]
+            leaves = [
+                (kind, params.get(a), params.get(b), m) if kind != "act" else a for kind, a, b, m in self._q_layers
+            ]
             first = next(layer[1] for layer in leaves if isinstance(layer, tuple))
             frozen = detach or not first.requires_grad
             views = None
             if frozen:  # no autograd: the same views serve every call
-                views = [(layer[0], layer[1].detach().unbind(0), layer[2].detach().unbind(0), layer[3])
-                         if isinstance(layer, tuple) else layer for layer in leaves]
+                views = [
+                    (layer[0], layer[1].detach().unbind(0), layer[2].detach().unbind(0), layer[3])
+                    if isinstance(layer, tuple)
+                    else layer
+                    for layer in leaves
+                ]
             cache[key] = hit = (params, first.data_ptr(), first, leaves, views)
         if hit[4] is not None:
             return hit[4]
-        return [(layer[0], layer[1].unbind(0), layer[2].unbind(0), layer[3]) if isinstance(layer, tuple) else layer
-                for layer in hit[3]]
+        return [
+            (layer[0], layer[1].unbind(0), layer[2].unbind(0), layer[3]) if isinstance(layer, tuple) else layer
+            for layer in hit[3]
+        ]
 
     def _q_all(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """``(K, B)``: every Q-net's value at ``(observation, action)``; ``params``: a stacked parameter set, or its
@@ -270,8 +293,9 @@ class LeanSACLoss(SACLoss):
                 elif layer[0] == "linear":
                     x = torch.nn.functional.linear(x, layer[1][k], layer[2][k])
                 else:
-                    x = torch.nn.functional.layer_norm(x, layer[3].normalized_shape, layer[1][k], layer[2][k],
-                                                       layer[3].eps)
+                    x = torch.nn.functional.layer_norm(
+                        x, layer[3].normalized_shape, layer[1][k], layer[2][k], layer[3].eps
+                    )
             out.append(x.squeeze(-1))
         q = torch.stack(out)
         if self._q_prior:  # the same frozen prior under every net: min_k (prior + delta_k) = prior + min_k delta_k
@@ -344,8 +368,16 @@ class LeanSACLoss(SACLoss):
         loss_alpha = self._alpha_loss(log_prob.detach()).mean()
         # No TD error written back into the batch (SACLoss's td_error): it only feeds prioritized replay, which the
         # loop refuses (algo.prioritized=true), and the batch is the LeanSampler's preallocated one.
-        return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_alpha": loss_alpha,
-                           "alpha": alpha, "entropy": -log_prob.detach().mean()}, [])
+        return TensorDict(
+            {
+                "loss_actor": loss_actor,
+                "loss_qvalue": loss_qvalue,
+                "loss_alpha": loss_alpha,
+                "alpha": alpha,
+                "entropy": -log_prob.detach().mean(),
+            },
+            [],
+        )
 
 
 class BoltzmannPolicy(TensorDictModuleBase):
@@ -357,8 +389,9 @@ class BoltzmannPolicy(TensorDictModuleBase):
     ``(..., A)`` values to the net's Q-values.
     """
 
-    def __init__(self, qvalue_network: TensorDictModule, temperature: float, action_key: NestedKey = "action",
-                 q_prior=None):
+    def __init__(
+        self, qvalue_network: TensorDictModule, temperature: float, action_key: NestedKey = "action", q_prior=None
+    ):
         super().__init__()
         if temperature <= 0:
             raise ValueError(f"explore_temperature must be > 0 (got {temperature})")
@@ -434,8 +467,10 @@ def _adam_kwargs(algo_cfg: DictConfig) -> dict:
 
 def _check_common(algo_cfg: DictConfig) -> None:
     if algo_cfg.prioritized:
-        raise ValueError("algo.prioritized=true is unavailable: TorchRL's prioritized replay needs its C++ extension, "
-                         "which does not load with this torch build. Use algo.prioritized=false (uniform replay).")
+        raise ValueError(
+            "algo.prioritized=true is unavailable: TorchRL's prioritized replay needs its C++ extension, "
+            "which does not load with this torch build. Use algo.prioritized=false (uniform replay)."
+        )
     if algo_cfg.loss_function not in LOSS_FUNCTIONS:
         raise ValueError(f"unknown algo.loss_function {algo_cfg.loss_function!r}; choose from {list(LOSS_FUNCTIONS)}")
     if not 0.0 < algo_cfg.tau <= 1.0:
@@ -460,26 +495,34 @@ def make_sac(algo_cfg: DictConfig, sig: dict, device: torch.device, q_prior=None
     ``q_prior``: the warm start (see :class:`LeanSACLoss`); the Q-nets' output layers start at zero.
     """
     if sig["action_kind"] != "continuous":
-        raise ValueError("algo=sac needs a continuous action space; for a discrete env (env=taxi_onehot) use "
-                         "algo=soft_q")
+        raise ValueError(
+            "algo=sac needs a continuous action space; for a discrete env (env=taxi_onehot) use algo=soft_q"
+        )
     check_finite_bounds(sig)
     actor = make_actor(sig, algo_cfg.hidden, algo_cfg.activation).to(device)
-    qvalue = make_qvalue(sig, algo_cfg.hidden, algo_cfg.activation,
-                         bool(algo_cfg.get("critic_layer_norm", False))).to(device)
+    qvalue = make_qvalue(sig, algo_cfg.hidden, algo_cfg.activation, bool(algo_cfg.get("critic_layer_norm", False))).to(
+        device
+    )
     if q_prior is not None:
         _zero_output_layer(qvalue)  # SACLoss copies this net's weights to each of its Q-nets and targets
-    loss = LeanSACLoss(actor, qvalue, q_prior=q_prior, num_qvalue_nets=int(algo_cfg.num_qvalue_nets),
-                   loss_function=algo_cfg.loss_function, alpha_init=float(algo_cfg.alpha),
-                   min_alpha=algo_cfg.min_alpha, fixed_alpha=not algo_cfg.learn_alpha,
-                   deactivate_vmap=SAC_DEACTIVATE_VMAP,
-                   action_spec=action_box(sig).to(device),
-                   target_entropy="auto" if algo_cfg.target_entropy is None else float(algo_cfg.target_entropy))
+    loss = LeanSACLoss(
+        actor,
+        qvalue,
+        q_prior=q_prior,
+        num_qvalue_nets=int(algo_cfg.num_qvalue_nets),
+        loss_function=algo_cfg.loss_function,
+        alpha_init=float(algo_cfg.alpha),
+        min_alpha=algo_cfg.min_alpha,
+        fixed_alpha=not algo_cfg.learn_alpha,
+        deactivate_vmap=SAC_DEACTIVATE_VMAP,
+        action_spec=action_box(sig).to(device),
+        target_entropy="auto" if algo_cfg.target_entropy is None else float(algo_cfg.target_entropy),
+    )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=float(algo_cfg.gamma))
     adam = _adam_kwargs(algo_cfg)
     optimizers = {
         "actor": torch.optim.Adam(list(loss.actor_network_params.values(True, True)), lr=algo_cfg.actor_lr, **adam),
-        "critic": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.critic_lr,
-                                   **adam),
+        "critic": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.critic_lr, **adam),
     }
     if algo_cfg.learn_alpha:
         optimizers["alpha"] = torch.optim.Adam([loss.log_alpha], lr=algo_cfg.alpha_lr, **adam)
@@ -496,13 +539,27 @@ def make_soft_q(algo_cfg: DictConfig, sig: dict, device: torch.device, q_prior=N
     qnet = make_discrete_q(sig, algo_cfg.hidden, algo_cfg.activation).to(device)
     if q_prior is not None:
         _zero_output_layer(qnet)
-    loss = SoftQLoss(qnet, alpha=float(algo_cfg.alpha), gamma=float(algo_cfg.gamma),
-                     loss_function=algo_cfg.loss_function, q_prior=q_prior)
+    loss = SoftQLoss(
+        qnet,
+        alpha=float(algo_cfg.alpha),
+        gamma=float(algo_cfg.gamma),
+        loss_function=algo_cfg.loss_function,
+        q_prior=q_prior,
+    )
     temperature = algo_cfg.alpha if algo_cfg.explore_temperature is None else algo_cfg.explore_temperature
-    optimizers = {"qvalue": torch.optim.Adam(list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.lr,
-                                             **_adam_kwargs(algo_cfg))}
-    return Algorithm("soft_q", loss, BoltzmannPolicy(qnet, float(temperature), q_prior=q_prior), optimizers,
-                     ForeachSoftUpdate(loss, tau=float(algo_cfg.tau)), q_prior)
+    optimizers = {
+        "qvalue": torch.optim.Adam(
+            list(loss.qvalue_network_params.values(True, True)), lr=algo_cfg.lr, **_adam_kwargs(algo_cfg)
+        )
+    }
+    return Algorithm(
+        "soft_q",
+        loss,
+        BoltzmannPolicy(qnet, float(temperature), q_prior=q_prior),
+        optimizers,
+        ForeachSoftUpdate(loss, tau=float(algo_cfg.tau)),
+        q_prior,
+    )
 
 
 ALGORITHMS = {"sac": make_sac, "soft_q": make_soft_q}

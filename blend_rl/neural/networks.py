@@ -13,7 +13,8 @@ The architecture is fully described by ``(hidden, activation)`` and the env sign
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import torch
 from tensordict.nn import TensorDictModule
@@ -32,10 +33,18 @@ def activation_class(name: str) -> type[nn.Module]:
 
 def mlp(in_features: int, out_features: int, hidden: Sequence[int], activation: str, layer_norm: bool = False) -> MLP:
     """Linear -> [LayerNorm] -> activation per hidden layer, then a Linear output layer."""
-    extra = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": int(h)} for h in hidden]} if layer_norm \
+    extra = (
+        {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": int(h)} for h in hidden]}
+        if layer_norm
         else {}
-    return MLP(in_features=in_features, out_features=out_features, num_cells=[int(h) for h in hidden],
-               activation_class=activation_class(activation), **extra)
+    )
+    return MLP(
+        in_features=in_features,
+        out_features=out_features,
+        num_cells=[int(h) for h in hidden],
+        activation_class=activation_class(activation),
+        **extra,
+    )
 
 
 def action_box(sig: dict) -> Bounded:
@@ -51,9 +60,14 @@ def make_actor(sig: dict, hidden: Sequence[int], activation: str) -> Probabilist
     box = action_box(sig)
     net = nn.Sequential(mlp(n_obs, 2 * n_act, hidden, activation), NormalParamExtractor())
     module = TensorDictModule(net, in_keys=[sig["observation_key"]], out_keys=["loc", "scale"])
-    return ProbabilisticActor(module, in_keys=["loc", "scale"], spec=box, distribution_class=TanhNormal,
-                              distribution_kwargs={"low": box.space.low, "high": box.space.high},
-                              return_log_prob=False)
+    return ProbabilisticActor(
+        module,
+        in_keys=["loc", "scale"],
+        spec=box,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": box.space.low, "high": box.space.high},
+        return_log_prob=False,
+    )
 
 
 class ActorParts(NamedTuple):

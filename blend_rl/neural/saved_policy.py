@@ -40,8 +40,9 @@ class PolicyError(ValueError):
     """A policy folder is missing, unreadable, or holds a policy that does not fit the caller."""
 
 
-def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frames: int,
-                filename: str = POLICY_FILE) -> Path:
+def save_policy(
+    run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frames: int, filename: str = POLICY_FILE
+) -> Path:
     """Write ``<run>/policy.pt`` (or ``filename``): the actor and Q-net weights, alpha, and what rebuilds them.
 
     Draws no random numbers (the run goes on as if nothing had been saved)."""
@@ -51,12 +52,23 @@ def save_policy(run_dir: str | Path, algo, cfg: DictConfig, env_sig: dict, frame
     # every later random number, and the training depended on when it saved.
     with torch.random.fork_rng(devices=[]):
         actor, q = _policy_weights(algo, a, env_sig)
-    payload = {"format": POLICY_FORMAT, "algo": algo.name, "alpha": algo.alpha(), "gamma": float(a.gamma),
-               "frames": int(frames), "signature": dict(env_sig),
-               "network": {"hidden": [int(h) for h in a.hidden], "activation": str(a.activation),
-                           "critic_layer_norm": bool(a.get("critic_layer_norm", False))},
-               "env": OmegaConf.to_container(cfg.env, resolve=True), "subreward": cfg.env.get("subreward"),
-               "actor": actor, "q": q}
+    payload = {
+        "format": POLICY_FORMAT,
+        "algo": algo.name,
+        "alpha": algo.alpha(),
+        "gamma": float(a.gamma),
+        "frames": int(frames),
+        "signature": dict(env_sig),
+        "network": {
+            "hidden": [int(h) for h in a.hidden],
+            "activation": str(a.activation),
+            "critic_layer_norm": bool(a.get("critic_layer_norm", False)),
+        },
+        "env": OmegaConf.to_container(cfg.env, resolve=True),
+        "subreward": cfg.env.get("subreward"),
+        "actor": actor,
+        "q": q,
+    }
     if algo.q_prior is not None and algo.q_prior.weight:  # shaping=q_init: the critic is a residual over these
         payload["q_prior"] = algo.q_prior.payloads()
         payload["q_prior_coefs"] = [float(c) for c in algo.q_prior.coefs]  # entropy correction: - (n-1) on Q_0
@@ -142,8 +154,9 @@ class LoadedPolicy:
     @torch.no_grad()
     def q_all(self, obs: torch.Tensor) -> torch.Tensor:
         if not self.discrete:
-            raise PolicyError(f"q_all needs a discrete-action policy; {self.path} holds a {self.algo} policy "
-                              f"(use q(obs, action))")
+            raise PolicyError(
+                f"q_all needs a discrete-action policy; {self.path} holds a {self.algo} policy (use q(obs, action))"
+            )
         obs = obs.to(self.device)
         own = self.q_nets[0](obs)
         return own + self.prior_weight * sum(c * p.q_all(obs) for c, p in self._prior()) if self.prior else own
@@ -216,9 +229,16 @@ class _SACValue(SACSoftValue):
         return self._policy.log_prob(obs, action)
 
 
-def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo: str | None = None,
-                signature: dict | None = None, alpha: float | None = None, gamma: float | None = None,
-                filename: str = POLICY_FILE) -> LoadedPolicy:
+def load_policy(
+    run_dir: str | Path,
+    device: str | torch.device = "cpu",
+    *,
+    algo: str | None = None,
+    signature: dict | None = None,
+    alpha: float | None = None,
+    gamma: float | None = None,
+    filename: str = POLICY_FILE,
+) -> LoadedPolicy:
     """Rebuild the trained policy of a neural run folder, frozen, for a later run (e.g. value shaping).
 
     The optional arguments are checked against what the folder holds (the algorithm, the env signature of
@@ -229,19 +249,25 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
         PolicyError: naming the folder and the command that produces a compatible one.
     """
     run_dir = Path(run_dir)
-    hint = (f"Produce one with `{PRODUCE_HINT} env=<env> [algo=soft_q] [env.subreward=<name>]` (its run folder "
-            f"holds {POLICY_FILE} once the run has finished).")
+    hint = (
+        f"Produce one with `{PRODUCE_HINT} env=<env> [algo=soft_q] [env.subreward=<name>]` (its run folder "
+        f"holds {POLICY_FILE} once the run has finished)."
+    )
     if not run_dir.is_dir():
         raise PolicyError(f"policy folder {run_dir} does not exist. {hint}")
     path = run_dir / filename
     if filename != POLICY_FILE and not path.is_file():
-        raise PolicyError(f"{run_dir} holds no {filename} (only runs with validation figures, e.g. "
-                          f"experiment=drum_sac, "
-                          f"write one); use its final {POLICY_FILE} instead")
+        raise PolicyError(
+            f"{run_dir} holds no {filename} (only runs with validation figures, e.g. "
+            f"experiment=drum_sac, "
+            f"write one); use its final {POLICY_FILE} instead"
+        )
     if not path.is_file():
         if list_checkpoints(run_dir):
-            raise PolicyError(f"{run_dir} holds checkpoints but no {POLICY_FILE}: the run did not finish. Finish it "
-                              f"with `python train.py {original_overrides(run_dir)}resume={run_dir}`.")
+            raise PolicyError(
+                f"{run_dir} holds checkpoints but no {POLICY_FILE}: the run did not finish. Finish it "
+                f"with `python train.py {original_overrides(run_dir)}resume={run_dir}`."
+            )
         raise PolicyError(f"{run_dir} holds no {POLICY_FILE}, so it is not a finished neural run. {hint}")
     try:
         data = load_file(path)
@@ -255,8 +281,10 @@ def load_policy(run_dir: str | Path, device: str | torch.device = "cpu", *, algo
     if signature is not None:
         problems += differences(data["signature"], dict(signature))
     if alpha is not None and abs(data["alpha"] - alpha) > 1e-6 * max(1.0, abs(alpha)):
-        problems.append(f"it was trained at alpha={data['alpha']:g}, this run uses alpha={alpha:g} (soft values and "
-                        f"log-policies depend on it)")
+        problems.append(
+            f"it was trained at alpha={data['alpha']:g}, this run uses alpha={alpha:g} (soft values and "
+            f"log-policies depend on it)"
+        )
     if gamma is not None and abs(data["gamma"] - gamma) > 1e-12:
         problems.append(f"it was trained with gamma={data['gamma']:g}, this run uses gamma={gamma:g}")
     if problems:
@@ -279,8 +307,13 @@ def _rebuild(data: dict, run_dir: Path, device: torch.device) -> LoadedPolicy:
             actor.load_state_dict(data["actor"])
             q_nets = []
             for state in data["q"]:
-                q = StateActionMLP(sig["observation_dim"], sig["action_dim"], net["hidden"], net["activation"],
-                                   bool(net.get("critic_layer_norm", False)))  # absent in files older than the key
+                q = StateActionMLP(
+                    sig["observation_dim"],
+                    sig["action_dim"],
+                    net["hidden"],
+                    net["activation"],
+                    bool(net.get("critic_layer_norm", False)),
+                )  # absent in files older than the key
                 q.load_state_dict({k.removeprefix("module."): v for k, v in state.items()})
                 q_nets.append(q)
         else:
@@ -291,8 +324,20 @@ def _rebuild(data: dict, run_dir: Path, device: torch.device) -> LoadedPolicy:
     if actor is not None:
         actor = actor.to(device).eval().requires_grad_(False)
     prior = tuple(_rebuild(d, run_dir, device) for d in data.get("q_prior", ()))  # absent: no warm start
-    return LoadedPolicy(algo=data["algo"], alpha=float(data["alpha"]), gamma=float(data["gamma"]), signature=sig,
-                        env=data["env"], subreward=data["subreward"], frames=int(data["frames"]), path=run_dir,
-                        device=device, actor=actor, q_nets=q_nets, prior=prior,
-                        prior_weight=float(data.get("q_prior_weight", 1.0)),
-                        prior_coefs=tuple(float(c) for c in data.get("q_prior_coefs", ())), source=data)
+    return LoadedPolicy(
+        algo=data["algo"],
+        alpha=float(data["alpha"]),
+        gamma=float(data["gamma"]),
+        signature=sig,
+        env=data["env"],
+        subreward=data["subreward"],
+        frames=int(data["frames"]),
+        path=run_dir,
+        device=device,
+        actor=actor,
+        q_nets=q_nets,
+        prior=prior,
+        prior_weight=float(data.get("q_prior_weight", 1.0)),
+        prior_coefs=tuple(float(c) for c in data.get("q_prior_coefs", ())),
+        source=data,
+    )

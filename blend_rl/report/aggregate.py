@@ -123,8 +123,13 @@ def _neural_subpolicies(runs: list[Run], root: Path | None = None) -> dict:
             continue
         lists.append((r, list(sub)))
     if not lists:
-        return {"known": False, "reason": "; ".join(reasons) or "no run of this group uses sub-policies",
-                "folders": [], "total": None, "x_unit": None}
+        return {
+            "known": False,
+            "reason": "; ".join(reasons) or "no run of this group uses sub-policies",
+            "folders": [],
+            "total": None,
+            "x_unit": None,
+        }
     folders, seen = [], {}
     for r, sub in lists:
         for p in sub:
@@ -142,13 +147,24 @@ def _neural_subpolicies(runs: list[Run], root: Path | None = None) -> dict:
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 reasons.append(f"`{found}/metrics.json` has no readable budget ({exc})")
                 continue
-            folders.append({"path": _shown(found), "name": m.get("subreward") or found.name, "budget": budget,
-                            "x_unit": m.get("x_unit", "frames")})
+            folders.append(
+                {
+                    "path": _shown(found),
+                    "name": m.get("subreward") or found.name,
+                    "budget": budget,
+                    "x_unit": m.get("x_unit", "frames"),
+                }
+            )
     known = not reasons and bool(folders)
     units = sorted({f["x_unit"] for f in folders})
-    return {"known": known, "reason": "; ".join(reasons), "folders": folders, "users": max(seen.values(), default=0),
-            "total": sum(f["budget"] for f in folders) if known else None,
-            "x_unit": units[0] if len(units) == 1 else "/".join(units) or None}
+    return {
+        "known": known,
+        "reason": "; ".join(reasons),
+        "folders": folders,
+        "users": max(seen.values(), default=0),
+        "total": sum(f["budget"] for f in folders) if known else None,
+        "x_unit": units[0] if len(units) == 1 else "/".join(units) or None,
+    }
 
 
 _NO_F1 = object()  # a run without validation F1 figures (not a drumming run)
@@ -223,8 +239,9 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
         notes.append(f"seed(s) {dup} appear in more than one run folder; every folder counts as one sample.")
     budgets = sorted({r.budget for r in runs})
     if len(budgets) > 1:
-        notes.append(f"runs have different budgets {budgets}; never-reached values are censored at each run's own "
-                     f"budget.")
+        notes.append(
+            f"runs have different budgets {budgets}; never-reached values are censored at each run's own budget."
+        )
     known = [r.optimal_return for r in runs if r.optimal_return is not None]
     optimum = first.optimal_return
     if known and len(known) < len(runs):
@@ -241,8 +258,9 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
         def _differs(k, rs):
             return len({json.dumps(r.config.get(k), sort_keys=True, default=str) for r in rs}) > 1
 
-        differ = [k for k in keys if not k.startswith((*_IGNORED_CONFIG_KEYS, "hydra", "shaping."))
-                  and _differs(k, configs)]
+        differ = [
+            k for k in keys if not k.startswith((*_IGNORED_CONFIG_KEYS, "hydra", "shaping.")) and _differs(k, configs)
+        ]
         # shaping.* may differ between the folders of different modes (one mode per neural folder): compare it
         # only between folders holding the same modes.
         by_modes: dict[tuple, list] = {}
@@ -250,11 +268,21 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
             by_modes.setdefault(tuple(sorted(r.modes)), []).append(r)
         # The sub-policy folders differ by nature (one set per seed, or one shared set): the sub-policy line says
         # which, so they are no config difference.
-        differ += sorted({k for rs in by_modes.values() if len(rs) > 1 for k in keys
-                          if k.startswith("shaping.") and k not in _SUBPOLICY_KEYS and _differs(k, rs)})
+        differ += sorted(
+            {
+                k
+                for rs in by_modes.values()
+                if len(rs) > 1
+                for k in keys
+                if k.startswith("shaping.") and k not in _SUBPOLICY_KEYS and _differs(k, rs)
+            }
+        )
         if differ:
-            notes.append("runs of this group differ in config key(s) " + ", ".join(f"`{k}`" for k in differ)
-                         + " besides the seed: they are pooled as if they were seeds of one experiment.")
+            notes.append(
+                "runs of this group differ in config key(s) "
+                + ", ".join(f"`{k}`" for k in differ)
+                + " besides the seed: they are pooled as if they were seeds of one experiment."
+            )
     modes = _ordered_modes(m for r in runs for m in r.modes)
     thresholds = THRESHOLDS if optimum is not None else ()
 
@@ -281,10 +309,12 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
                 ws = [w for w in rows if mode in w["modes"] and "none" in w["modes"]]
                 if not ws:
                     continue
-                ratios[key][mode] = paired_ratio([w["modes"][mode].modes[mode].get(key) for w in ws],
-                                                 [w["modes"]["none"].modes["none"].get(key) for w in ws],
-                                                 [w["modes"][mode].budget for w in ws],
-                                                 [w["modes"]["none"].budget for w in ws])
+                ratios[key][mode] = paired_ratio(
+                    [w["modes"][mode].modes[mode].get(key) for w in ws],
+                    [w["modes"]["none"].modes["none"].get(key) for w in ws],
+                    [w["modes"][mode].budget for w in ws],
+                    [w["modes"]["none"].budget for w in ws],
+                )
 
     # Threshold-free: x to reach the final return of the same seed's `none` run.
     to_none = {}
@@ -301,8 +331,9 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
                 base = [_to_none_final(w, "none") for w, _ in pairs]
                 entry["ratio"] = paired_ratio(vals, [v for v, _ in base], budg, [b for _, b in base])
             else:  # seeds whose return is already at its final value at the first evaluation (e.g. an idle arm)
-                entry["at_first_eval"] = sum(v is not None and v <= w["modes"]["none"].curves["none"][0][0]
-                                             for w, (v, _) in pairs)
+                entry["at_first_eval"] = sum(
+                    v is not None and v <= w["modes"]["none"].curves["none"][0][0] for w, (v, _) in pairs
+                )
             to_none[mode] = entry
 
     # Drumming runs: frames to reach validation F1 levels (from each run's evaluations), paired vs none.
@@ -311,8 +342,9 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
     evals = {(i, m): _f1_evals(w["modes"][m], m, root) for i, w in enumerate(rows) for m in w["modes"]}
     for level in f1_levels:
         key = f"frames_to_f1_{level:g}"
-        reach = {(i, m): _frames_to_f1(w["modes"][m], m, level, evals[i, m]) for i, w in enumerate(rows)
-                 for m in w["modes"]}
+        reach = {
+            (i, m): _frames_to_f1(w["modes"][m], m, level, evals[i, m]) for i, w in enumerate(rows) for m in w["modes"]
+        }
         reach = {k: v for k, v in reach.items() if v is not _NO_F1}
         if not reach:
             continue
@@ -323,13 +355,18 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
                 continue
             vals = [reach[i, mode] for i, _ in ws]
             budg = [w["modes"][mode].budget for _, w in ws]
-            entry = {"summary": summarize_values(vals, budg),
-                     "final_f1": float(np.mean([_final_f1(w["modes"][mode], mode, evals[i, mode]) for i, w in ws]))}
+            entry = {
+                "summary": summarize_values(vals, budg),
+                "final_f1": float(np.mean([_final_f1(w["modes"][mode], mode, evals[i, mode]) for i, w in ws])),
+            }
             base = [(i, w) for i, w in ws if (i, "none") in reach]
             if mode != "none" and base:
-                entry["ratio"] = paired_ratio([reach[i, mode] for i, _ in base], [reach[i, "none"] for i, _ in base],
-                                              [w["modes"][mode].budget for _, w in base],
-                                              [w["modes"]["none"].budget for _, w in base])
+                entry["ratio"] = paired_ratio(
+                    [reach[i, mode] for i, _ in base],
+                    [reach[i, "none"] for i, _ in base],
+                    [w["modes"][mode].budget for _, w in base],
+                    [w["modes"]["none"].budget for _, w in base],
+                )
             drum[key][mode] = entry
 
     curves, regridded = {}, False
@@ -341,14 +378,19 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
         lo, hi = bootstrap_ci(Y, _mean_stat, axis=0)
         curves[mode] = {"x": x, "runs": Y, "mean": Y.mean(0), "lo": np.asarray(lo), "hi": np.asarray(hi)}
     if regridded:
-        notes.append("the runs' evaluation grids differ: curves were linearly interpolated onto a common grid up "
-                     "to the shortest run.")
-    identical = bool(curves) and all(len(c["runs"]) > 1 and np.all(np.ptp(c["runs"], axis=0) == 0)
-                                     for c in curves.values())
+        notes.append(
+            "the runs' evaluation grids differ: curves were linearly interpolated onto a common grid up "
+            "to the shortest run."
+        )
+    identical = bool(curves) and all(
+        len(c["runs"]) > 1 and np.all(np.ptp(c["runs"], axis=0) == 0) for c in curves.values()
+    )
     if identical:
-        notes.append(f"all {len(runs)} runs give identical curves: the seed changes nothing for `{first.algo}` "
-                     f"here (deterministic), so the CIs collapse to a point and the seeds are not independent "
-                     f"samples.")
+        notes.append(
+            f"all {len(runs)} runs give identical curves: the seed changes nothing for `{first.algo}` "
+            f"here (deterministic), so the CIs collapse to a point and the seeds are not independent "
+            f"samples."
+        )
 
     # Best blending mode: lowest (censored) mean steps to 99 %, ties broken by more seeds reaching it, then AUC.
     # Without an optimum: lowest (censored) mean x to reach none's final return, same tie-breaks. Drumming runs are
@@ -372,17 +414,33 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
             best_by = "auc"
     neural = optimum is None
     return {
-        "algo": first.algo, "env": first.env, "subreward": first.subreward,
-        "x_unit": first.x_unit, "n_runs": len(runs), "n_rows": len(rows),
-        "seeds": seeds, "n_seeds": len(set(seeds)), "optimal_return": optimum,
-        "budgets": budgets, "modes": modes, "stats": per_mode, "ratios": ratios, "to_none_final": to_none,
-        "drum": drum, "f1_levels": tuple(f1_levels) if drum else (),
+        "algo": first.algo,
+        "env": first.env,
+        "subreward": first.subreward,
+        "x_unit": first.x_unit,
+        "n_runs": len(runs),
+        "n_rows": len(rows),
+        "seeds": seeds,
+        "n_seeds": len(set(seeds)),
+        "optimal_return": optimum,
+        "budgets": budgets,
+        "modes": modes,
+        "stats": per_mode,
+        "ratios": ratios,
+        "to_none_final": to_none,
+        "drum": drum,
+        "f1_levels": tuple(f1_levels) if drum else (),
         "f1_curves": _f1_curves(evals, modes) if drum else {},
-        "curves": curves, "best_blend": best, "best_by": best_by, "notes": notes, "runs": runs, "rows": rows,
-        "first_run": min(runs, key=lambda r: (not (r.run_dir / "subpolicies.pt").is_file(), r.seed,
-                                              str(r.run_dir))),
+        "curves": curves,
+        "best_blend": best,
+        "best_by": best_by,
+        "notes": notes,
+        "runs": runs,
+        "rows": rows,
+        "first_run": min(runs, key=lambda r: (not (r.run_dir / "subpolicies.pt").is_file(), r.seed, str(r.run_dir))),
         # single-mode folders: the `none` ones name no sub-policies, the shaped ones of the same sweep do
-        "subpolicies": next((r.subpolicies for r in runs if r.subpolicies), None), "taxi": not neural,
+        "subpolicies": next((r.subpolicies for r in runs if r.subpolicies), None),
+        "taxi": not neural,
         "subpolicy_cost": _neural_subpolicies(runs, root) if neural else None,
     }
 

@@ -26,25 +26,44 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["compare"]:
         return compare_main(argv[1:])
-    parser = argparse.ArgumentParser(prog="python -m blend_rl.report", description=DESCRIPTION,
-                                     epilog="python -m blend_rl.report compare ROOT_A ROOT_B [--mode M] "
-                                            "[--labels A B]: one mode's learners in two rounds, paired per seed")
-    parser.add_argument("root", nargs="+", help="multirun folder(s) (searched recursively for metrics.json; "
-                        "several: read together, e.g. a later sweep of one mode beside the first)")
+    parser = argparse.ArgumentParser(
+        prog="python -m blend_rl.report",
+        description=DESCRIPTION,
+        epilog="python -m blend_rl.report compare ROOT_A ROOT_B [--mode M] "
+        "[--labels A B]: one mode's learners in two rounds, paired per seed",
+    )
+    parser.add_argument(
+        "root",
+        nargs="+",
+        help="multirun folder(s) (searched recursively for metrics.json; "
+        "several: read together, e.g. a later sweep of one mode beside the first)",
+    )
     parser.add_argument("--out", default=None, help="output folder for report.md and PNGs (default: ROOT)")
-    parser.add_argument("--passenger", default="R", choices=[*LOCATIONS, "taxi"],
-                        help="passenger location in the policy maps (default R; 'taxi' = already picked up)")
-    parser.add_argument("--destination", default="B", choices=list(LOCATIONS),
-                        help="destination in the policy maps (default B)")
-    parser.add_argument("--f1-levels", type=float, nargs="+", default=list(F1_LEVELS), metavar="F1",
-                        help="drumming runs: validation F1 levels to report frames-to-reach for (default 0.9 0.95)")
+    parser.add_argument(
+        "--passenger",
+        default="R",
+        choices=[*LOCATIONS, "taxi"],
+        help="passenger location in the policy maps (default R; 'taxi' = already picked up)",
+    )
+    parser.add_argument(
+        "--destination", default="B", choices=list(LOCATIONS), help="destination in the policy maps (default B)"
+    )
+    parser.add_argument(
+        "--f1-levels",
+        type=float,
+        nargs="+",
+        default=list(F1_LEVELS),
+        metavar="F1",
+        help="drumming runs: validation F1 levels to report frames-to-reach for (default 0.9 0.95)",
+    )
     args = parser.parse_args(argv)
     bad = [f for f in args.f1_levels if not 0.0 < f <= 1.0]
     if bad:
         parser.error(f"--f1-levels {bad}: an onset F1 level lies in (0, 1]")
     try:
-        path = write_report(args.root, args.out, passenger=args.passenger, destination=args.destination,
-                            f1_levels=tuple(args.f1_levels))
+        path = write_report(
+            args.root, args.out, passenger=args.passenger, destination=args.destination, f1_levels=tuple(args.f1_levels)
+        )
     except BlendError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -106,8 +106,10 @@ def _collect(root) -> tuple[list[Run], list[str]]:
             skipped.append(f"{run_dir}: unreadable metrics.json ({exc})")
             continue
         if metrics.get("status") == "preempted":
-            skipped.append(f"{run_dir}: stopped before the end (status preempted); finish it with "
-                           f"`python train.py resume={run_dir}`")
+            skipped.append(
+                f"{run_dir}: stopped before the end (status preempted); finish it with "
+                f"`python train.py resume={run_dir}`"
+            )
             continue
         curves, curve_problem = {}, None
         if (run_dir / "curves.csv").is_file():
@@ -119,21 +121,23 @@ def _collect(root) -> tuple[list[Run], list[str]]:
             curve_problem = "no curves.csv"
         if curve_problem:
             skipped.append(f"{run_dir}: {curve_problem}; its curves are left out of the plot")
-        runs.append(Run(
-            run_dir=run_dir,
-            algo=str(metrics["algo"]),
-            env=str(metrics["env"]),
-            seed=int(metrics["seed"]),
-            x_unit=metrics.get("x_unit", "steps"),
-            optimal_return=None if metrics["optimal_return"] is None else float(metrics["optimal_return"]),
-            subreward=metrics.get("subreward"),
-            budget=int(metrics["budget"]),
-            modes=metrics["modes"],
-            subpolicies=metrics.get("subpolicies"),
-            metrics=metrics,
-            curves=curves,
-            config=_read_config(run_dir),
-        ))
+        runs.append(
+            Run(
+                run_dir=run_dir,
+                algo=str(metrics["algo"]),
+                env=str(metrics["env"]),
+                seed=int(metrics["seed"]),
+                x_unit=metrics.get("x_unit", "steps"),
+                optimal_return=None if metrics["optimal_return"] is None else float(metrics["optimal_return"]),
+                subreward=metrics.get("subreward"),
+                budget=int(metrics["budget"]),
+                modes=metrics["modes"],
+                subpolicies=metrics.get("subpolicies"),
+                metrics=metrics,
+                curves=curves,
+                config=_read_config(run_dir),
+            )
+        )
     for marker in sorted(root.rglob("FAILED")):  # failed before writing any metrics.json
         if marker.parent not in run_dirs and not any(p in run_dirs for p in marker.parent.parents):
             first = next(iter(marker.read_text().splitlines()), "")

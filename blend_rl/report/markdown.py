@@ -45,20 +45,24 @@ def _per_seed(values) -> str:
     return ", ".join("never" if v is None else _num(v) for v in values)
 
 
-RATIO_TEXT = ("Ratio of means, mean(mode) / mean(none) over the seeds both ran, with a paired 95 % bootstrap CI "
-              "over seeds; < 1 means fewer steps than learning from scratch. Never-reached seeds are censored at "
-              "the budget: `≥` marks a lower bound (the mode was censored), `≤` an upper bound (`none` was "
-              "censored), `?` both (the true ratio can be either side); `–` when neither ever reached it. The "
-              "per-seed counts compare each seed's own pair and need no censoring assumption.")
+RATIO_TEXT = (
+    "Ratio of means, mean(mode) / mean(none) over the seeds both ran, with a paired 95 % bootstrap CI "
+    "over seeds; < 1 means fewer steps than learning from scratch. Never-reached seeds are censored at "
+    "the budget: `≥` marks a lower bound (the mode was censored), `≤` an upper bound (`none` was "
+    "censored), `?` both (the true ratio can be either side); `–` when neither ever reached it. The "
+    "per-seed counts compare each seed's own pair and need no censoring assumption."
+)
 
 
-TO_NONE_TEXT = ("Threshold-free comparison: for each seed, the first evaluation point where the mode's curve reaches "
-                "the final evaluation return of the same seed's `none` run (learning from scratch), censored at the "
-                "budget when never reached (`never` per seed, `≥` on the statistics). `none` itself is the "
-                "reference: the first point where it reaches its own final return. Ratio of means, mean(mode) / "
-                "mean(none) over the seeds that ran both, with a paired 95 % bootstrap CI over seeds; < 1 means "
-                "the mode gets there in fewer {unit}. `≥` marks a lower bound (the mode was censored), `≤` an upper "
-                "bound (`none` was censored), `?` both.")
+TO_NONE_TEXT = (
+    "Threshold-free comparison: for each seed, the first evaluation point where the mode's curve reaches "
+    "the final evaluation return of the same seed's `none` run (learning from scratch), censored at the "
+    "budget when never reached (`never` per seed, `≥` on the statistics). `none` itself is the "
+    "reference: the first point where it reaches its own final return. Ratio of means, mean(mode) / "
+    "mean(none) over the seeds that ran both, with a paired 95 % bootstrap CI over seeds; < 1 means "
+    "the mode gets there in fewer {unit}. `≥` marks a lower bound (the mode was censored), `≤` an upper "
+    "bound (`none` was censored), `?` both."
+)
 
 
 def _mode_label(mode: str) -> str:
@@ -73,11 +77,17 @@ def _subpolicy_line(g: dict) -> str:
         return f"- sub-policies' own training {unit}: **unknown**{why}; not counted in the x axis or the ratios"
     sub_unit = cost["x_unit"] or unit
     parts = ", ".join(f"`{f['name']}` {f['budget']:,} (`{f['path']}`)" for f in cost["folders"])
-    shared = (f"; shared: each folder serves up to {cost['users']} run folders of this group, so the seeds do not "
-              f"vary the sub-policies" if cost.get("users", 0) > 1 else "")
-    return (f"- sub-policies' own training (the sub-policy run folders the runs name): **{cost['total']:,} "
-            f"{sub_unit}** in all ({parts}){shared}; **not counted** in the x axis or the ratios, reported "
-            f"separately")
+    shared = (
+        f"; shared: each folder serves up to {cost['users']} run folders of this group, so the seeds do not "
+        f"vary the sub-policies"
+        if cost.get("users", 0) > 1
+        else ""
+    )
+    return (
+        f"- sub-policies' own training (the sub-policy run folders the runs name): **{cost['total']:,} "
+        f"{sub_unit}** in all ({parts}){shared}; **not counted** in the x axis or the ratios, reported "
+        f"separately"
+    )
 
 
 def _drum_markdown(g: dict) -> list[str]:
@@ -85,27 +95,41 @@ def _drum_markdown(g: dict) -> list[str]:
     if not g.get("drum"):
         return []
     unit = g["x_unit"]
-    lines = [f"### {unit.capitalize()} to reach validation onset F1 (drumming, paired per seed)", "",
-             (f"First evaluation at which the mean onset F1 on the fixed validation scores reached the level "
-              f"(`never`: not within the budget, censored at it). Sub-policy {unit} are not counted here."), "",
-             "| level | mode | reached | mean [CI] | per seed | final F1 | ratio vs `none` [95 % CI] | "
-             "CI excludes 1? | censored seeds (mode / none) | per seed: faster / slower / tie / neither reached | "
-             "verdict |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"### {unit.capitalize()} to reach validation onset F1 (drumming, paired per seed)",
+        "",
+        (
+            f"First evaluation at which the mean onset F1 on the fixed validation scores reached the level "
+            f"(`never`: not within the budget, censored at it). Sub-policy {unit} are not counted here."
+        ),
+        "",
+        "| level | mode | reached | mean [CI] | per seed | final F1 | ratio vs `none` [95 % CI] | "
+        "CI excludes 1? | censored seeds (mode / none) | per seed: faster / slower / tie / neither reached | "
+        "verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for key, per_mode in g["drum"].items():
         level = key.removeprefix("frames_to_f1_")
         for mode, e in per_mode.items():
             s = e["summary"]
-            head = (f"| F1 {level} | {_mode_label(mode)} | {s['n_reached']}/{s['n']} | {_stat(s, 'mean')} | "
-                    f"{_per_seed(s['values'])} | {_num(e['final_f1'])} |")
+            head = (
+                f"| F1 {level} | {_mode_label(mode)} | {s['n_reached']}/{s['n']} | {_stat(s, 'mean')} | "
+                f"{_per_seed(s['values'])} | {_num(e['final_f1'])} |"
+            )
             r = e.get("ratio")
             lines.append(f"{head} {_ratio_cells(r)}" if r else f"{head} 1 (reference) | | | | |")
     lines.append("")
     if g.get("f1_png"):
-        lines += [f"![validation F1]({g['f1_png']})", "",
-                  (f"*Validation onset F1 ({g['f1_png']}): mean over seeds of each mode's F1 on the fixed validation "
-                   f"scores at every evaluation, 95 % bootstrap band; dashed lines: the levels above; dotted: "
-                   f"zero-shot modes (one evaluation, drawn flat).*"), ""]
+        lines += [
+            f"![validation F1]({g['f1_png']})",
+            "",
+            (
+                f"*Validation onset F1 ({g['f1_png']}): mean over seeds of each mode's F1 on the fixed validation "
+                f"scores at every evaluation, 95 % bootstrap band; dashed lines: the levels above; dotted: "
+                f"zero-shot modes (one evaluation, drawn flat).*"
+            ),
+            "",
+        ]
     return lines
 
 
@@ -115,16 +139,23 @@ def _to_none_markdown(g: dict) -> list[str]:
     tn = g["to_none_final"]
     if not tn:
         return lines + ["No `none` run (or no curves.csv) in this group: nothing to compare against.", ""]
-    lines += [TO_NONE_TEXT.format(unit=unit), "",
-              ("| mode | reached | mean [CI] | IQM [CI] | per seed (seeds) | ratio vs `none` [95 % CI] | "
-               "CI excludes 1? | censored seeds (mode / none) | per seed: faster / slower / tie / neither reached "
-               "| verdict |"),
-              "|---|---|---|---|---|---|---|---|---|---|"]
+    lines += [
+        TO_NONE_TEXT.format(unit=unit),
+        "",
+        (
+            "| mode | reached | mean [CI] | IQM [CI] | per seed (seeds) | ratio vs `none` [95 % CI] | "
+            "CI excludes 1? | censored seeds (mode / none) | per seed: faster / slower / tie / neither reached "
+            "| verdict |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for mode, e in tn.items():
         s = e["summary"]
         seeds = ", ".join(str(x) for x in e["seeds"])
-        head = (f"| {_mode_label(mode)} | {s['n_reached']}/{s['n']} | {_stat(s, 'mean')} | {_stat(s, 'iqm')} | "
-                f"{_per_seed(s['values'])} ({seeds}) |")
+        head = (
+            f"| {_mode_label(mode)} | {s['n_reached']}/{s['n']} | {_stat(s, 'mean')} | {_stat(s, 'iqm')} | "
+            f"{_per_seed(s['values'])} ({seeds}) |"
+        )
         r = e.get("ratio")
         if r is None:
             lines.append(f"{head} 1 (reference) | | | | |")
@@ -133,11 +164,17 @@ def _to_none_markdown(g: dict) -> list[str]:
     lines.append("")
     first = tn.get("none", {}).get("at_first_eval", 0)
     if first:
-        lines += [f"Note: in {first} of {tn['none']['summary']['n']} seeds `none`'s first evaluation already has a "
-                  f"return at least its final one (the return did not rise while it learned), so {unit} to reach "
-                  f"it say little about learning speed there" + ("; the best blending mode of a drumming group is "
-                                                                 "chosen by validation F1 instead." if g.get("drum")
-                                                                 else "."), ""]
+        lines += [
+            f"Note: in {first} of {tn['none']['summary']['n']} seeds `none`'s first evaluation already has a "
+            f"return at least its final one (the return did not rise while it learned), so {unit} to reach "
+            f"it say little about learning speed there"
+            + (
+                "; the best blending mode of a drumming group is chosen by validation F1 instead."
+                if g.get("drum")
+                else "."
+            ),
+            "",
+        ]
     return lines
 
 
@@ -156,17 +193,23 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
         where = ""
     lines.append(f"- seeds: **{g['n_seeds']}** ({seeds}){where}")
     if opt is not None:
-        lines.append(f"- optimal return: **{opt:.3f}**; 99 % threshold {threshold(opt, 0.99):.3f}, 95 % threshold "
-                     f"{threshold(opt, 0.95):.3f}")
+        lines.append(
+            f"- optimal return: **{opt:.3f}**; 99 % threshold {threshold(opt, 0.99):.3f}, 95 % threshold "
+            f"{threshold(opt, 0.95):.3f}"
+        )
     else:
-        lines.append(f"- optimal return: **unknown** (`optimal_return` is null): the optimum-based thresholds "
-                     f"(steps to 99 % / 95 %), their columns and their ratios are skipped; modes are compared by "
-                     f"{unit} to reach the unshaped (`none`) run's final evaluation return instead")
+        lines.append(
+            f"- optimal return: **unknown** (`optimal_return` is null): the optimum-based thresholds "
+            f"(steps to 99 % / 95 %), their columns and their ratios are skipped; modes are compared by "
+            f"{unit} to reach the unshaped (`none`) run's final evaluation return instead"
+        )
     lines.append(f"- budget: {budget} {unit} per composite learner (x axis: {unit})")
     sub = g["subpolicies"]
     if sub:
-        lines.append(f"- sub-policies ({', '.join(sub.get('names', []))}): {sub.get('source')}, "
-                     f"{sub.get('algo')}, {sub.get('steps'):,} {unit} each (not counted in the x axis)")
+        lines.append(
+            f"- sub-policies ({', '.join(sub.get('names', []))}): {sub.get('source')}, "
+            f"{sub.get('algo')}, {sub.get('steps'):,} {unit} each (not counted in the x axis)"
+        )
     if g.get("subpolicy_cost") is not None:
         lines.append(_subpolicy_line(g))
     st = g["stats"]
@@ -175,17 +218,21 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
         cands = ", ".join(f"`{m}`" for m in BLEND_MODES if m in st)
         if g["best_by"] == "steps_to_99pct":
             s99 = st[b]["steps_to_99pct"]
-            text = (f"- **best blending mode: `{b}`** (lowest mean steps to 99 % among "
-                    f"{cands}: {_stat(s99, 'mean')} {unit}, "
-                    f"reached in {s99['n_reached']}/{s99['n']} seeds)")
+            text = (
+                f"- **best blending mode: `{b}`** (lowest mean steps to 99 % among "
+                f"{cands}: {_stat(s99, 'mean')} {unit}, "
+                f"reached in {s99['n_reached']}/{s99['n']} seeds)"
+            )
             r = g["ratios"].get("steps_to_99pct", {}).get(b)
             if r:
                 text += f"; vs `none`: ratio {_ratio_text(r)}, {r['verdict']}"
         elif g["best_by"] == "to_none_final":
             e = g["to_none_final"][b]
             s = e["summary"]
-            text = (f"- **best blending mode: `{b}`** (lowest mean {unit} to reach `none`'s final return among "
-                    f"{cands}: {_stat(s, 'mean')} {unit}, reached in {s['n_reached']}/{s['n']} seeds)")
+            text = (
+                f"- **best blending mode: `{b}`** (lowest mean {unit} to reach `none`'s final return among "
+                f"{cands}: {_stat(s, 'mean')} {unit}, reached in {s['n_reached']}/{s['n']} seeds)"
+            )
             r = e.get("ratio")
             if r:
                 text += f"; vs `none`: ratio {_ratio_text(r)}, {r['verdict']}"
@@ -193,22 +240,28 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
             e = g["drum"][g["best_by"]][b]
             s = e["summary"]
             level = g["best_by"].removeprefix("frames_to_f1_")
-            text = (f"- **best blending mode: `{b}`** (lowest mean {unit} to validation F1 {level}, the highest "
-                    f"F1 level of the report that a blending mode reached, among {cands}: {_stat(s, 'mean')} {unit}, "
-                    f"reached in {s['n_reached']}/{s['n']} seeds; final F1 {_num(e['final_f1'])})")
+            text = (
+                f"- **best blending mode: `{b}`** (lowest mean {unit} to validation F1 {level}, the highest "
+                f"F1 level of the report that a blending mode reached, among {cands}: {_stat(s, 'mean')} {unit}, "
+                f"reached in {s['n_reached']}/{s['n']} seeds; final F1 {_num(e['final_f1'])})"
+            )
             r = e.get("ratio")
             if r:
                 text += f"; vs `none`: ratio {_ratio_text(r)}, {r['verdict']}"
         elif g["best_by"] == "final_f1":
             levels = ", ".join(k.removeprefix("frames_to_f1_") for k in g["drum"])
             final = next(iter(g["drum"].values()))
-            text = (f"- **best blending mode: `{b}`** by mean final validation F1 ({_num(final[b]['final_f1'])}"
-                    f"; `none`: {_num(final['none']['final_f1']) if 'none' in final else 'not run'}); no blending "
-                    f"mode reached any F1 level of the report ({levels}) in any seed")
+            text = (
+                f"- **best blending mode: `{b}`** by mean final validation F1 ({_num(final[b]['final_f1'])}"
+                f"; `none`: {_num(final['none']['final_f1']) if 'none' in final else 'not run'}); no blending "
+                f"mode reached any F1 level of the report ({levels}) in any seed"
+            )
         else:
             what = "reached 99 % within the budget" if opt is not None else "reached `none`'s final return"
-            text = (f"- **best blending mode: `{b}`** by mean AUC ({_num(st[b]['auc']['mean'])}); no blending mode "
-                    f"{what} in any seed")
+            text = (
+                f"- **best blending mode: `{b}`** by mean AUC ({_num(st[b]['auc']['mean'])}); no blending mode "
+                f"{what} in any seed"
+            )
         lines.append(text)
     else:
         lines.append(f"- no blending mode ({', '.join(BLEND_MODES)}) in these runs")
@@ -217,38 +270,60 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
     lines.append("")
 
     if opt is not None:
-        lines += [f"### Per-mode results ({unit})", "",
-                  ("| mode | 99 % reached | 99 % mean [CI] | 99 % IQM [CI] | 95 % reached | 95 % mean [CI] | "
-                   "95 % IQM [CI] | AUC mean [CI] | AUC IQM [CI] | final return mean [CI] | final IQM |"),
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"### Per-mode results ({unit})",
+            "",
+            (
+                "| mode | 99 % reached | 99 % mean [CI] | 99 % IQM [CI] | 95 % reached | 95 % mean [CI] | "
+                "95 % IQM [CI] | AUC mean [CI] | AUC IQM [CI] | final return mean [CI] | final IQM |"
+            ),
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for mode in g["modes"]:
             e = st[mode]
             s99, s95 = e["steps_to_99pct"], e["steps_to_95pct"]
-            lines.append(f"| {_mode_label(mode)} | {s99['n_reached']}/{s99['n']} | {_stat(s99, 'mean')} | "
-                         f"{_stat(s99, 'iqm')} | {s95['n_reached']}/{s95['n']} | {_stat(s95, 'mean')} | "
-                         f"{_stat(s95, 'iqm')} | {_stat(e['auc'], 'mean')} | {_stat(e['auc'], 'iqm')} | "
-                         f"{_stat(e['final_return'], 'mean')} | {_num(e['final_return']['iqm'])} |")
+            lines.append(
+                f"| {_mode_label(mode)} | {s99['n_reached']}/{s99['n']} | {_stat(s99, 'mean')} | "
+                f"{_stat(s99, 'iqm')} | {s95['n_reached']}/{s95['n']} | {_stat(s95, 'mean')} | "
+                f"{_stat(s95, 'iqm')} | {_stat(e['auc'], 'mean')} | {_stat(e['auc'], 'iqm')} | "
+                f"{_stat(e['final_return'], 'mean')} | {_num(e['final_return']['iqm'])} |"
+            )
         order = ", ".join(str(w["seed"]) for w in g["rows"])
-        lines += ["", (f"Per-seed steps to threshold (run order: seeds {order}; `never` = not reached within the "
-                       f"budget):"),
-                  "", "| mode | to 99 % | to 95 % |", "|---|---|---|"]
+        lines += [
+            "",
+            (f"Per-seed steps to threshold (run order: seeds {order}; `never` = not reached within the budget):"),
+            "",
+            "| mode | to 99 % | to 95 % |",
+            "|---|---|---|",
+        ]
         for mode in g["modes"]:
             e = st[mode]
-            lines.append(f"| `{mode}` | {_per_seed(e['steps_to_99pct']['values'])} | "
-                         f"{_per_seed(e['steps_to_95pct']['values'])} |")
+            lines.append(
+                f"| `{mode}` | {_per_seed(e['steps_to_99pct']['values'])} | "
+                f"{_per_seed(e['steps_to_95pct']['values'])} |"
+            )
     else:
-        lines += [f"### Per-mode results ({unit})", "",
-                  "Optimum unknown: no steps-to-threshold columns.", "",
-                  "| mode | seeds | AUC mean [CI] | AUC IQM [CI] | final return mean [CI] | final IQM |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            f"### Per-mode results ({unit})",
+            "",
+            "Optimum unknown: no steps-to-threshold columns.",
+            "",
+            "| mode | seeds | AUC mean [CI] | AUC IQM [CI] | final return mean [CI] | final IQM |",
+            "|---|---|---|---|---|---|",
+        ]
         for mode in g["modes"]:
             e = st[mode]
-            lines.append(f"| {_mode_label(mode)} | {e['n']} | {_stat(e['auc'], 'mean')} | {_stat(e['auc'], 'iqm')} "
-                         f"| {_stat(e['final_return'], 'mean')} | {_num(e['final_return']['iqm'])} |")
+            lines.append(
+                f"| {_mode_label(mode)} | {e['n']} | {_stat(e['auc'], 'mean')} | {_stat(e['auc'], 'iqm')} "
+                f"| {_stat(e['final_return'], 'mean')} | {_num(e['final_return']['iqm'])} |"
+            )
     gaps = {m: st[m]["potential_gap"] for m in g["modes"] if "potential_gap" in st[m]}
     if gaps:
-        lines += ["", "Potential gap (mean over seeds of E_start |Φ − V*|): "
-                  + ", ".join(f"`{m}` {v:.3f}" for m, v in gaps.items())]
+        lines += [
+            "",
+            "Potential gap (mean over seeds of E_start |Φ − V*|): "
+            + ", ".join(f"`{m}` {v:.3f}" for m, v in gaps.items()),
+        ]
     lines.append("")
 
     if opt is not None:
@@ -256,10 +331,15 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
         if not any(g["ratios"].values()):
             lines += ["No run of this group has both `none` and another mode: no paired ratios.", ""]
         else:
-            lines += [RATIO_TEXT, "",
-                      ("| mode | threshold | ratio [95 % CI] | CI excludes 1? | censored seeds (mode / none) | "
-                       "per seed: faster / slower / tie / neither reached | verdict |"),
-                      "|---|---|---|---|---|---|---|"]
+            lines += [
+                RATIO_TEXT,
+                "",
+                (
+                    "| mode | threshold | ratio [95 % CI] | CI excludes 1? | censored seeds (mode / none) | "
+                    "per seed: faster / slower / tie / neither reached | verdict |"
+                ),
+                "|---|---|---|---|---|---|---|",
+            ]
             for key, _, label in THRESHOLDS:
                 for mode, r in g["ratios"].get(key, {}).items():
                     lines.append(f"| {_mode_label(mode)} | {label} | {_ratio_cells(r)}")
@@ -270,19 +350,31 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
 
     lines += ["### Figures", ""]
     if curve_png and opt is not None:
-        lines += [f"![learning curves]({curve_png})", "",
-                  (f"*Learning curves ({curve_png}): mean exact return of each mode's greedy policy over "
-                  f"{g['n_rows']} run(s), shaded 95 % bootstrap CI across seeds; dashed black: optimal return, "
-                  f"dashed grey: 99 % threshold; dotted: zero-shot modes; coloured dashes: a mode whose mean curve "
-                  f"equals an earlier one's (named in the legend). Left: full range on a symlog y axis "
-                  f"(linear within ±10), since early returns near −20 000 would squash everything else. Right: y "
-                  f"clipped to [optimal − {ZOOM_BELOW:.0f}, optimal + {ZOOM_ABOVE:.0f}], curves below it leave "
-                  f"the panel.*"), ""]
+        lines += [
+            f"![learning curves]({curve_png})",
+            "",
+            (
+                f"*Learning curves ({curve_png}): mean exact return of each mode's greedy policy over "
+                f"{g['n_rows']} run(s), shaded 95 % bootstrap CI across seeds; dashed black: optimal return, "
+                f"dashed grey: 99 % threshold; dotted: zero-shot modes; coloured dashes: a mode whose mean curve "
+                f"equals an earlier one's (named in the legend). Left: full range on a symlog y axis "
+                f"(linear within ±10), since early returns near −20 000 would squash everything else. Right: y "
+                f"clipped to [optimal − {ZOOM_BELOW:.0f}, optimal + {ZOOM_ABOVE:.0f}], curves below it leave "
+                f"the panel.*"
+            ),
+            "",
+        ]
     elif curve_png:
-        lines += [f"![learning curves]({curve_png})", "",
-                  (f"*Learning curves ({curve_png}): mean evaluation return of each mode (deterministic policy) "
-                   f"vs {unit}, over the seeds holding that mode (counts in the legend), shaded 95 % bootstrap CI "
-                   f"across seeds; linear y range from the data; no optimal line (the optimum is unknown).*"), ""]
+        lines += [
+            f"![learning curves]({curve_png})",
+            "",
+            (
+                f"*Learning curves ({curve_png}): mean evaluation return of each mode (deterministic policy) "
+                f"vs {unit}, over the seeds holding that mode (counts in the legend), shaded 95 % bootstrap CI "
+                f"across seeds; linear y range from the data; no optimal line (the optimum is unknown).*"
+            ),
+            "",
+        ]
     else:
         lines += ["No curves.csv in these runs: no learning-curve plot.", ""]
     if map_note is None:  # no policy map for this kind of group (neural runs)
@@ -299,8 +391,10 @@ def _ratio_cells(r: dict) -> str:
     none_info = r["censored_num"] == r["n"] and r["censored_den"] == r["n"]
     ex = "n/a" if r["excludes_one"] is None or none_info else ("yes" if r["excludes_one"] else "no")
     ps = r["per_seed"]
-    return (f"{'–' if none_info else _ratio_text(r)} | {ex} | {r['censored_num']} / {r['censored_den']} of "
-            f"{r['n']} | {ps['faster']} / {ps['slower']} / {ps['tie']} / {ps['unknown']} | {r['verdict']} |")
+    return (
+        f"{'–' if none_info else _ratio_text(r)} | {ex} | {r['censored_num']} / {r['censored_den']} of "
+        f"{r['n']} | {ps['faster']} / {ps['slower']} / {ps['tie']} / {ps['unknown']} | {r['verdict']} |"
+    )
 
 
 def _ratio_text(r: dict) -> str:
@@ -310,28 +404,42 @@ def _ratio_text(r: dict) -> str:
 
 def _header(root, runs: list, groups: list, skipped: list) -> list[str]:
     neural = [g for g in groups if g["optimal_return"] is None]
-    lines = ["# Taxi blending report" if not neural else "# Blending report", "",
-             f"Source: `{root}`: {len(runs)} run(s) in {len(groups)} (algo, env) group(s).", "",
-             ("How to read it: steps to 99 % / 95 % are the first evaluation point where the greedy policy's exact "
-             "expected return reaches that fraction of the optimal return (`blend_rl.curves.threshold`). "
-             "IQM = interquartile mean (`scipy.stats.trim_mean(x, 0.25)`; with fewer than 4 seeds it trims nothing "
-             "and equals the mean). [CI] = 95 % percentile bootstrap over seeds (`scipy.stats.bootstrap`, "
-             f"{N_RESAMPLES:,} resamples); with few seeds these intervals are optimistic, with one seed none is "
-             "given. **Censoring:** a threshold never reached within the budget counts as the budget and the "
-             "statistic is then a lower bound, marked `≥` (its CI too is a CI of the bound); `reached` counts the "
-             "seeds that actually reached it. The IQM loses its `≥` when all censored seeds fall in the trimmed "
-             "top quarter. Zero-shot modes (q_sum, gpi) do not learn: their curves are flat and their steps are "
-             "0 or never."), "",
-             ("Every group also gets a threshold-free comparison: the x (steps, iterations or frames) at which a "
-              "mode's curve first reaches the final evaluation return of the same seed's `none` run, censored at the "
-              "budget, and its paired ratio to `none`'s own. Runs are paired across folders by seed: a Taxi folder "
-              "holds every mode, a neural folder one mode (`shaping.modes[0]`).")]
+    lines = [
+        "# Taxi blending report" if not neural else "# Blending report",
+        "",
+        f"Source: `{root}`: {len(runs)} run(s) in {len(groups)} (algo, env) group(s).",
+        "",
+        (
+            "How to read it: steps to 99 % / 95 % are the first evaluation point where the greedy policy's exact "
+            "expected return reaches that fraction of the optimal return (`blend_rl.curves.threshold`). "
+            "IQM = interquartile mean (`scipy.stats.trim_mean(x, 0.25)`; with fewer than 4 seeds it trims nothing "
+            "and equals the mean). [CI] = 95 % percentile bootstrap over seeds (`scipy.stats.bootstrap`, "
+            f"{N_RESAMPLES:,} resamples); with few seeds these intervals are optimistic, with one seed none is "
+            "given. **Censoring:** a threshold never reached within the budget counts as the budget and the "
+            "statistic is then a lower bound, marked `≥` (its CI too is a CI of the bound); `reached` counts the "
+            "seeds that actually reached it. The IQM loses its `≥` when all censored seeds fall in the trimmed "
+            "top quarter. Zero-shot modes (q_sum, gpi) do not learn: their curves are flat and their steps are "
+            "0 or never."
+        ),
+        "",
+        (
+            "Every group also gets a threshold-free comparison: the x (steps, iterations or frames) at which a "
+            "mode's curve first reaches the final evaluation return of the same seed's `none` run, censored at the "
+            "budget, and its paired ratio to `none`'s own. Runs are paired across folders by seed: a Taxi folder "
+            "holds every mode, a neural folder one mode (`shaping.modes[0]`)."
+        ),
+    ]
     if neural:
-        lines += ["", ("Neural groups (" + ", ".join(f"`{g['algo']}` on `{g['env']}`" for g in neural) + "): the "
-                       "optimal return is unknown, so the steps-to-99 % / 95 % columns and ratios are skipped and "
-                       "only the threshold-free comparison is given; x is env frames; no policy map. The "
-                       "sub-policies' own training frames are not counted in the x axis or the ratios: they are "
-                       "listed separately per group (or `unknown` when their run folders cannot be found).")]
+        lines += [
+            "",
+            (
+                "Neural groups (" + ", ".join(f"`{g['algo']}` on `{g['env']}`" for g in neural) + "): the "
+                "optimal return is unknown, so the steps-to-99 % / 95 % columns and ratios are skipped and "
+                "only the threshold-free comparison is given; x is env frames; no policy map. The "
+                "sub-policies' own training frames are not counted in the x axis or the ratios: they are "
+                "listed separately per group (or `unknown` when their run folders cannot be found)."
+            ),
+        ]
     lines.append("")
     if skipped:
         lines += ["Problems while reading runs:", ""] + [f"- {s}" for s in skipped] + [""]
@@ -357,8 +465,10 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
     if destination not in LOCATIONS:
         raise BlendError(f"destination must be one of {list(LOCATIONS)}, got {destination!r}")
     if passenger == destination:
-        raise BlendError(f"passenger and destination are both {passenger}: Taxi never visits such states (the "
-                         f"episode ends on delivery); pick a different destination")
+        raise BlendError(
+            f"passenger and destination are both {passenger}: Taxi never visits such states (the "
+            f"episode ends on delivery); pick a different destination"
+        )
     roots = [Path(r) for r in ([root] if isinstance(root, (str, Path)) else root)]
     for r in roots:
         if not r.is_dir():
@@ -372,8 +482,10 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
     root = roots[0]
     if not runs:
         extra = f" ({len(skipped)} unreadable: {'; '.join(skipped)})" if skipped else ""
-        raise NoRunsError(f"no metrics.json found anywhere below {root}{extra}. Produce runs with e.g. "
-                          f"`python train.py -m seed=0,1,2 hydra.sweep.dir={root}`.")
+        raise NoRunsError(
+            f"no metrics.json found anywhere below {root}{extra}. Produce runs with e.g. "
+            f"`python train.py -m seed=0,1,2 hydra.sweep.dir={root}`."
+        )
     out = Path(out) if out is not None else root
     out.mkdir(parents=True, exist_ok=True)
     groups = aggregate(runs, root, f1_levels)
@@ -395,11 +507,13 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
         except (OSError, RuntimeError, ValueError, KeyError, pickle.UnpicklingError) as exc:  # unreadable tables
             map_path, missing = None, [f"could not read the Q-tables ({type(exc).__name__}: {exc})"]
         if map_path is not None:
-            map_note = (f"greedy action in each taxi cell of seed {first.seed} (`{first.run_dir}`), passenger "
-                        f"{where}, destination {destination}; arrows are moves, P/D pick-up/drop-off; red arrows "
-                        f"drive into a wall (no move, wall penalty), orange letters are illegal pick-ups/drop-offs. "
-                        f"Panels: each sub-policy, the naive Q-sum (argmax of Σ Q_i, i.e. the average's argmax), "
-                        f"the blended composite; titles give each policy's exact return on the full reward.")
+            map_note = (
+                f"greedy action in each taxi cell of seed {first.seed} (`{first.run_dir}`), passenger "
+                f"{where}, destination {destination}; arrows are moves, P/D pick-up/drop-off; red arrows "
+                f"drive into a wall (no move, wall penalty), orange letters are illegal pick-ups/drop-offs. "
+                f"Panels: each sub-policy, the naive Q-sum (argmax of Σ Q_i, i.e. the average's argmax), "
+                f"the blended composite; titles give each policy's exact return on the full reward."
+            )
             if missing:
                 map_note += " Missing: " + "; ".join(missing) + "."
             map_png = map_path.name

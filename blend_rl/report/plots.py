@@ -20,9 +20,17 @@ ZOOM_BELOW, ZOOM_ABOVE = 250.0, 10.0  # zoomed curve panel: y in [optimal - 250,
 LOCATIONS = {"R": 0, "G": 1, "Y": 2, "B": 3}
 LOCATION_CELLS = ((0, 0), (0, 4), (4, 0), (4, 3))
 IN_TAXI = 4
-_COLORS = {"none": "tab:gray", "value": "tab:blue", "value_corrected": "tab:orange", "log_policy": "tab:green",
-           "advantage": "tab:olive", "q_init": "tab:red", "q_sum": "tab:purple", "max_q": "tab:pink",
-           "gpi": "tab:brown"}
+_COLORS = {
+    "none": "tab:gray",
+    "value": "tab:blue",
+    "value_corrected": "tab:orange",
+    "log_policy": "tab:green",
+    "advantage": "tab:olive",
+    "q_init": "tab:red",
+    "q_sum": "tab:purple",
+    "max_q": "tab:pink",
+    "gpi": "tab:brown",
+}
 
 
 def _safe(name: str) -> str:
@@ -43,8 +51,14 @@ def plot_curves(group: dict, path) -> Path:
     for ax, zoom in zip(axes, (False, True), strict=True):
         drawn = {}
         for mode, c in group["curves"].items():
-            same = next((m for m, (x, y) in drawn.items()
-                         if np.array_equal(x, c["x"]) and np.allclose(y, c["mean"], rtol=0, atol=1e-9)), None)
+            same = next(
+                (
+                    m
+                    for m, (x, y) in drawn.items()
+                    if np.array_equal(x, c["x"]) and np.allclose(y, c["mean"], rtol=0, atol=1e-9)
+                ),
+                None,
+            )
             drawn[mode] = (c["x"], c["mean"])
             style = (0, (4, 3)) if same else ":" if mode in ZERO_SHOT else "-"
             color = _COLORS.get(mode)
@@ -60,15 +74,19 @@ def plot_curves(group: dict, path) -> Path:
             ax.set_title(f"zoom: y clipped to [optimal − {ZOOM_BELOW:.0f}, optimal + {ZOOM_ABOVE:.0f}]")
         else:
             ax.set_yscale("symlog", linthresh=10)
-            top = max(max(float(np.max(c["hi"] if np.all(np.isfinite(c["hi"])) else c["mean"]))
-                          for c in group["curves"].values()), opt)
+            top = max(
+                max(
+                    float(np.max(c["hi"] if np.all(np.isfinite(c["hi"])) else c["mean"]))
+                    for c in group["curves"].values()
+                ),
+                opt,
+            )
             ax.set_ylim(top=top + 0.5 * abs(top) + 10)
             ax.set_title("full range (symlog y, linear in [−10, 10])")
             ax.set_ylabel("expected return (greedy policy)")
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 9), fontsize=9)
-    fig.suptitle(f"{group['algo']} on {group['env']}: mean over {group['n_rows']} run(s), "
-                 f"95 % bootstrap band")
+    fig.suptitle(f"{group['algo']} on {group['env']}: mean over {group['n_rows']} run(s), 95 % bootstrap band")
     with atomic_write(path) as tmp:  # whole or absent (a full disk leaves no cut PNG)
         fig.savefig(tmp, dpi=110)
     return path
@@ -76,19 +94,29 @@ def plot_curves(group: dict, path) -> Path:
 
 def _plot_curves_unknown_optimum(group: dict, path: Path) -> Path:
     """One linear panel, y range from the data, no optimal line (neural runs: the optimum is unknown)."""
-    return _plot_mean_curves(group, group["curves"], path, "mean evaluation return (deterministic policy)",
-                             "mean over seeds, 95 % bootstrap band (optimum unknown)")
+    return _plot_mean_curves(
+        group,
+        group["curves"],
+        path,
+        "mean evaluation return (deterministic policy)",
+        "mean over seeds, 95 % bootstrap band (optimum unknown)",
+    )
 
 
 def plot_f1_curves(group: dict, path) -> Path:
     """Drumming groups: mean validation onset F1 per mode vs frames with a 95 % bootstrap band."""
-    return _plot_mean_curves(group, group["f1_curves"], Path(path), "validation onset F1 (deterministic policy)",
-                             "validation onset F1, mean over seeds, 95 % bootstrap band", ylim=(0.0, 1.0),
-                             levels=group.get("f1_levels", ()))
+    return _plot_mean_curves(
+        group,
+        group["f1_curves"],
+        Path(path),
+        "validation onset F1 (deterministic policy)",
+        "validation onset F1, mean over seeds, 95 % bootstrap band",
+        ylim=(0.0, 1.0),
+        levels=group.get("f1_levels", ()),
+    )
 
 
-def _plot_mean_curves(group: dict, curves: dict, path: Path, ylabel: str, title: str, *, ylim=None,
-                      levels=()) -> Path:
+def _plot_mean_curves(group: dict, curves: dict, path: Path, ylabel: str, title: str, *, ylim=None, levels=()) -> Path:
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(9, 5.0), layout="constrained")
@@ -97,8 +125,14 @@ def _plot_mean_curves(group: dict, curves: dict, path: Path, ylabel: str, title:
     for mode, c in curves.items():
         color = _COLORS.get(mode)
         n = c["runs"].shape[0]
-        ax.plot(c["x"], c["mean"], ls=":" if mode in ZERO_SHOT else "-", color=color, lw=1.8,
-                label=f"{mode} ({n} seed{'s' if n != 1 else ''})")
+        ax.plot(
+            c["x"],
+            c["mean"],
+            ls=":" if mode in ZERO_SHOT else "-",
+            color=color,
+            lw=1.8,
+            label=f"{mode} ({n} seed{'s' if n != 1 else ''})",
+        )
         band = np.all(np.isfinite(c["lo"]))
         if band:
             ax.fill_between(c["x"], c["lo"], c["hi"], color=color, alpha=0.2, lw=0)
@@ -172,8 +206,9 @@ def _policy_tables(run: Run):
         comp = load_composite(run_dir)
         for mode in ("value", "value_corrected"):
             if mode in comp:
-                tables.append((f"blended ({mode})", comp[mode].double().numpy(),
-                               modes.get(mode, {}).get("final_return")))
+                tables.append(
+                    (f"blended ({mode})", comp[mode].double().numpy(), modes.get(mode, {}).get("final_return"))
+                )
                 break
         else:
             missing.append("no value / value_corrected composite")
@@ -215,8 +250,7 @@ def plot_policy_map(run: Run, path, passenger: str = "R", destination: str = "B"
         ax.set_yticks([])
         for i, ((r, c), name) in enumerate(zip(LOCATION_CELLS, LOCATIONS, strict=True)):
             ax.add_patch(Rectangle((c, r), 1, 1, color=loc_colors[i], alpha=0.18, lw=0))
-            ax.text(c + 0.06, r + 0.08, name, fontsize=8, color=loc_colors[i], va="top", ha="left",
-                    fontweight="bold")
+            ax.text(c + 0.06, r + 0.08, name, fontsize=8, color=loc_colors[i], va="top", ha="left", fontweight="bold")
         if pas != IN_TAXI:
             r, c = LOCATION_CELLS[pas]
             ax.add_patch(Rectangle((c + 0.04, r + 0.04), 0.92, 0.92, fill=False, ec="magenta", lw=2, ls="--"))
@@ -240,20 +274,34 @@ def plot_policy_map(run: Run, path, passenger: str = "R", destination: str = "B"
                     n_wall += bad
                     dx, dy = arrow[a]
                     color = "red" if bad else "k"
-                    ax.annotate("", xy=(c + 0.5 + 0.3 * dx, r + 0.5 + 0.3 * dy),
-                                xytext=(c + 0.5 - 0.3 * dx, r + 0.5 - 0.3 * dy),
-                                arrowprops={"arrowstyle": "-|>", "color": color, "lw": 2.2 if bad else 1.5})
+                    ax.annotate(
+                        "",
+                        xy=(c + 0.5 + 0.3 * dx, r + 0.5 + 0.3 * dy),
+                        xytext=(c + 0.5 - 0.3 * dx, r + 0.5 - 0.3 * dy),
+                        arrowprops={"arrowstyle": "-|>", "color": color, "lw": 2.2 if bad else 1.5},
+                    )
                 else:
                     bad = bool(illegal[s, a])
                     n_illegal += bad
-                    ax.text(c + 0.5, r + 0.5, "P" if a == 4 else "D", ha="center", va="center", fontsize=13,
-                            fontweight="bold", color="darkorange" if bad else "k")
+                    ax.text(
+                        c + 0.5,
+                        r + 0.5,
+                        "P" if a == 4 else "D",
+                        ha="center",
+                        va="center",
+                        fontsize=13,
+                        fontweight="bold",
+                        color="darkorange" if bad else "k",
+                    )
         title = label if ret is None else f"{label}\nreturn {ret:.1f}"
         ax.set_title(f"{title}\n{n_wall} into a wall, {n_illegal} illegal P/D", fontsize=9)
     where = "in the taxi" if pas == IN_TAXI else f"at {passenger}"
     fig.suptitle(f"{run.algo} on {run.env}, seed {run.seed}: greedy action per taxi cell", fontsize=11)
-    fig.supxlabel(f"passenger {where} (dashed magenta), destination {destination} (green); P/D = pick-up/drop-off; "
-                  f"red = drives into a wall, orange = illegal pick-up/drop-off", fontsize=9)
+    fig.supxlabel(
+        f"passenger {where} (dashed magenta), destination {destination} (green); P/D = pick-up/drop-off; "
+        f"red = drives into a wall, orange = illegal pick-up/drop-off",
+        fontsize=9,
+    )
     path = Path(path)
     with atomic_write(path) as tmp:  # whole or absent (a full disk leaves no cut PNG)
         fig.savefig(tmp, dpi=110)

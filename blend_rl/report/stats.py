@@ -40,8 +40,16 @@ def _ratio_stat(a, b, axis=-1):
         return np.mean(a, axis=axis) / np.mean(b, axis=axis)
 
 
-def bootstrap_ci(samples, statistic=_mean_stat, *, paired: bool = False, confidence: float = CONFIDENCE,
-                 n_resamples: int = N_RESAMPLES, seed: int = BOOT_SEED, axis: int = -1) -> tuple:
+def bootstrap_ci(
+    samples,
+    statistic=_mean_stat,
+    *,
+    paired: bool = False,
+    confidence: float = CONFIDENCE,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = BOOT_SEED,
+    axis: int = -1,
+) -> tuple:
     """95 % percentile-bootstrap CI of ``statistic`` (``statistic(*samples, axis=...)``) over the samples' ``axis``.
 
     ``samples`` is one array or a tuple of arrays (``paired=True`` resamples them together, e.g. per-seed pairs).
@@ -61,9 +69,17 @@ def bootstrap_ci(samples, statistic=_mean_stat, *, paired: bool = False, confide
         return value, value
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = stats.bootstrap(samples, statistic, paired=paired, vectorized=True, axis=axis,
-                              confidence_level=confidence, n_resamples=n_resamples, method="percentile",
-                              rng=np.random.default_rng(seed))
+        res = stats.bootstrap(
+            samples,
+            statistic,
+            paired=paired,
+            vectorized=True,
+            axis=axis,
+            confidence_level=confidence,
+            n_resamples=n_resamples,
+            method="percentile",
+            rng=np.random.default_rng(seed),
+        )
     lo, hi = res.confidence_interval
     if np.ndim(lo) == 0:
         return float(lo), float(hi)
@@ -80,12 +96,23 @@ def summarize_values(values, budgets=None) -> dict:
     budgets = [None] * len(values) if budgets is None else list(budgets)
     n = len(values)
     reached = [v is not None for v in values]
-    x = np.array([float(v) if v is not None else float(b) if b is not None else math.nan
-                  for v, b in zip(values, budgets, strict=True)], dtype=float)
+    x = np.array(
+        [
+            float(v) if v is not None else float(b) if b is not None else math.nan
+            for v, b in zip(values, budgets, strict=True)
+        ],
+        dtype=float,
+    )
     n_cens = n - sum(reached)
-    out = {"n": n, "n_reached": int(sum(reached)), "values": values,
-           "mean": float(x.mean()) if n else math.nan, "iqm": iqm(x) if n else math.nan,
-           "mean_bound": n_cens > 0, "iqm_bound": n_cens > int(IQM_TRIM * n)}
+    out = {
+        "n": n,
+        "n_reached": int(sum(reached)),
+        "values": values,
+        "mean": float(x.mean()) if n else math.nan,
+        "iqm": iqm(x) if n else math.nan,
+        "mean_bound": n_cens > 0,
+        "iqm_bound": n_cens > int(IQM_TRIM * n),
+    }
     out["mean_ci"] = bootstrap_ci(x, _mean_stat) if n else (math.nan, math.nan)
     out["iqm_ci"] = bootstrap_ci(x, _iqm_stat) if n else (math.nan, math.nan)
     return out
@@ -110,15 +137,18 @@ def paired_ratio(num, den, num_budgets, den_budgets) -> dict:
     n = len(a)
     ratio = float(_ratio_stat(a, b)) if n else math.nan
     lo, hi = bootstrap_ci((a, b), _ratio_stat, paired=True)
-    kind = {(False, False): "exact", (True, False): "lower", (False, True): "upper"}.get((c_num > 0, c_den > 0),
-                                                                                       "unknown")
+    kind = {(False, False): "exact", (True, False): "lower", (False, True): "upper"}.get(
+        (c_num > 0, c_den > 0), "unknown"
+    )
     has_ci = n >= 2 and np.isfinite(lo) and np.isfinite(hi)
     excludes = bool(lo > 1 or hi < 1) if has_ci and n >= MIN_VERDICT_SEEDS else None
     if c_num == n and c_den == n:
         verdict = "no information (neither reached it in any seed)"
     elif n < MIN_VERDICT_SEEDS:
-        verdict = (f"too few seeds for a verdict: {n} paired seed{'' if n == 1 else 's'} (at least "
-                   f"{MIN_VERDICT_SEEDS} needed){'' if has_ci else '; no CI (< 2 seeds)'}")
+        verdict = (
+            f"too few seeds for a verdict: {n} paired seed{'' if n == 1 else 's'} (at least "
+            f"{MIN_VERDICT_SEEDS} needed){'' if has_ci else '; no CI (< 2 seeds)'}"
+        )
     elif not has_ci:
         verdict = "no CI (< 2 seeds)"
     elif kind == "exact":
@@ -139,6 +169,14 @@ def paired_ratio(num, den, num_budgets, den_budgets) -> dict:
             slower += 1
         else:
             ties += 1
-    return {"ratio": ratio, "ci": (lo, hi), "n": n, "censored_num": c_num, "censored_den": c_den, "kind": kind,
-            "excludes_one": excludes, "verdict": verdict,
-            "per_seed": {"faster": faster, "slower": slower, "tie": ties, "unknown": unknown}}
+    return {
+        "ratio": ratio,
+        "ci": (lo, hi),
+        "n": n,
+        "censored_num": c_num,
+        "censored_den": c_den,
+        "kind": kind,
+        "excludes_one": excludes,
+        "verdict": verdict,
+        "per_seed": {"faster": faster, "slower": slower, "tie": ties, "unknown": unknown},
+    }

@@ -42,8 +42,15 @@ class ComposedPolicy:
             ``sum_i Q_i - (n - 1) Q_0``; None: the plain sum.
     """
 
-    def __init__(self, policies, mode: str, n_candidates: int = 16, observation_key="observation",
-                 action_key="action", zero_policy=None):
+    def __init__(
+        self,
+        policies,
+        mode: str,
+        n_candidates: int = 16,
+        observation_key="observation",
+        action_key="action",
+        zero_policy=None,
+    ):
         if mode not in RULES:
             raise ValueError(f"unknown zero-shot mode {mode!r}; choose one of {sorted(RULES)}")
         kinds = {p.discrete for p in policies}
@@ -107,14 +114,16 @@ class GPIPolicy(ComposedPolicy):
     every sub-policy plus its deterministic action), scored by the maximum over the sub-policies.
     """
 
-    def __init__(self, policies, task_critics, n_candidates: int = 4, observation_key="observation",
-                 action_key="action"):
+    def __init__(
+        self, policies, task_critics, n_candidates: int = 4, observation_key="observation", action_key="action"
+    ):
         policies, task_critics = list(policies), list(task_critics)
         if not policies:
             raise ValueError("shaping=gpi needs at least one sub-policy (shaping.subpolicies)")
         if len(task_critics) != len(policies):
-            raise ValueError(f"GPI needs one task critic per sub-policy: {len(policies)} sub-policies, "
-                             f"{len(task_critics)} critics")
+            raise ValueError(
+                f"GPI needs one task critic per sub-policy: {len(policies)} sub-policies, {len(task_critics)} critics"
+            )
         super().__init__(policies, "max_q", n_candidates, observation_key, action_key)
         self.critics = task_critics
 
@@ -195,9 +204,11 @@ def check_fade(fade) -> tuple[int, int] | None:
     try:
         start, end = (int(x) for x in fade)
     except (TypeError, ValueError):
-        raise ValueError(f"shaping.prior_fade={fade!r}: give two frame counts [start, end] (the warm start's weight "
-                         "is 1 up to start and falls linearly to 0 at end), e.g. shaping.prior_fade=[2000,10000], "
-                         "or null to keep it") from None
+        raise ValueError(
+            f"shaping.prior_fade={fade!r}: give two frame counts [start, end] (the warm start's weight "
+            "is 1 up to start and falls linearly to 0 at end), e.g. shaping.prior_fade=[2000,10000], "
+            "or null to keep it"
+        ) from None
     if not 0 <= start <= end:
         raise ValueError(f"shaping.prior_fade={[start, end]}: need 0 <= start <= end frames")
     return start, end

@@ -55,16 +55,28 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
 
     def arch(p):
         sig = p.signature
-        return (sig["observation_dim"], sig["action_dim"], tuple(sig["action_low"]), tuple(sig["action_high"]),
-                len(p.q_nets), layers(p.actor_parts.mlp), layers(m for q in p.q_nets for m in q.mlp))
+        return (
+            sig["observation_dim"],
+            sig["action_dim"],
+            tuple(sig["action_low"]),
+            tuple(sig["action_high"]),
+            len(p.q_nets),
+            layers(p.actor_parts.mlp),
+            layers(m for q in p.q_nets for m in q.mlp),
+        )
 
     if any(arch(p) != arch(first) or p.device != first.device for p in policies):
         return None
     parts = first.actor_parts  # MLP obs -> 2 * action_dim, NormalParamExtractor, the TanhNormal's low / high
-    return FusedSACPotential([p.actor_parts.mlp for p in policies], parts.param_extractor,
-                             [[q.mlp for q in p.q_nets] for p in policies], [p.alpha for p in policies], coefs,
-                             parts.distribution_kwargs,
-                             fixed_noise(n_samples, first.signature["action_dim"]).to(first.device))
+    return FusedSACPotential(
+        [p.actor_parts.mlp for p in policies],
+        parts.param_extractor,
+        [[q.mlp for q in p.q_nets] for p in policies],
+        [p.alpha for p in policies],
+        coefs,
+        parts.distribution_kwargs,
+        fixed_noise(n_samples, first.signature["action_dim"]).to(first.device),
+    )
 
 
 NEURAL_MODES = (*SHAPING_MODES, "q_init")  # the zero-shot q_sum / max_q / gpi are run by blend_rl.experiments.neural
@@ -95,10 +107,12 @@ def check_neural_options(sh) -> None:
             continue
         if value is not None and value is not False:
             off = "false" if key == "entropy_correction" else "null"
-            where = "the tabular learner (experiment=taxi_blend)" + (" and the neural q_sum / q_init"
-                                                                     if key == "entropy_correction" else "")
-            raise ValueError(f"shaping.{key}={value} is implemented for {where} only; drop it for this neural run "
-                             f"({off})")
+            where = "the tabular learner (experiment=taxi_blend)" + (
+                " and the neural q_sum / q_init" if key == "entropy_correction" else ""
+            )
+            raise ValueError(
+                f"shaping.{key}={value} is implemented for {where} only; drop it for this neural run ({off})"
+            )
 
 
 def make_composed_policy(cfg, mode: str, *, env_signature: dict | None, load_policy, device: str = "cpu"):
@@ -110,9 +124,11 @@ def make_composed_policy(cfg, mode: str, *, env_signature: dict | None, load_pol
     runs = _subpolicy_runs(sh)
     correct = bool(sh.get("entropy_correction", False))
     if correct and sh.get("zero_reward") is None:
-        raise ValueError("shaping.entropy_correction=true needs shaping.zero_reward: the run folder of a policy "
-                         "trained on the zero reward on this env (`python train.py experiment=sac_gym env=<env> "
-                         "env.subreward=zero`), or shaping.entropy_correction=false")
+        raise ValueError(
+            "shaping.entropy_correction=true needs shaping.zero_reward: the run folder of a policy "
+            "trained on the zero reward on this env (`python train.py experiment=sac_gym env=<env> "
+            "env.subreward=zero`), or shaping.entropy_correction=false"
+        )
     policies = [load_policy(r, device, signature=env_signature, **learner_checks(cfg)) for r in runs]
     zero = load_policy(sh.zero_reward, device, signature=env_signature, **learner_checks(cfg)) if correct else None
     return ComposedPolicy(policies, mode, n_candidates=int(sh.get("n_samples", 4)), zero_policy=zero)
@@ -129,9 +145,11 @@ def load_subpolicies(cfg, *, env_signature: dict | None, load_policy, device: st
 def _subpolicy_runs(sh) -> list:
     runs = sh.get("subpolicies")
     if runs is None or isinstance(runs, str) or not isinstance(runs, (list, tuple, ListConfig)) or not runs:
-        raise ValueError("shaping.subpolicies must list the sub-policies' run folders for a neural run, e.g. "
-                         "shaping.subpolicies=[outputs/reach_run,outputs/push_run] (produce each with "
-                         "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)")
+        raise ValueError(
+            "shaping.subpolicies must list the sub-policies' run folders for a neural run, e.g. "
+            "shaping.subpolicies=[outputs/reach_run,outputs/push_run] (produce each with "
+            "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)"
+        )
     return list(runs)
 
 
@@ -150,26 +168,42 @@ def make_q_prior(cfg, *, env_signature: dict | None, load_policy, device: str = 
     fade = sh.get("prior_fade")
     if modes != ["q_init"]:
         if fade is not None:
-            raise ValueError(f"shaping.prior_fade={fade} fades the warm start, but shaping.modes={modes}: use "
-                             f"shaping=q_init, or drop shaping.prior_fade (null)")
+            raise ValueError(
+                f"shaping.prior_fade={fade} fades the warm start, but shaping.modes={modes}: use "
+                f"shaping=q_init, or drop shaping.prior_fade (null)"
+            )
         return None
     fade = check_fade(fade)
     collector = cfg.get("collector")
-    if fade is not None and cfg.algo.name == "soft_q" and collector is not None and (
-            int(collector.num_workers) > 1 or collector.get("backend", "local") != "local"):
+    if (
+        fade is not None
+        and cfg.algo.name == "soft_q"
+        and collector is not None
+        and (int(collector.num_workers) > 1 or collector.get("backend", "local") != "local")
+    ):
         # soft-Q acts through the prior; collector worker processes hold copies whose weight would not follow
-        raise ValueError("shaping.prior_fade with algo=soft_q needs the single-process collector (collector=single): "
-                         "worker processes act with copies of the prior whose weight would not fade")
+        raise ValueError(
+            "shaping.prior_fade with algo=soft_q needs the single-process collector (collector=single): "
+            "worker processes act with copies of the prior whose weight would not fade"
+        )
     check_neural_options(sh)
     zero = None
     if sh.get("entropy_correction", False):
         if sh.get("zero_reward") is None:
-            raise ValueError("shaping.entropy_correction=true needs shaping.zero_reward: the run folder of a policy "
-                             "trained on the zero reward on this env (`python train.py experiment=sac_gym env=<env> "
-                             "env.subreward=zero`), or shaping.entropy_correction=false")
+            raise ValueError(
+                "shaping.entropy_correction=true needs shaping.zero_reward: the run folder of a policy "
+                "trained on the zero reward on this env (`python train.py experiment=sac_gym env=<env> "
+                "env.subreward=zero`), or shaping.entropy_correction=false"
+            )
         zero = load_policy(sh.zero_reward, device, algo=cfg.algo.name, signature=env_signature, **learner_checks(cfg))
-    return SumQPrior([load_policy(r, device, algo=cfg.algo.name, signature=env_signature, **learner_checks(cfg))
-                      for r in _subpolicy_runs(sh)], fade=fade, zero_policy=zero)
+    return SumQPrior(
+        [
+            load_policy(r, device, algo=cfg.algo.name, signature=env_signature, **learner_checks(cfg))
+            for r in _subpolicy_runs(sh)
+        ],
+        fade=fade,
+        zero_policy=zero,
+    )
 
 
 def make_value_shaping(cfg, *, env_signature: dict | None, load_policy, device: str = "cpu"):
@@ -183,13 +217,16 @@ def make_value_shaping(cfg, *, env_signature: dict | None, load_policy, device: 
     if modes == ["none"]:
         return None, None
     if len(modes) != 1:
-        raise ValueError(f"shaping.modes={modes}: a neural run trains one learner; pick one mode (e.g. shaping=value) "
-                         "and sweep modes with -m shaping=none,value,value_corrected,log_policy,advantage,q_init")
+        raise ValueError(
+            f"shaping.modes={modes}: a neural run trains one learner; pick one mode (e.g. shaping=value) "
+            "and sweep modes with -m shaping=none,value,value_corrected,log_policy,advantage,q_init"
+        )
     mode = modes[0]
     check_modes(modes, "neural")
     if mode not in NEURAL_MODES:
-        raise ValueError(f"shaping mode {mode!r} is not available for neural runs yet; use one of "
-                         f"{['none', *NEURAL_MODES]}")
+        raise ValueError(
+            f"shaping mode {mode!r} is not available for neural runs yet; use one of {['none', *NEURAL_MODES]}"
+        )
     runs = _subpolicy_runs(sh)
     if mode == "q_init":  # a warm start, not a reward transform: make_q_prior builds it
         return None, None
@@ -202,9 +239,11 @@ def make_value_shaping(cfg, *, env_signature: dict | None, load_policy, device: 
     zero = zero_policy = None
     if mode == "value_corrected":
         if sh.get("zero_reward") is None:
-            raise ValueError("shaping=value_corrected needs shaping.zero_reward: the run folder of a policy trained on "
-                             "the zero reward on this env (`python train.py experiment=sac_gym env=<env> "
-                             "env.subreward=zero`)")
+            raise ValueError(
+                "shaping=value_corrected needs shaping.zero_reward: the run folder of a policy trained on "
+                "the zero reward on this env (`python train.py experiment=sac_gym env=<env> "
+                "env.subreward=zero`)"
+            )
         zero_policy = load_policy(sh.zero_reward, device, signature=env_signature, **learner_checks(cfg))
         zero = soft_value_of(zero_policy, k)
     fused = None

@@ -21,7 +21,7 @@ shaping terms cancel along a trajectory only at the sub-policies' ``gamma``: pas
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -47,9 +47,16 @@ class PotentialShaping(gym.Wrapper):
             gymnasium observation, which is what blend_rl's gym envs feed their networks).
     """
 
-    def __init__(self, env: gym.Env, values: Sequence[SoftValue], *, gamma: float,
-                 weights: Sequence[float] | None = None, zero_value: SoftValue | None = None,
-                 obs_fn: Callable[[object], torch.Tensor] = _as_tensor):
+    def __init__(
+        self,
+        env: gym.Env,
+        values: Sequence[SoftValue],
+        *,
+        gamma: float,
+        weights: Sequence[float] | None = None,
+        zero_value: SoftValue | None = None,
+        obs_fn: Callable[[object], torch.Tensor] = _as_tensor,
+    ):
         super().__init__(env)
         if not values:
             raise ValueError("PotentialShaping needs at least one sub-policy value")
@@ -63,9 +70,17 @@ class PotentialShaping(gym.Wrapper):
         self._phi = 0.0
 
     @classmethod
-    def from_policies(cls, env: gym.Env, policies: Sequence, *, gamma: float, zero_policy=None,
-                      weights: Sequence[float] | None = None, n_samples: int = 4,
-                      obs_fn: Callable[[object], torch.Tensor] = _as_tensor) -> PotentialShaping:
+    def from_policies(
+        cls,
+        env: gym.Env,
+        policies: Sequence,
+        *,
+        gamma: float,
+        zero_policy=None,
+        weights: Sequence[float] | None = None,
+        n_samples: int = 4,
+        obs_fn: Callable[[object], torch.Tensor] = _as_tensor,
+    ) -> PotentialShaping:
         """Wrap ``env`` with the soft values of loaded sub-policies (:func:`blend_rl.neural.load_policy` of blend_rl
         run folders, ``policy.pt``; load them with ``gamma=`` to have a run of another discount refused by name).
 
@@ -74,8 +89,10 @@ class PotentialShaping(gym.Wrapper):
         """
         for i, p in enumerate([*policies, *([zero_policy] if zero_policy is not None else [])]):
             if getattr(p, "gamma", None) is not None and abs(float(p.gamma) - float(gamma)) > 1e-12:
-                raise ValueError(f"sub-policy {i} was trained with gamma={float(p.gamma):g}, but the shaping uses "
-                                 f"gamma={float(gamma):g}: its soft values are on another scale; pass its gamma")
+                raise ValueError(
+                    f"sub-policy {i} was trained with gamma={float(p.gamma):g}, but the shaping uses "
+                    f"gamma={float(gamma):g}: its soft values are on another scale; pass its gamma"
+                )
         values = [p.soft_value(n_samples) for p in policies]
         zero = None if zero_policy is None else zero_policy.soft_value(n_samples)
         return cls(env, values, gamma=gamma, weights=weights, zero_value=zero, obs_fn=obs_fn)

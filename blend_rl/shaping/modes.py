@@ -22,8 +22,8 @@ claim it (``blend_rl/shaping/potentials.py`` for the tabular learner, ``blend_rl
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 KINDS = ("baseline", "potential", "reward", "warm_start", "zero_shot")
 NEEDS = ("subpolicies", "zero", "evaluations")
@@ -46,29 +46,84 @@ class Mode:
 
 _ENTRIES = (
     Mode("none", "baseline", (), True, True, True, "the env reward r (learning from scratch)"),
-    Mode("value", "potential", ("subpolicies",), True, True, True,
-         "r + gamma Phi(s') - Phi(s) with Phi = sum_i beta_i V_i (thesis Eq. 4.5; beta_i = shaping.weights, "
-         "default 1)"),
-    Mode("value_corrected", "potential", ("subpolicies", "zero"), True, True, True,
-         "the same with Phi = sum_i beta_i V_i - (sum_i beta_i - 1) V_0: each V_i carries its own entropy bonus, "
-         "the plain sum counts it sum_i beta_i times, V_0 (zero reward) is the bonus alone"),
-    Mode("log_policy", "reward", ("subpolicies",), True, True, False,
-         "alpha sum_i log pi_i(a|s) = sum_i (Q_i - V_i) in place of r (thesis Eq. 4.4)"),
-    Mode("advantage", "reward", ("subpolicies",), False, True, False,
-         "sum_i (Q_i(s, a) - V_i(s)) through SAC critics in place of r (Eq. 4.4; neural SAC only: for a tabular "
-         "soft-Q sub-policy it is log_policy exactly)"),
-    Mode("q_init", "warm_start", ("subpolicies",), True, True, True,
-         "r, learning warm-started from Q = sum_i Q_i (entropy_correction: - (n-1) Q_0)"),
-    Mode("q_sum", "zero_shot", ("subpolicies",), True, True, False,
-         "act by sum_i Q_i (Haarnoja et al. 2018; entropy_correction: - (n-1) Q_0), no learning"),
-    Mode("max_q", "zero_shot", ("subpolicies",), True, True, False,
-         "act by max_i Q_i, each sub-policy's value on its OWN sub-reward (not GPI: the values are on different "
-         "rewards)"),
-    Mode("gpi", "zero_shot", ("subpolicies", "evaluations"), True, True, False,
-         "generalised policy improvement (Barreto et al. 2017; max-ent: Hunt et al. 2019): act by "
-         "max_i Q^{pi_i}_r, every sub-policy evaluated on the TASK reward, Q^{pi_i}_r = sum_j Q^{pi_i}_{r_j} + "
-         "its entropy term once (neural: critics per sub-reward fitted off-policy, shaping.gpi_frames / "
-         "gpi_steps; SAC: best of n_samples candidates per sub-policy)"),
+    Mode(
+        "value",
+        "potential",
+        ("subpolicies",),
+        True,
+        True,
+        True,
+        "r + gamma Phi(s') - Phi(s) with Phi = sum_i beta_i V_i (thesis Eq. 4.5; beta_i = shaping.weights, default 1)",
+    ),
+    Mode(
+        "value_corrected",
+        "potential",
+        ("subpolicies", "zero"),
+        True,
+        True,
+        True,
+        "the same with Phi = sum_i beta_i V_i - (sum_i beta_i - 1) V_0: each V_i carries its own entropy bonus, "
+        "the plain sum counts it sum_i beta_i times, V_0 (zero reward) is the bonus alone",
+    ),
+    Mode(
+        "log_policy",
+        "reward",
+        ("subpolicies",),
+        True,
+        True,
+        False,
+        "alpha sum_i log pi_i(a|s) = sum_i (Q_i - V_i) in place of r (thesis Eq. 4.4)",
+    ),
+    Mode(
+        "advantage",
+        "reward",
+        ("subpolicies",),
+        False,
+        True,
+        False,
+        "sum_i (Q_i(s, a) - V_i(s)) through SAC critics in place of r (Eq. 4.4; neural SAC only: for a tabular "
+        "soft-Q sub-policy it is log_policy exactly)",
+    ),
+    Mode(
+        "q_init",
+        "warm_start",
+        ("subpolicies",),
+        True,
+        True,
+        True,
+        "r, learning warm-started from Q = sum_i Q_i (entropy_correction: - (n-1) Q_0)",
+    ),
+    Mode(
+        "q_sum",
+        "zero_shot",
+        ("subpolicies",),
+        True,
+        True,
+        False,
+        "act by sum_i Q_i (Haarnoja et al. 2018; entropy_correction: - (n-1) Q_0), no learning",
+    ),
+    Mode(
+        "max_q",
+        "zero_shot",
+        ("subpolicies",),
+        True,
+        True,
+        False,
+        "act by max_i Q_i, each sub-policy's value on its OWN sub-reward (not GPI: the values are on different "
+        "rewards)",
+    ),
+    Mode(
+        "gpi",
+        "zero_shot",
+        ("subpolicies", "evaluations"),
+        True,
+        True,
+        False,
+        "generalised policy improvement (Barreto et al. 2017; max-ent: Hunt et al. 2019): act by "
+        "max_i Q^{pi_i}_r, every sub-policy evaluated on the TASK reward, Q^{pi_i}_r = sum_j Q^{pi_i}_{r_j} + "
+        "its entropy term once (neural: critics per sub-reward fitted off-policy, shaping.gpi_frames / "
+        "gpi_steps; SAC: best of n_samples candidates per sub-policy)",
+    ),
 )
 
 REGISTRY: dict[str, Mode] = {m.name: m for m in _ENTRIES}
@@ -108,8 +163,10 @@ def check_modes(modes: Sequence[str], where: str = "tabular") -> list[str]:
     for m in modes:
         if m in REGISTRY and m not in valid:
             other = "neural" if where == "tabular" else "tabular"
-            raise ValueError(f"shaping mode {m!r} is not available for {where} runs ({REGISTRY[m].description}; "
-                             f"it is implemented for {other} runs); valid {where} modes are {list(valid)}")
+            raise ValueError(
+                f"shaping mode {m!r} is not available for {where} runs ({REGISTRY[m].description}; "
+                f"it is implemented for {other} runs); valid {where} modes are {list(valid)}"
+            )
     bad = [m for m in modes if m not in REGISTRY]
     if bad or not modes:
         raise ValueError(f"unknown shaping mode(s) {bad or '(none given)'}; valid modes are {list(valid)} ({where})")
@@ -120,12 +177,16 @@ def check_modes(modes: Sequence[str], where: str = "tabular") -> list[str]:
 
 def table_markdown(where: str | None = None) -> str:
     """The registry as a markdown table (README)."""
-    rows = ["| mode | kind | needs | tabular | neural | keeps the optimal policy | what it does |",
-            "| --- | --- | --- | --- | --- | --- | --- |"]
+    rows = [
+        "| mode | kind | needs | tabular | neural | keeps the optimal policy | what it does |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for m in _ENTRIES:
         if where is not None and not getattr(m, where):
             continue
         yes = lambda b: "yes" if b else "no"  # noqa: E731
-        rows.append(f"| `{m.name}` | {m.kind} | {', '.join(m.needs) or '-'} | {yes(m.tabular)} | {yes(m.neural)} | "
-                    f"{yes(m.keeps_optimal_policy)} | {m.description} |")
+        rows.append(
+            f"| `{m.name}` | {m.kind} | {', '.join(m.needs) or '-'} | {yes(m.tabular)} | {yes(m.neural)} | "
+            f"{yes(m.keeps_optimal_policy)} | {m.description} |"
+        )
     return "\n".join(rows)

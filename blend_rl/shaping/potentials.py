@@ -24,8 +24,8 @@ outcome of the model) and Q-learning (which applies it to sampled transitions) u
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 import torch
@@ -42,9 +42,11 @@ ZERO_SHOT_MODES = zero_shot_modes("tabular")
 def check_modes(modes: Sequence[str]) -> list[str]:
     """Validate tabular mode names; raise a ValueError listing the valid ones."""
     if "advantage" in modes:
-        raise ValueError("shaping mode 'advantage' is for neural (SAC) sub-policies: a tabular soft-Q sub-policy is "
-                         "the Boltzmann policy of its own Q, so sum_i (Q_i - V_i) is log_policy exactly; use "
-                         "shaping=log_policy")
+        raise ValueError(
+            "shaping mode 'advantage' is for neural (SAC) sub-policies: a tabular soft-Q sub-policy is "
+            "the Boltzmann policy of its own Q, so sum_i (Q_i - V_i) is log_policy exactly; use "
+            "shaping=log_policy"
+        )
     return _check_modes(modes, "tabular")
 
 
@@ -90,15 +92,24 @@ class RewardSpec:
         """``(L, S, A, K)`` reward on every outcome of a model (``term_stack`` is ``(S, A, K, T)``) at step ``x``."""
         r = torch.einsum("sakt,lt->lsak", term_stack, self.weights)
         not_done = (~terminated).to(r.dtype)
-        phi = self.phi if self.fade is None else self.phi * torch.from_numpy(
-            fade_scale(self.fade.cpu().numpy(), 0 if x is None else x)).to(self.phi)[:, None]
+        phi = (
+            self.phi
+            if self.fade is None
+            else self.phi
+            * torch.from_numpy(fade_scale(self.fade.cpu().numpy(), 0 if x is None else x)).to(self.phi)[:, None]
+        )
         phi_next = phi[:, next_state]  # (L, S, A, K)
         r = r + self.gamma * not_done * phi_next - phi[:, :, None, None]
         return r + self.bonus[..., None]
 
-    def numpy(self) -> "RewardSpecNumpy":
-        return RewardSpecNumpy(self.weights.cpu().numpy(), self.phi.cpu().numpy(), self.bonus.cpu().numpy(),
-                               self.gamma, None if self.fade is None else self.fade.cpu().numpy())
+    def numpy(self) -> RewardSpecNumpy:
+        return RewardSpecNumpy(
+            self.weights.cpu().numpy(),
+            self.phi.cpu().numpy(),
+            self.bonus.cpu().numpy(),
+            self.gamma,
+            None if self.fade is None else self.fade.cpu().numpy(),
+        )
 
 
 def fade_scale(fade: np.ndarray, x: int) -> np.ndarray:
@@ -119,8 +130,9 @@ class RewardSpecNumpy:
     gamma: float
     fade: np.ndarray | None = None
 
-    def on_samples(self, s: np.ndarray, a: np.ndarray, terms: np.ndarray, s_next: np.ndarray,
-                   terminated: np.ndarray, x: int = 0) -> np.ndarray:
+    def on_samples(
+        self, s: np.ndarray, a: np.ndarray, terms: np.ndarray, s_next: np.ndarray, terminated: np.ndarray, x: int = 0
+    ) -> np.ndarray:
         """``(L,)`` reward of learner ``l`` for its own transition ``(s[l], a[l], terms[l], s_next[l])`` at step
         ``x`` (which only a fading potential reads)."""
         rows = np.arange(len(s))
@@ -135,8 +147,12 @@ def stack_specs(specs: Sequence[RewardSpec]) -> RewardSpec:
     """Concatenate several specs along the learner axis."""
     fade = None
     if any(s.fade is not None for s in specs):
-        fade = torch.cat([torch.full((s.n_learners, 2), float("inf"), dtype=torch.float64) if s.fade is None
-                          else s.fade.double() for s in specs])
+        fade = torch.cat(
+            [
+                torch.full((s.n_learners, 2), float("inf"), dtype=torch.float64) if s.fade is None else s.fade.double()
+                for s in specs
+            ]
+        )
     return RewardSpec(
         weights=torch.cat([s.weights for s in specs]),
         phi=torch.cat([s.phi for s in specs]),
@@ -150,8 +166,7 @@ def plain_spec(weights: Tensor, n_states: int, n_actions: int, gamma: float) -> 
     """Unshaped rewards: one learner per row of ``weights`` (``(L, T)``)."""
     L = weights.shape[0]
     dt = weights.dtype
-    return RewardSpec(weights, torch.zeros(L, n_states, dtype=dt), torch.zeros(L, n_states, n_actions, dtype=dt),
-                      gamma)
+    return RewardSpec(weights, torch.zeros(L, n_states, dtype=dt), torch.zeros(L, n_states, n_actions, dtype=dt), gamma)
 
 
 def check_weights(weights, n: int) -> Tensor | None:
@@ -161,11 +176,15 @@ def check_weights(weights, n: int) -> Tensor | None:
     try:
         w = torch.tensor([float(x) for x in weights], dtype=torch.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"shaping.weights={weights!r}: give one number per sub-policy (beta_i in "
-                         f"Phi = sum_i beta_i V_i), e.g. shaping.weights=[0.5,1.0], or null for all 1") from None
+        raise ValueError(
+            f"shaping.weights={weights!r}: give one number per sub-policy (beta_i in "
+            f"Phi = sum_i beta_i V_i), e.g. shaping.weights=[0.5,1.0], or null for all 1"
+        ) from None
     if w.shape != (n,):
-        raise ValueError(f"shaping.weights={list(weights)} has {len(w)} entries for {n} sub-policies: give one per "
-                         f"sub-policy, in env.subrewards order")
+        raise ValueError(
+            f"shaping.weights={list(weights)} has {len(w)} entries for {n} sub-policies: give one per "
+            f"sub-policy, in env.subrewards order"
+        )
     return w
 
 
@@ -176,16 +195,19 @@ def check_scale_fade(fade) -> tuple[float, float] | None:
     try:
         start, end = (float(x) for x in fade)
     except (TypeError, ValueError):
-        raise ValueError(f"shaping.scale_fade={fade!r}: give [start, end] (the potential's scale is 1 up to start and "
-                         "falls linearly to 0 at end, in the learner's steps or iterations), e.g. "
-                         "shaping.scale_fade=[20000,60000], or null to keep it") from None
+        raise ValueError(
+            f"shaping.scale_fade={fade!r}: give [start, end] (the potential's scale is 1 up to start and "
+            "falls linearly to 0 at end, in the learner's steps or iterations), e.g. "
+            "shaping.scale_fade=[20000,60000], or null to keep it"
+        ) from None
     if not 0 <= start <= end:
         raise ValueError(f"shaping.scale_fade={[start, end]}: need 0 <= start <= end")
     return start, end
 
 
-def potential(mode: str, sub_q: Tensor, alpha: float, zero_q: Tensor | None = None,
-              weights: Tensor | None = None) -> Tensor:
+def potential(
+    mode: str, sub_q: Tensor, alpha: float, zero_q: Tensor | None = None, weights: Tensor | None = None
+) -> Tensor:
     """``(S,)`` potential of a potential-based mode from sub-policy tables ``sub_q`` (``(n, S, A)``).
 
     ``Phi = sum_i beta_i V_i`` (``value``), minus ``(sum_i beta_i - 1) V_0`` (``value_corrected``): the entropy bonus
@@ -217,9 +239,18 @@ def q_prior(sub_q: Tensor, zero_q: Tensor | None = None, entropy_correction: boo
     return prior
 
 
-def composite_specs(modes: Sequence[str], full_weights: Tensor, sub_q: Tensor, zero_q: Tensor | None,
-                    alpha: float, gamma: float, *, weights: Tensor | None = None,
-                    entropy_correction: bool = False, scale_fade=None) -> tuple[RewardSpec, Tensor]:
+def composite_specs(
+    modes: Sequence[str],
+    full_weights: Tensor,
+    sub_q: Tensor,
+    zero_q: Tensor | None,
+    alpha: float,
+    gamma: float,
+    *,
+    weights: Tensor | None = None,
+    entropy_correction: bool = False,
+    scale_fade=None,
+) -> tuple[RewardSpec, Tensor]:
     """Reward spec and initial Q-table for each *learning* mode in ``modes``.
 
     ``weights`` (the ``beta_i``) and ``scale_fade`` apply to the potentials; ``entropy_correction`` to ``q_init``.
@@ -248,8 +279,13 @@ def composite_specs(modes: Sequence[str], full_weights: Tensor, sub_q: Tensor, z
     return stack_specs(specs), torch.stack(q0)
 
 
-def zero_shot_q(mode: str, sub_q: Tensor, zero_q: Tensor | None = None, evals: Tensor | None = None,
-                entropy_correction: bool = False) -> Tensor:
+def zero_shot_q(
+    mode: str,
+    sub_q: Tensor,
+    zero_q: Tensor | None = None,
+    evals: Tensor | None = None,
+    entropy_correction: bool = False,
+) -> Tensor:
     """``(S, A)`` Q-table the zero-shot modes act on.
 
     ``evals`` (``(n, C + 1, S, A)``, :func:`blend_rl.tabular.policy_eval.evaluate_subpolicies` or the learned
@@ -261,9 +297,11 @@ def zero_shot_q(mode: str, sub_q: Tensor, zero_q: Tensor | None = None, evals: T
         return sub_q.max(0).values
     if mode == "gpi":
         if evals is None:
-            raise ValueError("shaping=gpi needs every sub-policy evaluated on every sub-reward (SubPolicies.evals); "
-                             "these sub-policies have none: train them again in this run (shaping.subpolicies=null) "
-                             "or with the current code")
+            raise ValueError(
+                "shaping=gpi needs every sub-policy evaluated on every sub-reward (SubPolicies.evals); "
+                "these sub-policies have none: train them again in this run (shaping.subpolicies=null) "
+                "or with the current code"
+            )
         # Q^{pi_i}_r = sum_j Psi_ij + H_i (the task reward is the sum of the sub-rewards; entropy counted once)
         return (evals[:, :-1].sum(1) + evals[:, -1]).max(0).values
     raise ValueError(f"{mode!r} is not a zero-shot mode (zero-shot modes: {list(ZERO_SHOT_MODES)})")

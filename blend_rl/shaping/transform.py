@@ -32,7 +32,8 @@ the state, as potential-based shaping requires).
 from __future__ import annotations
 
 import math
-from typing import Callable, Protocol, Sequence
+from collections.abc import Callable, Sequence
+from typing import Protocol
 
 import torch
 from tensordict import TensorDictBase
@@ -298,17 +299,29 @@ class ValueShaping(Transform):
             :meth:`potential` without it.
     """
 
-    def __init__(self, subpolicies: Sequence[SoftValue], *, gamma: float, mode: str = "value",
-                 zero_value: SoftValue | None = None, observation_key="observation", action_key="action",
-                 reward_key="reward", terminated_key="terminated", raw_reward_key="reward_raw",
-                 potential_fn: Callable[[Tensor], Tensor] | None = None):
+    def __init__(
+        self,
+        subpolicies: Sequence[SoftValue],
+        *,
+        gamma: float,
+        mode: str = "value",
+        zero_value: SoftValue | None = None,
+        observation_key="observation",
+        action_key="action",
+        reward_key="reward",
+        terminated_key="terminated",
+        raw_reward_key="reward_raw",
+        potential_fn: Callable[[Tensor], Tensor] | None = None,
+    ):
         if mode not in SHAPING_MODES:
             raise ValueError(f"unknown ValueShaping mode {mode!r}; valid modes are {list(SHAPING_MODES)}")
         if not subpolicies:
             raise ValueError("ValueShaping needs at least one sub-policy")
         if mode == "value_corrected" and zero_value is None:
-            raise ValueError("mode value_corrected needs zero_value: the soft value of the zero reward (a sub-policy "
-                             "trained with all reward weights 0 on the same env)")
+            raise ValueError(
+                "mode value_corrected needs zero_value: the soft value of the zero reward (a sub-policy "
+                "trained with all reward weights 0 on the same env)"
+            )
         super().__init__(in_keys=[reward_key], out_keys=[reward_key])
         # A tuple, not a ModuleList: the frozen networks must stay out of parameters() and state_dict().
         self._subpolicies = tuple(subpolicies)
@@ -350,9 +363,13 @@ class ValueShaping(Transform):
     # ---------------------------------------------------------------- in the env (collector side)
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         reward = next_tensordict.get(self.reward_key)
-        shaped, extras = self.shape(tensordict.get(self.observation_key), tensordict.get(self.action_key),
-                                    next_tensordict.get(self.observation_key), reward,
-                                    next_tensordict.get(self.terminated_key))
+        shaped, extras = self.shape(
+            tensordict.get(self.observation_key),
+            tensordict.get(self.action_key),
+            next_tensordict.get(self.observation_key),
+            reward,
+            next_tensordict.get(self.terminated_key),
+        )
         next_tensordict.set(self.raw_reward_key, reward)
         next_tensordict.set(self.reward_key, shaped)
         for name, value in extras.items():
@@ -362,8 +379,10 @@ class ValueShaping(Transform):
     def _reset(self, tensordict, tensordict_reset):
         # The keys a step writes are observation-spec entries: a reset must hold them too (as zeros), or TorchRL
         # cannot stack the first step of a rollout with the next ones.
-        shape = tensordict_reset.batch_size + self.parent.full_reward_spec[self.reward_key].shape[
-            len(tensordict_reset.batch_size):]
+        shape = (
+            tensordict_reset.batch_size
+            + self.parent.full_reward_spec[self.reward_key].shape[len(tensordict_reset.batch_size) :]
+        )
         zeros = torch.zeros(shape, dtype=torch.float32, device=tensordict_reset.device)
         tensordict_reset.set(self.raw_reward_key, zeros)
         for name in self._extra_names():
@@ -385,8 +404,13 @@ class ValueShaping(Transform):
         if raw is None:
             raw = nxt.get(self.reward_key)
             nxt.set(self.raw_reward_key, raw)
-        shaped, extras = self.shape(tensordict.get(self.observation_key), tensordict.get(self.action_key),
-                                    nxt.get(self.observation_key), raw, nxt.get(self.terminated_key))
+        shaped, extras = self.shape(
+            tensordict.get(self.observation_key),
+            tensordict.get(self.action_key),
+            nxt.get(self.observation_key),
+            raw,
+            nxt.get(self.terminated_key),
+        )
         nxt.set(self.reward_key, shaped)
         for name, value in extras.items():
             nxt.set(("shaping", name), value)
@@ -400,5 +424,7 @@ class ValueShaping(Transform):
         observation_spec[self.raw_reward_key] = Unbounded(shape=shape, dtype=torch.float32, device=device)
         observation_spec["shaping"] = Composite(
             {n: Unbounded(shape=shape, dtype=torch.float32, device=device) for n in self._extra_names()},
-            shape=observation_spec.shape, device=device)
+            shape=observation_spec.shape,
+            device=device,
+        )
         return observation_spec

@@ -13,8 +13,9 @@ An algorithm learns ``L`` Q-tables at once for a batched :class:`~blend_rl.shapi
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -40,11 +41,13 @@ class TabularAlgo(Protocol):
     subpolicy_budget: int
     composite_budget: int
 
-    def subpolicies(self, spec: RewardSpec, seed, progress: ProgressFn | None = None,
-                    cumulants: Tensor | None = None) -> Tensor: ...
+    def subpolicies(
+        self, spec: RewardSpec, seed, progress: ProgressFn | None = None, cumulants: Tensor | None = None
+    ) -> Tensor: ...
 
-    def composite(self, spec: RewardSpec, q0: Tensor, seed, on_eval: EvalFn,
-                  progress: ProgressFn | None = None) -> Tensor: ...
+    def composite(
+        self, spec: RewardSpec, q0: Tensor, seed, on_eval: EvalFn, progress: ProgressFn | None = None
+    ) -> Tensor: ...
 
 
 class SoftVI:
@@ -66,12 +69,20 @@ class SoftVI:
         return spec.on_model(self._terms, self.model.next_state, self.model.terminated, x)
 
     def subpolicies(self, spec, seed, progress=None, cumulants=None):
-        q, k = soft_value_iteration(self.model, self._reward(spec), self.alpha, self.gamma, tol=self.tol,
-                                    max_iterations=self.max_iterations)
+        q, k = soft_value_iteration(
+            self.model, self._reward(spec), self.alpha, self.gamma, tol=self.tol, max_iterations=self.max_iterations
+        )
         self.subpolicy_budget = k
-        self.evaluations = None if cumulants is None else torch.cat(
-            [evaluate_subpolicies(self.model, q[k:k + 1], cumulants[k], self.alpha, self.gamma)
-             for k in range(q.shape[0])])
+        self.evaluations = (
+            None
+            if cumulants is None
+            else torch.cat(
+                [
+                    evaluate_subpolicies(self.model, q[k : k + 1], cumulants[k], self.alpha, self.gamma)
+                    for k in range(q.shape[0])
+                ]
+            )
+        )
         return q
 
     def composite(self, spec, q0, seed, on_eval, progress=None):
@@ -81,9 +92,16 @@ class SoftVI:
                 progress(1)
 
         fading = None if spec.fade is None else (lambda k: self._reward(spec, k))
-        q, _ = soft_value_iteration(self.model, self._reward(spec), self.alpha, self.gamma,
-                                    iterations=self.composite_budget, q0=q0.to(self.model.prob), callback=callback,
-                                    reward_at=fading)
+        q, _ = soft_value_iteration(
+            self.model,
+            self._reward(spec),
+            self.alpha,
+            self.gamma,
+            iterations=self.composite_budget,
+            q0=q0.to(self.model.prob),
+            callback=callback,
+            reward_at=fading,
+        )
         return q
 
 
@@ -102,17 +120,28 @@ class TabularSoftQLearning:
         self.evaluations = None
         start = cfg.get("subpolicy_start", "env")
         if start not in SUBPOLICY_STARTS:
-            raise ValueError(f"algo.subpolicy_start={start!r}; choose env (the env's own start distribution) or "
-                             f"uniform (every non-terminal state equally likely)")
+            raise ValueError(
+                f"algo.subpolicy_start={start!r}; choose env (the env's own start distribution) or "
+                f"uniform (every non-terminal state equally likely)"
+            )
         self.subpolicy_start = start
         # Sub-policies may start anywhere (coverage); the composite always starts from the env's own distribution.
         self._sub_model = model if start == "env" else replace(model, start=uniform_start(model))
 
     def _learner(self, q0: np.ndarray, total_steps: int, cumulants=None) -> TabularSoftQ:
         c = self.cfg
-        return TabularSoftQ(q0, self.alpha, self.gamma, lr=c.lr, lr_schedule=c.lr_schedule, lr_power=c.lr_power,
-                            lr_min=c.lr_min, total_steps=total_steps, explore_temperature=c.explore_temperature,
-                            cumulants=cumulants)
+        return TabularSoftQ(
+            q0,
+            self.alpha,
+            self.gamma,
+            lr=c.lr,
+            lr_schedule=c.lr_schedule,
+            lr_power=c.lr_power,
+            lr_min=c.lr_min,
+            total_steps=total_steps,
+            explore_temperature=c.explore_temperature,
+            cumulants=cumulants,
+        )
 
     def _train(self, spec, q0, steps, seeds, phase, on_eval, progress, cumulants=None):
         # One random stream per seed and phase; every learner of a seed shares it (common random numbers), and
@@ -124,8 +153,17 @@ class TabularSoftQLearning:
         act_rngs = [np.random.default_rng(p[1]) for p in pairs]
         learner = self._learner(q0, steps, cumulants)
         env = VecTabularEnv(self._sub_model if phase == 0 else self.model, spec.n_learners, env_rngs, streams)
-        train_soft_q(learner, env, spec.numpy(), steps, act_rngs, eval_every=int(self.cfg.eval_every),
-                     on_eval=on_eval, on_progress=progress, streams=streams)
+        train_soft_q(
+            learner,
+            env,
+            spec.numpy(),
+            steps,
+            act_rngs,
+            eval_every=int(self.cfg.eval_every),
+            on_eval=on_eval,
+            on_progress=progress,
+            streams=streams,
+        )
         if learner.evals is not None:
             self.evaluations = torch.from_numpy(learner.evals)
         return torch.from_numpy(learner.q)
@@ -133,8 +171,16 @@ class TabularSoftQLearning:
     def subpolicies(self, spec, seed, progress=None, cumulants=None):
         q0 = np.zeros((spec.n_learners, self.model.n_states, self.model.n_actions))
         self.evaluations = None
-        return self._train(spec, q0, self.subpolicy_budget, seed, 0, None, progress,
-                           None if cumulants is None else cumulants.cpu().numpy())
+        return self._train(
+            spec,
+            q0,
+            self.subpolicy_budget,
+            seed,
+            0,
+            None,
+            progress,
+            None if cumulants is None else cumulants.cpu().numpy(),
+        )
 
     def composite(self, spec, q0, seed, on_eval, progress=None):
         def eval_numpy(step, q):
@@ -164,6 +210,7 @@ TABULAR_ALGOS = {"soft_vi": SoftVI, "tabular_soft_q": TabularSoftQLearning}
 def make_tabular_algo(cfg, model: TabularModel) -> TabularAlgo:
     """Build the algorithm named by ``cfg.name``."""
     if cfg.name not in TABULAR_ALGOS:
-        raise ValueError(f"algo {cfg.name!r} is not a tabular algorithm; tabular experiments take "
-                         f"{sorted(TABULAR_ALGOS)}")
+        raise ValueError(
+            f"algo {cfg.name!r} is not a tabular algorithm; tabular experiments take {sorted(TABULAR_ALGOS)}"
+        )
     return TABULAR_ALGOS[cfg.name](cfg, model)

@@ -34,8 +34,9 @@ def _policy_matrices(model: TabularModel, pi: Tensor) -> Tensor:
     return P
 
 
-def soft_policy_evaluation(model: TabularModel, log_pi: Tensor, cumulants: Tensor, alpha: float,
-                           gamma: float) -> Tensor:
+def soft_policy_evaluation(
+    model: TabularModel, log_pi: Tensor, cumulants: Tensor, alpha: float, gamma: float
+) -> Tensor:
     """Exact evaluation of the policy ``exp(log_pi)`` (``(S, A)``) on ``cumulants`` (``(C, S, A, K)``).
 
     Returns:
@@ -44,7 +45,7 @@ def soft_policy_evaluation(model: TabularModel, log_pi: Tensor, cumulants: Tenso
     pi = log_pi.exp()
     P = _policy_matrices(model, pi)
     S = model.n_states
-    cont = (model.prob * (~model.terminated).to(model.prob.dtype))  # (S, A, K)
+    cont = model.prob * (~model.terminated).to(model.prob.dtype)  # (S, A, K)
     r_sa = (model.prob[None] * cumulants).sum(-1)  # (C, S, A): expected immediate cumulant
     r_pi = (pi[None] * r_sa).sum(-1)  # (C, S)
     ent = -alpha * (pi * log_pi).sum(-1)  # (S,): entropy bonus of the state's action choice
@@ -58,16 +59,18 @@ def soft_policy_evaluation(model: TabularModel, log_pi: Tensor, cumulants: Tenso
     return q
 
 
-def evaluate_subpolicies(model: TabularModel, sub_q: Tensor, cumulant_weights: Tensor, alpha: float,
-                         gamma: float) -> Tensor:
+def evaluate_subpolicies(
+    model: TabularModel, sub_q: Tensor, cumulant_weights: Tensor, alpha: float, gamma: float
+) -> Tensor:
     """``(n, C + 1, S, A)``: each sub-policy (Boltzmann of ``sub_q[i]``) evaluated on every cumulant.
 
     ``cumulant_weights`` is ``(C, T)``: cumulant ``j`` is ``w_j . terms`` (the sub-reward split's weight matrix).
     """
     terms = model.term_stack()  # (S, A, K, T)
     cum = torch.einsum("sakt,ct->csak", terms, cumulant_weights.to(terms.dtype))
-    return torch.stack([soft_policy_evaluation(model, torch.log_softmax(q / alpha, -1), cum, alpha, gamma)
-                        for q in sub_q])
+    return torch.stack(
+        [soft_policy_evaluation(model, torch.log_softmax(q / alpha, -1), cum, alpha, gamma) for q in sub_q]
+    )
 
 
 def task_values(evals: Tensor, weights: Tensor | None = None) -> Tensor:

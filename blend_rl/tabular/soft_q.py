@@ -26,7 +26,7 @@ Written in numpy: see :class:`blend_rl.envs.tabular.VecTabularEnv` for why.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -55,9 +55,19 @@ class TabularSoftQ:
             (None: no evaluation tables).
     """
 
-    def __init__(self, q0: np.ndarray, alpha: float, gamma: float, lr: float = 1.0, lr_schedule: str = "visit",
-                 lr_power: float = 0.7, lr_min: float = 0.0, total_steps: int = 1,
-                 explore_temperature: float | None = None, cumulants: np.ndarray | None = None):
+    def __init__(
+        self,
+        q0: np.ndarray,
+        alpha: float,
+        gamma: float,
+        lr: float = 1.0,
+        lr_schedule: str = "visit",
+        lr_power: float = 0.7,
+        lr_min: float = 0.0,
+        total_steps: int = 1,
+        explore_temperature: float | None = None,
+        cumulants: np.ndarray | None = None,
+    ):
         if lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"unknown lr_schedule {lr_schedule!r}; choose one of {list(LR_SCHEDULES)}")
         if alpha <= 0:
@@ -98,7 +108,7 @@ class TabularSoftQ:
         if self.lr_schedule == "linear":
             frac = min(self.steps / self.total_steps, 1.0)
             return self.lr + frac * (self.lr_min - self.lr)
-        return np.maximum(self.lr_min, self.lr / n ** self.lr_power)
+        return np.maximum(self.lr_min, self.lr / n**self.lr_power)
 
     def update(self, s, a, r, s_next, terminated, terms=None) -> np.ndarray:
         """One update per learner; returns the TD errors ``(L,)``. ``terms`` ``(L, T)`` feed the evaluation tables."""

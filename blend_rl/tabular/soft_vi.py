@@ -7,7 +7,7 @@ iteration.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 from torch import Tensor
@@ -53,8 +53,11 @@ def soft_value_iteration(
     if single:
         reward = reward[None]
     L = reward.shape[0]
-    q = torch.zeros(L, model.n_states, model.n_actions, dtype=reward.dtype, device=reward.device) if q0 is None \
+    q = (
+        torch.zeros(L, model.n_states, model.n_actions, dtype=reward.dtype, device=reward.device)
+        if q0 is None
         else q0.clone()
+    )
     if callback is not None:
         callback(0, q)
     limit = iterations if iterations is not None else max_iterations
@@ -69,6 +72,8 @@ def soft_value_iteration(
             break
     else:
         if iterations is None:
-            raise RuntimeError(f"soft value iteration did not converge to {tol} in {max_iterations} iterations "
-                               f"(gamma={gamma}); raise algo.max_iterations or loosen algo.tol")
+            raise RuntimeError(
+                f"soft value iteration did not converge to {tol} in {max_iterations} iterations "
+                f"(gamma={gamma}); raise algo.max_iterations or loosen algo.tol"
+            )
     return (q[0] if single else q), k

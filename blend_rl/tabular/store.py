@@ -44,9 +44,18 @@ class SubPolicies:
 
     def save(self, run_dir: str | Path) -> Path:
         path = Path(run_dir) / SUBPOLICY_FILE
-        data = {"format": SUBPOLICY_FORMAT, "names": list(self.names), "q": self.q.cpu(),
-                "zero_q": self.zero_q.cpu(), "alpha": self.alpha, "gamma": self.gamma, "algo": self.algo,
-                "steps": int(self.steps), "env": self.env, "start": self.start}
+        data = {
+            "format": SUBPOLICY_FORMAT,
+            "names": list(self.names),
+            "q": self.q.cpu(),
+            "zero_q": self.zero_q.cpu(),
+            "alpha": self.alpha,
+            "gamma": self.gamma,
+            "algo": self.algo,
+            "steps": int(self.steps),
+            "env": self.env,
+            "start": self.start,
+        }
         if self.evals is not None:
             data["evals"] = self.evals.cpu()
         atomic_torch_save(data, path)
@@ -92,45 +101,66 @@ def _config_differences(saved: dict | None, current: dict | None, skip: tuple = 
     if not saved or not current:
         return ""
     a, b = _flat_env(saved), _flat_env(current)
-    diffs = [f"{k} {a.get(k)} there, {b.get(k)} here" for k in sorted(set(a) | set(b))
-             if a.get(k) != b.get(k) and k not in skip and not k.startswith("env.subrewards.")]
+    diffs = [
+        f"{k} {a.get(k)} there, {b.get(k)} here"
+        for k in sorted(set(a) | set(b))
+        if a.get(k) != b.get(k) and k not in skip and not k.startswith("env.subrewards.")
+    ]
     return "; ".join(diffs)
 
 
-def signature_problems(saved: dict, current: dict, saved_env: dict | None = None,
-                       current_env: dict | None = None) -> list[str]:
+def signature_problems(
+    saved: dict, current: dict, saved_env: dict | None = None, current_env: dict | None = None
+) -> list[str]:
     """Each way the saved sub-policies' env differs from this run's, named (empty: they fit)."""
     problems = []
     if "transitions" not in saved:
-        return [f"they carry no fingerprint of their env's dynamics and reward (saved by an older blend_rl, "
-                f"signature {saved}), so they cannot be checked against this env: retrain them"]
-    sizes = [f"{k} {saved.get(k)} there, {current.get(k)} here" for k in ("n_states", "n_actions", "terms",
-                                                                          "time_limit")
-             if saved.get(k) != current.get(k)]
+        return [
+            f"they carry no fingerprint of their env's dynamics and reward (saved by an older blend_rl, "
+            f"signature {saved}), so they cannot be checked against this env: retrain them"
+        ]
+    sizes = [
+        f"{k} {saved.get(k)} there, {current.get(k)} here"
+        for k in ("n_states", "n_actions", "terms", "time_limit")
+        if saved.get(k) != current.get(k)
+    ]
     if sizes:
         problems.append("their env has another shape (" + "; ".join(sizes) + ")")
     config = _config_differences(saved_env, current_env)
     named = f" ({config})" if config else ""
     if saved.get("transitions") != current.get("transitions") and not sizes:
-        problems.append(f"they were trained on other dynamics: the transition model differs{named} (e.g. noisy "
-                        f"vs deterministic Taxi: env.rainy_probability)")
+        problems.append(
+            f"they were trained on other dynamics: the transition model differs{named} (e.g. noisy "
+            f"vs deterministic Taxi: env.rainy_probability)"
+        )
     saved_terms, terms = saved.get("term_values", {}), current.get("term_values", {})
     other = [t for t in terms if t in saved_terms and saved_terms[t] != terms[t]]
     if other:
         problems.append(f"they were trained on another reward: reward term(s) {other} take other values{named}")
     if saved.get("subrewards") != current.get("subrewards"):
         a, b = saved.get("subrewards") or {}, current.get("subrewards") or {}
-        diffs = [f"{n}.{t} {a.get(n, {}).get(t)} there, {b.get(n, {}).get(t)} here"
-                 for n in sorted(set(a) | set(b)) for t in sorted(set(a.get(n, {})) | set(b.get(n, {})))
-                 if a.get(n, {}).get(t) != b.get(n, {}).get(t)]
+        diffs = [
+            f"{n}.{t} {a.get(n, {}).get(t)} there, {b.get(n, {}).get(t)} here"
+            for n in sorted(set(a) | set(b))
+            for t in sorted(set(a.get(n, {})) | set(b.get(n, {})))
+            if a.get(n, {}).get(t) != b.get(n, {}).get(t)
+        ]
         if diffs:
-            problems.append("their sub-rewards weigh the reward terms differently (env.subrewards: "
-                            + "; ".join(diffs) + ")")
+            problems.append(
+                "their sub-rewards weigh the reward terms differently (env.subrewards: " + "; ".join(diffs) + ")"
+            )
     return problems
 
 
-def load_subpolicies(run_dir: str | Path, *, names: list[str], signature: dict, alpha: float,
-                     gamma: float, env_config: dict | None = None) -> SubPolicies:
+def load_subpolicies(
+    run_dir: str | Path,
+    *,
+    names: list[str],
+    signature: dict,
+    alpha: float,
+    gamma: float,
+    env_config: dict | None = None,
+) -> SubPolicies:
     """Load sub-policies from a run folder and check they fit the current env and algorithm.
 
     ``signature`` is :func:`subpolicy_signature` of this run's model and split; ``env_config`` (this run's
@@ -140,8 +170,10 @@ def load_subpolicies(run_dir: str | Path, *, names: list[str], signature: dict, 
         SubPolicyError: naming the folder, each difference and the command that produces a compatible one.
     """
     run_dir = Path(run_dir)
-    hint = (f"Produce one with `{PRODUCE_HINT} env=<same env>` (its run folder holds {SUBPOLICY_FILE}), or set "
-            f"shaping.subpolicies=null to train the sub-policies in this run.")
+    hint = (
+        f"Produce one with `{PRODUCE_HINT} env=<same env>` (its run folder holds {SUBPOLICY_FILE}), or set "
+        f"shaping.subpolicies=null to train the sub-policies in this run."
+    )
     if not run_dir.is_dir():
         raise SubPolicyError(f"sub-policy folder {run_dir} does not exist. {hint}")
     path = run_dir / SUBPOLICY_FILE
@@ -157,17 +189,28 @@ def load_subpolicies(run_dir: str | Path, *, names: list[str], signature: dict, 
     if list(data["names"]) != list(names):
         problems.append(f"its sub-rewards are {data['names']}, this run's env.subrewards are {names}")
     else:
-        problems += signature_problems(data["env"].get("signature", {}), signature, data["env"].get("config"),
-                                       env_config)
+        problems += signature_problems(
+            data["env"].get("signature", {}), signature, data["env"].get("config"), env_config
+        )
     if abs(data["alpha"] - alpha) > 1e-12 or abs(data["gamma"] - gamma) > 1e-12:
-        problems.append(f"it was trained with alpha={data['alpha']}, gamma={data['gamma']}; this run uses "
-                        f"alpha={alpha}, gamma={gamma} (soft values and log-policies depend on both)")
+        problems.append(
+            f"it was trained with alpha={data['alpha']}, gamma={data['gamma']}; this run uses "
+            f"alpha={alpha}, gamma={gamma} (soft values and log-policies depend on both)"
+        )
     if problems:
         raise SubPolicyError(f"sub-policies in {run_dir} do not fit this run: " + "; ".join(problems) + f". {hint}")
-    return SubPolicies(names=list(data["names"]), q=data["q"].double(), zero_q=data["zero_q"].double(),
-                       alpha=data["alpha"], gamma=data["gamma"], algo=data["algo"], steps=data["steps"],
-                       env=data["env"], evals=data["evals"].double() if data.get("evals") is not None else None,
-                       start=data.get("start", "env"))
+    return SubPolicies(
+        names=list(data["names"]),
+        q=data["q"].double(),
+        zero_q=data["zero_q"].double(),
+        alpha=data["alpha"],
+        gamma=data["gamma"],
+        algo=data["algo"],
+        steps=data["steps"],
+        env=data["env"],
+        evals=data["evals"].double() if data.get("evals") is not None else None,
+        start=data.get("start", "env"),
+    )
 
 
 def save_composite(run_dir: str | Path, modes: list[str], q: Tensor) -> Path:

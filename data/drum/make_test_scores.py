@@ -25,8 +25,10 @@ def write(name: str, bpm: float, notes: list[tuple[float, int, int]]) -> None:
     events = []
     for beat, note, vel in notes:
         t = int(round(beat * TPB))
-        events += [(t, 1, mido.Message("note_on", channel=9, note=note, velocity=vel)),
-                   (t + TPB // 8, 0, mido.Message("note_off", channel=9, note=note, velocity=0))]
+        events += [
+            (t, 1, mido.Message("note_on", channel=9, note=note, velocity=vel)),
+            (t + TPB // 8, 0, mido.Message("note_off", channel=9, note=note, velocity=0)),
+        ]
     now = 0
     for t, _, msg in sorted(events, key=lambda e: (e[0], e[1])):
         track.append(msg.copy(time=t - now))
@@ -40,15 +42,30 @@ def main() -> None:
     pushes = [0.0, 0.05, -0.08, 0.1, 0.0, -0.04, 0.09, -0.1, 0.03, 0.0, 0.07, -0.06]
     write("off_grid_96bpm", 96, [(i * 0.75 + d, SNARE if i % 3 else TOM, 90) for i, d in enumerate(pushes)])
     # one-drum runs: four snare eighths at 120 bpm (250 ms apart), then four tom eighths, twice
-    write("one_drum_runs_120bpm", 120, [(bar * 4 + i * 0.5, SNARE if (i // 4) % 2 == 0 else TOM, 96)
-                                        for bar in range(2) for i in range(8)])
+    write(
+        "one_drum_runs_120bpm",
+        120,
+        [(bar * 4 + i * 0.5, SNARE if (i // 4) % 2 == 0 else TOM, 96) for bar in range(2) for i in range(8)],
+    )
     # alternating triplets at 80 bpm (250 ms apart), snare / tom
     write("alternating_triplets_80bpm", 80, [(i / 3, SNARE if i % 2 == 0 else TOM, 88) for i in range(24)])
     # accents: eighths at 90 bpm (333 ms), accent on every beat, soft in between
     write("accents_90bpm", 90, [(i * 0.5, SNARE if i % 4 < 2 else TOM, 120 if i % 2 == 0 else 50) for i in range(24)])
     # slow and sparse, with rests: 60 bpm quarters and halves
-    write("sparse_60bpm", 60, [(0, SNARE, 100), (1, TOM, 80), (3, SNARE, 110), (4, SNARE, 70),
-                               (6, TOM, 100), (7, SNARE, 90), (9, TOM, 120), (10, TOM, 60)])
+    write(
+        "sparse_60bpm",
+        60,
+        [
+            (0, SNARE, 100),
+            (1, TOM, 80),
+            (3, SNARE, 110),
+            (4, SNARE, 70),
+            (6, TOM, 100),
+            (7, SNARE, 90),
+            (9, TOM, 120),
+            (10, TOM, 60),
+        ],
+    )
     # fast: 140 bpm quarters and eighths (eighths 214 ms would be too close; quarters 429 ms) alternating
     write("quarters_140bpm", 140, [(i, SNARE if i % 2 == 0 else TOM, 80 + (i % 3) * 15) for i in range(20)])
 

@@ -1,5 +1,4 @@
-"""``trajectory.npz`` (format ``blend_rl.drum.trajectory.v1``): :func:`save_trajectory` / :func:`load_trajectory`.
-"""
+"""``trajectory.npz`` (format ``blend_rl.drum.trajectory.v1``): :func:`save_trajectory` / :func:`load_trajectory`."""
 
 from __future__ import annotations
 
@@ -22,8 +21,9 @@ def kit_dict(setup: DrumSetup) -> dict[str, Any]:
     return json.loads(json.dumps(asdict(setup.kit)))
 
 
-def save_trajectory(path: str | os.PathLike[str], setup: DrumSetup, result: TrajOptResult,
-                    settings: TrajOptSettings) -> None:
+def save_trajectory(
+    path: str | os.PathLike[str], setup: DrumSetup, result: TrajOptResult, settings: TrajOptSettings
+) -> None:
     """Write ``trajectory.npz`` (see the module docstring)."""
     meta = {
         "format": FORMAT,

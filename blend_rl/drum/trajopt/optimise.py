@@ -68,8 +68,12 @@ def calibrate_strokes(setup: DrumSetup, settings: TrajOptSettings) -> dict[str, 
     return out
 
 
-def choose_styles(score: Score, setup: DrumSetup, calibration: Mapping[str, Sequence[Mapping[str, Any]]] | None,
-                  scale_up_to: float | None = None):
+def choose_styles(
+    score: Score,
+    setup: DrumSetup,
+    calibration: Mapping[str, Sequence[Mapping[str, Any]]] | None,
+    scale_up_to: float | None = None,
+):
     """Per note, the index of the ProMP whose calibrated hit velocity is nearest the note's velocity.
 
     ``scale_up_to`` (for ``follow_velocity``, whose gains then scale each stroke to its note): the loudest ProMP
@@ -135,7 +139,15 @@ def optimise_score(
     say = progress or (lambda msg: None)
     if calibration is None and settings.calibrate:
         calibration = calibrate_strokes(setup, settings)
-        say("stroke calibration: " + ", ".join(f"{pad}/{c['style']}: delay {c['delay_ms'] if c['delay_ms'] is None else round(c['delay_ms'], 1)} ms, velocity {c['velocity']}" for pad, lst in calibration.items() for c in lst))  # noqa: E501
+        say(
+            "stroke calibration: "
+            + ", ".join(
+                f"{pad}/{c['style']}: delay {c['delay_ms'] if c['delay_ms'] is None else round(c['delay_ms'], 1)} ms, "
+                f"velocity {c['velocity']}"
+                for pad, lst in calibration.items()
+                for c in lst
+            )
+        )
     styles = choose_styles(score, setup, calibration, STYLE_SCALE_UP if settings.follow_velocity else None)
     shifts = np.zeros(len(score.notes))
     if calibration:
@@ -199,8 +211,10 @@ def optimise_score(
         mean_abs = ev["timing_mean_abs_ms"]
         shown = "n/a" if mean_abs is None else f"{mean_abs:.2f} ms"
         vel = ev["velocity_error"]
-        say(f"timing round {r}: F1 {ev['f1']:.3f}, mean |error| {shown}, velocity error "
-            f"{'n/a' if vel is None else f'{vel:.1f}'}")
+        say(
+            f"timing round {r}: F1 {ev['f1']:.3f}, mean |error| {shown}, velocity error "
+            f"{'n/a' if vel is None else f'{vel:.1f}'}"
+        )
         if logger is not None:
             logger.scalar("train/timing/f1", ev["f1"], r)
             if mean_abs is not None:
@@ -255,8 +269,14 @@ def rate_bounded(setup: DrumSetup, targets: np.ndarray) -> tuple[np.ndarray, np.
     return played, clipped
 
 
-def _rate_limited_gains(setup: DrumSetup, planned: np.ndarray, gains: np.ndarray, unscaled: np.ndarray,
-                        targets_of: Callable[[np.ndarray], np.ndarray], tries: int = 8) -> np.ndarray:
+def _rate_limited_gains(
+    setup: DrumSetup,
+    planned: np.ndarray,
+    gains: np.ndarray,
+    unscaled: np.ndarray,
+    targets_of: Callable[[np.ndarray], np.ndarray],
+    tries: int = 8,
+) -> np.ndarray:
     """``gains`` with every louder-than-planned stroke (gain > 1) toned down until it does not make the servos'
     targets outrun the rate bound (``env.max_delta`` per step) more often than the unscaled plan does between the
     previous onset and its own. A clipped target leaves the stick late and slow: the stroke then misses its

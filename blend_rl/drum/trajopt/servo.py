@@ -38,8 +38,11 @@ def servo_targets(
     targets = np.empty_like(mid)
     t_mid = (np.arange(mid.shape[0]) + 0.5) * setup.dt - setup.count_in_s
     on = np.asarray(list(onsets), dtype=np.float64)
-    in_zone = (np.abs(t_mid[:, None] - on[None, :]) <= zone_s).any(1) if on.size and zone_s > 0 else np.zeros(
-        mid.shape[0], bool)
+    in_zone = (
+        (np.abs(t_mid[:, None] - on[None, :]) <= zone_s).any(1)
+        if on.size and zone_s > 0
+        else np.zeros(mid.shape[0], bool)
+    )
     saved = m.opt.disableflags
     m.opt.disableflags = saved | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)  # free-space dynamics: no pad forces
     try:

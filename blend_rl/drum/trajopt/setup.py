@@ -62,16 +62,24 @@ class TrajOptSettings(TrajOptConfig):
         for key in ("lr", "vaj_alpha", "timing_tol_ms", "timing_window_s", "torque_scale"):
             if not float(getattr(self, key)) > 0:
                 raise ValueError(f"algo.{key} must be > 0, got {getattr(self, key)!r}")
-        for key in ("torque_weight", "clearance_mm", "clearance_weight", "strike_depth_mm", "strike_weight",
-                    "strike_zone_s"):
+        for key in (
+            "torque_weight",
+            "clearance_mm",
+            "clearance_weight",
+            "strike_depth_mm",
+            "strike_weight",
+            "strike_zone_s",
+        ):
             if not float(getattr(self, key)) >= 0:
                 raise ValueError(f"algo.{key} must be >= 0, got {getattr(self, key)!r}")
         if not float(self.velocity_tol) > 0:
             raise ValueError(f"algo.velocity_tol must be > 0 (MIDI units), got {self.velocity_tol!r}")
         gr = list(self.velocity_gain_range)
         if len(gr) != 2 or not 0 < float(gr[0]) <= 1.0 <= float(gr[1]):
-            raise ValueError(f"algo.velocity_gain_range must be [low, high] with 0 < low <= 1 <= high (1 = the "
-                             f"stroke as planned), got {self.velocity_gain_range!r}")
+            raise ValueError(
+                f"algo.velocity_gain_range must be [low, high] with 0 < low <= 1 <= high (1 = the "
+                f"stroke as planned), got {self.velocity_gain_range!r}"
+            )
 
     @classmethod
     def from_mapping(cls, cfg: Mapping[str, Any]) -> TrajOptSettings:

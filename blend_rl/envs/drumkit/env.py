@@ -448,8 +448,9 @@ class DrumKitEnv(gym.Env):
             mujoco.mj_forward(self.model, d0)
             tip0 = d0.site_xpos[self._tip_site].copy()
             self._obs_offset = np.concatenate([self._ready, np.zeros(dof), self._ready, tip0, np.zeros(3)])
-            self._obs_inv_scale = 1.0 / np.concatenate([np.full(dof, 0.5), np.full(dof, 5.0), np.full(dof, 0.5),
-                                                        np.full(3, 0.3), np.full(3, 3.0)])
+            self._obs_inv_scale = 1.0 / np.concatenate(
+                [np.full(dof, 0.5), np.full(dof, 5.0), np.full(dof, 0.5), np.full(3, 0.3), np.full(3, 3.0)]
+            )
             low[:i] = (low[:i] - self._obs_offset) * self._obs_inv_scale
             high[:i] = (high[:i] - self._obs_offset) * self._obs_inv_scale
         note_hi = np.ones(self._note_width, dtype=np.float32)
@@ -490,7 +491,8 @@ class DrumKitEnv(gym.Env):
                 f"skills are for a {skills.dof}-dof arm but the env's arm has dof={self.dof}; make matching ones with "
                 f"`python -m blend_rl.drum.teacher --dof {self.dof} --out data/drum/demos_{self.dof}dof.npz` and "
                 f"`python -m blend_rl.drum.fit_skills --demos data/drum/demos_{self.dof}dof.npz --out "
-                f"data/drum/skills_{self.dof}dof.pt`, then pass env.skills=data/drum/skills_{self.dof}dof.pt")
+                f"data/drum/skills_{self.dof}dof.pt`, then pass env.skills=data/drum/skills_{self.dof}dof.pt"
+            )
         if not set(skills.pads) & set(self.pad_names):
             raise ValueError(
                 f"skills cover pads {list(skills.pads)}, none of which is on the kit {list(self.pad_names)}"
@@ -547,9 +549,7 @@ class DrumKitEnv(gym.Env):
         # Per pad with skills: sorted onsets (score order is time order) for the stroke-window pointer.
         if self.skills is not None:
             self._pre, self._post = self.skills.pre_s, self.skills.post_s
-            self._pad_onsets = [
-                [nt.time_s for nt in notes if self._note_pad_of(nt) == j] for j, _ in self._densities
-            ]
+            self._pad_onsets = [[nt.time_s for nt in notes if self._note_pad_of(nt) == j] for j, _ in self._densities]
         else:
             self._pad_onsets = []
         end = float(cfg.count_in_s) + (score.duration_s if n else 0.0) + float(cfg.tail_s)
@@ -746,7 +746,7 @@ class DrumKitEnv(gym.Env):
         self._resolved[best] = True
         self._credited[best] = True
         cfg = self.config
-        gain = math.exp(-((hit.time_s - onsets[best]) / cfg.hit_sigma_s) ** 2)
+        gain = math.exp(-(((hit.time_s - onsets[best]) / cfg.hit_sigma_s) ** 2))
         if cfg.velocity_sigma:
             gain *= math.exp(-(((hit.velocity - self._note_vel[best]) / cfg.velocity_sigma) ** 2))
         return gain

@@ -58,9 +58,7 @@ class Hit:
     speed: float = math.nan
 
 
-def speed_to_velocity(
-    speed: float, speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE, gamma: float = 1.0
-) -> int:
+def speed_to_velocity(speed: float, speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE, gamma: float = 1.0) -> int:
     """Monotone map of impact speed [m/s] to MIDI velocity 1-127.
 
     ``velocity = round(1 + 126 * u ** gamma)`` with ``u = clip((speed - lo) / (hi - lo), 0, 1)`` and

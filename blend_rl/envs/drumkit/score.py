@@ -104,7 +104,7 @@ def unmapped_pad(midi_note: int) -> str:
 def _describe_pad(pad: str) -> str:
     # Errors should speak the user's language: MIDI note numbers for unmapped file notes, pad names else.
     if pad.startswith(UNMAPPED_PAD_PREFIX):
-        return f"MIDI note {pad[len(UNMAPPED_PAD_PREFIX):]}"
+        return f"MIDI note {pad[len(UNMAPPED_PAD_PREFIX) :]}"
     return f"pad {pad!r}"
 
 
@@ -333,8 +333,9 @@ def read_midi(
     if not notes:
         seen = ", ".join(f"{n} note{'s' * (n != 1)} on channel {c + 1}" for c, n in sorted(elsewhere.items()))
         seen = seen or "no notes on any channel"
-        raise ScoreError(f"score {score_name!r} ({p}) is empty: no notes on channel 10 ({seen}; drums are read from "
-                         "channel 10)")
+        raise ScoreError(
+            f"score {score_name!r} ({p}) is empty: no notes on channel 10 ({seen}; drums are read from channel 10)"
+        )
     return Score(tuple(notes), name=score_name)
 
 
@@ -467,11 +468,7 @@ def validate_score(
         dropped = f" after dropping {len(unknown)} note(s) not on the kit" if unknown else ""
         raise ScoreError(f"{where} is empty: no notes{dropped}")
 
-    close = [
-        (a, b)
-        for a, b in zip(score.notes, score.notes[1:])
-        if b.time_s - a.time_s < min_gap - GAP_TOLERANCE_S
-    ]
+    close = [(a, b) for a, b in zip(score.notes, score.notes[1:]) if b.time_s - a.time_s < min_gap - GAP_TOLERANCE_S]
     if close:
         listed = ", ".join(
             f"{a.time_s:.3f} s -> {b.time_s:.3f} s ({(b.time_s - a.time_s) * 1000:.1f} ms, {a.pad} -> {b.pad})"
@@ -672,4 +669,3 @@ def random_score(
         # Very short durations or unlucky densities: an empty score is useless for training.
         notes.append(Note(0.0, pads[int(rng.integers(len(pads)))], int(rng.integers(v_lo, v_hi + 1))))
     return Score(tuple(notes), name=name if name is not None else f"random_{bpm:.1f}bpm")
-

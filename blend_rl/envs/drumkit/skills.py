@@ -66,8 +66,10 @@ def stroke_phase(t: Any, onsets: Any, pre_s: float = 0.35, post_s: float = 0.15)
         n = on.shape[0]
         if n == 0:
             zeros = torch.zeros_like(tt)
-            return zeros, torch.zeros(tt.shape, dtype=torch.bool, device=tt.device), torch.full(
-                tt.shape, -1, dtype=torch.long, device=tt.device
+            return (
+                zeros,
+                torch.zeros(tt.shape, dtype=torch.bool, device=tt.device),
+                torch.full(tt.shape, -1, dtype=torch.long, device=tt.device),
             )
         order = torch.argsort(on)
         sorted_on = on[order]
