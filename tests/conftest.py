@@ -39,3 +39,36 @@ def compose_config(overrides=()):
     register_configs()
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         return compose(config_name="config", overrides=list(overrides))
+
+
+# Tiny SAC runs shared by the neural test files. In-process: 300 frames on Pusher, a checkpoint and an evaluation
+# every 100 frames (a few seconds).
+TINY_SAC = [
+    "experiment=sac_gym",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.frames=300",
+    "algo.init_random_frames=100",
+    "algo.eval_every=100",
+    "algo.eval_episodes=1",
+    "algo.log_every=100",
+    "env.time_limit=50",
+    "checkpoint.every=100",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
+# Subprocess runs (signals, locks, files): mostly collection (utd 0.1), a checkpoint every 200 frames.
+SUB_SAC = [
+    "experiment=sac_gym",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.init_random_frames=100",
+    "algo.utd_ratio=0.1",
+    "algo.eval_every=1000",
+    "algo.eval_episodes=1",
+    "algo.log_every=500",
+    "env.time_limit=50",
+    "checkpoint.every=200",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]

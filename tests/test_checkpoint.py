@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import compose_config
+from conftest import SUB_SAC, TINY_SAC, compose_config
 from tensordict import TensorDict
 
 from blend_rl.neural.checkpoint import (
@@ -33,35 +33,9 @@ from blend_rl.schema import register_configs
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 register_configs()
-TINY = [
-    "experiment=sac_gym",
-    "algo.hidden=[16,16]",
-    "algo.batch_size=16",
-    "algo.frames=300",
-    "algo.init_random_frames=100",
-    "algo.eval_every=100",
-    "algo.eval_episodes=1",
-    "algo.log_every=100",
-    "env.time_limit=50",
-    "checkpoint.every=100",
-    "collector.frames_per_batch=20",
-    "progress=false",
-]
+TINY = list(TINY_SAC)
 # Subprocess runs: mostly collection (utd 0.1), a checkpoint every 200 frames, a few seconds in all.
-SUB = [
-    "experiment=sac_gym",
-    "algo.hidden=[16,16]",
-    "algo.batch_size=16",
-    "algo.init_random_frames=100",
-    "algo.utd_ratio=0.1",
-    "algo.eval_every=1000",
-    "algo.eval_episodes=1",
-    "algo.log_every=500",
-    "env.time_limit=50",
-    "checkpoint.every=200",
-    "collector.frames_per_batch=20",
-    "progress=false",
-]
+SUB = list(SUB_SAC)
 
 
 def make_cfg(overrides):

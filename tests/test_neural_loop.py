@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import compose_config
+from conftest import TINY_SAC, compose_config
 from omegaconf import OmegaConf
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from torchrl.data import Unbounded
@@ -18,20 +18,7 @@ from blend_rl.schema import register_configs
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 register_configs()
-TINY = [
-    "experiment=sac_gym",
-    "algo.hidden=[16,16]",
-    "algo.batch_size=16",
-    "algo.frames=300",
-    "algo.init_random_frames=100",
-    "algo.eval_every=100",
-    "algo.eval_episodes=1",
-    "algo.log_every=100",
-    "env.time_limit=50",
-    "checkpoint.every=100",
-    "collector.frames_per_batch=20",
-    "progress=false",
-]
+TINY = list(TINY_SAC)
 TAXI = ["algo=soft_q", "env=taxi_onehot", "env.time_limit=30"]
 
 

@@ -12,22 +12,9 @@ from omegaconf import OmegaConf
 
 from blend_rl.neural.checkpoint import list_checkpoints
 from blend_rl.run import BlendError, load_saved_config, resume_config, run
-from tests.conftest import compose_config
+from tests.conftest import TINY_SAC, compose_config
 
-TINY = [
-    "experiment=sac_gym",
-    "algo.hidden=[16,16]",
-    "algo.batch_size=16",
-    "algo.frames=300",
-    "algo.init_random_frames=100",
-    "algo.eval_every=100",
-    "algo.eval_episodes=1",
-    "algo.log_every=100",
-    "env.time_limit=50",
-    "checkpoint.every=100",
-    "collector.frames_per_batch=20",
-    "progress=false",
-]
+TINY = list(TINY_SAC)
 VI = ["algo=soft_vi", "algo.iterations=5", "progress=false"]
 
 

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import SUB_SAC
 
 from blend_rl.neural.checkpoint import list_checkpoints
 
@@ -19,20 +20,7 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
 # neural: mostly collection (utd 0.1), a checkpoint every 200 frames
-SUB = [
-    "experiment=sac_gym",
-    "algo.hidden=[16,16]",
-    "algo.batch_size=16",
-    "algo.init_random_frames=100",
-    "algo.utd_ratio=0.1",
-    "algo.eval_every=1000",
-    "algo.eval_episodes=1",
-    "algo.log_every=500",
-    "env.time_limit=50",
-    "checkpoint.every=200",
-    "collector.frames_per_batch=20",
-    "progress=false",
-]
+SUB = list(SUB_SAC)
 # tabular: a sub-policy stage of a few seconds, then a short composite stage
 TAXI = ["algo.steps=2000", "algo.subpolicy_steps=100000", "algo.eval_every=500", "shaping=value", "progress=false"]
 TRAINING_SUBS = "training the sub-policies"  # logged (into train.log) when the sub-policy stage begins
