@@ -5,6 +5,7 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
+from conftest import compose_config
 from omegaconf import OmegaConf
 
 from blend_rl import report
@@ -54,6 +55,35 @@ def test_options_no_selected_mode_reads_are_refused():
         check_options(OmegaConf.create({"entropy_correction": True}), ["value"])
     with pytest.raises(ValueError, match="implemented for the tabular learner"):
         check_neural_options(OmegaConf.create({"weights": [1, 1]}))
+
+
+def test_neural_gpi_keys_changed_on_a_tabular_run_are_refused():
+    sh = OmegaConf.create({"gpi_frames": 2000, "gpi_steps": 50, "gpi_hidden": [16], "gpi_lr": 1.0e-3})
+    message = (
+        "shaping.gpi_steps=50, shaping.gpi_hidden=[16]: neural GPI options only (its successor critics); tabular "
+        "gpi evaluates the sub-policies exactly (soft VI) or by tables learned beside them (soft Q), so they would "
+        "do nothing: drop them on a tabular run"
+    )
+    with pytest.raises(ValueError) as err:
+        check_options(sh, ["gpi"])
+    assert str(err.value) == message
+    # the shared defaults (as every composed tabular config carries them) pass
+    defaults = OmegaConf.create(
+        {"gpi_frames": 2000, "gpi_steps": 2000, "gpi_batch_size": 256, "gpi_hidden": [64, 64]}
+        | {"gpi_lr": 1.0e-3, "gpi_tau": 0.01, "entropy_correction": False}
+    )
+    check_options(defaults, ["none", "gpi"])
+
+
+def test_a_composed_tabular_gpi_run_refuses_a_neural_gpi_key_before_any_work(tmp_path):
+    from blend_rl.experiments.taxi_blend import run_taxi_blend
+
+    shipped = compose_config(["experiment=taxi_blend", "shaping=gpi"])
+    check_options(shipped.shaping, list(shipped.shaping.modes))  # conf/shaping/gpi.yaml's own values pass
+    cfg = compose_config(["experiment=taxi_blend", "shaping=gpi", "shaping.gpi_tau=0.5"])
+    with pytest.raises(ValueError, match=r"^shaping.gpi_tau=0.5: neural GPI options only \(its successor critics\); "):
+        run_taxi_blend(cfg, tmp_path / "run")
+    assert not (tmp_path / "run").exists()
 
 
 def _saved(tmp_path, model, split, alpha=0.1, gamma=0.99):

@@ -25,6 +25,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
+from blend_rl.config import ShapingConfig
 from blend_rl.curves import summarize
 from blend_rl.envs.taxi import SubRewards, build_taxi_model
 from blend_rl.logging import Logger
@@ -217,8 +218,23 @@ def blend(
     return BlendResult(x=x, curves=curves, subpolicies=subs, q=tables, rates=rates)
 
 
+NEURAL_GPI_KEYS = ("gpi_frames", "gpi_steps", "gpi_batch_size", "gpi_hidden", "gpi_lr", "gpi_tau")
+
+
 def check_options(sh, modes) -> None:
     """Refuse shaping options that no selected mode reads (they would silently do nothing)."""
+    defaults = ShapingConfig()
+    changed = [
+        f"shaping.{k}={_plain(sh.get(k))}"
+        for k in NEURAL_GPI_KEYS
+        if k in sh and _plain(sh.get(k)) != getattr(defaults, k)
+    ]
+    if changed:
+        raise ValueError(
+            f"{', '.join(changed)}: neural GPI options only (its successor critics); tabular gpi evaluates the "
+            "sub-policies exactly (soft VI) or by tables learned beside them (soft Q), so they would do nothing: "
+            "drop them on a tabular run"
+        )
     check_scale_fade(sh.get("scale_fade"))
     for key, claim in (("weights", WEIGHTED), ("scale_fade", WEIGHTED)):
         if sh.get(key) is not None and not any(m in claim for m in modes):
@@ -231,6 +247,11 @@ def check_options(sh, modes) -> None:
             f"shaping.entropy_correction=true corrects {list(CORRECTABLE)}, but shaping.modes="
             f"{list(modes)}: add one of them, or set shaping.entropy_correction=false"
         )
+
+
+def _plain(value):
+    """A config value as plain Python (a ListConfig becomes a list), to compare with the schema default."""
+    return OmegaConf.to_container(value) if OmegaConf.is_config(value) else value
 
 
 def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:

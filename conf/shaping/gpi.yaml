@@ -14,6 +14,7 @@ zero_reward: null            # neural value_corrected: run folder of a policy tr
 where: env                   # neural: shape in the env (collector side) or on replay samples (replay)
 n_samples: 4                 # neural SAC: candidate actions per sub-policy (plus its deterministic one) scored by
                              # max_i Q^{pi_i}_r, and next-state action samples in the critics' targets
+# gpi_*: neural GPI only; a tabular run (experiment=taxi_blend) refuses them set away from these defaults
 gpi_frames: 2000             # neural: task-env frames the sub-policies collect, in turn, for the critics (the
                              # mode's cost: metrics.json frames)
 gpi_steps: 2000              # neural: Adam updates of each sub-policy's critics (soft policy evaluation)
