@@ -1,6 +1,8 @@
 """Shared fixtures: exact Taxi models are cheap (~0.1 s) but used everywhere, so build each once per session."""
 
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -72,3 +74,26 @@ SUB_SAC = [
     "collector.frames_per_batch=20",
     "progress=false",
 ]
+
+
+def cli(script, *args, cwd=REPO):
+    """Run one of the repository's scripts (``train.py``, ``evaluate.py``, ``bench/...``) in a subprocess."""
+    return subprocess.run(
+        [sys.executable, str(REPO / script), *args], cwd=cwd, capture_output=True, text=True, timeout=600
+    )
+
+
+# Drum runs shared by the drum test files (test_drum_policy_run.py, test_drum_blend.py): a few hundred frames,
+# enough to exercise every part (updates, evaluation, video, policy.pt), not to learn.
+TINY_DRUM = [
+    "algo.frames=300",
+    "algo.init_random_frames=100",
+    "algo.eval_every=300",
+    "algo.eval_episodes=1",
+    "algo.batch_size=32",
+    "algo.pretrain_updates=20",
+    "algo.demo_limit=8",
+    "env.random_duration_s=2.0",
+    "progress=false",
+]
+DRUM_DEMOS = REPO / "data" / "drum" / "planner_demos.npz"
