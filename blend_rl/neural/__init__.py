@@ -10,6 +10,9 @@ Modules, in the order a run uses them:
 * :mod:`~blend_rl.neural.losses`      ``SoftQLoss`` (discrete actions), and ``make_algorithm(cfg, env)``, which
   wraps it or TorchRL's ``SACLoss`` with its optimisers and target-network updater;
 * :mod:`~blend_rl.neural.loop`        the one off-policy loop and ``TrainingState``;
+  its parts: :mod:`~blend_rl.neural.collectors` (the TorchRL collectors), :mod:`~blend_rl.neural.replay`
+  (replay buffer, lean sampling), :mod:`~blend_rl.neural.updates` (one gradient update, loss means),
+  :mod:`~blend_rl.neural.episodes` (evaluation episodes, training-episode returns);
 * :mod:`~blend_rl.neural.checkpoint`  atomic training checkpoints, resume;
 * :mod:`~blend_rl.neural.saved_policy` ``policy.pt``, ``load_policy(run_dir)`` -> ``LoadedPolicy`` (with
   ``soft_value(n_samples)`` and ``actor_parts``);

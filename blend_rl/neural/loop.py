@@ -16,31 +16,53 @@ Every algorithm runs through the same loop: only its :class:`~blend_rl.neural.lo
 
 from __future__ import annotations
 
-import math
 import signal
 import threading
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import torch
 from omegaconf import DictConfig
 from tensordict import TensorDict, TensorDictBase
-from torchrl.collectors import Collector, MultiSyncCollector
-from torchrl.data import LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
-from torchrl.envs import EnvBase, Transform
-from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.data import TensorDictReplayBuffer
+from torchrl.envs import EnvBase
 
 from blend_rl.neural.checkpoint import Checkpointer, capture_rng, restore_rng
-from blend_rl.neural.demo_replay import LOSS_KEYS, behaviour_cloning_loss, online_batch_size, select_loss_keys
-from blend_rl.neural.envs import RAW_REWARD_KEY, TERMS_KEY, env_factory, time_limit
+from blend_rl.neural.collectors import COLLECTOR_BACKENDS, DISTRIBUTED_LAUNCHERS, make_collector, random_frames_left
+from blend_rl.neural.demo_replay import behaviour_cloning_loss, select_loss_keys
+from blend_rl.neural.envs import RAW_REWARD_KEY
+from blend_rl.neural.episodes import EpisodeTracker, evaluate, on_env_device
 from blend_rl.neural.losses import Algorithm
+from blend_rl.neural.replay import LeanSampler, make_replay_buffer
+from blend_rl.neural.updates import LossStats, NonFiniteLossError, check_finite, graph_update, update
 from blend_rl.run_folder import end_unscoped_stop, note_stop, stop_requested
 
-
-class NonFiniteLossError(ValueError):
-    """A loss term became NaN or infinite; the run stops before applying that update."""
+# What other modules import from here (the loop's parts live in collectors / replay / updates / episodes); the
+# loop itself calls ``update`` through this module's name, so patching ``loop.update`` reaches every update.
+__all__ = [
+    "COLLECTOR_BACKENDS",
+    "DISTRIBUTED_LAUNCHERS",
+    "EpisodeTracker",
+    "LeanSampler",
+    "LossStats",
+    "NonFiniteLossError",
+    "Preemption",
+    "TrainResult",
+    "TrainingState",
+    "check_finite",
+    "evaluate",
+    "graph_update",
+    "make_collector",
+    "make_replay_buffer",
+    "make_update_step",
+    "on_env_device",
+    "pretrain",
+    "random_frames_left",
+    "train",
+    "update",
+]
 
 
 # ------------------------------------------------------------------------------------------------------- state
@@ -141,282 +163,7 @@ class TrainingState:
             rb.writer.load_state_dict(sd["writer"])
 
 
-# ------------------------------------------------------------------------------------------------- factories
-
-
-def make_replay_buffer(
-    algo_cfg: DictConfig, transform: Transform | None = None, device: str | torch.device = "cpu"
-) -> TensorDictReplayBuffer:
-    """Uniform replay on ``LazyTensorStorage`` of ``min(buffer_size, frames)`` transitions on ``device``.
-
-    On a GPU the storage lives there: each collected batch crosses once (``extend``), and sampled batches and the
-    replay-buffer transform (shaping on sample) stay on the device, with no transfer per update.
-    """
-    if algo_cfg.buffer_size < algo_cfg.batch_size:
-        raise ValueError(
-            f"algo.buffer_size={algo_cfg.buffer_size} is smaller than algo.batch_size={algo_cfg.batch_size}"
-        )
-    capacity = int(min(algo_cfg.buffer_size, max(algo_cfg.frames, algo_cfg.batch_size)))
-    return TensorDictReplayBuffer(
-        storage=LazyTensorStorage(capacity, device=torch.device(device)),
-        sampler=RandomSampler(),
-        batch_size=online_batch_size(algo_cfg),
-        transform=transform,
-    )
-
-
-class LeanSampler:
-    """``rb.sample()`` for the keys the loss reads, into preallocated batch tensors.
-
-    The same indices as ``rb.sample()`` (``storage._rand_given_ndim``: ``torch.randint`` on the storage's generator
-    and device), gathered by one ``index_select(out=...)`` per key (the loss keys, and the raw reward of env-side
-    shaping when the storage holds it) into a batch tensordict built once; no tensordict indexing of every stored
-    key, no sampler / transform machinery per update. Only for a plain uniform buffer: a replay-buffer transform
-    (``shaping.where=replay``) or demonstrations take ``rb.sample()``. The batch is overwritten by the next call
-    (the loop is done with it by then: its update has run backward).
-    """
-
-    def __init__(self, rb: TensorDictReplayBuffer):
-        self.rb, self.n = rb, int(rb._batch_size)
-        self._storage = None  # the storage's tensordict the gathers read from (a restored buffer may replace it)
-
-    @staticmethod
-    def applies(rb: TensorDictReplayBuffer) -> bool:
-        return (
-            isinstance(rb.storage, LazyTensorStorage)
-            and isinstance(rb.sampler, RandomSampler)
-            and len(rb._transform) == 0
-            and rb._batch_size is not None
-        )
-
-    def _build(self, stored: TensorDictBase) -> None:
-        keys = list(LOSS_KEYS) + ([("next", RAW_REWARD_KEY)] if RAW_REWARD_KEY in stored.get("next").keys() else [])
-        self._pairs = [(stored.get(k), k) for k in keys]
-        self.batch = TensorDict(
-            {k: torch.empty((self.n, *src.shape[1:]), dtype=src.dtype, device=src.device) for src, k in self._pairs},
-            [self.n],
-            device=stored.device,
-        )
-        self._pairs = [(src, self.batch.get(k)) for src, k in self._pairs]
-        self._storage = stored
-
-    def __call__(self) -> TensorDictBase:
-        storage = self.rb.storage
-        if storage._storage is not self._storage:
-            self._build(storage._storage)
-        idx = storage._rand_given_ndim(self.n)
-        for src, dst in self._pairs:
-            torch.index_select(src, 0, idx, out=dst)
-        return self.batch
-
-
-def make_collector(cfg: DictConfig, policy, *, transforms: list[Transform] | None, frames_done: int, seed: int):
-    """TorchRL ``Collector`` (or ``MultiSyncCollector`` for ``collector.num_workers > 1``, or
-    ``DistributedSyncCollector`` for ``collector.backend=distributed``) on the training env, endless.
-
-    Worker ``i`` steps ``make_env(cfg.env)`` seeded with ``seed + i`` at construction, before the collector's first
-    reset (so even the first episode's start state is reproducible), with the shaping ``transforms`` appended.
-    Uniformly random actions for the first ``algo.init_random_frames`` frames of the run (rounded up to a multiple
-    of ``frames_per_batch``; a resumed run only draws what is left of them).
-    """
-    c = cfg.collector
-    if c.num_workers < 1 or c.frames_per_batch < 1:
-        raise ValueError(
-            f"collector.num_workers and collector.frames_per_batch must be >= 1 (got {c.num_workers}, "
-            f"{c.frames_per_batch})"
-        )
-    if c.frames_per_batch % c.num_workers:
-        raise ValueError(
-            f"collector.frames_per_batch={c.frames_per_batch} must be a multiple of "
-            f"collector.num_workers={c.num_workers}"
-        )
-    backend = c.get("backend", "local")
-    if backend not in COLLECTOR_BACKENDS:
-        raise ValueError(
-            f"collector.backend={backend!r}; choose one of {list(COLLECTOR_BACKENDS)} (local: in this "
-            f"process or MultiSyncCollector workers; distributed: TorchRL's DistributedSyncCollector)"
-        )
-    env_fns = [env_factory(cfg.env, seed=seed + i, transforms=transforms) for i in range(int(c.num_workers))]
-    kwargs = dict(
-        frames_per_batch=int(c.frames_per_batch),
-        total_frames=-1,
-        init_random_frames=random_frames_left(cfg, frames_done),
-        exploration_type=ExplorationType.RANDOM,
-        policy_device=cfg.device,
-        env_device="cpu",
-        storing_device="cpu",
-        auto_register_policy_transforms=False,
-    )
-    if backend == "distributed":
-        return _distributed_collector(cfg, policy, env_fns, kwargs, frames_done)
-    if backend == "ray":
-        return _ray_collector(cfg, policy, env_fns, kwargs, frames_done)
-    if len(env_fns) == 1:
-        return Collector(env_fns[0](), policy, **kwargs)
-    return MultiSyncCollector(env_fns, policy, **kwargs)
-
-
-COLLECTOR_BACKENDS = ("local", "distributed", "ray")
-DISTRIBUTED_LAUNCHERS = ("mp", "submitit")
-
-
-def _distributed_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frames_done: int):
-    """TorchRL's ``DistributedSyncCollector``: one collector node per worker, joined over ``torch.distributed``.
-
-    ``collector.launcher=mp`` starts the nodes as local processes; ``submitit`` submits them as Slurm jobs
-    (``collector.slurm`` holds the submitit parameters, e.g. ``{partition: cpu, timeout_min: 60}``). Gloo carries
-    the batches to this process and the policy's weights to the nodes after every batch (the nodes collect one
-    batch ahead, so a batch may mix the last two policies: harmless for an off-policy learner). Unlike the local
-    collectors it needs a finite frame budget, which is what is left of ``algo.frames``.
-    """
-    from torchrl.collectors.distributed import DistributedSyncCollector
-
-    c = cfg.collector
-    if c.launcher not in DISTRIBUTED_LAUNCHERS:
-        raise ValueError(f"collector.launcher={c.launcher!r}; choose one of {list(DISTRIBUTED_LAUNCHERS)}")
-    fpb = int(c.frames_per_batch)
-    left = max(fpb, int(math.ceil((int(cfg.algo.frames) - int(frames_done)) / fpb)) * fpb)
-    port = c.get("tcp_port") or _free_port()  # a free one per run, so that parallel sweep jobs do not collide
-    kwargs = {**kwargs, "total_frames": left}
-    collector_kwargs = {"auto_register_policy_transforms": kwargs.pop("auto_register_policy_transforms")}
-    return DistributedSyncCollector(
-        env_fns,
-        policy,
-        **kwargs,
-        collector_kwargs=collector_kwargs,
-        launcher=str(c.launcher),
-        tcp_port=str(port),
-        backend="gloo",
-        slurm_kwargs=dict(c.get("slurm") or {}) or None,
-    )
-
-
-def _ray_collector(cfg: DictConfig, policy, env_fns, kwargs: dict, frames_done: int):
-    """TorchRL's ``RayCollector``: one remote collector (an env and a copy of the policy) per worker, as Ray actors.
-
-    ``collector.ray`` holds ``ray.init`` arguments (``{}``: a local instance of this machine, or the cluster in
-    ``RAY_ADDRESS``; ``{address: auto}``: the cluster this node belongs to; when a Ray launcher job runs this
-    process, Ray is initialised already and the collectors join that cluster). Each remote collector takes one CPU.
-    The policy's weights go to the remote collectors after every batch (``update_after_each_batch``), so they act
-    at most one batch behind the learner (harmless off-policy). Like the distributed collector it needs a finite
-    frame budget (its iterator stops at ``total_frames``; -1 would yield nothing): what is left of ``algo.frames``.
-    Needs the cluster extra (``ray``).
-    """
-    try:
-        import ray  # noqa: F401
-        from torchrl.collectors.distributed import RayCollector
-    except ImportError as exc:
-        raise ValueError(f'collector.backend=ray needs Ray: pip install -e ".[cluster]" ({exc})') from exc
-    c = cfg.collector
-    if torch.device(cfg.device).type != "cpu":
-        raise ValueError(
-            f"collector.backend=ray runs CPU copies of the policy on its workers; use device=cpu "
-            f"(got device={cfg.device})"
-        )
-    n = int(c.num_workers)
-    init = dict(c.get("ray") or {})
-    fpb = int(c.frames_per_batch)
-    left = max(fpb, int(math.ceil((int(cfg.algo.frames) - int(frames_done)) / fpb)) * fpb)
-    collector = RayCollector(
-        env_fns,
-        policy,
-        frames_per_batch=fpb,
-        total_frames=left,
-        init_random_frames=kwargs["init_random_frames"],
-        exploration_type=kwargs["exploration_type"],
-        env_device="cpu",
-        storing_device="cpu",
-        policy_device="cpu",
-        collector_kwargs={"auto_register_policy_transforms": False},
-        ray_init_config=init or None,
-        remote_configs={"num_cpus": 1, "num_gpus": 0},
-        num_collectors=n,
-        sync=True,
-        update_after_each_batch=True,
-    )
-    collector.update_policy_weights_(policy)  # the remote copies start from the learner's weights
-    return collector
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("", 0))
-        return int(sock.getsockname()[1])
-
-
-def random_frames_left(cfg: DictConfig, frames_done: int) -> int:
-    fpb = int(cfg.collector.frames_per_batch)
-    left = max(0, int(cfg.algo.init_random_frames) - int(frames_done))
-    return int(math.ceil(left / fpb) * fpb)
-
-
 # ------------------------------------------------------------------------------------------------ one update
-
-
-def update(
-    algo: Algorithm,
-    batch: TensorDictBase,
-    *,
-    grad_clip: float | None,
-    frames: int,
-    extra: dict[str, Callable[[TensorDictBase], torch.Tensor]] | None = None,
-    terms: Sequence[str] | None = None,
-    loss: Callable[[TensorDictBase], TensorDictBase] | None = None,
-) -> TensorDictBase:
-    """One gradient step on the sum of the ``loss_*`` terms, then the target-network update.
-
-    ``extra``: additional loss terms ``{name: fn(batch) -> scalar}`` (e.g. ``loss_bc``, behaviour cloning on the
-    demonstration rows), added to the loss module's outputs before the sum. ``terms``: sum only these (e.g. the
-    demonstration pre-training's ``loss_qvalue`` + ``loss_bc``); default every ``loss_*`` output. ``loss``: computes
-    the terms instead of ``algo.loss`` (e.g. ``LeanSACLoss.critic_loss``, which skips the actor loss nobody sums).
-
-    Raises:
-        NonFiniteLossError: before touching any weight, naming the term and the frame.
-    """
-    out = (algo.loss if loss is None else loss)(batch)
-    for name, fn in (extra or {}).items():
-        out.set(name, fn(batch))
-    terms = [k for k in out.keys() if k.startswith("loss_")] if terms is None else list(terms)
-    total = sum(out.get(k) for k in terms)
-    if not bool(torch.isfinite(total)):
-        bad = [f"{k}={out.get(k).item():g}" for k in terms if not bool(torch.isfinite(out.get(k)))]
-        raise NonFiniteLossError(
-            f"non-finite loss at frame {frames}: {', '.join(bad) or f'sum={total.item():g}'}. The run stopped before "
-            f"applying this update; the last good checkpoint in <run>/checkpoints/ is kept. Lower the learning "
-            f"rates, set algo.grad_clip, or check the env's rewards."
-        )
-    for opt in algo.optimizers.values():
-        opt.zero_grad(set_to_none=True)
-    total.backward()
-    for opt in algo.optimizers.values():
-        if grad_clip is not None:
-            torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], float(grad_clip))
-        opt.step()
-    algo.target_updater.step()
-    return out.detach()
-
-
-def graph_update(algo: Algorithm, *, grad_clip: float | None, loss=None) -> Callable[[TensorDictBase], TensorDictBase]:
-    """The update :func:`update` does (sum of the ``loss_*`` terms, one backward, every optimiser, the target
-    update) as one function of the batch with no host synchronisation inside, which ``algo.cudagraphs`` captures;
-    the finite-loss check is the caller's, on its output."""
-
-    def step(batch: TensorDictBase) -> TensorDictBase:
-        out = (algo.loss if loss is None else loss)(batch)
-        total = sum(out.get(k) for k in out.keys() if k.startswith("loss_"))
-        for opt in algo.optimizers.values():
-            opt.zero_grad(set_to_none=True)
-        total.backward()
-        for opt in algo.optimizers.values():
-            if grad_clip is not None:
-                torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], float(grad_clip))
-            opt.step()
-        algo.target_updater.step()
-        return out.detach()
-
-    return step
 
 
 def make_update_step(cfg: DictConfig, algo: Algorithm) -> Callable[..., TensorDictBase]:
@@ -462,117 +209,7 @@ def make_update_step(cfg: DictConfig, algo: Algorithm) -> Callable[..., TensorDi
     return step
 
 
-def check_finite(out: TensorDictBase, frames: int, *, applied: bool = False) -> None:
-    """Raise :class:`NonFiniteLossError` naming the non-finite ``loss_*`` terms of ``out``."""
-    bad = [
-        f"{k}={out.get(k).item():g}"
-        for k in out.keys()
-        if k.startswith("loss_") and not bool(torch.isfinite(out.get(k)))
-    ]
-    if bad:
-        when = "after applying this update (algo.cudagraphs)" if applied else "before applying this update"
-        raise NonFiniteLossError(
-            f"non-finite loss at frame {frames}: {', '.join(bad)}. The run stopped {when}; the last good checkpoint "
-            f"in <run>/checkpoints/ is kept. Lower the learning rates, set algo.grad_clip, or check the env's rewards."
-        )
-
-
-# -------------------------------------------------------------------------------------------------- evaluation
-
-
-def on_env_device(policy, env: EnvBase):
-    """``policy`` as the CPU env's rollout needs it: as it is when both share a device, else a wrapper that moves
-    each step's tensordict to the policy's device and the result back (one transfer each way per step)."""
-    param = next(iter(policy.parameters()), None) if hasattr(policy, "parameters") else None
-    if param is None or param.device == env.device:
-        return policy
-    device, env_device = param.device, env.device
-    return lambda td: policy(td.to(device)).to(env_device)
-
-
-@torch.no_grad()
-def evaluate(policy, env: EnvBase, episodes: int) -> dict:
-    """Mean return, full-reward return (sum of all terms) and length of ``episodes`` deterministic episodes."""
-    limit = time_limit(env)
-    policy = on_env_device(policy, env)
-    returns, full, lengths = [], [], []
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for _ in range(int(episodes)):
-            td = env.rollout(limit, policy, break_when_any_done=True)
-            nxt = td.get("next")
-            returns.append(float(nxt.get("reward").sum()))
-            terms = nxt.get(TERMS_KEY, None)
-            full.append(
-                float(sum(v.sum() for v in terms.values())) if terms is not None and len(terms.keys()) else returns[-1]
-            )
-            lengths.append(int(td.shape[-1]))
-    n = max(len(returns), 1)
-    return {"return": sum(returns) / n, "return_full": sum(full) / n, "length": sum(lengths) / n}
-
-
-# ------------------------------------------------------------------------------------------- episode statistics
-
-
-class EpisodeTracker:
-    """Running returns of the episodes in flight in the collector's envs; reports each one that finishes.
-
-    Returns are of the reward the learner trains on before any shaping (``reward_raw`` when a collector-side
-    shaping transform kept it), plus the full env reward (sum of all terms) and, when shaped, the shaped return.
-    """
-
-    def __init__(self):
-        self.running: dict[int, list[float]] = {}
-
-    def add(self, batch: TensorDictBase) -> list[dict]:
-        rows = batch if batch.ndim == 2 else batch.unsqueeze(0)
-        nxt = rows.get("next")
-        shaped = nxt.get(RAW_REWARD_KEY, None) is not None
-        raw = (nxt.get(RAW_REWARD_KEY) if shaped else nxt.get("reward")).reshape(rows.shape).tolist()
-        rew = nxt.get("reward").reshape(rows.shape).tolist()
-        terms = nxt.get(TERMS_KEY, None)
-        full = (
-            sum(v for v in terms.values()).reshape(rows.shape).tolist()
-            if terms is not None and len(terms.keys())
-            else raw
-        )
-        done = nxt.get("done").reshape(rows.shape).tolist()
-        finished = []
-        for i in range(rows.shape[0]):
-            acc = self.running.setdefault(i, [0.0, 0.0, 0.0, 0])
-            for r, f, s, d in zip(raw[i], full[i], rew[i], done[i], strict=True):
-                acc[0] += r
-                acc[1] += f
-                acc[2] += s
-                acc[3] += 1
-                if d:
-                    ep = {"return": acc[0], "return_full": acc[1], "length": acc[3]}
-                    if shaped:
-                        ep["return_shaped"] = acc[2]
-                    finished.append(ep)
-                    acc[:] = [0.0, 0.0, 0.0, 0]
-        return finished
-
-
-class LossStats:
-    """Means of the loss module's scalar outputs over a logging interval."""
-
-    def __init__(self):
-        self.outputs: list[TensorDictBase] = []  # kept as they come (one list append per update), read at pop()
-
-    def add(self, out: TensorDictBase) -> None:
-        self.outputs.append(out)
-
-    def pop(self) -> dict[str, float]:
-        values: dict[str, list[torch.Tensor]] = {}
-        for out in self.outputs:
-            for k, v in out.items():
-                if isinstance(v, torch.Tensor) and v.numel() == 1:
-                    values.setdefault(k, []).append(v.reshape(()))
-        self.outputs = []
-        return {k: float(torch.stack(v).float().mean()) for k, v in values.items() if v}
-
-
-# ----------------------------------------------------------------------------------------------------- SIGTERM
+# ------------------------------------------------------------------------------------------------ pre-training
 
 
 def pretrain(
@@ -662,6 +299,9 @@ def pretrain(
         state.pretrain_s += time.perf_counter() - t0
     if logger is not None and state.pretrained >= total:
         logger.scalar("time/pretrain_s", state.pretrain_s, 0)
+
+
+# ----------------------------------------------------------------------------------------------------- SIGTERM
 
 
 class Preemption:

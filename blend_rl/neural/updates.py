@@ -1,0 +1,117 @@
+"""One gradient update of the loop: :func:`update` (the sum of the ``loss_*`` terms, the optimisers, the
+target-network update, refused before any weight changes when the loss is not finite), :func:`graph_update` (the
+same with no host synchronisation, for ``algo.cudagraphs``), :func:`check_finite`, and :class:`LossStats` (the
+interval means of the loss outputs). :func:`blend_rl.neural.loop.make_update_step` picks between them."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import torch
+from tensordict import TensorDictBase
+
+from blend_rl.neural.losses import Algorithm
+
+__all__ = ["LossStats", "NonFiniteLossError", "check_finite", "graph_update", "update"]
+
+
+class NonFiniteLossError(ValueError):
+    """A loss term became NaN or infinite; the run stops before applying that update."""
+
+
+def update(
+    algo: Algorithm,
+    batch: TensorDictBase,
+    *,
+    grad_clip: float | None,
+    frames: int,
+    extra: dict[str, Callable[[TensorDictBase], torch.Tensor]] | None = None,
+    terms: Sequence[str] | None = None,
+    loss: Callable[[TensorDictBase], TensorDictBase] | None = None,
+) -> TensorDictBase:
+    """One gradient step on the sum of the ``loss_*`` terms, then the target-network update.
+
+    ``extra``: additional loss terms ``{name: fn(batch) -> scalar}`` (e.g. ``loss_bc``, behaviour cloning on the
+    demonstration rows), added to the loss module's outputs before the sum. ``terms``: sum only these (e.g. the
+    demonstration pre-training's ``loss_qvalue`` + ``loss_bc``); default every ``loss_*`` output. ``loss``: computes
+    the terms instead of ``algo.loss`` (e.g. ``LeanSACLoss.critic_loss``, which skips the actor loss nobody sums).
+
+    Raises:
+        NonFiniteLossError: before touching any weight, naming the term and the frame.
+    """
+    out = (algo.loss if loss is None else loss)(batch)
+    for name, fn in (extra or {}).items():
+        out.set(name, fn(batch))
+    terms = [k for k in out.keys() if k.startswith("loss_")] if terms is None else list(terms)
+    total = sum(out.get(k) for k in terms)
+    if not bool(torch.isfinite(total)):
+        bad = [f"{k}={out.get(k).item():g}" for k in terms if not bool(torch.isfinite(out.get(k)))]
+        raise NonFiniteLossError(
+            f"non-finite loss at frame {frames}: {', '.join(bad) or f'sum={total.item():g}'}. The run stopped before "
+            f"applying this update; the last good checkpoint in <run>/checkpoints/ is kept. Lower the learning "
+            f"rates, set algo.grad_clip, or check the env's rewards."
+        )
+    for opt in algo.optimizers.values():
+        opt.zero_grad(set_to_none=True)
+    total.backward()
+    for opt in algo.optimizers.values():
+        if grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], float(grad_clip))
+        opt.step()
+    algo.target_updater.step()
+    return out.detach()
+
+
+def graph_update(algo: Algorithm, *, grad_clip: float | None, loss=None) -> Callable[[TensorDictBase], TensorDictBase]:
+    """The update :func:`update` does (sum of the ``loss_*`` terms, one backward, every optimiser, the target
+    update) as one function of the batch with no host synchronisation inside, which ``algo.cudagraphs`` captures;
+    the finite-loss check is the caller's, on its output."""
+
+    def step(batch: TensorDictBase) -> TensorDictBase:
+        out = (algo.loss if loss is None else loss)(batch)
+        total = sum(out.get(k) for k in out.keys() if k.startswith("loss_"))
+        for opt in algo.optimizers.values():
+            opt.zero_grad(set_to_none=True)
+        total.backward()
+        for opt in algo.optimizers.values():
+            if grad_clip is not None:
+                torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], float(grad_clip))
+            opt.step()
+        algo.target_updater.step()
+        return out.detach()
+
+    return step
+
+
+def check_finite(out: TensorDictBase, frames: int, *, applied: bool = False) -> None:
+    """Raise :class:`NonFiniteLossError` naming the non-finite ``loss_*`` terms of ``out``."""
+    bad = [
+        f"{k}={out.get(k).item():g}"
+        for k in out.keys()
+        if k.startswith("loss_") and not bool(torch.isfinite(out.get(k)))
+    ]
+    if bad:
+        when = "after applying this update (algo.cudagraphs)" if applied else "before applying this update"
+        raise NonFiniteLossError(
+            f"non-finite loss at frame {frames}: {', '.join(bad)}. The run stopped {when}; the last good checkpoint "
+            f"in <run>/checkpoints/ is kept. Lower the learning rates, set algo.grad_clip, or check the env's rewards."
+        )
+
+
+class LossStats:
+    """Means of the loss module's scalar outputs over a logging interval."""
+
+    def __init__(self):
+        self.outputs: list[TensorDictBase] = []  # kept as they come (one list append per update), read at pop()
+
+    def add(self, out: TensorDictBase) -> None:
+        self.outputs.append(out)
+
+    def pop(self) -> dict[str, float]:
+        values: dict[str, list[torch.Tensor]] = {}
+        for out in self.outputs:
+            for k, v in out.items():
+                if isinstance(v, torch.Tensor) and v.numel() == 1:
+                    values.setdefault(k, []).append(v.reshape(()))
+        self.outputs = []
+        return {k: float(torch.stack(v).float().mean()) for k, v in values.items() if v}
