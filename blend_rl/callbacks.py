@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import errno
 import os
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -20,17 +19,11 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from blend_rl.cli import composition_message
+from blend_rl.cli import composition_message, refuse
 from blend_rl.errors import BlendError
 from blend_rl.validate import validate_config
 
 __all__ = ["FolderCheck", "ValidateCallback", "writable_problem"]
-
-
-def refuse(exc: BlendError) -> None:
-    """Print the one line and exit 2 (what train.py does with any BlendError)."""
-    print(f"error: {exc}", file=sys.stderr)
-    sys.exit(2)
 
 
 class ValidateCallback(Callback):
@@ -60,22 +53,20 @@ class ValidateCallback(Callback):
                 job_cfg = loader.load_sweep_config(config, list(job))
             except Exception as exc:  # noqa: BLE001 - a value Hydra cannot compose: worded as train.py words it
                 refuse(
-                    BlendError(
-                        f"job #{i} of the sweep ({' '.join(job)}): "
-                        f"{composition_message(exc, list(job), str(config.hydra.job.config_name))}"
-                    )
+                    f"job #{i} of the sweep ({' '.join(job)}): "
+                    f"{composition_message(exc, list(job), str(config.hydra.job.config_name))}"
                 )
             try:
                 validate_config(job_cfg)
             except BlendError as exc:
-                refuse(BlendError(f"job #{i} of the sweep ({' '.join(job)}): {exc}"))
+                refuse(f"job #{i} of the sweep ({' '.join(job)}): {exc}")
 
     @staticmethod
     def _check(config: DictConfig) -> None:
         try:
             validate_config(config)
         except BlendError as exc:
-            refuse(exc)
+            refuse(str(exc))
 
 
 def _sweep_jobs(config: DictConfig) -> list[list[str]] | None:
@@ -133,8 +124,7 @@ class FolderCheck(Callback):
     def _check(self, folder, key: str) -> None:
         problem = writable_problem(str(folder), key)
         if problem is not None:
-            print(f"error: {problem}", file=sys.stderr)
-            sys.exit(2)
+            refuse(problem)
 
     def on_run_start(self, config, **kwargs) -> None:
         self._check(config.hydra.run.dir, "hydra.run.dir")
