@@ -1,5 +1,6 @@
 """Shared fixtures: exact Taxi models are cheap (~0.1 s) but used everywhere, so build each once per session."""
 
+import importlib
 import os
 import subprocess
 import sys
@@ -97,3 +98,27 @@ TINY_DRUM = [
     "progress=false",
 ]
 DRUM_DEMOS = REPO / "data" / "drum" / "planner_demos.npz"
+# Tiny Pusher SAC runs of the shaping tests (sub-policies and blends): 160 frames, an evaluation every 80.
+TINY_PUSHER = [
+    "experiment=sac_gym",
+    "env=pusher",
+    "algo.hidden=[16,16]",
+    "algo.batch_size=16",
+    "algo.frames=160",
+    "algo.init_random_frames=80",
+    "algo.eval_every=80",
+    "algo.eval_episodes=1",
+    "algo.log_every=40",
+    "env.time_limit=40",
+    "checkpoint.every=80",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
+
+
+def need_extra(module: str):
+    """``pytest.importorskip(module)`` for a test of an optional extra; with ``BLEND_RL_REQUIRE_EXTRAS=1`` (CI's
+    extras venv) a missing module is an error, so those tests cannot skip where they are meant to run."""
+    if os.environ.get("BLEND_RL_REQUIRE_EXTRAS") == "1":
+        return importlib.import_module(module)
+    return pytest.importorskip(module)

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import need_extra
 from omegaconf import OmegaConf
 
 from blend_rl.logging import MLFLOW_ID_FILE, WANDB_ID_FILE, Logger
@@ -94,7 +95,7 @@ def log_a_run(run_dir: Path, backends) -> None:
 
 
 def test_wandb_offline_logs_scalars_hparams_video_and_metrics(tracker_env):
-    pytest.importorskip("wandb")
+    need_extra("wandb")
     run_dir = tracker_env / "run"
     log_a_run(run_dir, ["csv", "wandb"])
     got = wandb_logged(run_dir)
@@ -112,7 +113,7 @@ def test_wandb_offline_logs_scalars_hparams_video_and_metrics(tracker_env):
 
 
 def test_mlflow_file_store_logs_scalars_hparams_video_and_metrics(tracker_env):
-    pytest.importorskip("mlflow")
+    need_extra("mlflow")
     from mlflow.tracking import MlflowClient
 
     run_dir = tracker_env / "run"
@@ -129,7 +130,7 @@ def test_mlflow_file_store_logs_scalars_hparams_video_and_metrics(tracker_env):
 
 
 def test_mlflow_resumed_run_continues_the_same_run(tracker_env):
-    pytest.importorskip("mlflow")
+    need_extra("mlflow")
     from mlflow.tracking import MlflowClient
 
     run_dir = tracker_env / "run"
@@ -148,15 +149,15 @@ def test_mlflow_resumed_run_continues_the_same_run(tracker_env):
 def test_tracker_backends_fail_with_one_clear_line(tracker_env):
     with pytest.raises(ValueError, match=r"unknown logger backend\(s\) \['neptune'\]"):
         Logger(tracker_env / "a", ["neptune"])
-    pytest.importorskip("wandb")
+    need_extra("wandb")
     with pytest.raises(ValueError, match="logger.wandb.mode='sometimes'; choose online, offline or disabled"):
         Logger(tracker_env / "b", ["wandb"], wandb={"mode": "sometimes"})
 
 
 @pytest.mark.slow
 def test_training_run_logs_to_tensorboard_wandb_and_mlflow_at_once(tracker_env):
-    pytest.importorskip("wandb")
-    pytest.importorskip("mlflow")
+    need_extra("wandb")
+    need_extra("mlflow")
     run_dir = tracker_env / "run"
     env = {k: v for k, v in os.environ.items() if k not in ("WANDB_MODE", "WANDB_PROJECT", "MLFLOW_TRACKING_URI")}
     out = subprocess.run(

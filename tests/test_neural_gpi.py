@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import compose_config
+from conftest import TINY_PUSHER, compose_config
 
 from blend_rl.neural.checkpoint import LoadedPolicy
 from blend_rl.neural.gpi import SuccessorCritics, Transitions, check_policies, fit_successor_critics
@@ -221,21 +221,7 @@ def test_bad_input_is_refused_in_one_line():
         )
 
 
-TINY = [
-    "experiment=sac_gym",
-    "env=pusher",
-    "algo.hidden=[16,16]",
-    "algo.batch_size=16",
-    "algo.frames=160",
-    "algo.init_random_frames=80",
-    "algo.eval_every=80",
-    "algo.eval_episodes=1",
-    "algo.log_every=40",
-    "env.time_limit=40",
-    "checkpoint.every=80",
-    "collector.frames_per_batch=20",
-    "progress=false",
-]
+TINY = list(TINY_PUSHER)
 
 
 @pytest.mark.slow

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import compose_config
+from conftest import TINY_PUSHER, compose_config
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from blend_rl.run import BlendError, run
@@ -15,21 +15,7 @@ from blend_rl.schema import register_configs
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 register_configs()
-TINY = [
-    "experiment=sac_gym",
-    "env=pusher",
-    "algo.hidden=[16,16]",
-    "algo.batch_size=16",
-    "algo.frames=160",
-    "algo.init_random_frames=80",
-    "algo.eval_every=80",
-    "algo.eval_episodes=1",
-    "algo.log_every=40",
-    "env.time_limit=40",
-    "checkpoint.every=80",
-    "collector.frames_per_batch=20",
-    "progress=false",
-]
+TINY = list(TINY_PUSHER)
 
 
 def make_cfg(overrides):

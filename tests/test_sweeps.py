@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import need_extra
 
 REPO = Path(__file__).resolve().parents[1]
 # Tiny neural runs on Pusher (the env the shipped search space is for): a few seconds of training each.
@@ -46,7 +47,7 @@ def train(*args, timeout=900):
 
 @pytest.mark.slow
 def test_ray_local_sweep_runs_both_jobs(tmp_path):
-    pytest.importorskip("hydra_plugins.hydra_ray_launcher")
+    need_extra("hydra_plugins.hydra_ray_launcher")
     train("-m", "seed=0,1", *TINY, "hydra/launcher=ray_local", f"hydra.sweep.dir={tmp_path}", BY_NUMBER)
     metrics = {json.loads(p.read_text())["seed"]: json.loads(p.read_text()) for p in tmp_path.glob("*/metrics.json")}
     assert sorted(metrics) == [0, 1]
@@ -61,7 +62,7 @@ def test_ray_local_sweep_runs_both_jobs(tmp_path):
 def test_ray_job_killed_mid_run_resumes_from_its_checkpoint(tmp_path):
     """A Ray job killed after its first checkpoint (the driver, the local Ray instance and the job with it), then
     relaunched through the Ray launcher with resume=<its run folder>, continues from that checkpoint."""
-    pytest.importorskip("hydra_plugins.hydra_ray_launcher")
+    need_extra("hydra_plugins.hydra_ray_launcher")
     slow = ["algo.frames=3000", "algo.utd_ratio=0.1", "algo.eval_every=1000", "checkpoint.every=200"]
     sweep = tmp_path / "sweep"
     log = open(tmp_path / "first.log", "w")
@@ -114,7 +115,7 @@ def test_ray_job_killed_mid_run_resumes_from_its_checkpoint(tmp_path):
 
 @pytest.mark.slow
 def test_optuna_study_finds_best_params(tmp_path):
-    pytest.importorskip("hydra_plugins.hydra_optuna_sweeper")
+    need_extra("hydra_plugins.hydra_optuna_sweeper")
     # algo.batch_size is one of the searched keys: a command-line value would fix it (the sweeper searches only
     # what the command line leaves open)
     tiny = [o for o in TINY if not o.startswith("algo.batch_size=")]
