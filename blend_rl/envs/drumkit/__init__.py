@@ -22,9 +22,9 @@ register_envs()  # done by ``import blend_rl`` already; kept for code that reloa
 
 _EXPORTS = {
     "DrumKitEnv": "env",
-    "DrumKitConfig": "env",
-    "REWARD_TERMS": "env",
-    "DEFAULT_REWARD_WEIGHTS": "env",
+    "DrumKitConfig": "config",
+    "REWARD_TERMS": "config",
+    "DEFAULT_REWARD_WEIGHTS": "config",
     "Hit": "hits",
     "HitDetector": "hits",
     "read_hits_csv": "hits",

@@ -17,60 +17,21 @@ the score phase to a posture instead of to its derivative, and exploration noise
 drift). Targets are clipped to the joint limits; the targets drive the position servos for ``1000 / control_hz``
 physics steps of 1 ms (10 at the default 100 Hz).
 
-Observation (float32, see :attr:`DrumKitEnv.obs_layout` for the slices)
-----------------------------------------------------------------------
-``[qpos (dof), qvel (dof), joint targets (dof), tip position (3), tip linear velocity (3),
-K x (time until onset, pad one-hot (n_pads), target velocity / 127)]``. With ``obs_scaling`` the arm
-features are centred on the ready posture (and its tip position) and divided by typical spreads (0.5 rad,
-5 rad/s, 0.3 m, 3 m/s): O(1) inputs for a network. The joint targets are included
-because the action integrates them: without them the observation would not be Markov. Upcoming notes are
-the next ``K = n_upcoming`` notes with onset ``>=`` the current time, in time order (with ``recent_note``, one
-more block: the last note whose onset has passed, its first entry the time *since* its onset, clipped the same
-way, all zero before the first note: the follow-through of a stroke is then Markov too); their time until
-onset is clipped to ``[0, horizon_s]``; slots past the score's end are all zero (an all-zero one-hot
-marks them). Pad one-hots follow the kit's pad order.
-
-Reward
-------
-``reward = sum_k weights[k] * info["reward_terms"][k]`` over the terms
-
-* ``promp`` (Eq. 6.1): ``sum_j log sum_i exp(log p_j(i)(y_t | z_j(t)))`` over the kit pads ``j`` that
-  have stroke skills, with ``y_t`` the arm state (joint positions, plus velocities when the skills use
-  them) at the end of the control step and ``z_j(t)`` the phase of pad ``j``'s active stroke window
-  (:func:`blend_rl.envs.drumkit.skills.stroke_phase`: the nearest upcoming-or-current note on that pad). A pad
-  outside any window contributes ``promp_outside`` (0). No skills -> the term is 0. Densities are
-  tabulated on a grid of ``promp_grid + 1`` phases at construction (nearest grid phase is used at run
-  time, i.e. within ``window / (2 promp_grid)`` = 0.25 ms by default), so the per-step cost is a few small
-  numpy ops; ``promp_floor`` optionally clips each pad's log-density from below.
-* ``vaj`` (Eq. 6.2): ``-sum_joints(vel^2 + acc^2 + jerk^2) / vaj_alpha`` with backward finite differences
-  at the control rate (zero velocity/acceleration history at reset) of the trajectory the policy
-  optimises: the commanded joint targets (``vaj_source="target"``, default; the thesis's ``tr``) or the
-  measured joint positions (``"qpos"``, which also charges the unavoidable jerk of every stick impact).
-* ``hit``: for each detected hit on the pad of a not-yet-credited note with ``|t_hit - onset| <=
-  hit_tolerance_s``: ``exp(-((t_hit - onset) / hit_sigma_s)^2)`` (times ``exp(-((v - v_note) /
-  velocity_sigma)^2)`` if ``velocity_sigma`` is set). The nearest such note is credited, each note once.
-* ``wrong`` (<= 0): ``-wrong_pad_penalty`` per uncredited hit while a note on another pad is open
-  (within its tolerance window, not yet credited), ``-extra_hit_penalty`` per other uncredited hit, and
-  ``-miss_penalty`` per note whose tolerance window ended without a credit (counted at the first control
-  step after ``onset + hit_tolerance_s``; all still-open notes count as missed at the episode's end).
-
-``info["pad_reward_terms"]`` splits the same reward by pad, **weighted** (they sum to the reward): ``vaj`` and,
-per kit pad ``p``, ``promp_<p>`` (that pad's Eq. 6.1 share), ``hit_<p>`` (credits of notes on ``p``) and
-``wrong_<p>`` (uncredited hits that landed on ``p``, wrong-pad or extra, and misses of notes on ``p``). A
-per-pad subskill ("play the snare") trains on one pad's terms plus a share of ``vaj``
-(``env.subrewards`` in ``conf/env/drumkit.yaml``).
+Observation and reward
+----------------------
+The observation (arm state, joint targets, stick tip, the upcoming notes) is described in
+:mod:`blend_rl.envs.drumkit.observation`, the reward terms (``promp``, ``vaj``, ``hit``, ``wrong``, and
+``info["pad_reward_terms"]``, the same reward split by pad) in :mod:`blend_rl.envs.drumkit.rewards`; every option,
+with its default, is a field of :class:`~blend_rl.envs.drumkit.config.DrumKitConfig`.
 
 Episodes end with ``truncated=True`` (a time limit) at ``count_in_s + last onset + tail_s``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
-import sys
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -78,8 +39,12 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from blend_rl.envs.drumkit.hits import DEFAULT_SPEED_RANGE, Hit, HitDetector
+from blend_rl.envs.drumkit.config import DEFAULT_REWARD_WEIGHTS, REWARD_TERMS, DrumKitConfig, make_config
+from blend_rl.envs.drumkit.hits import Hit, HitDetector
 from blend_rl.envs.drumkit.kinematics import joint_limits
+from blend_rl.envs.drumkit.observation import ObservationMixin
+from blend_rl.envs.drumkit.render import PLAYER_CAMERA, make_renderer, player_camera
+from blend_rl.envs.drumkit.rewards import PadDensity, RewardTermsMixin
 from blend_rl.envs.drumkit.score import Score, load_score, random_score
 from blend_rl.envs.drumkit.wam import (
     TIMESTEP,
@@ -92,80 +57,6 @@ from blend_rl.envs.drumkit.wam import (
 )
 
 __all__ = ["DEFAULT_REWARD_WEIGHTS", "PLAYER_CAMERA", "REWARD_TERMS", "DrumKitConfig", "DrumKitEnv", "player_camera"]
-
-REWARD_TERMS: tuple[str, ...] = ("promp", "vaj", "hit", "wrong")
-DEFAULT_REWARD_WEIGHTS: dict[str, float] = {"promp": 1.0, "vaj": 1.0, "hit": 10.0, "wrong": 10.0}
-_LOG_2PI = math.log(2.0 * math.pi)
-
-
-@dataclass
-class DrumKitConfig:
-    """Every option of :class:`DrumKitEnv`, with defaults (also accepted as a mapping or as keyword overrides)."""
-
-    kit: Any = None  # KitSpec (or a mapping of KitSpec fields); None -> KitSpec(dof=dof) with the default pads
-    dof: int = 7  # arm version, 7 or 4 (must equal kit.dof when a kit is given)
-    control_hz: float = 100.0  # control rate; physics runs at 1 kHz, so 1000 / control_hz substeps per step
-    max_delta: Any = 0.05  # max joint-target change per control step [rad], scalar or one per joint
-    action_mode: str = "delta"  # "delta": target += a * max_delta; "absolute": a picks a posture in the action box
-    action_range: Any = None  # absolute mode: box half-width around the ready posture [rad] (None: joint limits)
-    count_in_s: float = 1.0  # performance time before the score's first beat (score time 0)
-    tail_s: float = 0.5  # episode continues this long after the last onset
-    n_upcoming: int = 4  # K: upcoming notes in the observation
-    horizon_s: float = 2.0  # time-until-onset features are clipped to [0, horizon_s]
-    obs_scaling: bool = False  # arm features as (x - ready) / typical spread: O(1) inputs for a network
-    recent_note: bool = False  # also observe the last passed note (time since its onset, pad one-hot, velocity)
-    score: Any = None  # fixed score: Score, inline spec or path for load_score; None -> random score each reset
-    note_map: Any = None  # MIDI note map for score files (load_score's note_map)
-    drop_unknown: bool = False  # drop score notes on pads the kit lacks instead of raising
-    min_gap_s: float = 0.25  # minimum gap between onsets (validation and random generator)
-    random_duration_s: float = 8.0  # random scores: onsets in [0, random_duration_s)
-    random_bpm_range: tuple[float, float] = (60.0, 140.0)  # random scores: tempo range
-    random_velocity_range: tuple[int, int] = (40, 127)  # random scores: MIDI velocity range
-    random_grid: tuple[int, ...] = (1, 2, 3, 4)  # random scores: subdivisions per beat
-    random_off_grid_prob: float = 0.15  # random scores: probability of an off-grid onset
-    random_sustain_prob: float = 0.0  # random scores: probability of one pattern held for the whole score
-    random_pads: Any = None  # random scores: pads to use; None -> all kit pads
-    reward_weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_REWARD_WEIGHTS))  # term weights
-    vaj_alpha: float = 1.0e9  # Eq. 6.2's alpha: vaj = -(vel^2 + acc^2 + jerk^2) / alpha
-    vaj_source: str = "target"  # trajectory penalised by vaj: "target" (commanded joint targets) or "qpos" (measured)
-    hit_tolerance_s: float = 0.1  # a hit within this of a note's onset can be credited to it
-    hit_sigma_s: float = 0.02  # hit reward exp(-(dt / hit_sigma_s)^2)
-    velocity_sigma: float | None = None  # if set, hit reward also *= exp(-((v - v_note) / velocity_sigma)^2)
-    wrong_pad_penalty: float = 1.0  # per uncredited hit while a note on another pad is open
-    extra_hit_penalty: float = 1.0  # per other uncredited hit
-    miss_penalty: float = 1.0  # per note whose tolerance window passed without a credited hit
-    skills: Any = None  # StrokeSkills or path to a saved one; None -> promp term is 0
-    promp_outside: float = 0.0  # promp contribution of a pad outside any stroke window
-    promp_floor: float | None = None  # clip each pad's log-density below at this value (None: no clip)
-    promp_grid: int = 1000  # phase grid intervals for the tabulated ProMP marginals
-    init_noise: float = 0.01  # std [rad] of Gaussian noise on the initial ready posture
-    refractory_s: float = 0.030  # hit detector: min contact-free time on a pad before a new onset
-    speed_range: tuple[float, float] = DEFAULT_SPEED_RANGE  # impact speeds [m/s] mapped to velocity 1 and 127
-    render_width: int = 480  # rgb_array width [px]
-    render_height: int = 360  # rgb_array height [px]
-    shadow_size: int = 256  # shadow map size (small keeps CPU/EGL rendering fast)
-    camera: str = "player"  # "player" (free camera behind and above the arm: pads apart) or a model camera ("side")
-
-
-def _make_config(config: DrumKitConfig | Mapping[str, Any] | None, overrides: Mapping[str, Any]) -> DrumKitConfig:
-    if config is None:
-        cfg = DrumKitConfig()
-    elif isinstance(config, DrumKitConfig):
-        cfg = dataclasses.replace(config)
-    elif isinstance(config, Mapping):
-        cfg = DrumKitConfig()
-        overrides = {**dict(config), **dict(overrides)}
-    else:
-        raise TypeError(f"config must be a DrumKitConfig, a mapping or None, got {type(config).__name__}")
-    names = {f.name for f in dataclasses.fields(DrumKitConfig)}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        # Worded like Python's own error: wrappers (TorchRL's GymEnv and its `frameskip`) match on it.
-        raise TypeError(
-            f"DrumKitEnv.__init__() got an unexpected keyword argument {unknown[0]!r} (unknown options: "
-            f"{unknown}; valid DrumKitConfig options: {sorted(names)})"
-        )
-    return dataclasses.replace(cfg, **dict(overrides)) if overrides else cfg
 
 
 def _as_kit(kit: Any, dof: int) -> KitSpec:
@@ -182,99 +73,9 @@ def _as_kit(kit: Any, dof: int) -> KitSpec:
     return spec
 
 
-def _headless_linux() -> bool:
-    return (
-        sys.platform.startswith("linux")
-        and not os.environ.get("MUJOCO_GL", "").strip()
-        and not os.environ.get("DISPLAY")
-        and not os.environ.get("WAYLAND_DISPLAY")
-    )
-
-
-#: The free camera of ``camera="player"`` (:func:`player_camera`).
-PLAYER_CAMERA = "player"
-
-
-def player_camera(kit: KitSpec) -> mujoco.MjvCamera:
-    """A free camera behind the arm (-x) and to its left, 45 degrees above the pads, aimed between the pads and
-    the shoulder: every pad apart from the others and from the arm, the stick tip in view (480x360 frames)."""
-    pads = np.array([p.pos for p in kit.pads], dtype=np.float64)
-    centre = pads.mean(axis=0)
-    spread = float(np.ptp(pads[:, :2], axis=0).max()) if len(pads) > 1 else 0.0
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = (0.75 * centre[0], centre[1], centre[2] + 0.05)
-    cam.azimuth, cam.elevation = -45.0, -45.0
-    cam.distance = 1.65 + 0.7 * spread  # 1.9 m for the two default pads; wider kits step back
-    return cam
-
-
-def _make_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
-    """``mujoco.Renderer``, falling back to EGL on a headless Linux box where MUJOCO_GL was left unset.
-
-    MuJoCo picks its GL backend when it is first imported (default GLFW, which needs a display). Setting
-    ``MUJOCO_GL=egl`` (or ``osmesa``) before that import is the documented way; if nobody did and there is
-    no display, the EGL context class is used for this renderer only (MuJoCo's module default is restored
-    right after construction).
-    """
-    if not _headless_linux():
-        return mujoco.Renderer(model, height, width)
-    from mujoco.rendering.classic import gl_context
-
-    try:
-        from mujoco.egl import GLContext as EGLContext
-    except (ImportError, OSError, AttributeError):
-        return mujoco.Renderer(model, height, width)
-    saved = getattr(gl_context, "GLContext", None)
-    gl_context.GLContext = EGLContext
-    try:
-        return mujoco.Renderer(model, height, width)
-    finally:
-        gl_context.GLContext = saved
-
-
-class _PadDensity:
-    """Tabulated Eq. 6.1 inner term for one pad: log-sum-exp over its ProMPs on a phase grid."""
-
-    def __init__(self, promps: Sequence[Any], with_velocities: bool, grid: int) -> None:
-        import torch
-
-        phases = torch.linspace(0.0, 1.0, grid + 1, dtype=torch.float64)
-        means, inv_chols, consts = [], [], []
-        for p in promps:
-            p64 = p.to(dtype=torch.float64, device="cpu")
-            mean, cov = p64.marginal(phases, with_velocities=with_velocities)
-            try:
-                chol = torch.linalg.cholesky(cov)
-            except torch.linalg.LinAlgError as exc:
-                raise ValueError(
-                    "a stroke ProMP's marginal covariance is not positive definite on the phase grid; refit "
-                    "it with a larger cov_reg or sigma_y"
-                ) from exc
-            eye = torch.eye(cov.shape[-1], dtype=torch.float64).expand_as(cov)
-            inv_chols.append(torch.linalg.solve_triangular(chol, eye, upper=False))
-            dim = cov.shape[-1]
-            consts.append(-0.5 * dim * _LOG_2PI - chol.diagonal(dim1=-2, dim2=-1).log().sum(-1))
-            means.append(mean)
-        # (G, P, ...) so one grid index picks every ProMP's marginal with a single contiguous slice.
-        self.mean = torch.stack(means, 1).numpy().copy()
-        self.inv_chol = torch.stack(inv_chols, 1).numpy().copy()
-        self.const = torch.stack(consts, 1).numpy().copy()
-        self.grid = grid
-
-    def __call__(self, y: np.ndarray, phase: float) -> float:
-        g = int(phase * self.grid + 0.5)
-        g = 0 if g < 0 else (self.grid if g > self.grid else g)
-        white = np.einsum("pij,pj->pi", self.inv_chol[g], y - self.mean[g])
-        lp = self.const[g] - 0.5 * np.einsum("pi,pi->p", white, white)
-        if lp.shape[0] == 1:
-            return float(lp[0])
-        m = float(lp.max())
-        return m + math.log(float(np.exp(lp - m).sum()))
-
-
-class DrumKitEnv(gym.Env):
-    """Barrett WAM drumming env; see the module docstring for clocks, spaces, reward and episodes.
+class DrumKitEnv(RewardTermsMixin, ObservationMixin, gym.Env):
+    """Barrett WAM drumming env; clocks, actions and episodes: the module docstring; spaces and reward: the modules
+    observation and rewards.
 
     Construct with ``DrumKitEnv(config=DrumKitConfig(...), render_mode=None, **overrides)`` or
     ``gym.make("blend_rl/DrumKit-v0", **options)`` (after ``import blend_rl``). Every option is a field of
@@ -322,7 +123,7 @@ class DrumKitEnv(gym.Env):
         **overrides: Any,
     ) -> None:
         super().__init__()
-        cfg = _make_config(config, overrides)
+        cfg = make_config(config, overrides)
         self.config = cfg
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -404,63 +205,16 @@ class DrumKitEnv(gym.Env):
 
         # --- skills (promp term) ---
         self.skills = self._load_skills(cfg.skills)
-        self._densities: list[tuple[int, _PadDensity]] = []
+        self._densities: list[tuple[int, PadDensity]] = []
         if self.skills is not None:
             for pad, promps in self.skills.promps.items():
                 if pad in self._pad_index:
-                    density = _PadDensity(promps, self.skills.with_velocities, int(cfg.promp_grid))
+                    density = PadDensity(promps, self.skills.with_velocities, int(cfg.promp_grid))
                     self._densities.append((self._pad_index[pad], density))
 
         # --- spaces ---
         self.action_space = spaces.Box(-1.0, 1.0, (dof,), dtype=np.float32)
-        self.K = K = int(cfg.n_upcoming)
-        self._horizon = float(cfg.horizon_s)
-        self._note_width = 2 + n_pads
-        layout: dict[str, slice] = {}
-        i = 0
-        for name, size in (("qpos", dof), ("qvel", dof), ("target", dof), ("tip_pos", 3), ("tip_vel", 3)):
-            layout[name] = slice(i, i + size)
-            i += size
-        layout["notes"] = slice(i, i + K * self._note_width)
-        self._recent = bool(cfg.recent_note)
-        n_recent = self._note_width if self._recent else 0
-        layout["recent"] = slice(i + K * self._note_width, i + K * self._note_width + n_recent)
-        self.obs_layout = layout
-        self._n_arm = i
-        obs_dim = i + K * self._note_width + n_recent
-        # Generous finite bounds for the arm part (observations are clipped to them, so they always lie in
-        # the space): joint limits +- 0.5 rad, 100 rad/s, targets within the limits, tip within 5 m, 50 m/s.
-        low = np.zeros(obs_dim, dtype=np.float32)
-        high = np.zeros(obs_dim, dtype=np.float32)
-        low[layout["qpos"]], high[layout["qpos"]] = self._q_lo - 0.5, self._q_hi + 0.5
-        low[layout["qvel"]], high[layout["qvel"]] = -100.0, 100.0
-        low[layout["target"]], high[layout["target"]] = self._q_lo, self._q_hi
-        low[layout["tip_pos"]], high[layout["tip_pos"]] = -5.0, 5.0
-        low[layout["tip_vel"]], high[layout["tip_vel"]] = -50.0, 50.0
-        self._arm_low = low[:i].copy()
-        self._arm_high = high[:i].copy()
-        # obs_scaling: the arm features as O(1) numbers around the ready posture (an MLP learns far better from
-        # them than from raw radians, rad/s and metres of very different spreads).
-        self._obs_scaling = bool(cfg.obs_scaling)
-        if self._obs_scaling:
-            d0 = mujoco.MjData(self.model)
-            d0.qpos[:] = self._ready
-            mujoco.mj_forward(self.model, d0)
-            tip0 = d0.site_xpos[self._tip_site].copy()
-            self._obs_offset = np.concatenate([self._ready, np.zeros(dof), self._ready, tip0, np.zeros(3)])
-            self._obs_inv_scale = 1.0 / np.concatenate(
-                [np.full(dof, 0.5), np.full(dof, 5.0), np.full(dof, 0.5), np.full(3, 0.3), np.full(3, 3.0)]
-            )
-            low[:i] = (low[:i] - self._obs_offset) * self._obs_inv_scale
-            high[:i] = (high[:i] - self._obs_offset) * self._obs_inv_scale
-        note_hi = np.ones(self._note_width, dtype=np.float32)
-        note_hi[0] = float(cfg.horizon_s)
-        low[layout["notes"]] = 0.0
-        high[layout["notes"]] = np.tile(note_hi, K)
-        if self._recent:
-            low[layout["recent"]] = 0.0
-            high[layout["recent"]] = note_hi
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        obs_dim = self._make_observation_space(cfg, dof, n_pads)
 
         # --- episode state (filled by reset) ---
         self.score: Score | None = None
@@ -728,110 +482,6 @@ class DrumKitEnv(gym.Env):
         self._last_terms = terms
         return self._observation(), float(reward), False, truncated, info
 
-    # ------------------------------------------------------------------------------------------------ terms
-
-    def _credit(self, hit: Hit, tol: float) -> float | None:
-        """Credit ``hit`` to the nearest open note on its pad within ``tol``; return its reward or None."""
-        pad = self._pad_index.get(hit.pad, -1)
-        onsets = self._onset_list
-        best, best_dt = -1, math.inf
-        i = self._miss_ptr
-        while i < len(onsets) and onsets[i] <= hit.time_s + tol:
-            dt = abs(hit.time_s - onsets[i])
-            if not self._resolved[i] and self._note_pad[i] == pad and dt <= tol and dt < best_dt:
-                best, best_dt = i, dt
-            i += 1
-        if best < 0:
-            return None
-        self._resolved[best] = True
-        self._credited[best] = True
-        cfg = self.config
-        gain = math.exp(-(((hit.time_s - onsets[best]) / cfg.hit_sigma_s) ** 2))
-        if cfg.velocity_sigma:
-            gain *= math.exp(-(((hit.velocity - self._note_vel[best]) / cfg.velocity_sigma) ** 2))
-        return gain
-
-    def _other_pad_open(self, hit: Hit, tol: float) -> bool:
-        pad = self._pad_index.get(hit.pad, -1)
-        onsets = self._onset_list
-        i = self._miss_ptr
-        while i < len(onsets) and onsets[i] <= hit.time_s + tol:
-            if not self._resolved[i] and self._note_pad[i] != pad and abs(hit.time_s - onsets[i]) <= tol:
-                return True
-            i += 1
-        return False
-
-    def _promp_term(self, q: np.ndarray, now: float, per_pad: list[float] | None = None) -> float:
-        """Eq. 6.1 at score time ``now``; the window rule of :func:`blend_rl.envs.drumkit.skills.stroke_phase`.
-
-        ``per_pad`` (one slot per kit pad), when given, receives each pad's contribution."""
-        cfg = self.config
-        y = np.concatenate([q, self.data.qvel]) if self.skills.with_velocities else q
-        pre, post = self._pre, self._post
-        length = pre + post
-        total = 0.0
-        floor = cfg.promp_floor
-        for k, (_, density) in enumerate(self._densities):
-            ons = self._pad_onsets[k]
-            p = self._win_ptr[k]
-            while p < len(ons) and ons[p] + post < now:
-                p += 1
-            self._win_ptr[k] = p
-            if p < len(ons) and now >= ons[p] - pre:
-                lp = density(y, (now - (ons[p] - pre)) / length)
-                if floor is not None and lp < floor:
-                    lp = floor
-            else:
-                lp = cfg.promp_outside
-            total += lp
-            if per_pad is not None:
-                per_pad[self._densities[k][0]] += lp
-        return total
-
-    # ------------------------------------------------------------------------------------------------ obs
-
-    def _observation(self) -> np.ndarray:
-        d = self.data
-        obs = self._obs
-        dof = self.dof
-        obs[:dof] = d.qpos
-        obs[dof : 2 * dof] = d.qvel
-        obs[2 * dof : 3 * dof] = self._target
-        obs[3 * dof : 3 * dof + 3] = d.site_xpos[self._tip_site]
-        mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_SITE, self._tip_site, self._tip_vel, 0)
-        obs[3 * dof + 3 : 3 * dof + 6] = self._tip_vel[3:]
-        arm = obs[: self._n_arm]
-        np.maximum(arm, self._arm_low, out=arm)
-        np.minimum(arm, self._arm_high, out=arm)
-        if self._obs_scaling:
-            arm -= self._obs_offset
-            arm *= self._obs_inv_scale
-        if self.K or self._recent:
-            now = d.time - float(self.config.count_in_s)
-            onsets = self._onset_list
-            p = self._obs_ptr
-            while p < len(onsets) and onsets[p] < now:
-                p += 1
-            self._obs_ptr = p
-        if self._recent:
-            rec = self.obs_layout["recent"]
-            if p > 0:
-                row = self._note_table[p - 1].copy()
-                row[0] = min(max(now - row[0], 0.0), self._horizon)
-                obs[rec] = row
-            else:
-                obs[rec] = 0.0
-        if self.K:
-            block = self._note_table[p : p + self.K].copy()
-            valid = self._note_valid[p : p + self.K]
-            dt = block[:, 0] - now
-            np.maximum(dt, 0.0, out=dt)
-            np.minimum(dt, self._horizon, out=dt)
-            dt[~valid] = 0.0
-            block[:, 0] = dt
-            obs[self.obs_layout["notes"]] = block.reshape(-1)
-        return obs.copy()
-
     # ------------------------------------------------------------------------------------------------ render
 
     def render(self):
@@ -839,7 +489,7 @@ class DrumKitEnv(gym.Env):
             return None
         if self._renderer is None:
             cfg = self.config
-            self._renderer = _make_renderer(self.model, int(cfg.render_height), int(cfg.render_width))
+            self._renderer = make_renderer(self.model, int(cfg.render_height), int(cfg.render_width))
         camera = self.config.camera
         if camera == PLAYER_CAMERA:
             if self._player is None:

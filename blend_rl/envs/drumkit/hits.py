@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from blend_rl.envs.drumkit.config import DEFAULT_SPEED_RANGE
+
 __all__ = [
     "DEFAULT_SPEED_RANGE",
     "Hit",
@@ -35,12 +37,6 @@ __all__ = [
     "write_hits_csv",
 ]
 
-#: Impact speeds [m/s] mapped to MIDI velocity 1 and 127 (clipped outside): 0.3 m/s is a barely audible
-#: ghost note; 3 m/s is the fastest stroke the WAM plays cleanly under the drumming policy's rate bound (measured:
-#: the loud ProMP stroke scaled 1.5x hits at 3.0 m/s, faster ones saturate the servos and land late), so the
-#: kit's velocity curve spans what the arm can play, as an e-drum's is set to its drummer (it was 4 m/s, a human's
-#: loud stroke, which left MIDI 94-127 out of the arm's reach).
-DEFAULT_SPEED_RANGE: tuple[float, float] = (0.3, 3.0)
 
 _CSV_HEADER = ("time_s", "pad", "velocity")
 
