@@ -1,5 +1,8 @@
 """MJCF builder: a Barrett WAM (4- or 7-DoF) holding a drumstick, and a kit of up to four drum pads.
 
+The arm's data (masses, gains, limits, names) are in :mod:`blend_rl.envs.drumkit.robot`, the kit
+(:class:`KitSpec`, :class:`PadSpec`) in :mod:`blend_rl.envs.drumkit.kit`; both are re-exported here.
+
 Everything is generated here from primitive geoms (capsules, cylinders, boxes, spheres) and the
 published kinematics; no mesh or other asset is copied from anywhere.
 
@@ -30,16 +33,34 @@ under-damped (``kit.contact_solref``) so the stick rebounds off a pad a little, 
 from __future__ import annotations
 
 import math
-import numbers
-import re
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from blend_rl.envs.drumkit.kinematics import DH_ROWS, JOINT_LIMITS, TOOL_D_4DOF, joint_limits, tip_ik
+from blend_rl.envs.drumkit.kit import DEFAULT_PADS, FOUR_PAD_KIT, KitSpec, PadSpec
+from blend_rl.envs.drumkit.robot import (
+    ARMATURE,
+    BASE_MASS,
+    FORCE_LIMITS,
+    KP,
+    KV,
+    LINK_MASSES_4DOF,
+    LINK_MASSES_7DOF,
+    READY_POSTURE_4DOF,
+    READY_POSTURE_7DOF,
+    STICK_MASS,
+    STICK_RADIUS,
+    TIMESTEP,
+    TIP_MASS,
+    TIP_RADIUS,
+    actuator_names,
+    joint_names,
+    link_body_names,
+    link_masses,
+    ready_posture,
+)
 
 __all__ = [
     "ARMATURE",
@@ -76,231 +97,10 @@ __all__ = [
     "tip_site_id",
 ]
 
-TIMESTEP = 0.001  # 1 ms: fast enough for stiff position servos and short stick-pad impacts
-
-# --- Inertial data ---------------------------------------------------------------------------------
-# Link masses [kg] from libbarrett's WAM configuration (wam7*.conf / wam4.conf "dynamics" section,
-# which reproduces Barrett's WAM inertial specification). Link 4 differs between the arms: on the
-# 7-DoF arm it carries the wrist's motors (2.400 kg), on the 4-DoF arm it is the elbow plus the
-# "blank" outer link (1.065 kg). The base does not move, so its mass only matters for reporting.
-BASE_MASS = 9.97059584
-LINK_MASSES_7DOF: tuple[float, ...] = (
-    10.76768767,  # link 1: shoulder yaw housing (carries the J2-J4 motors)
-    3.87493756,  # link 2: shoulder pitch
-    1.80228141,  # link 3: upper arm
-    2.40016804,  # link 4: elbow + forearm with wrist motors
-    0.12376019,  # link 5: wrist yaw
-    0.41797364,  # link 6: wrist pitch
-    0.06864753,  # link 7: wrist palm / tool plate
-)
-LINK_MASSES_4DOF: tuple[float, ...] = (10.76768767, 3.87493756, 1.80228141, 1.06513649)
-
-# Reflected motor + cable-drive inertia [kg m^2] added as joint armature. J1, J2, J4: 0.205, 0.094,
-# 0.094 are the reflected drive inertias published with Barrett's 4-DoF dynamic model; J3 shares
-# J2's drive size; the wrist values are order-of-magnitude estimates (small motors, low ratios).
-# Besides realism, armature keeps the light wrist links well conditioned for the stiff servos at 1 ms.
-ARMATURE: tuple[float, ...] = (0.205, 0.094, 0.094, 0.094, 0.01, 0.01, 0.002)
-
-# --- Servo gains -------------------------------------------------------------------------------------
-# kp [Nm/rad]: libbarrett's default joint-position PID gains for the WAM (900, 2500, 600, 500 for the
-# shoulder/elbow; its wrist values 50, 50, 8). They are stiff enough that gravity sag stays < 0.02 rad.
-KP: tuple[float, ...] = (900.0, 2500.0, 600.0, 500.0, 50.0, 50.0, 8.0)
-# kv [Nm s/rad]: *not* libbarrett's kd (the real arm has large joint friction that the sim lacks, so
-# those would ring here). Chosen as ~critical damping, 2 sqrt(kp * M_ii), with M_ii the joint-space
-# inertia (armature included) of the 7-DoF arm at READY_POSTURE_7DOF. Elsewhere the damping ratio stays
-# within ~0.7 (J1, arm outstretched) to ~1.4 (4-DoF arm, lighter). implicitfast integrates this damping
-# implicitly, so it cannot destabilise the 1 ms step.
-KV: tuple[float, ...] = (60.0, 120.0, 24.0, 20.0, 1.5, 1.7, 0.25)
-# Torque limits [Nm] (actuator forcerange). Barrett quotes peak torques of a few tens of Nm for J1-J4
-# and 5-10 Nm for the wrist; libbarrett's own demo PID clamps at 25, 20, 15, 15, 5, 5, 5 Nm, which is
-# conservative. J2 needs ~30 Nm to hold the outstretched arm against gravity, hence 60.
-FORCE_LIMITS: tuple[float, ...] = (60.0, 60.0, 45.0, 30.0, 10.0, 10.0, 5.0)
-
-#: A relaxed drumming posture (elbow bent, stick pointing down-forward, tip ~0.6 m in front of and
-#: ~0.25 m below the shoulder), also stored as the model keyframe ``ready``.
-READY_POSTURE_7DOF: tuple[float, ...] = (0.0, 0.6, 0.0, 1.9, 0.0, 0.55, 0.0)
-READY_POSTURE_4DOF: tuple[float, ...] = (0.0, 0.5, 0.0, 2.25)
-
-# Drumstick: a 5A hickory stick weighs ~45 g and is ~14 mm thick.
-STICK_MASS = 0.045
-STICK_RADIUS = 0.007
-TIP_RADIUS = 0.012  # larger than a real bead so a 1 ms step never tunnels through a 2 cm pad
-TIP_MASS = 0.005
-
-_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-
 
 def _fmt(*xs: float) -> str:
     # Full precision: MuJoCo's site pose must match the numpy DH chain to ~1e-12, not to 6 digits.
     return " ".join(repr(float(x)) for x in xs)
-
-
-# --- Configuration -----------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PadSpec:
-    """One drum pad: a flat cylinder whose *striking surface* centre is at ``pos`` (arm base frame, m).
-
-    ``radius`` and ``thickness`` in metres; the pad extends from ``pos[2] - thickness`` to ``pos[2]``.
-    ``pos`` also accepts a list (e.g. from a YAML config).
-    """
-
-    name: str
-    pos: tuple[float, float, float]
-    radius: float = 0.1
-    thickness: float = 0.02
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not _NAME_RE.match(self.name):
-            raise ValueError(
-                f"pad name {self.name!r} is not usable as a MuJoCo name: use a letter followed by "
-                "letters, digits or underscores, e.g. 'snare' or 'tom_2'"
-            )
-        try:
-            pos = tuple(float(x) for x in self.pos)
-        except (TypeError, ValueError):
-            pos = ()
-        if len(pos) != 3 or not all(math.isfinite(x) for x in pos):
-            raise ValueError(f"pad {self.name!r}: pos must be three finite numbers (x, y, z), got {self.pos!r}")
-        object.__setattr__(self, "pos", pos)
-        for attr in ("radius", "thickness"):
-            value = float(getattr(self, attr))
-            if not value > 0:
-                raise ValueError(f"pad {self.name!r}: {attr} must be > 0 metres, got {value!r}")
-            object.__setattr__(self, attr, value)
-
-
-#: Default two-pad kit. Positions checked with the DH model: both the 4- and the 7-DoF arm reach each
-#: surface centre, and 0.12 m above it, with all joints well inside their limits (J2 0.25-0.9,
-#: J4 1.8-2.3 rad).
-DEFAULT_PADS: tuple[PadSpec, ...] = (
-    PadSpec("snare", (0.60, 0.15, -0.35), radius=0.12, thickness=0.02),
-    PadSpec("tom", (0.60, -0.20, -0.25), radius=0.10, thickness=0.02),
-)
-#: A four-pad kit (snare, tom, floor tom, hi-hat), checked for reach like :data:`DEFAULT_PADS`.
-FOUR_PAD_KIT: tuple[PadSpec, ...] = DEFAULT_PADS + (
-    PadSpec("floor_tom", (0.45, -0.45, -0.40), radius=0.12, thickness=0.02),
-    PadSpec("hihat", (0.45, 0.45, -0.20), radius=0.10, thickness=0.02),
-)
-
-
-def _as_pad(p) -> PadSpec:
-    if isinstance(p, PadSpec):
-        return p
-    if isinstance(p, Mapping):
-        return PadSpec(**p)
-    raise ValueError(f"each pad must be a PadSpec or a mapping with name/pos/radius/thickness, got {p!r}")
-
-
-@dataclass(frozen=True)
-class KitSpec:
-    """The whole scene: arm version, drumstick and pads.
-
-    Attributes:
-        pads: 1 to 4 pads with unique names (PadSpecs or mappings, e.g. from Hydra config).
-        dof: 7 (full WAM) or 4 (WAM without wrist; the stick mounts 0.35 m beyond joint 4).
-        stick_length: distance from the mount to the tip centre [m].
-        shoulder_height: height of the shoulder (world origin) above the floor [m].
-        contact_solref: MuJoCo ``solref`` (time constant [s], damping ratio) of tip contacts; a damping
-            ratio < 1 makes the contact springy so the stick bounces. The time constant must be at least
-            two timesteps (MuJoCo clamps it otherwise).
-    """
-
-    pads: tuple[PadSpec, ...] = DEFAULT_PADS
-    dof: int = 7
-    stick_length: float = 0.4
-    shoulder_height: float = 1.0
-    contact_solref: tuple[float, float] = (0.005, 0.25)
-
-    def __post_init__(self) -> None:
-        if isinstance(self.dof, bool) or not isinstance(self.dof, numbers.Integral) or self.dof not in (4, 7):
-            raise ValueError(f"dof must be 4 or 7 (the two Barrett WAM versions), got {self.dof!r}")
-        object.__setattr__(self, "dof", int(self.dof))  # numpy ints from configs -> plain int for names
-        if isinstance(self.pads, (PadSpec, Mapping, str)) or not isinstance(self.pads, Sequence):
-            raise ValueError(f"pads must be a sequence of 1 to 4 PadSpecs, got {self.pads!r}")
-        pads = tuple(_as_pad(p) for p in self.pads)
-        if not 1 <= len(pads) <= 4:
-            raise ValueError(
-                f"a kit needs 1 to 4 pads, got {len(pads)}: "
-                + ("add at least one PadSpec" if not pads else "drop pads until at most 4 remain")
-            )
-        names = [p.name for p in pads]
-        dupes = sorted({n for n in names if names.count(n) > 1})
-        if dupes:
-            raise ValueError(f"pad names must be unique, {dupes} used more than once: rename the duplicates")
-        for i, p in enumerate(pads):
-            for q in pads[i + 1 :]:
-                overlap_z = p.pos[2] - p.thickness < q.pos[2] and q.pos[2] - q.thickness < p.pos[2]
-                gap = math.hypot(p.pos[0] - q.pos[0], p.pos[1] - q.pos[1]) - p.radius - q.radius
-                if overlap_z and gap < 0:
-                    raise ValueError(
-                        f"pads {p.name!r} and {q.name!r} intersect ({-gap:.3f} m overlap): move them apart "
-                        "or make them smaller"
-                    )
-        object.__setattr__(self, "pads", pads)
-        for attr in ("stick_length", "shoulder_height"):
-            value = float(getattr(self, attr))
-            if not value > 0:
-                raise ValueError(f"{attr} must be > 0 metres, got {value!r}")
-            object.__setattr__(self, attr, value)
-        for p in pads:
-            if p.pos[2] - p.thickness <= -self.shoulder_height:
-                raise ValueError(
-                    f"pad {p.name!r} reaches down to z = {p.pos[2] - p.thickness:.3f} m, at or below the floor "
-                    f"(z = {-self.shoulder_height:.3f} m in the arm base frame): raise the pad or the shoulder_height"
-                )
-        if self.stick_length <= 2 * TIP_RADIUS:
-            raise ValueError(f"stick_length must exceed the tip diameter {2 * TIP_RADIUS} m")
-        solref = tuple(float(x) for x in self.contact_solref)
-        if len(solref) != 2 or solref[0] < 2 * TIMESTEP or solref[1] <= 0:
-            raise ValueError(
-                f"contact_solref must be (timeconst >= {2 * TIMESTEP} s, dampratio > 0), got {self.contact_solref!r}"
-            )
-        object.__setattr__(self, "contact_solref", solref)
-
-    @property
-    def pad_names(self) -> tuple[str, ...]:
-        """Pad names in kit order."""
-        return tuple(p.name for p in self.pads)
-
-
-# --- Names and constants -------------------------------------------------------------------------------
-
-
-def joint_names(dof: int = 7) -> tuple[str, ...]:
-    """Hinge names ``wam_j1 .. wam_j<dof>`` in joint order (= qpos order)."""
-    _check_dof(dof)
-    return tuple(f"wam_j{i}" for i in range(1, dof + 1))
-
-
-def actuator_names(dof: int = 7) -> tuple[str, ...]:
-    """Position-actuator names ``wam_a1 ..`` (ctrl order = joint order)."""
-    _check_dof(dof)
-    return tuple(f"wam_a{i}" for i in range(1, dof + 1))
-
-
-def link_body_names(dof: int = 7) -> tuple[str, ...]:
-    """Names of the moving link bodies ``wam_link1 ..`` (the stick body ``stick`` is separate)."""
-    _check_dof(dof)
-    return tuple(f"wam_link{i}" for i in range(1, dof + 1))
-
-
-def link_masses(dof: int = 7) -> tuple[float, ...]:
-    """Configured masses of the moving links [kg] (libbarrett values; see module constants)."""
-    _check_dof(dof)
-    return LINK_MASSES_7DOF if dof == 7 else LINK_MASSES_4DOF
-
-
-def ready_posture(dof: int = 7) -> np.ndarray:
-    """The ``ready`` keyframe posture (rad)."""
-    _check_dof(dof)
-    return np.array(READY_POSTURE_7DOF if dof == 7 else READY_POSTURE_4DOF)
-
-
-def _check_dof(dof: int) -> None:
-    if dof not in (4, 7):
-        raise ValueError(f"dof must be 4 or 7 (the two Barrett WAM versions), got {dof!r}")
 
 
 # --- Geometry helpers ------------------------------------------------------------------------------------
