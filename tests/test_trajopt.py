@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import compose_config
 
 from blend_rl.drum.config import TrajOptConfig, drumkit_options
 from blend_rl.drum.trajopt import (
@@ -42,7 +43,8 @@ def skills_path(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def setup(skills_path):
-    s = DrumSetup(drumkit_options({"kind": "drumkit", "skills": str(skills_path)}))
+    # The env of experiment=drum_trajopt (its rate bound env.max_delta=0.5: no planned target is clipped).
+    s = DrumSetup(drumkit_options(compose_config(["experiment=drum_trajopt", f"env.skills={skills_path}"]).env))
     yield s
     s.close()
 

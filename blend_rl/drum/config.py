@@ -1,7 +1,8 @@
 """Structured-config schemas of the drumming runs, registered by :func:`register_drum_configs`.
 
-* ``schema/env/drumkit`` (:class:`DrumEnvConfig`): the kit, control rate, count-in and skills of
-  ``conf/env/drumkit.yaml`` (the options of :class:`blend_rl.envs.drumkit.env.DrumKitConfig` a run needs).
+* ``schema/env/drumkit`` (:class:`DrumEnvConfig`): ``conf/env/drumkit.yaml``, generated from
+  :class:`blend_rl.envs.drumkit.config.DrumKitConfig`: the options a run sets (:data:`RUN_OPTIONS`) with the env's
+  types and defaults (each default is written once, on DrumKitConfig), plus the run's own keys.
 * ``schema/algo/trajopt`` (:class:`TrajOptConfig`): trajectory optimisation, ``conf/algo/trajopt.yaml``.
 * ``evaluate_schema`` (:class:`EvaluateConfig`): the root of ``conf/evaluate.yaml`` (``python evaluate.py``).
 * ``base_config`` again, extended by the top-level key ``score`` (the score a drum run plays: a MIDI / JSON
@@ -14,11 +15,16 @@ module imports nothing heavy (``train.py --help`` stays fast).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, make_dataclass
-from typing import Any
+import copy
+from dataclasses import MISSING, dataclass, field, make_dataclass
+from typing import Any, get_args, get_origin, get_type_hints
+
+from blend_rl.envs.drumkit.config import DrumKitConfig
 
 __all__ = [
+    "ENV_DEFAULT_ONLY",
     "NEURAL_ENV_KEYS",
+    "RUN_OPTIONS",
     "SKILLS_HINT",
     "DrumEnvConfig",
     "EvaluateConfig",
@@ -31,57 +37,105 @@ __all__ = [
 SKILLS_HINT = "python -m blend_rl.drum.fit_skills --demos data/drum/demos.npz --out data/drum/skills.pt"
 
 
-@dataclass
-class DrumEnvConfig:
-    name: str = "drumkit"
-    kind: str = "drumkit"
-    dof: int = 7
-    pads: list[dict[str, Any]] | None = None
-    control_hz: float = 100.0
-    max_delta: float = 0.5
-    count_in_s: float = 1.0
-    tail_s: float = 0.5
-    skills: str | None = "data/drum/skills.pt"
-    note_map: dict[str, list[int]] | None = None
-    drop_unknown: bool = False
-    min_gap_s: float = 0.25
-    refractory_s: float = 0.03
-    speed_range: list[float] = field(default_factory=lambda: [0.3, 3.0])
-    vaj_alpha: float = 1.0e9
-    hit_tolerance_s: float = 0.1
-    render_width: int = 320
-    render_height: int = 240
-    shadow_size: int = 512
-    camera: str = "side"
-    # the learned-policy keys (experiment=drum_sac / drum_blend); DrumKitConfig's defaults otherwise
-    action_mode: str = "delta"
-    action_range: float | None = None
-    n_upcoming: int = 4
-    horizon_s: float = 2.0
-    recent_note: bool = False
-    obs_scaling: bool = False
-    reward_weights: dict[str, float] = field(
-        default_factory=lambda: {"promp": 1.0, "vaj": 1.0, "hit": 10.0, "wrong": 10.0}
+#: The :class:`~blend_rl.envs.drumkit.config.DrumKitConfig` options a run sets under ``env.`` (in the order of
+#: ``conf/env/drumkit.yaml``). Each takes its type and its one default from DrumKitConfig; the env's other options
+#: are ``kit`` (a run writes ``pads``), ``score`` (the root key ``score``) and :data:`ENV_DEFAULT_ONLY`.
+RUN_OPTIONS = (
+    "dof",
+    "control_hz",
+    "max_delta",
+    "count_in_s",
+    "tail_s",
+    "skills",
+    "note_map",
+    "drop_unknown",
+    "min_gap_s",
+    "refractory_s",
+    "speed_range",
+    "vaj_alpha",
+    "hit_tolerance_s",
+    "render_width",
+    "render_height",
+    "shadow_size",
+    "camera",
+    "action_mode",
+    "action_range",
+    "n_upcoming",
+    "horizon_s",
+    "recent_note",
+    "obs_scaling",
+    "reward_weights",
+    "promp_floor",
+    "hit_sigma_s",
+    "velocity_sigma",
+    "wrong_pad_penalty",
+    "extra_hit_penalty",
+    "miss_penalty",
+    "init_noise",
+    "random_duration_s",
+    "random_bpm_range",
+    "random_velocity_range",
+    "random_grid",
+    "random_off_grid_prob",
+    "random_sustain_prob",
+    "random_pads",
+)
+#: DrumKitConfig options a run cannot set (they keep the env's default): the kit comes as ``pads``, the score as the
+#: root key ``score``; the rest are tuning knobs no experiment changes.
+ENV_DEFAULT_ONLY = ("kit", "score", "vaj_source", "promp_outside", "promp_grid")
+#: Where a run's type is narrower than DrumKitConfig's ``Any`` (which also takes per-joint sequences, objects).
+_RUN_TYPES: dict[str, Any] = {
+    "max_delta": float,
+    "action_range": float | None,
+    "skills": str | None,
+    "note_map": dict[str, list[int]] | None,
+    "random_pads": list[str] | None,
+}
+
+
+def _schema_type(annotation: Any) -> Any:
+    """DrumKitConfig's annotation as an OmegaConf type: tuples become lists (YAML has no tuples)."""
+    if get_origin(annotation) is tuple:
+        args = [a for a in get_args(annotation) if a is not Ellipsis]
+        return list[args[0]] if args else list[Any]
+    return annotation
+
+
+def _run_field(name: str) -> tuple[str, Any, Any]:
+    kit_field = DrumKitConfig.__dataclass_fields__[name]
+    default = kit_field.default_factory() if kit_field.default is MISSING else kit_field.default
+    typ = _RUN_TYPES.get(name, _schema_type(_KIT_TYPES[name]))
+    if isinstance(default, (tuple, list, dict)):
+        value = list(default) if isinstance(default, tuple) else default
+        return name, typ, field(default_factory=lambda value=value: copy.deepcopy(value))
+    return name, typ, field(default=default)
+
+
+_KIT_TYPES = get_type_hints(DrumKitConfig)
+if sorted((*RUN_OPTIONS, *ENV_DEFAULT_ONLY)) != sorted(_KIT_TYPES):  # a new env option: decide where it goes
+    raise RuntimeError(
+        f"DrumKitConfig options {sorted(set(_KIT_TYPES) - set(RUN_OPTIONS) - set(ENV_DEFAULT_ONLY))} are in neither "
+        "RUN_OPTIONS nor ENV_DEFAULT_ONLY of blend_rl/drum/config.py (and conf/env/drumkit.yaml): add each to one"
     )
-    promp_floor: float | None = None
-    hit_sigma_s: float = 0.02
-    velocity_sigma: float | None = None
-    wrong_pad_penalty: float = 1.0
-    extra_hit_penalty: float = 1.0
-    miss_penalty: float = 1.0
-    init_noise: float = 0.01
-    random_duration_s: float = 8.0
-    random_bpm_range: list[float] = field(default_factory=lambda: [60.0, 140.0])
-    random_velocity_range: list[int] = field(default_factory=lambda: [40, 127])
-    random_grid: list[int] = field(default_factory=lambda: [1, 2, 3, 4])
-    random_off_grid_prob: float = 0.15
-    random_sustain_prob: float = 0.0
-    random_pads: list[str] | None = None
-    # neural runs: the reward split by pad (DrumKitEnv's info["pad_reward_terms"]) and the one to train on
-    subrewards: dict[str, dict[str, float]] = field(default_factory=dict)
-    subreward: str | None = None
-    eval_video_s: float = 4.0
-    eval_window_s: float = 0.05
+
+#: ``schema/env/drumkit``: :data:`RUN_OPTIONS` with DrumKitConfig's defaults, plus the run's own keys (its label,
+#: the builder ``kind``, ``pads``, and the neural pipeline's :data:`NEURAL_ENV_KEYS`).
+DrumEnvConfig = make_dataclass(
+    "DrumEnvConfig",
+    [
+        ("name", str, field(default="drumkit")),
+        ("kind", str, field(default="drumkit")),
+        _run_field("dof"),
+        ("pads", list[dict[str, Any]] | None, field(default=None)),
+        *(_run_field(name) for name in RUN_OPTIONS[1:]),
+        # neural runs: the reward split by pad (DrumKitEnv's info["pad_reward_terms"]) and the one to train on
+        ("subrewards", dict[str, dict[str, float]], field(default_factory=dict)),
+        ("subreward", str | None, field(default=None)),
+        ("eval_video_s", float, field(default=4.0)),
+        ("eval_window_s", float, field(default=0.05)),
+    ],
+)
+DrumEnvConfig.__module__ = __name__
 
 
 #: Keys of DrumEnvConfig that configure the neural pipeline (training, evaluation), not DrumKitEnv.
@@ -141,7 +195,7 @@ class EvaluateConfig:
 
 def drumkit_options(env_cfg: Any) -> dict[str, Any]:
     """:class:`DrumKitConfig` options from an ``env=drumkit`` config or a partial mapping of its keys (missing keys
-    take :class:`DrumEnvConfig`'s defaults; ``pads`` -> ``kit``; ``name`` / ``kind`` dropped)."""
+    take :class:`DrumEnvConfig`'s defaults, i.e. DrumKitConfig's; ``pads`` -> ``kit``; ``name`` / ``kind`` dropped)."""
     from dataclasses import asdict
 
     from omegaconf import DictConfig, OmegaConf

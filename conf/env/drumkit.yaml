@@ -9,7 +9,7 @@ kind: drumkit                # env builder: drumkit (blend_rl/DrumKit-v0, blend_
 dof: 7                       # arm version: 7 (full WAM) or 4 (no wrist)
 pads: null                   # kit pads [{name, pos: [x, y, z], radius, thickness}, ...]; null = snare + tom default kit
 control_hz: 100.0            # control rate [Hz]: joint targets are held for 1000 / control_hz physics steps of 1 ms
-max_delta: 0.5               # largest joint-target change per control step [rad]; large so no planned target is clipped
+max_delta: 0.05              # largest joint-target change per control step [rad] (drum_trajopt: 0.5, drum_sac: 0.2)
 count_in_s: 1.0              # lead time before the score's first beat (score time 0) to get into position [s]
 tail_s: 0.5                  # the performance goes on this long after the last onset [s]
 skills: data/drum/skills.pt  # stroke ProMPs (python -m blend_rl.drum.fit_skills); relative: cwd, else the repository
