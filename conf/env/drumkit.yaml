@@ -32,7 +32,7 @@ n_upcoming: 4                # K: upcoming notes in the observation (time until 
 horizon_s: 2.0               # time-until-onset features are clipped to [0, horizon_s] [s]
 obs_scaling: false           # arm features as (x - ready posture) / typical spread (0.5 rad, 5 rad/s, 0.3 m, 3 m/s)
 recent_note: false           # also observe the last passed note (time since its onset, pad, velocity): the follow-through
-reward_weights: {promp: 1.0, vaj: 1.0, hit: 10.0, wrong: 10.0}   # env reward = sum of weight * term (module docstring)
+reward_weights: {promp: 1.0, vaj: 1.0, hit: 10.0, wrong: 10.0}   # env reward = sum of weight * term (envs/drumkit/rewards.py)
 promp_floor: null            # clip each pad's ProMP log-density below at this value (null: Eq. 6.1 unclipped)
 hit_sigma_s: 0.02            # hit term exp(-(dt / hit_sigma_s)^2) of a credited hit [s]
 velocity_sigma: null         # if set, the hit term also *= exp(-((v - v_note) / velocity_sigma)^2) (MIDI units)

@@ -412,7 +412,7 @@ class DrumKitEnv(RewardTermsMixin, ObservationMixin, gym.Env):
         r_wrong = 0.0
         n_credit = n_wrong_pad = n_extra = n_missed = 0
         tol = float(cfg.hit_tolerance_s)
-        # Per-pad shares of the hit / wrong / promp terms (see pad_reward_terms in the module docstring).
+        # Per-pad shares of the hit / wrong / promp terms (see pad_reward_terms in blend_rl.envs.drumkit.rewards).
         n_pads = len(self.pad_names)
         pad_hit = [0.0] * n_pads
         pad_wrong = [0.0] * n_pads
