@@ -40,10 +40,10 @@ from blend_rl.shaping.potentials import (
     composite_specs,
     plain_spec,
     potential,
-    soft_value,
     stack_specs,
     zero_shot_q,
 )
+from blend_rl.shaping.values import soft_value
 from blend_rl.tabular.algos import make_tabular_algo
 from blend_rl.tabular.evaluation import greedy, optimal_return, policy_return
 from blend_rl.tabular.soft_vi import soft_value_iteration

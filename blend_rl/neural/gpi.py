@@ -36,6 +36,7 @@ from torch import nn
 
 from blend_rl.neural.envs import TERMS_KEY, env_terms
 from blend_rl.neural.networks import mlp
+from blend_rl.shaping.values import log_policy
 
 __all__ = [
     "SuccessorCritics",
@@ -216,8 +217,7 @@ def _targets(policy, target: SuccessorCritics, batch: dict, gamma: float, n_samp
     cont = gamma * (~batch["terminated"]).to(c.dtype)  # (B,)
     alpha = float(policy.alpha)
     if target.discrete:
-        logits = policy.q_all(nxt) / alpha
-        logp = torch.log_softmax(logits, -1)  # (B, A)
+        logp = log_policy(policy.q_all(nxt), alpha)  # (B, A)
         pi = logp.exp()
         q = target.all_actions(nxt)  # (C + 1, B, A)
         v = (pi * q).sum(-1)  # (C + 1, B)

@@ -29,6 +29,7 @@ from torchrl.objectives.utils import distance_loss
 
 from blend_rl.neural.envs import check_finite_bounds
 from blend_rl.neural.networks import action_box, actor_parts, make_actor, make_discrete_q, make_qvalue
+from blend_rl.shaping.values import log_policy, soft_value  # soft_value: re-exported for older callers
 
 LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
 # Adam options of every optimiser. ``fused=True`` (CPU fused Adam, torch >= 2.4) does each parameter's whole Adam
@@ -63,11 +64,6 @@ class _SafeTanh(torch.autograd.Function):
 
 
 DETERMINISTIC_TYPES = (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN)
-
-
-def soft_value(q: torch.Tensor, alpha: float | torch.Tensor) -> torch.Tensor:
-    """``V(s) = alpha * logsumexp(Q(s, .) / alpha)`` over the last (action) dimension."""
-    return alpha * torch.logsumexp(q / alpha, dim=-1)
 
 
 def _action_index(action: torch.Tensor) -> torch.Tensor:
@@ -167,7 +163,7 @@ class SoftQLoss(LossModule):
             not_terminated = (~nxt.get(self.tensor_keys.terminated).reshape(v_next.shape)).to(v_next.dtype)
             target = reward + self.gamma * not_terminated * v_next
             td_error = q_sa.detach() - target
-            log_pi = torch.log_softmax(q.detach() / self.alpha, dim=-1)
+            log_pi = log_policy(q.detach(), self.alpha)
             entropy = -(log_pi.exp() * log_pi).sum(-1).mean()
         tensordict.set(self.tensor_keys.priority, td_error.pow(2))
         loss = distance_loss(q_sa, target, loss_function=self.loss_function).mean()

@@ -30,6 +30,8 @@ from blend_rl.neural.files import (
 )
 from blend_rl.neural.networks import ActorParts, StateActionMLP, actor_parts, make_actor, make_discrete_q, make_qvalue
 from blend_rl.shaping.transform import DiscreteSoftQValue, SACSoftValue, SoftValue
+from blend_rl.shaping.values import log_policy, soft_value
+from blend_rl.shaping.values import policy as boltzmann
 
 POLICY_FILE = "policy.pt"
 BEST_POLICY_FILE = "policy_best.pt"  # drumming runs: the policy of the best validation F1 so far
@@ -192,7 +194,7 @@ class LoadedPolicy:
     def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """``log pi(a|s)`` with shape ``obs.shape[:-1]`` (broadcast over leading sample dimensions of ``action``)."""
         if self.discrete:
-            logp = torch.log_softmax(self.q_all(obs) / self.alpha, dim=-1)
+            logp = log_policy(self.q_all(obs), self.alpha)
             return logp.gather(-1, action.to(self.device).long().unsqueeze(-1)).squeeze(-1)
         low = torch.tensor(self.signature["action_low"], device=self.device)
         high = torch.tensor(self.signature["action_high"], device=self.device)
@@ -204,7 +206,7 @@ class LoadedPolicy:
     def sample(self, obs: torch.Tensor, n: int = 1) -> torch.Tensor:
         """``n`` actions per observation: ``(n, *batch, action_dim)`` (SAC) or ``(n, *batch)`` indices (soft-Q)."""
         if self.discrete:
-            probs = torch.softmax(self.q_all(obs) / self.alpha, dim=-1)
+            probs = boltzmann(self.q_all(obs), self.alpha)
             flat = torch.multinomial(probs.reshape(-1, probs.shape[-1]), n, replacement=True)
             return flat.T.reshape(n, *probs.shape[:-1])
         return self._dist(obs).sample((n,))
@@ -213,7 +215,7 @@ class LoadedPolicy:
     def value(self, obs: torch.Tensor, n: int = 32) -> torch.Tensor:
         """Soft state value ``V(s)`` with shape ``obs.shape[:-1]`` (exact for soft-Q, ``n``-sample mean for SAC)."""
         if self.discrete:
-            return self.alpha * torch.logsumexp(self.q_all(obs) / self.alpha, dim=-1)
+            return soft_value(self.q_all(obs), self.alpha)
         actions = self.sample(obs, n)
         return (self.q(obs.to(self.device), actions) - self.alpha * self.log_prob(obs, actions)).mean(0)
 

@@ -1,4 +1,4 @@
-"""Soft values, log-policies and the tabular composition rules that turn sub-policies into a shaped reward.
+"""The tabular composition rules that turn sub-policies into a shaped reward.
 
 The modes themselves (names, what each needs, its kind) are registered in :mod:`blend_rl.shaping.modes`; this
 module holds their tabular rules. Given sub-policies with soft Q-tables ``Q_i`` (each trained on sub-reward ``r_i``
@@ -33,6 +33,7 @@ from torch import Tensor
 
 from blend_rl.shaping.modes import TABULAR_MODES, learning_modes, zero_shot_modes
 from blend_rl.shaping.modes import check_modes as _check_modes
+from blend_rl.shaping.values import log_policy, soft_value
 
 MODES = TABULAR_MODES  # the tabular modes (registry: blend_rl.shaping.modes)
 LEARNING_MODES = learning_modes("tabular")
@@ -48,21 +49,6 @@ def check_modes(modes: Sequence[str]) -> list[str]:
             "shaping=log_policy"
         )
     return _check_modes(modes, "tabular")
-
-
-def soft_value(q: Tensor, alpha: float) -> Tensor:
-    """``V(s) = alpha * log sum_a exp(Q(s, a) / alpha)`` over the last axis; ``alpha == 0`` gives ``max_a Q``."""
-    if alpha == 0:
-        return q.max(-1).values
-    return alpha * torch.logsumexp(q / alpha, dim=-1)
-
-
-def log_policy(q: Tensor, alpha: float) -> Tensor:
-    """``log pi(a|s) = (Q - V) / alpha``, computed as a log-softmax.
-
-    Never ``log(softmax(...))``: at low temperature the softmax underflows to exactly 0 and its log to ``-inf``.
-    """
-    return torch.log_softmax(q / alpha, dim=-1)
 
 
 @dataclass

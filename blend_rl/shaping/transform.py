@@ -41,6 +41,8 @@ from torch import Tensor
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from blend_rl.shaping.values import log_policy, soft_value
+
 SHAPING_MODES = ("value", "value_corrected", "log_policy", "advantage")
 #: The modes whose state-action reward replaces ``r`` (the others add a potential term to it).
 REPLACING_MODES = ("log_policy", "advantage")
@@ -72,11 +74,10 @@ class DiscreteSoftQValue:
         self.q_fn, self.alpha = q_fn, float(alpha)
 
     def value(self, obs):
-        return self.alpha * torch.logsumexp(self.q_fn(obs) / self.alpha, dim=-1)
+        return soft_value(self.q_fn(obs), self.alpha)
 
     def log_prob(self, obs, action):
-        # never log(softmax): it underflows
-        return self._at(torch.log_softmax(self.q_fn(obs) / self.alpha, dim=-1), action)
+        return self._at(log_policy(self.q_fn(obs), self.alpha), action)
 
     def q(self, obs, action):
         return self._at(self.q_fn(obs), action)

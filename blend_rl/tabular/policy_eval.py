@@ -21,6 +21,7 @@ import torch
 from torch import Tensor
 
 from blend_rl.envs.tabular import TabularModel
+from blend_rl.shaping.values import log_policy
 
 
 def _policy_matrices(model: TabularModel, pi: Tensor) -> Tensor:
@@ -68,9 +69,7 @@ def evaluate_subpolicies(
     """
     terms = model.term_stack()  # (S, A, K, T)
     cum = torch.einsum("sakt,ct->csak", terms, cumulant_weights.to(terms.dtype))
-    return torch.stack(
-        [soft_policy_evaluation(model, torch.log_softmax(q / alpha, -1), cum, alpha, gamma) for q in sub_q]
-    )
+    return torch.stack([soft_policy_evaluation(model, log_policy(q, alpha), cum, alpha, gamma) for q in sub_q])
 
 
 def task_values(evals: Tensor, weights: Tensor | None = None) -> Tensor:

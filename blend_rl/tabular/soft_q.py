@@ -32,13 +32,9 @@ import numpy as np
 
 from blend_rl.envs.tabular import VecTabularEnv
 from blend_rl.shaping.potentials import RewardSpecNumpy
+from blend_rl.shaping.values import log_policy, soft_value
 
 LR_SCHEDULES = ("constant", "linear", "visit")
-
-
-def _logsumexp(x: np.ndarray) -> np.ndarray:
-    m = x.max(-1)
-    return m + np.log(np.exp(x - m[..., None]).sum(-1))
 
 
 class TabularSoftQ:
@@ -100,7 +96,7 @@ class TabularSoftQ:
 
     def soft_value(self, states: np.ndarray) -> np.ndarray:
         q = self.q[self._rows, states]
-        return self.alpha * _logsumexp(q / self.alpha)
+        return soft_value(q, self.alpha)
 
     def _rate(self, n: np.ndarray) -> np.ndarray | float:
         if self.lr_schedule == "constant":
@@ -124,8 +120,7 @@ class TabularSoftQ:
         return td
 
     def _update_evals(self, idx, terms, s_next, terminated, rate) -> None:
-        q_next = self.q[self._rows, s_next] / self.alpha  # (L, A)
-        logp = q_next - _logsumexp(q_next)[:, None]
+        logp = log_policy(self.q[self._rows, s_next], self.alpha)  # (L, A)
         pi = np.exp(logp)
         ev_next = self._evals[self._rows, s_next]  # (L, A, C + 1)
         cont = self.gamma * (~terminated)

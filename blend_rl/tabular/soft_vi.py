@@ -13,7 +13,7 @@ import torch
 from torch import Tensor
 
 from blend_rl.envs.tabular import TabularModel
-from blend_rl.shaping.potentials import soft_value
+from blend_rl.shaping.values import soft_value
 
 
 def soft_bellman_backup(model: TabularModel, reward: Tensor, q: Tensor, alpha: float, gamma: float) -> Tensor:
