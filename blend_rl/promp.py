@@ -36,6 +36,8 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from blend_rl.versioned import FileFormat
+
 __all__ = [
     "ProMP",
     "basis_matrix",
@@ -45,8 +47,12 @@ __all__ = [
     "rbf_basis",
 ]
 
-_FORMAT = "blend_rl.promp.ProMP"
-_FORMAT_VERSION = 1
+FORMAT = FileFormat(
+    "blend_rl.promp.ProMP",
+    1,
+    what="saved ProMP",
+    fix="fit it again (ProMP.fit) and save it with ProMP.save",
+)
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
@@ -700,8 +706,7 @@ class ProMP:
     def state_dict(self) -> dict[str, Any]:
         """Plain dict of tensors and python scalars; loadable with ``torch.load(..., weights_only=True)``."""
         return {
-            "format": _FORMAT,
-            "version": _FORMAT_VERSION,
+            **FORMAT.header(),
             "n_dof": self.n_dof,
             "n_basis": self.n_basis,
             "width": self.width,
@@ -714,12 +719,7 @@ class ProMP:
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> ProMP:
         """Inverse of :meth:`state_dict`; checks the format tag so a wrong file fails loudly."""
-        if not isinstance(state, dict) or state.get("format") != _FORMAT:
-            raise ValueError(f"not a saved ProMP (expected a dict with format={_FORMAT!r})")
-        if state.get("version") != _FORMAT_VERSION:
-            raise ValueError(
-                f"saved ProMP has format version {state.get('version')!r}; this code reads {_FORMAT_VERSION}"
-            )
+        FORMAT.check(state, "ProMP.from_state_dict")  # another format or version: one ValueError line
         return cls(
             state["mu_w"],
             state["sigma_w"],
@@ -732,12 +732,12 @@ class ProMP:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write :meth:`state_dict` to a ``.pt`` file (tensors + plain values only, no pickled classes)."""
-        torch.save(self.state_dict(), path)
+        FORMAT.save(self.state_dict(), path)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], map_location: torch.device | str | None = None) -> ProMP:
         """Read a file written by :meth:`save` with ``weights_only=True`` (safe on untrusted files)."""
-        return cls.from_state_dict(torch.load(path, map_location=map_location, weights_only=True))
+        return cls.from_state_dict(FORMAT.load(path, map_location=map_location))
 
     def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None) -> ProMP:
         """Copy with parameters on ``device`` and/or in floating ``dtype``; all later outputs follow them."""

@@ -284,7 +284,8 @@ def _tmp_name(path: Path) -> Path:
 
 @contextlib.contextmanager
 def atomic_write(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success fsync it and rename it to ``path``, else remove it."""
+    """Yield a temporary path beside ``path``; on success fsync it, rename it to ``path`` and fsync the folder (the
+    rename itself durable), else remove it."""
     path = Path(path)
     tmp = _tmp_name(path)
     try:
@@ -293,12 +294,20 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except OSError as exc:
-        if exc.errno in DISK_ERRNOS and not exc.filename:  # a write() error names no file: name the one meant
+        if exc.errno in DISK_ERRNOS and (not exc.filename or ".tmp-" in str(exc.filename)):  # name the file meant
             raise type(exc)(exc.errno, exc.strerror, str(path)) from exc
         raise
     finally:
         if tmp.exists():
             tmp.unlink()
+    try:
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:
+        pass
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

@@ -197,7 +197,7 @@ def test_folders_that_are_not_trajopt_runs(tiny_run, tmp_path):
     with pytest.raises(BlendError, match=r"trajectory file .*trajectory.npz does not exist"):
         evaluate_run(eval_cfg([f"run={broken}"]))
     (broken / "trajectory.npz").write_bytes(b"\x00" * 100)
-    with pytest.raises(BlendError, match="is not a readable trajectory file.*python train.py experiment=drum_trajopt"):
+    with pytest.raises(BlendError, match="cannot read trajectory file .*python train.py experiment=drum_trajopt"):
         evaluate_run(eval_cfg([f"run={broken}"]))
 
 

@@ -27,6 +27,7 @@ LAYER_OF = (
     ("blend_rl.drum", "drum"),
     ("blend_rl.experiments.drum_trajopt", "experiments"),  # the drum application's runner (and evaluate.py's)
     ("blend_rl.experiments", "runners"),  # the generic runners: taxi_blend, neural, neural_blend
+    ("blend_rl.versioned", "base"),  # the versioned-file helper every file format uses
     *(
         (f"blend_rl.{m}", "base")
         for m in ("errors", "paths", "config", "curves", "video", "logging", "run_folder", "promp", "device")

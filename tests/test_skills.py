@@ -87,7 +87,7 @@ def test_save_load_roundtrip(tmp_path, skills):
     z = torch.tensor([0.2, 0.5, 0.8], dtype=torch.float64)
     for pad in skills.pads:
         torch.testing.assert_close(back.log_density(pad, y, z), skills.log_density(pad, y, z))
-    with pytest.raises(ValueError, match="not saved StrokeSkills"):
+    with pytest.raises(ValueError, match="not a stroke skills file"):
         StrokeSkills.from_state_dict({"format": "x"})
 
 

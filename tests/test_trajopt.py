@@ -169,11 +169,11 @@ def test_trajectory_file_round_trip_and_corrupt_files(setup, short_run, tmp_path
         load_trajectory(tmp_path / "missing.npz")
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip file")
-    with pytest.raises(TrajectoryError, match="bad.npz is not a readable trajectory file"):
+    with pytest.raises(TrajectoryError, match="cannot read trajectory file .*bad.npz"):
         load_trajectory(bad)
     other = tmp_path / "other.npz"
     np.savez(other, targets=np.zeros((3, 7)))
-    with pytest.raises(TrajectoryError, match="has no array 'plan'"):
+    with pytest.raises(TrajectoryError, match="other.npz: not a trajectory file \\(no 'format' array"):
         load_trajectory(other)
 
 

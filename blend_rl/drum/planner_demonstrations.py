@@ -22,7 +22,9 @@ the file stores the whole score, so a per-pad sub-policy (``experiment=drum_blen
 every note, as the composite does, and imitates a performance that ignores the other pad's notes: behaviour cloning
 on the two-pad demonstrations would teach it to play both pads whatever its reward.
 
-File format (``np.savez``): ``format`` = ``blend_rl.drum_planner_demos.v1``, ``meta`` (JSON: env options the actions
+File format (``np.savez``, :data:`FORMAT` through :class:`blend_rl.versioned.FileFormat`): ``format`` =
+``blend_rl.drum_planner_demos``, ``version`` = 1 (older files: ``format`` = ``blend_rl.drum_planner_demos.v1``, read
+the same), ``meta`` (JSON: env options the actions
 are valid for, per-score F1 / timing of the planner), and per score ``i``: ``score_<i>`` ``(n_notes, 3)``
 ``[time_s, pad index, velocity]`` and ``actions_<i>`` ``(n_steps, dof)`` float32 in ``[-1, 1]``.
 """
@@ -40,7 +42,8 @@ from typing import Any
 
 import numpy as np
 
-FORMAT = "blend_rl.drum_planner_demos.v1"
+from blend_rl.versioned import FileFormat
+
 DEFAULT_OUT = "data/drum/planner_demos.npz"
 #: Seed of the demonstration scores (validation scores use blend_rl.drum.policy.VALIDATION_SEED).
 DEMO_SEED = 7
@@ -50,6 +53,15 @@ MATCH_KEYS = ("dof", "kit", "control_hz", "max_delta", "action_mode", "action_ra
 
 class DemoError(ValueError):
     """A demonstration file is missing, unreadable or made for other env settings (the message says the fix)."""
+
+
+FORMAT = FileFormat(
+    "blend_rl.drum_planner_demos",
+    1,
+    what="planner demonstrations",
+    fix=f"make one with `python -m blend_rl.drum.planner_demonstrations --out {DEFAULT_OUT}`",
+    error=DemoError,
+)
 
 
 def _one(args: tuple[dict, dict, list, int, list | None]) -> dict:
@@ -159,7 +171,6 @@ def make_planner_demos(
         for k in ("random_duration_s", "random_bpm_range", "random_grid", "random_off_grid_prob", "random_sustain_prob")
     }
     meta = {
-        "format": FORMAT,
         "env": match,
         "pads": list(pads),
         "seed": int(seed),
@@ -177,13 +188,11 @@ def make_planner_demos(
 def save_demos(path: str | Path, demos: dict) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {"format": np.array(FORMAT), "meta": np.array(json.dumps(demos["meta"]))}
+    meta = {k: v for k, v in demos["meta"].items() if k not in ("format", "version")}  # the header is the file's
+    arrays = {"meta": np.array(json.dumps(meta))}
     for i, (s, a) in enumerate(zip(demos["scores"], demos["actions"], strict=True)):
         arrays[f"score_{i}"], arrays[f"actions_{i}"] = s, a
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(path)
-    return path
+    return FORMAT.save_npz(arrays, path)
 
 
 def load_demos(path: str | Path, env_options: Mapping[str, Any] | None = None) -> dict:
@@ -194,16 +203,12 @@ def load_demos(path: str | Path, env_options: Mapping[str, Any] | None = None) -
     p = resolve_path(path)
     if not p.is_file():
         raise DemoError(f"demonstration file {path} does not exist; {hint}")
+    f = FORMAT.load_npz(p, fix=hint)  # unreadable, another format or version: one DemoError line
     try:
-        with np.load(p, allow_pickle=False) as f:
-            if str(f["format"]) != FORMAT:
-                raise DemoError(f"{p} is not a {FORMAT} file; {hint}")
-            meta = json.loads(str(f["meta"]))
-            n = sum(1 for k in f.files if k.startswith("score_"))
-            scores = [f[f"score_{i}"] for i in range(n)]
-            actions = [f[f"actions_{i}"] for i in range(n)]
-    except DemoError:
-        raise
+        meta = {k: v for k, v in json.loads(str(f["meta"])).items() if k not in ("format", "version")}
+        n = sum(1 for k in f if k.startswith("score_"))
+        scores = [f[f"score_{i}"] for i in range(n)]
+        actions = [f[f"actions_{i}"] for i in range(n)]
     except Exception as exc:
         raise DemoError(f"cannot read the demonstration file {p} ({type(exc).__name__}: {exc}); {hint}") from exc
     if env_options is not None:
@@ -239,7 +244,6 @@ def merge_demos(paths: list[str | Path]) -> dict:
                 f"overrides and --play-pads"
             )
     meta = {
-        "format": FORMAT,
         "env": first["env"],
         "pads": first["pads"],
         "seed": first["seed"],

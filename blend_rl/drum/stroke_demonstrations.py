@@ -24,6 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from blend_rl.run_folder import atomic_write_text
+from blend_rl.versioned import FileFormat
+
 __all__ = [
     "FIELDS_1D",
     "FIELDS_3D",
@@ -33,8 +36,6 @@ __all__ = [
     "load_demonstrations",
 ]
 
-_FORMAT = "blend_rl.drum.Demonstrations"
-_FORMAT_VERSION = 1
 FIELDS_3D = ("positions", "velocities")
 FIELDS_1D = ("impact_speeds", "contact_errors", "timing_jitter")
 REGENERATE_HINT = "regenerate with `python -m blend_rl.drum.teacher --out data/drum/demos.npz`"
@@ -42,6 +43,15 @@ REGENERATE_HINT = "regenerate with `python -m blend_rl.drum.teacher --out data/d
 
 class DemoDataError(ValueError):
     """Demonstration data that cannot be used (bad shapes, NaN, too few demos, missing pads/styles)."""
+
+
+FORMAT = FileFormat(
+    "blend_rl.drum.Demonstrations",
+    1,
+    what="stroke demonstrations",
+    fix=REGENERATE_HINT,
+    error=DemoDataError,
+)
 
 
 def _nested(value: Any, name: str) -> dict[str, dict[str, np.ndarray]]:
@@ -254,8 +264,6 @@ class Demonstrations:
 
     def _meta(self) -> dict[str, Any]:
         return {
-            "format": _FORMAT,
-            "version": _FORMAT_VERSION,
             "pads": list(self.pads),
             "styles": list(self.styles),
             "dof": self.dof,
@@ -282,9 +290,10 @@ class Demonstrations:
                     arrays[f"{pad}/{style}/{name}"] = np.asarray(arr, dtype=dtype)
         meta = self._meta()
         arrays["meta"] = np.array(json.dumps(meta))
-        np.savez_compressed(path, **arrays)
+        FORMAT.save_npz(arrays, path)
         sidecar = path.with_suffix(".json")
-        sidecar.write_text(json.dumps({**meta, "file": path.name, "summary": self.summary()}, indent=2) + "\n")
+        info = {**FORMAT.header(), **meta, "file": path.name, "summary": self.summary()}
+        atomic_write_text(sidecar, json.dumps(info, indent=2) + "\n")
         return path, sidecar
 
 
@@ -301,44 +310,34 @@ def load_demonstrations(
     src = str(path)
     if not path.is_file():
         raise FileNotFoundError(f"demonstration file {src} does not exist; {REGENERATE_HINT}")
+    npz = FORMAT.load_npz(path)  # unreadable, another format or version: one DemoDataError line
+    files = set(npz)
+    if "meta" not in files:
+        raise DemoDataError(f"{src}: array 'meta' is missing, so this is not a demonstrations file; {REGENERATE_HINT}")
     try:
-        npz = np.load(path, allow_pickle=False)
-    except Exception as exc:  # zipfile.BadZipFile, ValueError, OSError: all mean "not our file"
-        raise DemoDataError(f"{src}: not a readable .npz file ({exc}); {REGENERATE_HINT}") from exc
-    with npz:
-        files = set(npz.files)
-        if "meta" not in files:
-            raise DemoDataError(
-                f"{src}: array 'meta' is missing, so this is not a demonstrations file; {REGENERATE_HINT}"
-            )
-        try:
-            meta = json.loads(str(npz["meta"][()]))
-        except (ValueError, TypeError) as exc:
-            raise DemoDataError(f"{src}: array 'meta' is not valid JSON ({exc}); {REGENERATE_HINT}") from exc
-        if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
-            raise DemoDataError(f"{src}: array 'meta' does not describe {_FORMAT} data; {REGENERATE_HINT}")
-        if meta.get("version") != _FORMAT_VERSION:
-            raise DemoDataError(
-                f"{src}: format version {meta.get('version')!r}, this code reads {_FORMAT_VERSION}; {REGENERATE_HINT}"
-            )
-        file_pads, file_styles = list(meta.get("pads", [])), list(meta.get("styles", []))
-        if not file_pads or not file_styles:
-            raise DemoDataError(f"{src}: array 'meta' lists no pads or no styles; {REGENERATE_HINT}")
-        if "times" not in files:
-            raise DemoDataError(f"{src}: array 'times' is missing; {REGENERATE_HINT}")
-        data: dict[str, dict[str, dict[str, np.ndarray]]] = {name: {} for name in FIELDS_3D + FIELDS_1D}
-        for name in FIELDS_3D + FIELDS_1D:
-            for pad in file_pads:
-                data[name][pad] = {}
-                for style in file_styles:
-                    key = f"{pad}/{style}/{name}"
-                    if key not in files:
-                        raise DemoDataError(
-                            f"{src}: array '{key}' is missing (pad {pad!r}, style {style!r} are listed in 'meta'); "
-                            f"{REGENERATE_HINT}"
-                        )
-                    data[name][pad][style] = npz[key]
-        times = npz["times"]
+        meta = json.loads(str(npz["meta"][()]))
+    except (ValueError, TypeError) as exc:
+        raise DemoDataError(f"{src}: array 'meta' is not valid JSON ({exc}); {REGENERATE_HINT}") from exc
+    if not isinstance(meta, dict):
+        raise DemoDataError(f"{src}: array 'meta' is not a JSON object; {REGENERATE_HINT}")
+    file_pads, file_styles = list(meta.get("pads", [])), list(meta.get("styles", []))
+    if not file_pads or not file_styles:
+        raise DemoDataError(f"{src}: array 'meta' lists no pads or no styles; {REGENERATE_HINT}")
+    if "times" not in files:
+        raise DemoDataError(f"{src}: array 'times' is missing; {REGENERATE_HINT}")
+    data: dict[str, dict[str, dict[str, np.ndarray]]] = {name: {} for name in FIELDS_3D + FIELDS_1D}
+    for name in FIELDS_3D + FIELDS_1D:
+        for pad in file_pads:
+            data[name][pad] = {}
+            for style in file_styles:
+                key = f"{pad}/{style}/{name}"
+                if key not in files:
+                    raise DemoDataError(
+                        f"{src}: array '{key}' is missing (pad {pad!r}, style {style!r} are listed in 'meta'); "
+                        f"{REGENERATE_HINT}"
+                    )
+                data[name][pad][style] = npz[key]
+    times = npz["times"]
     try:
         demos = Demonstrations(
             **data, times=times, pre_s=float(meta["pre_s"]), post_s=float(meta["post_s"]), dof=int(meta["dof"]),

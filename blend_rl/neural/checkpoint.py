@@ -4,19 +4,19 @@ payloads), resume, RNG state.
 The saved-policy artefact (``policy.pt``, :func:`load_policy`, :class:`LoadedPolicy`) lives in
 :mod:`blend_rl.neural.saved_policy`; its names are re-exported here so that older imports keep working.
 
-Files (all plain ``torch.save`` dicts of tensors and primitive values, read back with ``weights_only=True``: loading
-never unpickles code):
+Files (all plain ``torch.save`` dicts of tensors and primitive values with a ``format`` / ``version`` header,
+written and read by :class:`blend_rl.versioned.FileFormat` with ``weights_only=True``: loading never unpickles code):
 
 ``<run>/checkpoints/ckpt_<frames:012d>.pt``
-    format ``blend_rl.neural_checkpoint.v1``: ``frames``, ``updates``, ``signature`` (what must match to resume),
+    format ``blend_rl.neural_checkpoint`` version 1: ``frames``, ``updates``, ``signature`` (what must match to resume),
     ``config`` (the resolved run config), ``state`` (:meth:`TrainingState.state_dict`: loss-module weights with the
     target networks and the temperature, optimiser states, counters, evaluation history, RNG states) and
     ``buffer`` (the name of the buffer file, or None).
 ``<run>/checkpoints/ckpt_<frames:012d>.buffer.pt``
-    format ``blend_rl.neural_buffer.v1``, only with ``checkpoint.save_buffer=true``: the stored transitions
+    format ``blend_rl.neural_buffer`` version 1, only with ``checkpoint.save_buffer=true``: the stored transitions
     (``data``, a nested dict of tensors), ``length`` and the replay writer's state.
 ``<run>/policy.pt``
-    format ``blend_rl.neural_policy.v1``: see :mod:`blend_rl.neural.saved_policy`.
+    format ``blend_rl.neural_policy`` version 1: see :mod:`blend_rl.neural.saved_policy`.
 
 Every file is written to a temporary name in the same folder, fsynced, then ``os.replace``-d into place, so a kill
 at any moment leaves either the old set of files or the new one. A checkpoint's buffer file is written before the
@@ -58,16 +58,31 @@ from blend_rl.neural.saved_policy import (  # noqa: F401  (re-exported: the save
     load_policy,
     save_policy,
 )
+from blend_rl.versioned import FileFormat
 
 log = logging.getLogger(__name__)
 
-CHECKPOINT_FORMAT = "blend_rl.neural_checkpoint.v1"
-BUFFER_FORMAT = "blend_rl.neural_buffer.v1"
 _original_overrides = original_overrides  # the old private name (run.py, tests)
 
 
 class CheckpointError(ValueError):
     """A checkpoint folder is missing, unreadable, or from a run that does not fit this one."""
+
+
+CHECKPOINT_FORMAT = FileFormat(
+    "blend_rl.neural_checkpoint",
+    1,
+    what="training checkpoint",
+    fix="start the run afresh (a checkpoint of another code version cannot be resumed)",
+    error=CheckpointError,
+)
+BUFFER_FORMAT = FileFormat(
+    "blend_rl.neural_buffer",
+    1,
+    what="replay buffer",
+    fix="resume from the previous checkpoint or start afresh",
+    error=CheckpointError,
+)
 
 
 # ---------------------------------------------------------------------------------------------------------------- RNG
@@ -172,13 +187,9 @@ class Checkpointer:
         buffer_name = None
         if self.save_buffer:
             buffer_name = path.name.replace(".pt", ".buffer.pt")
-            atomic_save(
-                {"format": BUFFER_FORMAT, "frames": state.frames, **state.buffer_state_dict()},
-                self.folder / buffer_name,
-            )
+            BUFFER_FORMAT.save({"frames": state.frames, **state.buffer_state_dict()}, self.folder / buffer_name)
         state.last_checkpoint = state.frames
         payload = {
-            "format": CHECKPOINT_FORMAT,
             "frames": state.frames,
             "updates": state.updates,
             "signature": self.signature,
@@ -186,7 +197,7 @@ class Checkpointer:
             "state": state.state_dict(),
             "buffer": buffer_name,
         }
-        atomic_save(payload, path)
+        CHECKPOINT_FORMAT.save(payload, path)
         self.last_path = path
         found = list_checkpoints(self.folder.parent)
         # past this one: a session that a resume fell back past (its newest checkpoint was unreadable)
@@ -230,9 +241,7 @@ def load_latest_checkpoint(run_dir: str | Path, signature: dict | None = None) -
     problems = []
     for path in reversed(candidates):
         try:
-            payload = load_file(path)
-            if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-                raise CheckpointError(f"not a {CHECKPOINT_FORMAT} file")
+            payload = CHECKPOINT_FORMAT.load(path)
             if payload.get("buffer"):
                 buffer_path = path.with_name(payload["buffer"])
                 if not buffer_path.is_file():
@@ -260,10 +269,4 @@ def load_latest_checkpoint(run_dir: str | Path, signature: dict | None = None) -
 
 def load_buffer_file(checkpoint_path: Path, name: str) -> dict:
     path = checkpoint_path.with_name(name)
-    try:
-        data = load_file(path)
-    except Exception as exc:
-        raise CheckpointError(f"cannot read replay buffer {path} ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(data, dict) or data.get("format") != BUFFER_FORMAT:
-        raise CheckpointError(f"{path} is not a {BUFFER_FORMAT} file")
-    return data
+    return BUFFER_FORMAT.load(path)

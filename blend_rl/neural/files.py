@@ -8,14 +8,13 @@ started a run (for the "resume it with ..." hints). :mod:`blend_rl.neural.checkp
 
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from blend_rl.run_folder import DISK_ERRNOS, torch_save
+from blend_rl.run_folder import atomic_torch_save
 
 CHECKPOINT_DIR = "checkpoints"
 PRODUCE_HINT = "python train.py experiment=sac_gym"
@@ -25,29 +24,9 @@ _NAME = re.compile(r"^ckpt_(\d{12})\.pt$")
 # ----------------------------------------------------------------------------------------------------------- file I/O
 
 
-def atomic_save(obj: Any, path: Path) -> Path:
-    """``torch.save`` to a temporary file beside ``path``, fsync, then ``os.replace`` (atomic on POSIX)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        torch_save(obj, tmp)  # a full disk raises its OSError (torch.save alone says "unexpected pos")
-        os.replace(tmp, path)
-    except OSError as exc:
-        if exc.errno in DISK_ERRNOS:  # name the file meant, not its temporary
-            raise type(exc)(exc.errno, exc.strerror, str(path)) from exc
-        raise
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    try:  # make the rename itself durable
-        fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    except OSError:
-        pass
-    return path
+#: ``torch.save`` to a temporary file beside ``path``, fsync, ``os.replace`` (atomic on POSIX), fsync the folder;
+#: versioned files (checkpoints, ``policy.pt``) go through :class:`blend_rl.versioned.FileFormat`, which uses it.
+atomic_save = atomic_torch_save
 
 
 def load_file(path: Path) -> Any:

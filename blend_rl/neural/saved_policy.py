@@ -1,8 +1,9 @@
 """The saved policy: ``policy.pt``, its format, and :func:`load_policy`, which rebuilds it frozen as a
 :class:`LoadedPolicy` for later runs (value shaping, the warm start, evaluation, the shipped drum policy).
 
-``<run>/policy.pt`` (and ``policy_best.pt`` of runs with validation figures), format ``blend_rl.neural_policy.v1``: a
-plain ``torch.save`` dict of tensors and primitive values (read back with ``weights_only=True``), written atomically:
+``<run>/policy.pt`` (and ``policy_best.pt`` of runs with validation figures), format ``blend_rl.neural_policy``
+version 1 (:data:`POLICY_FORMAT`): a plain ``torch.save`` dict of tensors and primitive values, written and read back by
+:class:`blend_rl.versioned.FileFormat` (atomic; ``weights_only=True``):
 what a later run needs to rebuild the trained policy frozen (actor and Q-net weights, alpha, gamma, env signature,
 network sizes, the env config and sub-reward, and a warm start's prior).
 
@@ -20,26 +21,28 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from blend_rl.neural.files import (
-    PRODUCE_HINT,
-    atomic_save,
-    differences,
-    list_checkpoints,
-    load_file,
-    original_overrides,
-)
+from blend_rl.neural.files import PRODUCE_HINT, differences, list_checkpoints, original_overrides
 from blend_rl.neural.networks import ActorParts, StateActionMLP, actor_parts, make_actor, make_discrete_q, make_qvalue
 from blend_rl.shaping.transform import DiscreteSoftQValue, SACSoftValue, SoftValue
 from blend_rl.shaping.values import log_policy, soft_value
 from blend_rl.shaping.values import policy as boltzmann
+from blend_rl.versioned import FileFormat
 
 POLICY_FILE = "policy.pt"
 BEST_POLICY_FILE = "policy_best.pt"  # drumming runs: the policy of the best validation F1 so far
-POLICY_FORMAT = "blend_rl.neural_policy.v1"
 
 
 class PolicyError(ValueError):
     """A policy folder is missing, unreadable, or holds a policy that does not fit the caller."""
+
+
+POLICY_FORMAT = FileFormat(
+    "blend_rl.neural_policy",
+    1,
+    what="saved neural policy",
+    fix=f"train it again with `{PRODUCE_HINT}` (its run folder holds {POLICY_FILE})",
+    error=PolicyError,
+)
 
 
 def save_policy(
@@ -55,7 +58,6 @@ def save_policy(
     with torch.random.fork_rng(devices=[]):
         actor, q = _policy_weights(algo, a, env_sig)
     payload = {
-        "format": POLICY_FORMAT,
         "algo": algo.name,
         "alpha": algo.alpha(),
         "gamma": float(a.gamma),
@@ -75,7 +77,7 @@ def save_policy(
         payload["q_prior"] = algo.q_prior.payloads()
         payload["q_prior_coefs"] = [float(c) for c in algo.q_prior.coefs]  # entropy correction: - (n-1) on Q_0
         payload["q_prior_weight"] = float(algo.q_prior.weight)  # < 1 while shaping.prior_fade fades it
-    return atomic_save(payload, Path(run_dir) / filename)
+    return POLICY_FORMAT.save(payload, Path(run_dir) / filename)
 
 
 def _policy_weights(algo, a: DictConfig, env_sig: dict) -> tuple[dict | None, list[dict]]:
@@ -271,12 +273,7 @@ def load_policy(
                 f"with `python train.py {original_overrides(run_dir)}resume={run_dir}`."
             )
         raise PolicyError(f"{run_dir} holds no {POLICY_FILE}, so it is not a finished neural run. {hint}")
-    try:
-        data = load_file(path)
-    except Exception as exc:
-        raise PolicyError(f"cannot read {path} ({type(exc).__name__}: {exc}). {hint}") from exc
-    if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
-        raise PolicyError(f"{path} is not a {POLICY_FORMAT} file. {hint}")
+    data = POLICY_FORMAT.load(path, fix=hint)  # unreadable, another format or version: one PolicyError line
     problems = []
     if algo is not None and data["algo"] != algo:
         problems.append(f"it is a {data['algo']} policy, {algo} is needed")

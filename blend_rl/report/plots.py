@@ -186,16 +186,15 @@ def _illegal_table():
 
 def _policy_tables(run: Run):
     """``[(label, (S, A) Q-table, return or None)]``: sub-policies, their Q-sum and the blended composite."""
-    import torch
 
-    from blend_rl.tabular.store import COMPOSITE_FILE, SUBPOLICY_FILE, load_composite
+    from blend_rl.tabular.store import COMPOSITE_FILE, SUBPOLICY_FILE, SUBPOLICY_FORMAT, load_composite
 
     run_dir = run.run_dir
     tables, missing = [], []
     sub_ret = (run.subpolicies or {}).get("returns", {})
     modes = run.modes
     if (run_dir / SUBPOLICY_FILE).is_file():
-        data = torch.load(run_dir / SUBPOLICY_FILE, map_location="cpu", weights_only=True)
+        data = SUBPOLICY_FORMAT.load(run_dir / SUBPOLICY_FILE)
         q = data["q"].double()
         for name, qi in zip(data["names"], q, strict=True):
             tables.append((f"sub-policy '{name}'", qi.numpy(), sub_ret.get(name, {}).get("full_reward")))

@@ -1,7 +1,8 @@
 """Saving and loading what a tabular run trained: sub-policy and composite Q-tables.
 
-Files are plain ``torch.save`` dicts of tensors and primitive values, read back with ``weights_only=True`` (no code
-is ever unpickled). A later run reuses sub-policies by pointing ``shaping.subpolicies`` at the run folder.
+Files are plain ``torch.save`` dicts of tensors and primitive values with a versioned header, written and read
+through :class:`blend_rl.versioned.FileFormat` (atomic writes; ``weights_only=True`` reads: no code is ever
+unpickled). A later run reuses sub-policies by pointing ``shaping.subpolicies`` at the run folder.
 """
 
 from __future__ import annotations
@@ -10,20 +11,32 @@ import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
 from torch import Tensor
 
-from blend_rl.run_folder import atomic_torch_save
+from blend_rl.versioned import FileFormat
 
 SUBPOLICY_FILE = "subpolicies.pt"
 COMPOSITE_FILE = "composite.pt"
-SUBPOLICY_FORMAT = "blend_rl.tabular_subpolicies.v1"
-COMPOSITE_FORMAT = "blend_rl.tabular_composite.v1"
 PRODUCE_HINT = "python train.py experiment=taxi_blend"
 
 
 class SubPolicyError(ValueError):
     """A sub-policy folder is missing, unreadable or does not fit the current env."""
+
+
+SUBPOLICY_FORMAT = FileFormat(
+    "blend_rl.tabular_subpolicies",
+    1,
+    what="tabular sub-policies",
+    fix=f"train them again with `{PRODUCE_HINT}` (its run folder holds {SUBPOLICY_FILE})",
+    error=SubPolicyError,
+)
+COMPOSITE_FORMAT = FileFormat(
+    "blend_rl.tabular_composite",
+    1,
+    what="tabular composite Q-tables",
+    fix=f"train them again with `{PRODUCE_HINT}` (its run folder holds {COMPOSITE_FILE})",
+)
 
 
 @dataclass
@@ -45,7 +58,6 @@ class SubPolicies:
     def save(self, run_dir: str | Path) -> Path:
         path = Path(run_dir) / SUBPOLICY_FILE
         data = {
-            "format": SUBPOLICY_FORMAT,
             "names": list(self.names),
             "q": self.q.cpu(),
             "zero_q": self.zero_q.cpu(),
@@ -58,8 +70,7 @@ class SubPolicies:
         }
         if self.evals is not None:
             data["evals"] = self.evals.cpu()
-        atomic_torch_save(data, path)
-        return path
+        return SUBPOLICY_FORMAT.save(data, path)
 
 
 def _digest(*tensors: Tensor) -> str:
@@ -179,12 +190,7 @@ def load_subpolicies(
     path = run_dir / SUBPOLICY_FILE
     if not path.is_file():
         raise SubPolicyError(f"{run_dir} holds no {SUBPOLICY_FILE}, so it is not a tabular sub-policy run. {hint}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # truncated file, not a torch file, or a pickle with code in it
-        raise SubPolicyError(f"cannot read {path} ({type(exc).__name__}: {exc}). {hint}") from exc
-    if not isinstance(data, dict) or data.get("format") != SUBPOLICY_FORMAT:
-        raise SubPolicyError(f"{path} is not a {SUBPOLICY_FORMAT} file. {hint}")
+    data = SUBPOLICY_FORMAT.load(path, fix=hint)  # unreadable, another format or version: one SubPolicyError line
     problems = []
     if list(data["names"]) != list(names):
         problems.append(f"its sub-rewards are {data['names']}, this run's env.subrewards are {names}")
@@ -216,14 +222,11 @@ def load_subpolicies(
 def save_composite(run_dir: str | Path, modes: list[str], q: Tensor) -> Path:
     """Save the final composite Q-tables, one per learning mode."""
     path = Path(run_dir) / COMPOSITE_FILE
-    atomic_torch_save({"format": COMPOSITE_FORMAT, "modes": list(modes), "q": q.cpu()}, path)
-    return path
+    return COMPOSITE_FORMAT.save({"modes": list(modes), "q": q.cpu()}, path)
 
 
 def load_composite(run_dir: str | Path) -> dict[str, Tensor]:
     """``{mode: (S, A) Q-table}`` saved by :func:`save_composite`."""
     path = Path(run_dir) / COMPOSITE_FILE
-    data = torch.load(path, map_location="cpu", weights_only=True)
-    if data.get("format") != COMPOSITE_FORMAT:
-        raise ValueError(f"{path} is not a {COMPOSITE_FORMAT} file")
+    data = COMPOSITE_FORMAT.load(path)
     return dict(zip(data["modes"], data["q"]))

@@ -1,4 +1,5 @@
-"""``trajectory.npz`` (format ``blend_rl.drum.trajectory.v1``): :func:`save_trajectory` / :func:`load_trajectory`."""
+"""``trajectory.npz`` (:data:`~blend_rl.drum.trajopt.setup.FORMAT`, ``blend_rl.drum.trajectory`` version 1):
+:func:`save_trajectory` / :func:`load_trajectory`, through :class:`blend_rl.versioned.FileFormat`."""
 
 from __future__ import annotations
 
@@ -26,7 +27,6 @@ def save_trajectory(
 ) -> None:
     """Write ``trajectory.npz`` (see the module docstring)."""
     meta = {
-        "format": FORMAT,
         "score": result.score.to_dict(),
         "kit": kit_dict(setup),
         "dt": setup.dt,
@@ -38,10 +38,8 @@ def save_trajectory(
         "feedforward": settings.feedforward,
         "stroke_gains": result.gains,
     }
-    tmp = Path(f"{path}.tmp.npz")
-    np.savez_compressed(tmp, targets=result.targets, plan=result.plan, shifts=result.shifts,
-                        meta=np.array(json.dumps(meta)))  # fmt: skip
-    os.replace(tmp, path)
+    arrays = {"targets": result.targets, "plan": result.plan, "shifts": result.shifts, "meta": json.dumps(meta)}
+    FORMAT.save_npz(arrays, path)
 
 
 @dataclass
@@ -65,11 +63,7 @@ def load_trajectory(path: str | os.PathLike[str]) -> StoredTrajectory:
     fix = f"recreate it with `{TRAIN_HINT}`"
     if not path.is_file():
         raise TrajectoryError(f"trajectory file {path} does not exist; {fix}")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            data = {k: npz[k] for k in npz.files}
-    except Exception as exc:  # BadZipFile, ValueError, OSError, EOFError: all mean a corrupt file
-        raise TrajectoryError(f"{path} is not a readable trajectory file ({type(exc).__name__}: {exc}); {fix}") from exc
+    data = FORMAT.load_npz(path, fix=fix)  # unreadable, another format or version: one TrajectoryError line
     for key in ("targets", "plan", "shifts", "meta"):
         if key not in data:
             raise TrajectoryError(f"{path} has no array {key!r}, so it is not a trajectory file; {fix}")
@@ -77,8 +71,8 @@ def load_trajectory(path: str | os.PathLike[str]) -> StoredTrajectory:
         meta = json.loads(str(data["meta"][()]))
     except (ValueError, TypeError) as exc:
         raise TrajectoryError(f"{path}: array 'meta' is not valid JSON ({exc}); {fix}") from exc
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise TrajectoryError(f"{path}: not a {FORMAT} file; {fix}")
+    if not isinstance(meta, dict):
+        raise TrajectoryError(f"{path}: array 'meta' is not a JSON object; {fix}")
     targets = np.asarray(data["targets"], dtype=np.float64)
     plan = np.asarray(data["plan"], dtype=np.float64)
     if targets.ndim != 2 or plan.shape != (targets.shape[0] + 1, targets.shape[1]):

@@ -21,8 +21,8 @@ from blend_rl.envs.drumkit.score import Score, load_score
 from blend_rl.envs.drumkit.skills import StrokeSkills
 from blend_rl.envs.drumkit.wam import TIP_RADIUS, ready_posture, tip_site_id
 from blend_rl.paths import resolve_path
+from blend_rl.versioned import FileFormat
 
-FORMAT = "blend_rl.drum.trajectory.v1"
 TRAIN_HINT = "python train.py experiment=drum_trajopt score=<file.mid>"
 SKILLS_HINT = "python -m blend_rl.drum.fit_skills --demos data/drum/demos.npz --out data/drum/skills.pt"
 #: When choosing the best re-timing round: one MIDI unit of mean velocity error weighs as much as this many ms of
@@ -35,6 +35,17 @@ STYLE_SCALE_UP = 1.6
 
 class TrajectoryError(ValueError):
     """A trajectory file that cannot be used (missing, corrupt, made for another kit)."""
+
+
+#: ``trajectory.npz`` (:mod:`blend_rl.drum.trajopt.files`); files before the helper: ``meta["format"]`` =
+#: ``blend_rl.drum.trajectory.v1``, read the same.
+FORMAT = FileFormat(
+    "blend_rl.drum.trajectory",
+    1,
+    what="trajectory",
+    fix=f"recreate it with `{TRAIN_HINT}`",
+    error=TrajectoryError,
+)
 
 
 # ------------------------------------------------------------------------------------------------ settings

@@ -34,11 +34,16 @@ import torch
 from torch import Tensor
 
 from blend_rl.promp import ProMP
+from blend_rl.versioned import FileFormat
 
 __all__ = ["StrokeSkills", "stroke_phase", "stroke_phases_by_pad"]
 
-_FORMAT = "blend_rl.drum.StrokeSkills"
-_FORMAT_VERSION = 1
+FORMAT = FileFormat(
+    "blend_rl.drum.StrokeSkills",
+    1,
+    what="stroke skills",
+    fix="make them with `python -m blend_rl.drum.fit_skills --demos data/drum/demos.npz --out data/drum/skills.pt`",
+)
 
 
 def stroke_phase(t: Any, onsets: Any, pre_s: float = 0.35, post_s: float = 0.15) -> tuple[Any, Any, Any]:
@@ -237,8 +242,7 @@ class StrokeSkills:
     def state_dict(self) -> dict[str, Any]:
         """Plain dict (tensors, lists, scalars); loadable with ``torch.load(..., weights_only=True)``."""
         return {
-            "format": _FORMAT,
-            "version": _FORMAT_VERSION,
+            **FORMAT.header(),
             "pre_s": self.pre_s,
             "post_s": self.post_s,
             "with_velocities": self.with_velocities,
@@ -249,12 +253,7 @@ class StrokeSkills:
     @classmethod
     def from_state_dict(cls, state: Mapping[str, Any]) -> StrokeSkills:
         """Inverse of :meth:`state_dict` (checks the format tag)."""
-        if not isinstance(state, Mapping) or state.get("format") != _FORMAT:
-            raise ValueError(f"not saved StrokeSkills (expected a dict with format={_FORMAT!r})")
-        if state.get("version") != _FORMAT_VERSION:
-            raise ValueError(
-                f"saved StrokeSkills have format version {state.get('version')!r}; this code reads {_FORMAT_VERSION}"
-            )
+        FORMAT.check(state, "StrokeSkills.from_state_dict")  # another format or version: one ValueError line
         saved = state["promps"]
         pads = state.get("pads", list(saved))
         promps = {pad: [ProMP.from_state_dict(s) for s in saved[pad]] for pad in pads}
@@ -262,12 +261,12 @@ class StrokeSkills:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write :meth:`state_dict` to one ``.pt`` file."""
-        torch.save(self.state_dict(), path)
+        FORMAT.save(self.state_dict(), path)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], map_location: torch.device | str | None = None) -> StrokeSkills:
         """Read a file written by :meth:`save` with ``weights_only=True``."""
-        return cls.from_state_dict(torch.load(path, map_location=map_location, weights_only=True))
+        return cls.from_state_dict(FORMAT.load(path, map_location=map_location))
 
     def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None) -> StrokeSkills:
         """Copy with every ProMP moved (see :meth:`ProMP.to`)."""
