@@ -9,6 +9,9 @@ The contract (ARCHITECTURE.md, "Run folders"):
 * Every result file is written to ``.<name>.tmp-<pid>`` beside it and renamed into place (:func:`atomic_write`), so a
   crash, a kill or a full disk leaves the old file or the new one, never half of one. Temporary files of a killed
   write are removed when the next run takes the folder (:func:`clean_temporary_files`).
+* The results every runner leaves, ``curves.csv`` (``mode,<x>,return`` rows) and ``metrics.json`` (the summary), are
+  written by :func:`write_results` only: curves first, ``metrics.json`` last (a folder with a ``metrics.json`` holds a
+  finished session), each atomically, every curve's mode summarised under ``metrics["modes"]``.
 * A run that fails after start-up gets a ``FAILED`` file holding the error (:func:`mark_failed`); the next
   successful session of the run removes it.
 * Hydra writes its config copy into a per-process staging folder ``.hydra-pending-*`` (conf/config.yaml
@@ -39,6 +42,8 @@ from pathlib import Path
 
 log = logging.getLogger(__name__)
 
+METRICS_FILE = "metrics.json"
+CURVES_FILE = "curves.csv"
 LOCK_FILE = ".lock"
 FAILED_FILE = "FAILED"
 LOG_FILE = "train.log"
@@ -46,12 +51,12 @@ HYDRA_DIR = ".hydra"
 STAGING_PREFIX = ".hydra-pending-"
 #: Files and folders whose presence means "a run lives here" (any experiment's results or checkpoints).
 RUN_FILES = (
-    "metrics.json",
+    METRICS_FILE,
     "policy.pt",
     "subpolicies.pt",
     "composite.pt",
     "trajectory.npz",
-    "curves.csv",
+    CURVES_FILE,
     "checkpoints",
     "modes",
     "subpolicies",
@@ -359,6 +364,48 @@ def atomic_torch_save(obj, path: str | Path) -> Path:
     with atomic_write(path) as tmp:
         torch_save(obj, tmp)
     return Path(path)
+
+
+# ----------------------------------------------------------------------------------------- the results contract
+
+
+def write_results(
+    run_dir: str | Path,
+    metrics: dict,
+    curves: dict[str, list[tuple[int, float]]] | None = None,
+    *,
+    x_name: str = "frame",
+) -> dict:
+    """Write a run's results (ARCHITECTURE.md, "Run folder"): the one writer of ``curves.csv`` and ``metrics.json``.
+
+    Args:
+        run_dir: the run folder.
+        metrics: the summary, written to ``metrics.json`` (indented JSON) last, so that a folder with a
+            ``metrics.json`` holds a finished session.
+        curves: ``{mode: [(x, return), ...]}`` in the order to write, or None (no ``curves.csv``: a runner without
+            learning curves, e.g. trajectory optimisation). Every mode must have its entry in ``metrics["modes"]``.
+        x_name: the x column's name: ``frame`` (neural runs), ``step`` or ``iteration`` (tabular runs).
+
+    ``curves.csv`` is ``mode,<x_name>,return`` then one row per point (``x`` an int, the return a float). Both files are
+    written atomically (:func:`atomic_write`). Returns ``metrics``.
+    """
+    run_dir = Path(run_dir)
+    if not isinstance(metrics, dict):
+        raise TypeError(f"metrics must be a dict, got {type(metrics).__name__}")
+    if curves is not None:
+        summarised = metrics.get("modes")
+        missing = [m for m in curves if not isinstance(summarised, dict) or m not in summarised]
+        if missing:
+            raise ValueError(f"curves of modes {missing} have no entry in metrics['modes'] (the summary of each curve)")
+        import csv
+
+        with atomic_write(run_dir / CURVES_FILE) as tmp, open(tmp, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["mode", x_name, "return"])
+            for mode, points in curves.items():
+                w.writerows([mode, int(x), float(y)] for x, y in points)
+    atomic_write_json(run_dir / METRICS_FILE, metrics)
+    return metrics
 
 
 def disk_error_line(exc: BaseException) -> str | None:

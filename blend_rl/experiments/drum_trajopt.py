@@ -55,7 +55,7 @@ from blend_rl.drum.trajopt import (
 from blend_rl.envs.drumkit.score import Score
 from blend_rl.errors import BlendError
 from blend_rl.logging import Logger
-from blend_rl.run_folder import atomic_write_json
+from blend_rl.run_folder import write_results
 
 log = logging.getLogger(__name__)
 
@@ -144,7 +144,7 @@ def run_drum_trajopt(cfg: DictConfig, run_dir: str | Path) -> dict:
         "env_reward_terms": result.performance.reward_terms,
         "elapsed_s": elapsed,
     }
-    atomic_write_json(run_dir / "metrics.json", metrics)
+    write_results(run_dir, metrics)  # no learning curves: metrics.json only
     logger.hparams(cfg, {f"hparams/{k}": ev[k] for k in ("f1", "timing_mean_abs_ms", "velocity_error")
                          if ev[k] is not None})  # fmt: skip
     logger.close()

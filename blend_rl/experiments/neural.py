@@ -16,7 +16,6 @@ Read top to bottom:
 
 from __future__ import annotations
 
-import csv
 import logging
 import random
 import time
@@ -29,7 +28,7 @@ from tqdm.auto import tqdm
 
 from blend_rl.curves import auc
 from blend_rl.logging import Logger
-from blend_rl.run_folder import atomic_write, atomic_write_json
+from blend_rl.run_folder import atomic_write, write_results
 from blend_rl.shaping.modes import zero_shot_modes
 
 log = logging.getLogger(__name__)
@@ -233,11 +232,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
     }
     # the task's figures (drumming: the validation figures of the last evaluation and the F1 milestones)
     metrics["modes"][mode].update(task_summary(cfg, state.evals))
-    with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["mode", "frame", "return"])
-        w.writerows([mode, int(e["frames"]), float(e["return"])] for e in state.evals)
-    atomic_write_json(run_dir / "metrics.json", metrics)
+    write_results(run_dir, metrics, {mode: [(e["frames"], e["return"]) for e in state.evals]})
     if result.status == "completed":
         logger.hparams(
             cfg,
@@ -349,11 +344,7 @@ def _run_zero_shot(cfg: DictConfig, run_dir: Path, sig: dict, mode: str) -> dict
         "modes": {mode: {"auc": ev["return"], "final_return": ev["return"], "best_return": ev["return"]}},
     }
     metrics["modes"][mode].update(task_summary(cfg, metrics["evals"]))
-    with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["mode", "frame", "return"])
-        w.writerows([[mode, spent, ev["return"]], [mode, max(budget, spent), ev["return"]]])
-    atomic_write_json(run_dir / "metrics.json", metrics)
+    write_results(run_dir, metrics, {mode: [(spent, ev["return"]), (max(budget, spent), ev["return"])]})
     logger.hparams(cfg, {f"hparams/{mode}/final_return": ev["return"]})
     logger.close()
     return metrics

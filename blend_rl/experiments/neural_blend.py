@@ -20,7 +20,6 @@ preempted`` and ``runs_status``, the status of every nested run.
 
 from __future__ import annotations
 
-import csv
 import json
 import logging
 from pathlib import Path
@@ -28,7 +27,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from blend_rl.experiments.neural import run_neural
-from blend_rl.run_folder import atomic_write, atomic_write_json, stop_requested
+from blend_rl.run_folder import stop_requested, write_results
 from blend_rl.shaping.factory import NEURAL_MODES
 from blend_rl.shaping.modes import zero_shot_modes
 
@@ -191,21 +190,15 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
         "runs_status": status,  # every nested run: completed, preempted (checkpointed), or not started
         "modes": {m: r["modes"][m] for m, r in finished.items()},
     }
-    with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["mode", "frame", "return"])
-        for mode, r in finished.items():
-            if r.get("zero_shot"):  # flat: the baseline does not learn (gpi: from the frames its critics cost)
-                start = int(r["evals"][0]["frames"]) if r.get("evals") else 0
-                w.writerows(
-                    [
-                        [mode, start, r["modes"][mode]["final_return"]],
-                        [mode, int(cfg.algo.frames), r["modes"][mode]["final_return"]],
-                    ]
-                )
-            else:
-                w.writerows([mode, int(e["frames"]), float(e["return"])] for e in r["evals"])
-    atomic_write_json(run_dir / "metrics.json", metrics)
+    curves = {}
+    for mode, r in finished.items():
+        if r.get("zero_shot"):  # flat: the baseline does not learn (gpi: from the frames its critics cost)
+            start = int(r["evals"][0]["frames"]) if r.get("evals") else 0
+            final = r["modes"][mode]["final_return"]
+            curves[mode] = [(start, final), (int(cfg.algo.frames), final)]
+        else:
+            curves[mode] = [(e["frames"], e["return"]) for e in r["evals"]]
+    write_results(run_dir, metrics, curves)
     if not complete:
         log.warning(
             "stopped: %s; continue with resume=%s",

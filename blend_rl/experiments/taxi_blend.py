@@ -13,7 +13,6 @@ Read top to bottom:
 
 from __future__ import annotations
 
-import csv
 import json
 import logging
 import time
@@ -29,7 +28,7 @@ from blend_rl.config import ShapingConfig
 from blend_rl.curves import summarize
 from blend_rl.envs.taxi import SubRewards, build_taxi_model
 from blend_rl.logging import Logger
-from blend_rl.run_folder import atomic_write, atomic_write_json, stop_requested
+from blend_rl.run_folder import stop_requested, write_results
 from blend_rl.shaping.modes import CORRECTABLE, WEIGHTED, needs
 from blend_rl.shaping.potentials import (
     LEARNING_MODES,
@@ -462,12 +461,8 @@ def write_run(
         "elapsed_s": elapsed,
         "modes": metrics_modes,
     }
-    with atomic_write(run_dir / "curves.csv") as tmp, open(tmp, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["mode", algo.x_unit[:-1], "return"])
-        for mode in modes:
-            w.writerows([mode, int(x), float(y)] for x, y in zip(result.x, result.curves[seed, mode]))
-    atomic_write_json(run_dir / "metrics.json", metrics)  # last: a run with a metrics.json is complete
+    curves = {mode: list(zip(result.x, result.curves[seed, mode])) for mode in modes}
+    write_results(run_dir, metrics, curves, x_name=algo.x_unit[:-1])  # metrics.json last: the run is complete
     hp_metrics = {
         f"hparams/{m}/{k}": v for m, e in metrics_modes.items() for k, v in e.items() if isinstance(v, (int, float))
     }
