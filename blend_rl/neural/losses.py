@@ -29,7 +29,7 @@ from torchrl.objectives.utils import distance_loss
 
 from blend_rl.neural.envs import check_finite_bounds
 from blend_rl.neural.networks import action_box, actor_parts, make_actor, make_discrete_q, make_qvalue
-from blend_rl.shaping.values import log_policy, soft_value  # soft_value: re-exported for older callers
+from blend_rl.shaping.values import log_policy, soft_value  # (soft_value is also imported from here)
 
 LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
 # Adam options of every optimiser. ``fused=True`` (CPU fused Adam, torch >= 2.4) does each parameter's whole Adam
