@@ -25,7 +25,7 @@ def _formats() -> dict[str, tuple[FileFormat, str]]:
     from blend_rl.envs.drumkit.skills import FORMAT as SKILLS
     from blend_rl.neural.checkpoint import BUFFER_FORMAT, CHECKPOINT_FORMAT
     from blend_rl.neural.saved_policy import POLICY_FORMAT
-    from blend_rl.promp import FORMAT as PROMP
+    from blend_rl.promp.model import FORMAT as PROMP
     from blend_rl.tabular.store import COMPOSITE_FORMAT, SUBPOLICY_FORMAT
 
     return {
