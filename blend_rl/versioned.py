@@ -22,8 +22,9 @@ that callers keep catching what they caught before.
 The formats (each defined beside its writer): :data:`blend_rl.neural.saved_policy.POLICY_FORMAT` (``policy.pt``),
 :data:`blend_rl.neural.checkpoint.CHECKPOINT_FORMAT` and ``BUFFER_FORMAT`` (training checkpoints),
 :data:`blend_rl.tabular.store.SUBPOLICY_FORMAT` and ``COMPOSITE_FORMAT`` (tabular Q-tables),
-``blend_rl.promp.model`` (a ProMP), ``blend_rl.envs.drumkit.skills`` (stroke skills), ``blend_rl.drum.stroke_demonstrations``
-(stroke demonstrations), ``blend_rl.drum.planner_demonstrations`` (planner demonstrations) and
+``blend_rl.promp.model`` (a ProMP), ``blend_rl.envs.drumkit.skills`` (stroke skills),
+``blend_rl.drum.stroke_demonstrations`` (stroke demonstrations), ``blend_rl.drum.planner_demonstrations``
+(planner demonstrations) and
 ``blend_rl.drum.trajopt.setup`` (optimised trajectories). ``tests/test_versioned.py`` round-trips each.
 
 Generic (base layer): imports only :mod:`blend_rl.run_folder`.

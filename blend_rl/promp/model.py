@@ -13,7 +13,6 @@ from torch import Tensor
 from blend_rl.promp.basis import _check_basis, _stacked_basis, basis_matrix, default_width
 from blend_rl.promp.fit import _check_finite, _prepare_demos, _ridge_weights
 from blend_rl.promp.gaussian import _as_cov, _cholesky, _matrix_sqrt, mvn_log_prob
-
 from blend_rl.versioned import FileFormat
 
 __all__ = ["ProMP"]
