@@ -1,6 +1,6 @@
 """Sample-complexity benchmark of Taxi composition: every mode (old and new) against `none`, 10 seeds, with CIs.
 
-    python bench/taxi_blending.py [--seeds 10] [--quick] [--envs taxi,taxi_noisy] [--json OUT.json]
+    python bench/taxi_blending.py [--seeds 10] [--quick] [--envs taxi,taxi_noisy] [--json OUT.json] [--out DIR]
 
 Per env (deterministic Taxi: 150 k composite steps, 99 % threshold; 10 % noise: 2 M steps, 95 %) and per source of
 sub-policies (``exact``: soft VI; ``learned``: tabular soft Q from Taxi's starts; ``uniform``: tabular soft Q from
@@ -20,11 +20,18 @@ of the optimum. Sub-policy steps are never counted in a composite's steps (they 
 The last lines check the issue's targets. ``--dropoff-nonterminal`` adds the soft VI table on a variant where the
 drop-off does not end the episode (it leads to an absorbing zero-reward state instead). ``--value-errors`` only
 compares the learned sub-policies' soft values (Taxi starts and uniform starts) with the exact ones.
+
+``--out DIR`` also writes one run folder per (setting, source, pass, seed), as ``train.py`` writes it (ARCHITECTURE.md,
+"metrics.json"), for ``python -m blend_rl.report DIR``: ``DIR/tabular_soft_q_<env>/<source>/<pass>/seed<k>`` and
+``DIR/soft_vi_<env>/<pass>/seed0``, ``<pass>`` ``all`` or a variant's option. The report labels the rows as the
+tables here do (``blend_rl.shaping.modes.variant_label``) and keeps each sub-policy source a group of its own. Each
+pass's folders are written when it ends, and a progress line per pass goes to stderr (time, CPU minutes).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -41,24 +48,26 @@ sys.path.insert(0, str(REPO))
 
 from blend_rl.curves import steps_to, threshold  # noqa: E402
 from blend_rl.envs.taxi import SubRewards  # noqa: E402
-from blend_rl.experiments.taxi_blend import blend, make_model  # noqa: E402
+from blend_rl.experiments.taxi_blend import blend, make_model, write_run  # noqa: E402
 from blend_rl.report import iqm, paired_ratio  # noqa: E402
 from blend_rl.schema import register_configs  # noqa: E402
-from blend_rl.shaping.modes import REGISTRY  # noqa: E402
+from blend_rl.shaping.modes import REGISTRY, base_mode, variant_label  # noqa: E402
 from blend_rl.shaping.potentials import MODES, soft_value  # noqa: E402
 from blend_rl.tabular.algos import make_tabular_algo, uniform_start  # noqa: E402
 from blend_rl.tabular.evaluation import optimal_return  # noqa: E402
 
+EXACT_SOURCE = "exact (soft value iteration, in the bench; counted in iterations)"
+DROPOFF_ENV = "taxi_dropoff_nonterminal"  # the bench-only env variant's name in its run folders
 POTENTIAL_ROWS = ("value", "value_corrected", "value[0,1]", "value_corrected~fade")  # keep the optimum
 
 
 def variants(budget):
-    """(label prefix, overrides, modes) run beside ``shaping=all``; labels are ``mode + suffix``."""
+    """(name, overrides, modes) run beside ``shaping=all``; a row's label is ``variant_label(mode, its shaping)``."""
     third = budget // 3
     return (
-        ("+ec", ["shaping.entropy_correction=true"], ["q_init", "q_sum"]),
-        ("[0,1]", ["shaping.weights=[0,1]"], ["value"]),
-        ("~fade", [f"shaping.scale_fade=[{third},{2 * third}]"], ["value_corrected"]),
+        ("entropy_correction", ["shaping.entropy_correction=true"], ["q_init", "q_sum"]),
+        ("weights", ["shaping.weights=[0,1]"], ["value"]),
+        ("scale_fade", [f"shaping.scale_fade=[{third},{2 * third}]"], ["value_corrected"]),
     )
 
 
@@ -68,29 +77,62 @@ def config(overrides):
         return compose(config_name="config", overrides=overrides)
 
 
-def run_setting(base, seeds, loaded=None, model_fn=None, zero_shot_only=False):
+def write_runs(out, cfg, model, split, algo, res, seeds, modes, source, elapsed, env_name=None):
+    """One run folder per seed, ``out/seed<k>``, as ``train.py`` writes it (``.hydra/config.yaml``, ``metrics.json``,
+    ``curves.csv``, the tables), for ``python -m blend_rl.report``. ``env_name``: the name a bench-only variant of the
+    env gets in them (the report groups by it)."""
+    for seed in seeds:
+        run_dir = Path(out) / f"seed{seed}"
+        (run_dir / ".hydra").mkdir(parents=True, exist_ok=True)
+        seed_cfg = copy.deepcopy(cfg)
+        seed_cfg.seed = seed
+        seed_cfg.shaping.modes = list(modes)
+        if env_name is not None:
+            seed_cfg.env.name = env_name
+        OmegaConf.save(seed_cfg, run_dir / ".hydra" / "config.yaml")
+        write_run(run_dir, seed_cfg, model, split, algo, res, seed, list(modes), source, elapsed)
+
+
+def run_setting(base, seeds, loaded=None, model_fn=None, zero_shot_only=False, out=None, source=None, env_name=None):
     """Every row for one (env, algo, sub-policy source); returns (x, curves {label: [per seed]}, model, subs).
 
-    ``zero_shot_only``: only the zero-shot rows (no composite learning: cheap where learning is not)."""
+    ``zero_shot_only``: only the zero-shot rows (no composite learning: cheap where learning is not). ``out``: also
+    write each pass's run folders, ``out/all/seed<k>`` (``shaping=all``) and ``out/<variant>/seed<k>``, as soon as
+    the pass ends (``source``: the sub-policies' ``source`` in them; ``env_name``: see :func:`write_runs`)."""
     cfg = config(base)
     model = make_model(cfg.env) if model_fn is None else model_fn(make_model(cfg.env))
     split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
     algo = make_tabular_algo(cfg.algo, model)
     main_modes = [m for m in MODES if not zero_shot_only or REGISTRY[m].kind == "zero_shot"]
+    t0 = time.perf_counter()
     res = blend(cfg, model, split, algo, seeds, main_modes, loaded=loaded)
-    curves = {m: [res.curves[s, m] for s in seeds] for m in main_modes}
+    el = time.perf_counter() - t0
+    progress(f"pass shaping=all ({len(main_modes)} modes, {len(seeds)} seeds): {el:.0f} s")
+    if out is not None:
+        write_runs(Path(out) / "all", cfg, model, split, algo, res, seeds, main_modes, source, el, env_name)
+    curves = {variant_label(m, cfg.shaping): [res.curves[s, m] for s in seeds] for m in main_modes}
     subs = res.subpolicies
-    for suffix, extra, modes in variants(algo.composite_budget):
+    for name, extra, modes in variants(algo.composite_budget):
         if zero_shot_only:
             modes = [m for m in modes if REGISTRY[m].kind == "zero_shot"]
             if not modes:
                 continue
         vcfg = config(base + extra)
         valgo = make_tabular_algo(vcfg.algo, model)
+        t0 = time.perf_counter()
         vres = blend(vcfg, model, split, valgo, seeds, modes, loaded=subs)
+        el = time.perf_counter() - t0
+        progress(f"pass {' '.join(extra)} ({', '.join(modes)}): {el:.0f} s")
+        if out is not None:
+            write_runs(Path(out) / name, vcfg, model, split, valgo, vres, seeds, modes, source, el, env_name)
         for m in modes:
-            curves[m + suffix] = [vres.curves[s, m] for s in seeds]
+            curves[variant_label(m, vcfg.shaping)] = [vres.curves[s, m] for s in seeds]
     return res.x, curves, model, algo, subs
+
+
+def progress(line):
+    """One timestamped progress line on stderr (a long run shows which passes are done)."""
+    print(f"[{time.strftime('%H:%M:%S')}, {time.process_time() / 60:.1f} CPU-min] {line}", file=sys.stderr, flush=True)
 
 
 def exact_subpolicies(env, model_fn=None):
@@ -181,8 +223,7 @@ def table(title, x, curves, model, budget, fraction, unit, seeds):
         cens = np.array([budget if s is None else s for s in v], dtype=float)
         reached = sum(s is not None for s in v)
         final = float(np.mean([c[-1] for c in cs]))
-        base = label.split("+")[0].split("[")[0].split("~")[0]
-        zero = REGISTRY[base].kind == "zero_shot"
+        zero = REGISTRY[base_mode(label)].kind == "zero_shot"
         entry = {"steps": v, "final_return": [float(c[-1]) for c in cs], "zero_shot": zero}
         line = f"{label:<22}{reached:>5}/{len(v):<2}{cens.mean():>10.0f}{iqm(cens):>10.0f}"
         if label != "none" and "none" in steps:
@@ -222,6 +263,12 @@ def main(argv=None):
     )
     ap.add_argument("--json", type=Path, default=None, help="also write every figure here")
     ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="also write run folders for `python -m blend_rl.report OUT`: OUT/<algo>_<env>[/<source>]/<pass>/seed<k>",
+    )
+    ap.add_argument(
         "--value-errors",
         action="store_true",
         help="only compare the learned sub-policies' values with the exact ones (deterministic Taxi)",
@@ -246,8 +293,14 @@ def main(argv=None):
             elif source == "uniform":
                 base = base + ["algo.subpolicy_start=uniform"]
             t0 = time.perf_counter()
+            progress(f"tabular soft Q, {env}, {source} sub-policies")
             x, curves, model, algo, subs = run_setting(
-                base, seeds, loaded, zero_shot_only=env in args.zero_shot_only.split(",")
+                base,
+                seeds,
+                loaded,
+                zero_shot_only=env in args.zero_shot_only.split(","),
+                out=None if args.out is None else args.out / f"tabular_soft_q_{env}" / source,
+                source=EXACT_SOURCE if source == "exact" else "trained",
             )
             el = time.perf_counter() - t0
             starts = "uniform" if source == "uniform" else "Taxi"
@@ -269,7 +322,10 @@ def main(argv=None):
             )
             sys.stdout.flush()
         vi_base = [f"env={env}", "algo=soft_vi", "shaping=all", "progress=false"]
-        x, curves, model, algo, _ = run_setting(vi_base, [0])
+        progress(f"soft value iteration, {env}")
+        x, curves, model, algo, _ = run_setting(
+            vi_base, [0], out=None if args.out is None else args.out / f"soft_vi_{env}", source="trained"
+        )
         results[f"soft_vi/{env}"] = table(
             f"soft value iteration, {env} (exact, seed-independent)",
             x,
@@ -282,7 +338,13 @@ def main(argv=None):
         )
         if args.dropoff_nonterminal and env == "taxi":
             x, curves, model, algo, _ = run_setting(
-                vi_base, [0], loaded=exact_subpolicies(env, nonterminal_dropoff), model_fn=nonterminal_dropoff
+                vi_base,
+                [0],
+                loaded=exact_subpolicies(env, nonterminal_dropoff),
+                model_fn=nonterminal_dropoff,
+                out=None if args.out is None else args.out / f"soft_vi_{DROPOFF_ENV}",
+                source=EXACT_SOURCE,
+                env_name=DROPOFF_ENV,
             )
             results[f"soft_vi/{env}/dropoff_nonterminal"] = table(
                 f"soft value iteration, {env} with a non-terminal drop-off (absorbing zero-reward state)",

@@ -13,7 +13,7 @@ import numpy as np
 
 from blend_rl.curves import steps_to
 from blend_rl.report.collect import Run, _resolve_run_folder, _shown
-from blend_rl.report.modes import BLEND_MODES, MODE_ORDER, ZERO_SHOT
+from blend_rl.report.modes import MODE_ORDER, base_mode, is_blend, is_zero_shot
 from blend_rl.report.stats import _mean_stat, bootstrap_ci, paired_ratio, summarize_values
 
 F1_LEVELS = (0.9, 0.95)  # drumming runs: validation F1 milestones reported by default
@@ -77,8 +77,12 @@ def _best_by_f1(drum: dict, cands: list[str]) -> tuple[str, str]:
 
 
 def _ordered_modes(modes) -> list[str]:
-    modes = set(modes)
-    return [m for m in MODE_ORDER if m in modes] + sorted(modes - set(MODE_ORDER))
+    """The registry's order; a variant label (``value[0,1]``) right after its mode, unknown names last."""
+
+    def rank(m):
+        return MODE_ORDER.index(base_mode(m)) if base_mode(m) in MODE_ORDER else len(MODE_ORDER)
+
+    return sorted(set(modes), key=lambda m: (rank(m), m != base_mode(m), m))
 
 
 def _curve_stack(runs, mode):
@@ -178,9 +182,10 @@ def _f1_evals(run: Run, mode: str, root: Path | None = None) -> list[tuple[int, 
     """
     metrics = run.metrics
     evals = metrics.get("evals") if len(run.modes) == 1 else None
-    nested = (metrics.get("runs") or {}).get(mode)
+    name = base_mode(mode)  # nested runs are named by the registry mode, not the report's label
+    nested = (metrics.get("runs") or {}).get(name)
     if evals is None and nested is not None:
-        folder = _resolve_run_folder(nested, run, root) or _resolve_run_folder(Path("modes") / mode, run, None)
+        folder = _resolve_run_folder(nested, run, root) or _resolve_run_folder(Path("modes") / name, run, None)
         if folder is not None:
             try:
                 evals = json.loads((folder / "metrics.json").read_text()).get("evals")
@@ -210,13 +215,13 @@ def _f1_curves(evals: dict, modes: list[str]) -> dict:
     are left out rather than interpolated (F1 is not a smooth curve)."""
     per_mode = {m: [c for (_, mode), c in evals.items() if mode == m] for m in modes}
     per_mode = {m: [c for c in cs if c] for m, cs in per_mode.items()}
-    learned = [cs[0] for m, cs in per_mode.items() if cs and m not in ZERO_SHOT and len(cs[0]) > 1]
+    learned = [cs[0] for m, cs in per_mode.items() if cs and not is_zero_shot(m) and len(cs[0]) > 1]
     if not learned:
         return {}
     grid = np.array([x for x, _ in learned[0]], dtype=float)
     out = {}
     for mode, cs in per_mode.items():
-        if mode in ZERO_SHOT:
+        if is_zero_shot(mode):
             ys = [np.full(len(grid), c[0][1]) for c in cs]
         else:
             ys = [np.array([f for _, f in c]) for c in cs if [x for x, _ in c] == list(grid)]
@@ -396,7 +401,7 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
     # Without an optimum: lowest (censored) mean x to reach none's final return, same tie-breaks. Drumming runs are
     # judged by their task's own measure instead (frames to validation F1): their return can be highest at frame 0,
     # where an untrained arm stays still and pays no effort cost, so frames to a return level say little there.
-    cands = [m for m in BLEND_MODES if m in per_mode]
+    cands = [m for m in modes if is_blend(m)]
     best = best_by = None
     if cands and drum:
         best, best_by = _best_by_f1(drum, cands)
@@ -448,7 +453,9 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
 def aggregate(runs: list[Run], root=None, f1_levels=F1_LEVELS) -> list[dict]:
     """Group ``runs`` (from :func:`collect_runs`) by ``(algo, env)`` and compute every statistic of the report.
 
-    Runs trained on a sub-reward (``metrics.json`` ``subreward``, neural sub-policies) form groups of their own.
+    Runs trained on a sub-reward (``metrics.json`` ``subreward``, neural sub-policies) form groups of their own, and
+    so do Taxi runs whose sub-policies were made differently (:func:`_by_subpolicies`; ``subpolicy_setting`` names
+    it, None when the group has one way only).
     Within a group the per-seed table pairs folders by seed (:func:`_seed_rows`): a Taxi folder holds every mode,
     a neural folder one. ``root`` (the multirun folder) is one more place to resolve relative sub-policy paths.
 
@@ -469,4 +476,30 @@ def aggregate(runs: list[Run], root=None, f1_levels=F1_LEVELS) -> list[dict]:
     groups: dict[tuple[str, str, str], list[Run]] = {}
     for r in runs:  # a run trained on a sub-reward (a neural sub-policy) is not a seed of the full-reward group
         groups.setdefault((r.algo, r.env, r.subreward or ""), []).append(r)
-    return [_group(groups[k], None if root is None else Path(root), f1_levels) for k in sorted(groups)]
+    out = []
+    for k in sorted(groups):
+        for setting, rs in _by_subpolicies(groups[k]):
+            g = _group(rs, None if root is None else Path(root), f1_levels)
+            g["subpolicy_setting"] = setting
+            out.append(g)
+    return out
+
+
+def _subpolicy_setting(run: Run) -> str | None:
+    """How a Taxi run's sub-policies were made (``soft_vi``, ``tabular_soft_q``, ``tabular_soft_q, uniform starts``:
+    ``metrics.json``'s ``subpolicies`` algo and start); None without them (``none`` only, or a neural run)."""
+    sub = run.subpolicies or {}
+    if not sub.get("algo"):
+        return None
+    start = sub.get("start") or "env"
+    return sub["algo"] + ("" if start == "env" else f", {start} starts")
+
+
+def _by_subpolicies(runs: list[Run]) -> list[tuple[str | None, list[Run]]]:
+    """One ``(algo, env)`` group split by how its sub-policies were made, when its runs made them in several ways
+    (a benchmark of exact and learned sub-policies): ``[(setting or None, runs)]``. Runs without sub-policies (a
+    sweep's ``none`` folders) join every part, as the reference each part's ratios need."""
+    settings = sorted({s for s in map(_subpolicy_setting, runs) if s is not None})
+    if len(settings) < 2:
+        return [(None, runs)]
+    return [(s, [r for r in runs if _subpolicy_setting(r) in (s, None)]) for s in settings]

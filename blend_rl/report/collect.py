@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from blend_rl.errors import BlendError
+from blend_rl.report.modes import variant_label
 
 
 @dataclass(eq=False)
@@ -28,7 +29,7 @@ class Run:
     optimal_return: float | None  # None: unknown (neural runs)
     subreward: str | None  # a sub-policy trained on one sub-reward: a group of its own
     budget: int
-    modes: dict  # metrics.json's per-mode entries
+    modes: dict  # metrics.json's per-mode entries, keyed by label (:func:`_labels`: ``q_init+ec``, ``value[0,1]``)
     subpolicies: dict | None  # metrics.json's "subpolicies"
     metrics: dict  # the whole metrics.json
     curves: dict  # {mode: (x, returns)} from curves.csv, empty if absent
@@ -82,6 +83,17 @@ def _read_config(run_dir: Path):
 _REQUIRED = ("algo", "env", "seed", "optimal_return", "budget", "modes")
 
 
+def _labels(modes, config: dict | None, metrics: dict) -> dict:
+    """``{mode: label}``: each mode under its :func:`~blend_rl.shaping.modes.variant_label` for the run's shaping
+    options (``.hydra/config.yaml``; without one, ``metrics.json``'s ``entropy_correction``), so that runs differing
+    in them are different rows of the report, not seeds of one."""
+    if config is not None:
+        shaping = {k: config.get(f"shaping.{k}") for k in ("entropy_correction", "weights", "scale_fade")}
+    else:
+        shaping = {"entropy_correction": metrics.get("entropy_correction")}
+    return {m: variant_label(m, shaping) for m in modes}
+
+
 def _collect(root) -> tuple[list[Run], list[str]]:
     root = Path(root)
     runs, skipped = [], []
@@ -121,6 +133,8 @@ def _collect(root) -> tuple[list[Run], list[str]]:
             curve_problem = "no curves.csv"
         if curve_problem:
             skipped.append(f"{run_dir}: {curve_problem}; its curves are left out of the plot")
+        config = _read_config(run_dir)
+        label = _labels(metrics["modes"], config, metrics)
         runs.append(
             Run(
                 run_dir=run_dir,
@@ -131,11 +145,11 @@ def _collect(root) -> tuple[list[Run], list[str]]:
                 optimal_return=None if metrics["optimal_return"] is None else float(metrics["optimal_return"]),
                 subreward=metrics.get("subreward"),
                 budget=int(metrics["budget"]),
-                modes=metrics["modes"],
+                modes={label[m]: e for m, e in metrics["modes"].items()},
                 subpolicies=metrics.get("subpolicies"),
                 metrics=metrics,
-                curves=curves,
-                config=_read_config(run_dir),
+                curves={label.get(m, m): c for m, c in curves.items()},
+                config=config,
             )
         )
     for marker in sorted(root.rglob("FAILED")):  # failed before writing any metrics.json

@@ -12,7 +12,7 @@ from blend_rl.curves import threshold
 from blend_rl.errors import BlendError
 from blend_rl.report.aggregate import F1_LEVELS, THRESHOLDS, aggregate
 from blend_rl.report.collect import NoRunsError, _collect
-from blend_rl.report.modes import BLEND_MODES, ZERO_SHOT
+from blend_rl.report.modes import BLEND_MODES, is_blend, is_zero_shot
 from blend_rl.report.plots import LOCATIONS, ZOOM_ABOVE, ZOOM_BELOW, _safe, plot_curves, plot_f1_curves, plot_policy_map
 from blend_rl.report.stats import N_RESAMPLES
 from blend_rl.run_folder import atomic_write_text
@@ -66,7 +66,7 @@ TO_NONE_TEXT = (
 
 
 def _mode_label(mode: str) -> str:
-    return f"`{mode}`" + (" (zero-shot)" if mode in ZERO_SHOT else "")
+    return f"`{mode}`" + (" (zero-shot)" if is_zero_shot(mode) else "")
 
 
 def _subpolicy_line(g: dict) -> str:
@@ -183,6 +183,8 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
     opt = g["optimal_return"]
     budget = "/".join(f"{b:,}" for b in g["budgets"])
     sub_reward = f" (sub-reward `{g['subreward']}`)" if g.get("subreward") else ""
+    if g.get("subpolicy_setting"):
+        sub_reward += f", sub-policies `{g['subpolicy_setting']}`"
     lines = [f"## `{g['algo']}` on `{g['env']}`{sub_reward}", ""]
     seeds = ", ".join(str(s) for s in sorted(set(g["seeds"])))
     if g["n_rows"] != g["n_seeds"]:  # a seed met in several folders for the same mode: each counts as one sample
@@ -215,7 +217,7 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
     st = g["stats"]
     if g["best_blend"]:
         b = g["best_blend"]
-        cands = ", ".join(f"`{m}`" for m in BLEND_MODES if m in st)
+        cands = ", ".join(f"`{m}`" for m in st if is_blend(m))
         if g["best_by"] == "steps_to_99pct":
             s99 = st[b]["steps_to_99pct"]
             text = (
@@ -492,6 +494,8 @@ def write_report(root, out=None, *, passenger: str = "R", destination: str = "B"
     lines = _header(", ".join(f"{r}" for r in roots), runs, groups, skipped)
     for g in groups:
         stem = f"{_safe(g['algo'])}_{_safe(g['env'])}" + (f"_{_safe(g['subreward'])}" if g.get("subreward") else "")
+        if g.get("subpolicy_setting"):
+            stem += f"_subs_{_safe(g['subpolicy_setting'])}"
         curve_png = None
         if g["curves"]:
             curve_png = plot_curves(g, out / f"curves_{stem}.png").name

@@ -13,7 +13,7 @@ import numpy as np
 
 from blend_rl.curves import threshold
 from blend_rl.report.collect import Run
-from blend_rl.report.modes import ZERO_SHOT
+from blend_rl.report.modes import base_mode, is_zero_shot
 from blend_rl.run_folder import atomic_write
 
 ZOOM_BELOW, ZOOM_ABOVE = 250.0, 10.0  # zoomed curve panel: y in [optimal - 250, optimal + 10]
@@ -31,6 +31,12 @@ _COLORS = {
     "max_q": "tab:pink",
     "gpi": "tab:brown",
 }
+
+
+def _style(mode: str) -> tuple:
+    """``(line style, colour)``: zero-shot modes dotted, a variant (``value[0,1]``) dash-dotted in its mode's colour."""
+    ls = "-." if mode != base_mode(mode) else ":" if is_zero_shot(mode) else "-"
+    return ls, _COLORS.get(mode, _COLORS.get(base_mode(mode)))
 
 
 def _safe(name: str) -> str:
@@ -60,8 +66,8 @@ def plot_curves(group: dict, path) -> Path:
                 None,
             )
             drawn[mode] = (c["x"], c["mean"])
-            style = (0, (4, 3)) if same else ":" if mode in ZERO_SHOT else "-"
-            color = _COLORS.get(mode)
+            style, color = _style(mode)
+            style = (0, (4, 3)) if same else style
             ax.plot(c["x"], c["mean"], ls=style, color=color, lw=1.8, label=f"{mode} (= {same})" if same else mode)
             if np.all(np.isfinite(c["lo"])):
                 ax.fill_between(c["x"], c["lo"], c["hi"], color=color, alpha=0.2, lw=0)
@@ -86,7 +92,8 @@ def plot_curves(group: dict, path) -> Path:
             ax.set_ylabel("expected return (greedy policy)")
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 9), fontsize=9)
-    fig.suptitle(f"{group['algo']} on {group['env']}: mean over {group['n_rows']} run(s), 95 % bootstrap band")
+    subs = f", sub-policies {group['subpolicy_setting']}" if group.get("subpolicy_setting") else ""
+    fig.suptitle(f"{group['algo']} on {group['env']}{subs}: mean over {group['n_rows']} run(s), 95 % bootstrap band")
     with atomic_write(path) as tmp:  # whole or absent (a full disk leaves no cut PNG)
         fig.savefig(tmp, dpi=110)
     return path
@@ -123,12 +130,12 @@ def _plot_mean_curves(group: dict, curves: dict, path: Path, ylabel: str, title:
     ax = fig.subplots()
     lows, highs = [], []
     for mode, c in curves.items():
-        color = _COLORS.get(mode)
+        style, color = _style(mode)
         n = c["runs"].shape[0]
         ax.plot(
             c["x"],
             c["mean"],
-            ls=":" if mode in ZERO_SHOT else "-",
+            ls=style,
             color=color,
             lw=1.8,
             label=f"{mode} ({n} seed{'s' if n != 1 else ''})",

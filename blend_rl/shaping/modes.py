@@ -190,3 +190,30 @@ def table_markdown(where: str | None = None) -> str:
             f"{yes(m.keeps_optimal_policy)} | {m.description} |"
         )
     return "\n".join(rows)
+
+
+def variant_label(mode: str, shaping) -> str:
+    """``mode``'s name with the shaping options that change what it computes, as tables and reports label it.
+
+    ``+ec``: ``shaping.entropy_correction=true`` on a :data:`CORRECTABLE` mode; ``[b_1,...,b_n]``: non-unit
+    ``shaping.weights`` on a :data:`WEIGHTED` one; ``~fade``: ``shaping.scale_fade`` set on a :data:`WEIGHTED` one.
+    ``shaping``: the ``shaping`` config group (or any mapping with those keys; missing keys are the defaults), e.g.
+    ``value`` with ``weights=[0,1]`` is ``value[0,1]``. Options a mode does not read leave its name as it is.
+    """
+    label = mode
+    if mode in CORRECTABLE and shaping.get("entropy_correction"):
+        label += "+ec"
+    if mode in WEIGHTED:
+        weights = shaping.get("weights")
+        if weights is not None and any(float(b) != 1.0 for b in weights):
+            label += "[" + ",".join(f"{float(b):g}" for b in weights) + "]"
+        if shaping.get("scale_fade") is not None:
+            label += "~fade"
+    return label
+
+
+def base_mode(label: str) -> str:
+    """The registry name inside a :func:`variant_label` (``value[0,1]~fade`` -> ``value``)."""
+    for mark in ("+", "[", "~"):
+        label = label.split(mark, 1)[0]
+    return label
