@@ -91,7 +91,7 @@ def plot_curves(group: dict, path) -> Path:
             ax.set_title("full range (symlog y, linear in [−10, 10])")
             ax.set_ylabel("expected return (greedy policy)")
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 9), fontsize=9)
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 7), fontsize=9)
     subs = f", sub-policies {group['subpolicy_setting']}" if group.get("subpolicy_setting") else ""
     fig.suptitle(f"{group['algo']} on {group['env']}{subs}: mean over {group['n_rows']} run(s), 95 % bootstrap band")
     with atomic_write(path) as tmp:  # whole or absent (a full disk leaves no cut PNG)
