@@ -12,7 +12,7 @@ from blend_rl.curves import threshold
 from blend_rl.errors import BlendError
 from blend_rl.report.aggregate import F1_LEVELS, THRESHOLDS, aggregate
 from blend_rl.report.collect import NoRunsError, _collect
-from blend_rl.report.modes import BLEND_MODES, is_blend, is_zero_shot
+from blend_rl.report.modes import BLEND_MODES, ZERO_SHOT, is_blend, is_zero_shot
 from blend_rl.report.plots import LOCATIONS, ZOOM_ABOVE, ZOOM_BELOW, _safe, plot_curves, plot_f1_curves, plot_policy_map
 from blend_rl.report.stats import N_RESAMPLES
 from blend_rl.run_folder import atomic_write_text
@@ -409,7 +409,8 @@ def _header(root, runs: list, groups: list, skipped: list) -> list[str]:
     lines = [
         "# Taxi blending report" if not neural else "# Blending report",
         "",
-        f"Source: `{root}`: {len(runs)} run(s) in {len(groups)} (algo, env) group(s).",
+        f"Source: `{root}`: {len(runs)} run(s) in {len(groups)} group(s) (algo, env; a Taxi group also by how its "
+        "sub-policies were made, where that varies).",
         "",
         (
             "How to read it: steps to 99 % / 95 % are the first evaluation point where the greedy policy's exact "
@@ -420,8 +421,9 @@ def _header(root, runs: list, groups: list, skipped: list) -> list[str]:
             "given. **Censoring:** a threshold never reached within the budget counts as the budget and the "
             "statistic is then a lower bound, marked `≥` (its CI too is a CI of the bound); `reached` counts the "
             "seeds that actually reached it. The IQM loses its `≥` when all censored seeds fall in the trimmed "
-            "top quarter. Zero-shot modes (q_sum, gpi) do not learn: their curves are flat and their steps are "
-            "0 or never."
+            f"top quarter. Zero-shot modes ({', '.join(ZERO_SHOT)}) do not learn: their curves are flat and their "
+            "steps are 0 or never. A mode with a suffix is that mode under the run's shaping options: `+ec` "
+            "`shaping.entropy_correction=true`, `[b_1,...]` `shaping.weights`, `~fade` `shaping.scale_fade`."
         ),
         "",
         (
