@@ -4,10 +4,14 @@
 ``python -m blend_rl.report compare <round A> <round B> [--mode none] [--labels A B]`` (:func:`compare_rounds`)
 
 Every folder below ``<multirun folder>`` that holds a ``metrics.json`` (written by ``experiment=taxi_blend``) is one
-run; runs are grouped by ``(algo, env)``. Per group the report gives, for every mode, steps to 99 % / 95 % of the
-optimal return, AUC and final return (mean and IQM with 95 % percentile-bootstrap CIs over seeds), the paired ratio
-of each mode's steps-to-threshold to ``none``'s, the best blending mode, learning curves
-(``curves_<algo>_<env>.png``) and greedy-policy maps of the first seed (``policy_map_<algo>_<env>.png``).
+run; runs are grouped by ``(algo, env)``, and Taxi runs also by how their sub-policies were made where that varies
+(exact soft VI, learned, uniform starts: ``bench/taxi_blending.py --out``; file names then end in
+``_subs_<setting>``). A mode is read under its label for the run's shaping options (``q_init+ec``, ``value[0,1]``,
+``value_corrected~fade``: :func:`blend_rl.shaping.modes.variant_label`), so such runs are rows of their own. Per
+group the report gives, for every mode, steps to 99 % / 95 % of the optimal return, AUC and final return (mean and
+IQM with 95 % percentile-bootstrap CIs over seeds), the paired ratio of each mode's steps-to-threshold to
+``none``'s, the best blending mode, learning curves (``curves_<algo>_<env>.png``) and greedy-policy maps of the
+first seed (``policy_map_<algo>_<env>.png``).
 
 Neural runs (``experiment=sac_gym``: ``optimal_return`` null, ``x_unit`` frames, one mode per run folder) are paired
 across folders by seed; their groups skip the optimum-based thresholds and policy maps, and list the sub-policies'
