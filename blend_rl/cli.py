@@ -229,14 +229,14 @@ def kind_from_overrides(overrides: list[str], config_name: str = "config") -> st
             experiment = value
         elif key == "env":
             env = value
-        elif key == "experiment_name":
+        elif key == "runner":
             experiment = experiment or ""
     root = _read_yaml(CONF / f"{config_name}.yaml")
     for item in root.get("defaults", []) or []:
         if isinstance(item, dict) and "experiment" in item and experiment is None:
             experiment = item["experiment"]
     exp = _read_yaml(CONF / "experiment" / f"{experiment}.yaml") if experiment else {}
-    name = exp.get("experiment_name", root.get("experiment_name"))
+    name = exp.get("runner", root.get("runner"))
     for item in exp.get("defaults", []) or []:
         if isinstance(item, dict) and "override /env" in item and env is None:
             env = item["override /env"]
@@ -372,6 +372,27 @@ def _flat(node: Any, path: str = "") -> list[tuple[str, Any, bool]]:
     return out
 
 
+def _schema_comments(cfg: Any, path: str = "") -> dict[str, str]:
+    """``{key path: comment}`` from the schema dataclass of every node of ``cfg`` (config.schema_comments)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    from blend_rl.config import schema_comments
+
+    out: dict[str, str] = {}
+    if not isinstance(cfg, DictConfig):
+        return out
+    cls = OmegaConf.get_type(cfg)
+    if isinstance(cls, type) and dataclasses.is_dataclass(cls):
+        out.update({f"{path}{k}": v for k, v in schema_comments(cls).items()})
+    for key in cfg.keys():
+        if path == "" and key == "hydra":
+            continue
+        child = cfg._get_node(key)
+        if isinstance(child, DictConfig):
+            out.update(_schema_comments(child, f"{path}{key}."))
+    return out
+
+
 def _description(group: str, choice: str | None) -> str:
     """The opening comment of the selected option file of ``group``."""
     return yaml_comments(CONF / group / f"{choice}.yaml", group)[0] if choice in group_options(group) else ""
@@ -424,14 +445,15 @@ def help_text(config_name: str, overrides: list[str], *, prog: str) -> str:
             out.append(f"  {g.ljust(width)}  {opts}{note}")
         out.append("")
     sel = " ".join(f"{g}={choices[g]}" for g in groups if choices.get(g))
-    out.append(f"== Keys ==  (key=value; {sel or 'the defaults'}; comments from conf/)")
-    # keys a selected option file leaves to its schema: the comment of the same key in another option of the group
+    out.append(f"== Keys ==  (key=value; {sel or 'the defaults'}; comments from the schemas and conf/)")
+    # keys a selected option file leaves to its schema: the comment on the schema's field; for a schema without
+    # field comments, the comment of the same key in another option of the group
     fallback: dict[str, str] = {}
     for group in (g for g in groups if g != "experiment"):
         for option in group_options(group):
             for k, v in yaml_comments(CONF / group / f"{option}.yaml", group)[1].items():
                 fallback.setdefault(k, v)
-    comments = {**fallback, **comments}
+    comments = {**fallback, **_schema_comments(cfg), **comments}
     rows = []
     flat = _flat(cfg)
     if config_name == "config":  # top-level keys of another kind of run (resume, score on a Taxi run) are left out

@@ -19,6 +19,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from blend_rl import run_folder as rf
+from blend_rl.config import upgrade_saved_config
 from blend_rl.errors import BlendError  # noqa: F401  (re-exported: `from blend_rl.run import BlendError`)
 from blend_rl.validate import validate_config
 
@@ -111,6 +112,7 @@ def load_saved_config(run_dir: str | Path) -> DictConfig:
         raise BlendError(f"resume={run_dir}: cannot read {path} ({type(exc).__name__}: {exc})") from exc
     if not isinstance(data, dict):
         raise BlendError(f"resume={run_dir}: {path} is not a config mapping")
+    data = upgrade_saved_config(data)  # keys renamed since the run saved its config (experiment_name -> runner)
 
     def literal(x):
         if isinstance(x, dict):
@@ -224,10 +226,10 @@ def resume_config(
             OmegaConf.update(effective, key, value, force_add=True)
     OmegaConf.update(effective, "resume", str(run_dir), force_add=True)
     OmegaConf.update(effective, "overwrite", False, force_add=True)
-    name = effective.get("experiment_name")
+    name = effective.get("runner")
     if name not in RESUMABLE:
         raise BlendError(
-            f"resume={run_dir}: experiment_name={name} cannot be resumed (it writes no checkpoints: "
+            f"resume={run_dir}: runner={name} cannot be resumed (it writes no checkpoints: "
             f"one trajectory optimisation); start it again into a new folder. Resumable: "
             f"{list(RESUMABLE)}"
         )
@@ -264,7 +266,7 @@ class _Tee:
 
 
 def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
-    """Run the experiment ``cfg.experiment_name`` into ``run_dir`` (default: Hydra's run folder).
+    """Run the experiment ``cfg.runner`` into ``run_dir`` (default: Hydra's run folder).
 
     With ``cfg.resume`` the run goes on in that folder. Returns the experiment's metrics (also written to
     ``<run>/metrics.json``). SIGTERM stops the job after its running stage saved (exit 0, resumable); Ctrl-C does
@@ -276,8 +278,8 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
     try:
         validate_config(cfg)  # every range / key / file check that needs no work (train.py ran it already)
         experiments = _experiments()
-        if cfg.experiment_name not in experiments:
-            raise BlendError(f"unknown experiment_name {cfg.experiment_name!r}; valid: {sorted(experiments)}")
+        if cfg.runner not in experiments:
+            raise BlendError(f"unknown runner {cfg.runner!r}; valid: {sorted(experiments)}")
         if cfg.threads < 1:
             raise BlendError(f"threads must be >= 1 (got {cfg.threads})")
         from blend_rl.device import resolve_device
@@ -398,7 +400,7 @@ def _run_claimed(
         rf.clear_failed(folder)
     torch.set_num_threads(int(cfg.threads))
     torch.manual_seed(int(cfg.seed))
-    runner, table = experiments[cfg.experiment_name]
+    runner, table = experiments[cfg.runner]
     log_file = open(log_path, "a", buffering=1)
     streams = sys.stdout, sys.stderr
     sys.stdout, sys.stderr = _Tee(sys.stdout, log_file), _Tee(sys.stderr, log_file)

@@ -37,7 +37,7 @@ from blend_rl.paths import REPO, resolve_path  # noqa: F401  (REPO: kept importa
 
 __all__ = ["RULES", "Range", "check_keys", "schema_label", "validate_config"]
 
-#: Runner names of ``experiment_name`` (blend_rl.run dispatches on them) and what kind of run each is.
+#: Runner names of ``runner`` (blend_rl.run dispatches on them) and what kind of run each is.
 TABULAR_RUNNERS = ("taxi_blend",)
 NEURAL_RUNNERS = ("neural", "neural_blend")
 DEVICES = "cpu, cuda, cuda:N or auto"  # what blend_rl.device.resolve_device accepts
@@ -270,7 +270,7 @@ def _is_number(v: Any) -> bool:
 
 def run_kind(cfg: Any) -> str:
     """``tabular``, ``neural`` or ``drum``: which family of schemas a composed run config belongs to."""
-    name = str(cfg.get("experiment_name", "")) if isinstance(cfg, DictConfig) else ""
+    name = str(cfg.get("runner", "")) if isinstance(cfg, DictConfig) else ""
     env = cfg.get("env") if isinstance(cfg, DictConfig) else None
     kind = str(env.get("kind", "")) if isinstance(env, DictConfig) else ""
     if name == "drum_trajopt" or kind == "drumkit":
@@ -509,17 +509,50 @@ def check_budget(cfg: Any) -> None:
         )
 
 
+_TABULAR_SOURCE = "outputs/taxi_blend/taxi/seed0_<date>_<time>"
+
+
 def check_subpolicies(cfg: Any) -> None:
-    """Tabular runs reuse one run folder; a list (the neural form) is refused with the form to use."""
+    """``shaping.subpolicies`` (a list of sub-policy run folders) vs ``shaping.subpolicies_from`` (one blend run
+    whose sub-policies to reuse): a value of the other kind, or the key the runner does not read, is refused with
+    the key to use instead."""
     shaping = cfg.get("shaping")
-    if not isinstance(shaping, DictConfig) or str(cfg.get("experiment_name")) not in TABULAR_RUNNERS:
+    if not isinstance(shaping, DictConfig):
         return
-    subs = _raw(shaping, "subpolicies")
-    if subs is not None and not isinstance(subs, str):
+    runner = str(cfg.get("runner"))
+    subs, source = _raw(shaping, "subpolicies"), _raw(shaping, "subpolicies_from")
+    if source is not None and not isinstance(source, str):
+        raise BlendError(
+            f"shaping.subpolicies_from={_show(source)}: names ONE blend run folder whose sub-policies to reuse; "
+            + (
+                f"a tabular run reads them all from its subpolicies.pt, e.g. shaping.subpolicies_from={_TABULAR_SOURCE}"
+                if runner in TABULAR_RUNNERS
+                else f"to list sub-policy run folders use shaping.subpolicies={_show(source)}"
+            )
+        )
+    if subs is not None and not isinstance(subs, (list, ListConfig)):
+        raise BlendError(
+            f"shaping.subpolicies={_show(subs)}: lists sub-policy run folders ([a, b]); to reuse the sub-policies "
+            f"of another blend run (a taxi_blend run, a neural blend run or a stage-1 sweep folder) use "
+            f"shaping.subpolicies_from={_show(subs)}"
+        )
+    if runner in TABULAR_RUNNERS and subs is not None:
         raise BlendError(
             f"shaping.subpolicies={_show(subs)}: a tabular run reuses the sub-policies of ONE run folder "
-            "(its subpolicies.pt holds all of them): set shaping.subpolicies=<run folder>, e.g. "
-            "shaping.subpolicies=outputs/taxi_blend/taxi/seed0_<date>_<time>"
+            "(its subpolicies.pt holds all of them): set shaping.subpolicies_from=<run folder>, e.g. "
+            f"shaping.subpolicies_from={_TABULAR_SOURCE}"
+        )
+    if runner == "neural_blend" and subs is not None:
+        raise BlendError(
+            f"shaping.subpolicies={_show(subs)}: a blend experiment trains its own sub-policies or reuses those "
+            "of another blend run: set shaping.subpolicies_from=<blend run or stage-1 folder> (null = train them "
+            "here)"
+        )
+    if runner == "neural" and source is not None:
+        raise BlendError(
+            f"shaping.subpolicies_from={source}: reuses another blend run's sub-policies, which only the blend "
+            f"experiments do; a single neural run lists its sub-policies' run folders: "
+            f"shaping.subpolicies=[{source}/subpolicies/<name>,...]"
         )
 
 
@@ -570,7 +603,7 @@ def validate_config(cfg: Any) -> None:
     if "device" in cfg:
         check_device(_raw(cfg, "device"))
     check_subpolicies(cfg)
-    if str(cfg.get("experiment_name")) in NEURAL_RUNNERS:
+    if str(cfg.get("runner")) in NEURAL_RUNNERS:
         check_budget(cfg)
     check_skills(cfg)
 

@@ -8,15 +8,6 @@ defaults:
   - logger: tensorboard      # where scalars go (conf/logger/)
   - experiment: taxi_blend   # what to run (conf/experiment/); sets the groups above to a tested combination
 
-experiment_name: taxi_blend  # which experiment runner blend_rl.run dispatches to (set by the experiment file)
-seed: 0                      # master seed: same seed + same config = identical curves
-device: cpu                  # torch device of networks, losses, replay storage, sub-policies, shaping: auto (cuda
-                             # when present, else cpu) | cpu | cuda | cuda:N; envs step on the CPU; tabular: numpy
-threads: 1                   # torch intra-op threads; keep 1 in sweeps (OpenMP collapses when jobs share cores)
-progress: true               # show a tqdm progress bar on stderr
-resume: null                 # a run folder to continue (its own saved config; only the budget may change)
-overwrite: false             # a fresh run into a folder holding a run: true moves the old run to <folder>.old-<k>
-
 hydra:
   callbacks:
     validate:                # blend_rl/validate.py: ranges, unknown keys, devices, files; before the run folder exists

@@ -93,14 +93,14 @@ def test_evaluate_report_and_resume_read_saved_configs_as_data(tmp_path, probe, 
     # resolved, the run would pass for a trajectory run; read as data it is a run of another experiment
     monkeypatch.setenv("BLEND_RL_TEST_SECRET", "drum_trajopt")
     run = tmp_path / "run"
-    _saved(run, "experiment_name: ${oc.env:BLEND_RL_TEST_SECRET}\nenv:\n  kind: ${blend_rl_test_probe:}\n")
+    _saved(run, "runner: ${oc.env:BLEND_RL_TEST_SECRET}\nenv:\n  kind: ${blend_rl_test_probe:}\n")
     with pytest.raises(
         BlendError,
         match=r"is a '\$\{oc.env:BLEND_RL_TEST_SECRET\}' run on env "
         r"'\$\{blend_rl_test_probe:\}', which evaluate.py does not play",
     ):
         _run_config(run)
-    assert _read_config(run)["experiment_name"] == "${oc.env:BLEND_RL_TEST_SECRET}"
+    assert _read_config(run)["runner"] == "${oc.env:BLEND_RL_TEST_SECRET}"
     (run / ".hydra" / "overrides.yaml").write_text("- algo.lr=${blend_rl_test_probe:}\n- resume=x\n")
     assert _original_overrides(run) == "algo.lr=${blend_rl_test_probe:} "
     assert probe == []

@@ -23,7 +23,7 @@ def make_cfg(overrides):
 
 def test_default_config_composes_with_types():
     cfg = make_cfg([])
-    assert cfg.experiment_name == "taxi_blend"
+    assert cfg.runner == "taxi_blend"
     assert cfg.algo.name == "tabular_soft_q" and isinstance(cfg.algo.alpha, float)
     assert list(cfg.shaping.modes) == [
         "none",
@@ -82,14 +82,14 @@ def test_unknown_shaping_mode_on_the_command_line_exits_with_a_clean_message(tmp
 
 def test_missing_subpolicy_folder_names_path_and_command(tmp_path):
     missing = tmp_path / "no_such_run"
-    cfg = make_cfg(TINY + [f"shaping.subpolicies={missing}"])
+    cfg = make_cfg(TINY + [f"shaping.subpolicies_from={missing}"])
     with pytest.raises(BlendError) as err:
         run(cfg, run_dir=tmp_path / "run")
     assert str(missing) in str(err.value) and "python train.py experiment=taxi_blend" in str(err.value)
 
 
 def test_folder_without_subpolicies_and_corrupt_file(tmp_path):
-    cfg = make_cfg(TINY + [f"shaping.subpolicies={tmp_path}"])
+    cfg = make_cfg(TINY + [f"shaping.subpolicies_from={tmp_path}"])
     with pytest.raises(BlendError, match="holds no subpolicies.pt"):
         run(cfg, run_dir=tmp_path / "run")
     (tmp_path / "subpolicies.pt").write_bytes(b"not a checkpoint")
@@ -106,10 +106,10 @@ def test_subrewards_that_do_not_sum(tmp_path):
 def test_incompatible_subpolicies_are_refused(tmp_path):
     first = tmp_path / "first"
     run(make_cfg(TINY + ["shaping=value"]), run_dir=first)
-    cfg = make_cfg(TINY + ["shaping=value", f"shaping.subpolicies={first}", "algo.alpha=0.5"])
+    cfg = make_cfg(TINY + ["shaping=value", f"shaping.subpolicies_from={first}", "algo.alpha=0.5"])
     with pytest.raises(BlendError, match="alpha=0.1.*alpha=0.5"):
         run(cfg, run_dir=tmp_path / "second")
-    cfg = make_cfg(TINY + ["env=taxi_three_way", "shaping=value", f"shaping.subpolicies={first}"])
+    cfg = make_cfg(TINY + ["env=taxi_three_way", "shaping=value", f"shaping.subpolicies_from={first}"])
     with pytest.raises(BlendError, match=r"its sub-rewards are \['walls', 'task'\]"):
         run(cfg, run_dir=tmp_path / "third")
 

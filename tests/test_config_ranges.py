@@ -141,9 +141,58 @@ def test_a_budget_that_allows_no_update_is_refused_with_both_numbers():
 def test_a_list_of_tabular_subpolicies_is_refused():
     assert refused(["shaping.subpolicies=[a,b]"]) == (
         "shaping.subpolicies=[a, b]: a tabular run reuses the sub-policies of ONE run folder (its subpolicies.pt "
-        "holds all of them): set shaping.subpolicies=<run folder>, e.g. "
-        "shaping.subpolicies=outputs/taxi_blend/taxi/seed0_<date>_<time>"
+        "holds all of them): set shaping.subpolicies_from=<run folder>, e.g. "
+        "shaping.subpolicies_from=outputs/taxi_blend/taxi/seed0_<date>_<time>"
     )
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        # a folder where a list of sub-policy runs goes: one line naming the key for "reuse another blend run"
+        (
+            ["shaping.subpolicies=outputs/s0"],
+            "shaping.subpolicies=outputs/s0: lists sub-policy run folders ([a, b]); to reuse the sub-policies of "
+            "another blend run (a taxi_blend run, a neural blend run or a stage-1 sweep folder) use "
+            "shaping.subpolicies_from=outputs/s0",
+        ),
+        (
+            [*SAC, "shaping=value", "shaping.subpolicies=outputs/stage1"],
+            "shaping.subpolicies=outputs/stage1: lists sub-policy run folders ([a, b]); to reuse",
+        ),
+        # a list where one blend run folder goes: the key for a list
+        (
+            [*SAC, "shaping=value", "shaping.subpolicies_from=[a,b]"],
+            "shaping.subpolicies_from=[a, b]: names ONE blend run folder whose sub-policies to reuse; to list "
+            "sub-policy run folders use shaping.subpolicies=[a, b]",
+        ),
+        (
+            ["shaping.subpolicies_from=[a,b]"],
+            "shaping.subpolicies_from=[a, b]: names ONE blend run folder whose sub-policies to reuse; a tabular run "
+            "reads them all from its subpolicies.pt",
+        ),
+        # the key the runner does not read
+        (
+            [*SAC, "shaping=value", "shaping.subpolicies_from=outputs/s0"],
+            "shaping.subpolicies_from=outputs/s0: reuses another blend run's sub-policies, which only the blend "
+            "experiments do; a single neural run lists its sub-policies' run folders: "
+            "shaping.subpolicies=[outputs/s0/subpolicies/<name>,...]",
+        ),
+        (
+            ["experiment=taxi_blend_neural", "shaping.subpolicies=[a,b]"],
+            "shaping.subpolicies=[a, b]: a blend experiment trains its own sub-policies or reuses those of another "
+            "blend run: set shaping.subpolicies_from=<blend run or stage-1 folder> (null = train them here)",
+        ),
+    ],
+)
+def test_subpolicies_of_the_wrong_kind_name_the_key_to_use(overrides, message):
+    assert refused(overrides).startswith(message)
+
+
+def test_subpolicies_of_the_right_kind_pass():
+    validate_config(compose_config(["shaping.subpolicies_from=outputs/taxi_run"]))
+    validate_config(compose_config([*SAC, "shaping=value", "shaping.subpolicies=[a,b]"]))
+    validate_config(compose_config(["experiment=pusher_blend", "shaping.subpolicies_from=outputs/stage1"]))
 
 
 def test_drum_skills_must_be_a_torch_file(tmp_path):
@@ -169,7 +218,7 @@ def test_appended_unknown_keys_are_refused_naming_the_schema():
     # a Taxi run names the Taxi (tabular) root schema and its keys, not the drum one
     assert refused(["+foo=1"]) == (
         "foo=1 is not a key of the top-level schema of a tabular run (Config, blend_rl/config.py): its keys are env, "
-        "algo, shaping, logger, experiment_name, seed, device, threads, progress, overwrite (`python train.py --help` "
+        "algo, shaping, logger, runner, seed, device, threads, progress, overwrite (`python train.py --help` "
         "documents each)"
     )
     assert "top-level schema of a drum run (DrumRootConfig, blend_rl/drum/config.py)" in refused(DRUM + ["+sed=1"])

@@ -134,7 +134,7 @@ def test_evaluate_refuses_unfit_policy_folders(policy_run, tmp_path):
 
     blend = tmp_path / "blend"
     (blend / ".hydra").mkdir(parents=True)
-    (blend / ".hydra" / "config.yaml").write_text("experiment_name: neural_blend\nenv: {kind: drumkit}\n")
+    (blend / ".hydra" / "config.yaml").write_text("runner: neural_blend\nenv: {kind: drumkit}\n")
     with pytest.raises(BlendError, match="drum_blend run holding several policies.*modes"):
         evaluate_run(eval_cfg([f"run={blend}"]))
     unfinished = tmp_path / "unfinished"

@@ -189,7 +189,7 @@ def test_folders_that_are_not_trajopt_runs(tiny_run, tmp_path):
         evaluate_run(eval_cfg([f"run={tmp_path}"]))
     taxi = tmp_path / "taxi"
     (taxi / ".hydra").mkdir(parents=True)
-    (taxi / ".hydra" / "config.yaml").write_text("experiment_name: taxi_blend\n")
+    (taxi / ".hydra" / "config.yaml").write_text("runner: taxi_blend\n")
     with pytest.raises(BlendError, match="'taxi_blend' run on env None, which evaluate.py does not play"):
         evaluate_run(eval_cfg([f"run={taxi}"]))
     broken = tmp_path / "broken"
@@ -284,6 +284,6 @@ def test_blend_runs_and_tabular_runs_are_named(tmp_path):
 
     blend = tmp_path / "blend"
     (blend / ".hydra").mkdir(parents=True)
-    (blend / ".hydra" / "config.yaml").write_text("experiment_name: neural_blend\nenv: {kind: gym}\n")
+    (blend / ".hydra" / "config.yaml").write_text("runner: neural_blend\nenv: {kind: gym}\n")
     with pytest.raises(BlendError, match=r"blend run holding several policies; pick one, e\.g\. run=.*modes/value"):
         evaluate_run(eval_cfg([f"run={blend}"]))

@@ -43,10 +43,12 @@ def test_train_help_shows_each_keys_comment_for_the_selected_config():
     assert rows["env.wall_penalty=-100.0"].startswith("reward added when a move leaves the taxi where it was")
     assert rows["seed=0"] == "master seed: same seed + same config = identical curves"
     assert not any(k.startswith(("resume=", "score=", "collector")) for k in rows)  # not keys of a Taxi run
-    drum = key_rows(help_text("config", ["experiment=drum_sac", "algo.frames=2000"], prog="train.py"))
+    drum = key_rows(help_text("config", ["experiment=drum_sac", "algo.alpha=0.02"], prog="train.py"))
     # the experiment's own comment, beside the value the command line gives
     assert drum["env.control_hz=50.0"].startswith("20 ms decisions")
-    assert drum["algo.frames=2000"].startswith("env frames of the run")
+    assert drum["algo.alpha=0.02"].startswith("fixed temperature: on this reward scale")
+    # a key the experiment leaves to its schema: the comment on the schema's field (blend_rl/neural/config.py)
+    assert drum["algo.frames=100000"] == "env frames (steps) of the whole run: the x-axis of every curve"
     assert drum["env.reward_weights={promp: 0.001, vaj: 0.001, hit: 1..."].startswith("log-densities span")
     assert "collector.frames_per_batch=50" in drum
 

@@ -330,14 +330,16 @@ def test_blend_seeds_can_share_subpolicies_and_skip_them_for_none(tmp_path):
                 + [
                     "seed=1",
                     "shaping.modes=[none,value,value_corrected]",
-                    f"shaping.subpolicies={tmp_path / 's0'}",
+                    f"shaping.subpolicies_from={tmp_path / 's0'}",
                     f"resume={tmp_path / 's1'}",
                 ]
             ),
             run_dir=tmp_path / "ignored",
         )
     shared = run(
-        make_cfg(tiny + ["seed=1", "shaping.modes=[value,value_corrected]", f"shaping.subpolicies={tmp_path / 's0'}"]),
+        make_cfg(
+            tiny + ["seed=1", "shaping.modes=[value,value_corrected]", f"shaping.subpolicies_from={tmp_path / 's0'}"]
+        ),
         run_dir=tmp_path / "s1_shaped",
     )
     assert list(shared["modes"]) == ["value", "value_corrected"]
@@ -357,7 +359,7 @@ def test_blend_seeds_can_share_subpolicies_and_skip_them_for_none(tmp_path):
     # a folder without finished sub-policies is named, with the command that produces it
     with pytest.raises(BlendError, match=r"holds no finished sub-policy run .*python train.py experiment="):
         run(
-            make_cfg(tiny + ["seed=2", "shaping.modes=[value]", f"shaping.subpolicies={tmp_path / 's1'}"]),
+            make_cfg(tiny + ["seed=2", "shaping.modes=[value]", f"shaping.subpolicies_from={tmp_path / 's1'}"]),
             run_dir=tmp_path / "s2",
         )
 

@@ -356,7 +356,7 @@ def _write_neural_run(
     lines = ["mode,frame,return"] + [f"{mode},{int(e['frames'])},{float(e['return'])}" for e in evals]
     (run_dir / "curves.csv").write_text("\r\n".join(lines) + "\r\n")  # csv.writer's line ends
     cfg = {
-        "experiment_name": "neural",
+        "runner": "neural",
         "seed": seed,
         "device": "cpu",
         "progress": False,

@@ -95,7 +95,7 @@ def test_resume_alone_takes_the_runs_own_config(neural_run):
         given=[f"resume={neural_run}"],
         choices={"experiment": "taxi_blend"},
     )
-    assert cfg.experiment_name == "neural" and cfg.algo.name == "sac" and cfg.algo.frames == 300
+    assert cfg.runner == "neural" and cfg.algo.name == "sac" and cfg.algo.frames == 300
     assert list(cfg.algo.hidden) == [16, 16] and cfg.resume == str(neural_run)
     # a budget given beside it is taken
     cfg = resume_config(
@@ -109,9 +109,7 @@ def test_resume_alone_takes_the_runs_own_config(neural_run):
 
 def test_the_saved_config_is_read_as_data(tmp_path, monkeypatch):
     (tmp_path / ".hydra").mkdir()
-    (tmp_path / ".hydra" / "config.yaml").write_text(
-        "experiment_name: neural\nalgo:\n  name: ${oc.env:SECRET}\n  frames: 10\n"
-    )
+    (tmp_path / ".hydra" / "config.yaml").write_text("runner: neural\nalgo:\n  name: ${oc.env:SECRET}\n  frames: 10\n")
     monkeypatch.setenv("SECRET", "leaked")
     cfg = load_saved_config(tmp_path)
     assert OmegaConf.to_container(cfg, resolve=True)["algo"]["name"] == "${oc.env:SECRET}"
@@ -124,7 +122,7 @@ def test_runs_that_cannot_resume_refuse_it_in_one_line(tmp_path):
     OmegaConf.save(cfg, folder / ".hydra" / "config.yaml")
     with pytest.raises(
         BlendError,
-        match=rf"resume={folder}: experiment_name=drum_trajopt cannot be resumed \(it "
+        match=rf"resume={folder}: runner=drum_trajopt cannot be resumed \(it "
         r"writes no checkpoints: one trajectory optimisation\); start it again",
     ):
         run(compose_config(["experiment=drum_trajopt", f"resume={folder}"]), run_dir=tmp_path / "x")
@@ -202,7 +200,7 @@ def test_nested_runs_are_reused_only_when_their_config_matches(tmp_path, monkeyp
         "algo.frames": 500,
     }
     sub = cfg.copy()
-    for key, value in {**changes, "experiment_name": "neural", "resume": None}.items():
+    for key, value in {**changes, "runner": "neural", "resume": None}.items():
         OmegaConf.update(sub, key, value, force_add=True)
     (folder / ".hydra").mkdir(parents=True)
     OmegaConf.save(sub, folder / ".hydra" / "config.yaml", resolve=True)

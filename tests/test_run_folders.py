@@ -154,7 +154,7 @@ def test_a_run_that_fails_after_start_up_is_marked_failed_and_the_report_skips_i
     folder = tmp_path / "sweep" / "bad"
     missing = tmp_path / "nowhere"
     with pytest.raises(BlendError, match=f"sub-policy folder {missing} does not exist"):
-        vi_run(folder, "shaping=value", f"shaping.subpolicies={missing}")
+        vi_run(folder, "shaping=value", f"shaping.subpolicies_from={missing}")
     failed = (folder / FAILED_FILE).read_text()
     assert failed.startswith(f"error: sub-policy folder {missing} does not exist")
     assert f"error: sub-policy folder {missing} does not exist" in (folder / "train.log").read_text()

@@ -165,7 +165,7 @@ def test_neural_study_as_two_sweeps(tmp_path):
     done = _train(
         "-m",
         *NEURAL,
-        "experiment_name=neural",
+        "runner=neural",
         "shaping.modes=[none]",
         "algo.frames=60",
         "env.subreward=walls,task",
@@ -179,7 +179,7 @@ def test_neural_study_as_two_sweeps(tmp_path):
         *NEURAL,
         "seed=0,1",
         "shaping.modes=[none],[value]",
-        f"shaping.subpolicies={stage1}",
+        f"shaping.subpolicies_from={stage1}",
         f"hydra.sweep.dir={stage2}",
         "hydra.sweep.subdir=seed${seed}_${shaping.modes.0}",
     )

@@ -86,7 +86,7 @@ def test_reuse_with_another_reward_or_dynamics_is_refused(trained, tmp_path, ove
     from blend_rl.run import run
 
     with pytest.raises(BlendError) as err:
-        run(compose_config(VI + overrides + [f"shaping.subpolicies={trained}"]), run_dir=tmp_path)
+        run(compose_config(VI + overrides + [f"shaping.subpolicies_from={trained}"]), run_dir=tmp_path)
     assert f"sub-policies in {trained} do not fit this run: " in str(err.value)
     assert difference in str(err.value)
 
@@ -95,7 +95,7 @@ def test_reuse_with_another_reward_or_dynamics_is_refused(trained, tmp_path, ove
 def test_reuse_with_the_same_env_is_accepted(trained, tmp_path):
     from blend_rl.run import run
 
-    metrics = run(compose_config(VI + [f"shaping.subpolicies={trained}"]), run_dir=tmp_path)
+    metrics = run(compose_config(VI + [f"shaping.subpolicies_from={trained}"]), run_dir=tmp_path)
     assert metrics["subpolicies"]["source"] == str(trained)
     saved = torch.load(trained / SUBPOLICY_FILE, weights_only=True)
     assert set(saved["env"]["signature"]) >= {"transitions", "term_values", "subrewards"}

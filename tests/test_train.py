@@ -69,7 +69,11 @@ def test_later_run_loads_subpolicies_by_path(default_run, tmp_path):
     run_dir, _ = default_run
     second = tmp_path / "second"
     train(
-        *TINY, "shaping=value_corrected", f"shaping.subpolicies={run_dir}", f"hydra.run.dir={second}", "progress=false"
+        *TINY,
+        "shaping=value_corrected",
+        f"shaping.subpolicies_from={run_dir}",
+        f"hydra.run.dir={second}",
+        "progress=false",
     )
     first_m = json.loads((run_dir / "metrics.json").read_text())
     second_m = json.loads((second / "metrics.json").read_text())

@@ -211,7 +211,7 @@ def _run_config(run_dir: Path) -> DictConfig:
         cfg = load_saved_config(config_path)  # data: ${oc.env:...} and other resolvers in it are never evaluated
     except Exception as exc:
         raise BlendError(f"cannot read {config_path} ({exc}); make a new run with `{TRAIN_HINT}`") from exc
-    name = cfg.get("experiment_name") if isinstance(cfg, DictConfig) else None
+    name = cfg.get("runner") if isinstance(cfg, DictConfig) else None
     env = cfg.get("env") if isinstance(cfg, DictConfig) else None
     kind = env.get("kind") if isinstance(env, DictConfig) else None
     if name == "neural_blend":
@@ -247,12 +247,12 @@ def evaluate_run(cfg: DictConfig) -> dict:
     else:
         run_dir = Path(cfg.run)
     train_cfg = _run_config(run_dir)
-    if train_cfg.experiment_name == "neural" and train_cfg.env.kind != "drumkit":
+    if train_cfg.runner == "neural" and train_cfg.env.kind != "drumkit":
         from blend_rl.neural.evaluate import evaluate_gym_run
 
         check_out(cfg, run_dir)
         return evaluate_gym_run(cfg, run_dir, train_cfg, say=_progress(bool(cfg.progress), "evaluate"))
-    if train_cfg.experiment_name == "neural":
+    if train_cfg.runner == "neural":
         from blend_rl.drum.policy import evaluate_policy_run
 
         return evaluate_policy_run(cfg, run_dir, train_cfg, default=cfg.run is None, say=say)

@@ -1,4 +1,4 @@
-"""``experiment=sac_gym`` (``experiment_name: neural``): one neural learner on one env, one off-policy loop.
+"""``experiment=sac_gym`` (``runner: neural``): one neural learner on one env, one off-policy loop.
 
 Read top to bottom:
 
@@ -39,7 +39,7 @@ def _check_groups(cfg: DictConfig) -> None:
     missing = [k for k in ("collector", "checkpoint") if cfg.get(k) is None]
     if missing:
         raise ValueError(
-            f"experiment_name=neural needs the config groups {missing}; start from "
+            f"runner=neural needs the config groups {missing}; start from "
             f"`python train.py experiment=sac_gym`, which selects them"
         )
 

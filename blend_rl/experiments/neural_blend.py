@@ -51,7 +51,7 @@ def _child(cfg: DictConfig, folder: Path, **changes) -> dict:
 
     sub = cfg.copy()
     with open_dict(sub):
-        sub.experiment_name = "neural"
+        sub.runner = "neural"
         sub.resume = None
         for key, value in changes.items():
             OmegaConf.update(sub, key, value, force_add=True)
@@ -76,13 +76,14 @@ def _child(cfg: DictConfig, folder: Path, **changes) -> dict:
 
 
 def _finished_subpolicy(folder: Path, cfg: DictConfig) -> dict:
-    """The ``metrics.json`` of a finished sub-policy run that ``shaping.subpolicies=<blend run>`` reuses."""
+    """The ``metrics.json`` of a finished sub-policy run that ``shaping.subpolicies_from=<blend run>`` reuses."""
     done = _finished(folder)
     if done is None:
         raise ValueError(
-            f"{folder} holds no finished sub-policy run (shaping.subpolicies={cfg.shaping.subpolicies}); produce "
-            f"it with: python train.py experiment=<this experiment> seed=<s> hydra.run.dir={folder.parent.parent} "
-            f"(or leave shaping.subpolicies null to train the sub-policies in this run)"
+            f"{folder} holds no finished sub-policy run (shaping.subpolicies_from={cfg.shaping.subpolicies_from}); "
+            f"produce it with: python train.py experiment=<this experiment> seed=<s> "
+            f"hydra.run.dir={folder.parent.parent} (or leave shaping.subpolicies_from null to train the sub-policies "
+            f"in this run)"
         )
     return done
 
@@ -110,7 +111,19 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     wanted = (names + (["zero"] if "value_corrected" in modes else [])) if needs_subs else []
     sub_frames = int(cfg.algo.get("subpolicy_frames") or cfg.algo.frames)
     sub_demos = cfg.algo.get("subpolicy_demos")  # a path prefix: sub-policy <name> imitates <prefix>_<name>.npz
-    if sub_demos and needs_subs and not cfg.shaping.get("subpolicies"):  # fail before hours of training
+    source = cfg.shaping.get("subpolicies_from")
+    if cfg.shaping.get("subpolicies") is not None:
+        raise ValueError(
+            f"shaping.subpolicies={cfg.shaping.subpolicies}: a blend experiment trains its own sub-policies or "
+            f"reuses those of another blend run: shaping.subpolicies_from=<blend run or stage-1 folder> (null = "
+            f"train them here)"
+        )
+    if source is not None and not isinstance(source, str):
+        raise ValueError(
+            f"shaping.subpolicies_from={source!r}: one run folder (a blend run or a stage-1 sweep folder) whose "
+            f"trained sub-policies to reuse (null = train them here)"
+        )
+    if sub_demos and needs_subs and not source:  # fail before hours of training
         from blend_rl.paths import resolve_path
 
         missing = [n for n in names if not resolve_path(f"{sub_demos}_{n}.npz").is_file()]
@@ -121,12 +134,6 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
                 f"python -m blend_rl.drum.planner_demonstrations --play-pads {missing[0]} "
                 f"--out {sub_demos}_{missing[0]}.npz (or set algo.subpolicy_demos=null)"
             )
-    source = cfg.shaping.get("subpolicies")
-    if source is not None and not isinstance(source, str):
-        raise ValueError(
-            f"shaping.subpolicies={source!r}: a blend experiment takes one run folder of the same "
-            f"experiment whose trained sub-policies it reuses (null = train them here)"
-        )
     sub_root = Path(source) / "subpolicies" if source else run_dir / "subpolicies"
     subs, status = {}, {}
     for name in wanted:
@@ -144,6 +151,7 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
                     "env.subreward": name,
                     "shaping.modes": ["none"],
                     "shaping.subpolicies": None,
+                    "shaping.subpolicies_from": None,
                     "shaping.prior_fade": None,
                     "algo.frames": sub_frames,
                     **demos,
@@ -159,6 +167,7 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
             "env.subreward": None,
             "shaping.modes": [mode],
             "shaping.subpolicies": sub_dirs,
+            "shaping.subpolicies_from": None,
             "shaping.prior_fade": fade if mode == "q_init" else None,
         }  # it fades the warm start only
         if mode == "value_corrected":

@@ -3,7 +3,8 @@
 Read top to bottom:
 
 1. build the exact Taxi model and check the sub-reward split sums to the reward;
-2. get the sub-policies: load them from ``shaping.subpolicies`` or train them (plus a zero-reward learner whose
+2. get the sub-policies: load them from ``shaping.subpolicies_from`` (another run's ``subpolicies.pt``) or train
+   them (plus a zero-reward learner whose
    soft values are the entropy bonus alone, for ``value_corrected``);
 3. train one composite learner per learning mode, all at once, with the same seed; every ``eval_every`` steps the
    greedy policy of each is evaluated *exactly* (expected undiscounted return over the start distribution under the
@@ -259,7 +260,7 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     modes = check_modes(cfg.shaping.modes)
     if cfg.shaping.get("prior_fade") is not None:
         raise ValueError(
-            "shaping.prior_fade fades a neural warm start (experiment_name=neural); the tabular q_init "
+            "shaping.prior_fade fades a neural warm start (runner=neural); the tabular q_init "
             "initialises the table from sum_i Q_i once, so there is nothing to fade: drop the key"
         )
     check_options(cfg.shaping, modes)
@@ -271,9 +272,10 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     loaded = None
     run_dir = Path(run_dir)
     needs_subs = any(m != "none" for m in modes)
-    if cfg.shaping.subpolicies is not None and needs_subs:
+    source = cfg.shaping.get("subpolicies_from")
+    if source is not None and needs_subs:
         loaded = load_subpolicies(
-            cfg.shaping.subpolicies,
+            source,
             names=split.names,
             signature=subpolicy_signature(model, split),
             alpha=algo.alpha,
@@ -333,7 +335,7 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
     except Preempted as stage:
         bar.close()
         logger.close()
-        saved = (run_dir / SUBPOLICY_FILE).is_file() and cfg.shaping.subpolicies is None and needs_subs
+        saved = (run_dir / SUBPOLICY_FILE).is_file() and source is None and needs_subs
         log.warning(
             "stopped during the %s stage%s; continue with resume=%s",
             stage.args[0],
@@ -350,7 +352,7 @@ def run_taxi_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
             "modes": {},
         }
     bar.close()
-    source = "trained" if loaded is None or cfg.shaping.subpolicies is None else str(cfg.shaping.subpolicies)
+    source = "trained" if loaded is None or source is None else str(source)
     return write_run(
         run_dir, cfg, model, split, algo, result, int(cfg.seed), modes, source, time.perf_counter() - t_start, logger
     )

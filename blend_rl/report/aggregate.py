@@ -94,7 +94,7 @@ def _curve_stack(runs, mode):
     return grid, np.stack([np.interp(grid, x, y) for x, y in pairs]), True
 
 
-_SUBPOLICY_KEYS = ("shaping.modes", "shaping.subpolicies", "shaping.zero_reward")
+_SUBPOLICY_KEYS = ("shaping.modes", "shaping.subpolicies", "shaping.subpolicies_from", "shaping.zero_reward")
 
 
 def _neural_subpolicies(runs: list[Run], root: Path | None = None) -> dict:

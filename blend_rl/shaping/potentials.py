@@ -299,7 +299,7 @@ def zero_shot_q(
         if evals is None:
             raise ValueError(
                 "shaping=gpi needs every sub-policy evaluated on every sub-reward (SubPolicies.evals); "
-                "these sub-policies have none: train them again in this run (shaping.subpolicies=null) "
+                "these sub-policies have none: train them again in this run (shaping.subpolicies_from=null) "
                 "or with the current code"
             )
         # Q^{pi_i}_r = sum_j Psi_ij + H_i (the task reward is the sum of the sub-rewards; entropy counted once)

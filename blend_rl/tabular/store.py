@@ -1,7 +1,7 @@
 """Saving and loading what a tabular run trained: sub-policy and composite Q-tables.
 
 Files are plain ``torch.save`` dicts of tensors and primitive values, read back with ``weights_only=True`` (no code
-is ever unpickled). A later run reuses sub-policies by pointing ``shaping.subpolicies`` at the run folder.
+is ever unpickled). A later run reuses sub-policies by pointing ``shaping.subpolicies_from`` at the run folder.
 """
 
 from __future__ import annotations
@@ -172,7 +172,7 @@ def load_subpolicies(
     run_dir = Path(run_dir)
     hint = (
         f"Produce one with `{PRODUCE_HINT} env=<same env>` (its run folder holds {SUBPOLICY_FILE}), or set "
-        f"shaping.subpolicies=null to train the sub-policies in this run."
+        f"shaping.subpolicies_from=null to train the sub-policies in this run."
     )
     if not run_dir.is_dir():
         raise SubPolicyError(f"sub-policy folder {run_dir} does not exist. {hint}")

@@ -7,6 +7,3 @@ defaults:
 backend: distributed         # local (conf/collector/single|multi_sync) | distributed (this file)
 num_workers: 2               # collector nodes (one env each), seeded seed + i
 frames_per_batch: 100        # frames per batch over all nodes together (a multiple of num_workers)
-launcher: mp                 # mp: local processes | submitit: one Slurm job per node (needs the cluster extra)
-tcp_port: null               # rendezvous port on this host; null = a free one (parallel sweep jobs do not collide)
-slurm: {}                    # launcher=submitit: submitit parameters, e.g. {partition: cpu, timeout_min: 60, cpus_per_task: 1}

@@ -5,4 +5,3 @@ defaults:
 
 num_workers: 2               # env worker processes; > 1 uses TorchRL MultiSyncCollector (not bitwise reproducible)
 frames_per_batch: 100        # frames collected between two rounds of updates, over all workers together
-backend: local               # in this process (1 worker) or MultiSyncCollector worker processes; see distributed.yaml

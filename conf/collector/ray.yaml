@@ -8,5 +8,3 @@ defaults:
 backend: ray                 # local (conf/collector/single|multi_sync) | distributed | ray (this file)
 num_workers: 2               # remote collectors (one env and one CPU each), seeded seed + i
 frames_per_batch: 100        # frames per batch over all workers together (a multiple of num_workers)
-ray: {}                      # ray.init arguments: {} = a local instance (or the cluster in RAY_ADDRESS); {address: auto}
-                             # = this node's cluster; inside a Ray launcher job Ray is running already and is reused

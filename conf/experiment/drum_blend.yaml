@@ -8,6 +8,6 @@ defaults:
   - drum_sac                 # env, algo, collector and checkpoint settings of the single drumming policy
   - override /shaping: all
 
-experiment_name: neural_blend  # runner: blend_rl/experiments/neural_blend.py (nested runs, resumable)
+runner: neural_blend         # blend_rl/experiments/neural_blend.py (nested runs, resumable)
 shaping:
   modes: [none, value, value_corrected, log_policy, q_sum]  # composite learners; gpi, advantage, q_init too

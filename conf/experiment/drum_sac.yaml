@@ -11,8 +11,7 @@ defaults:
   - override /algo: sac
   - override /shaping: none
 
-experiment_name: neural      # runner: blend_rl/experiments/neural.py (the drum evaluation is chosen by env.kind)
-resume: null                 # run folder to continue from its latest checkpoint
+runner: neural               # blend_rl/experiments/neural.py (the drum evaluation is chosen by env.kind)
 env:
   control_hz: 50.0           # 20 ms decisions: half the frames of 100 Hz per second of music (hits are timed at 1 ms)
   action_mode: absolute      # the action is a posture (ready +- action_range), reached at <= max_delta per step
@@ -25,23 +24,17 @@ env:
                              # scaled so that rest costs ~-0.3 per step and a clean stroke earns 10 per credited note
   random_sustain_prob: 0.3   # 30 % of training (and validation) scores hold one dense pattern end to end: phrases
                              # alone left long alternations rare (held-out alternating triplets F1 0.70 -> 0.96)
-  velocity_sigma: null       # the hit term ignores velocity: the dynamics come from the demonstrations (measured:
-                             # velocity_sigma=30 left held-out F1 0.94 / 10.8 ms against 0.96 / 7.4 ms, no better
-                             # at following velocity; RESULTS.md "Dynamics")
 algo:
-  frames: 100000             # env frames of the run (~4 s of music per 200 frames at 50 Hz): ~30 min at 55 f/s
   alpha: 0.01                # fixed temperature: on this reward scale (rest ~-0.3 per step) entropy must not
                              # dominate; a learned one chasing -dim(A) nats drove the arm into noise (measured)
   init_random_frames: 0      # no uniform random actions: the pre-trained actor explores from the start
   demos: data/drum/planner_demos.npz  # trajectory-optimiser performances of 192 random scores, 64 of them
                              # sustained patterns (python -m blend_rl.drum.planner_demonstrations; data/drum/README.md);
                              # null = learn from scratch (RESULTS.md: far slower)
-  demo_ratio: 0.25           # a quarter of every batch from the demonstrations
   pretrain_updates: 80000    # critic loss + behaviour cloning on the demonstrations before the first frame
                              # (128 demos: validation F1 0.72 / 0.83 / 0.90 after 20k / 30k / 80k; ~15 min)
   bc_weight: 1.0             # keep behaviour cloning on the demonstration rows online (loss_bc)
   critic_layer_norm: true    # without it the critic, pre-trained on demonstrations only, over-estimated the actor's
                              # first moves and online learning collapsed (F1 0.9 -> 0.2 after 10k frames; measured)
-  eval_every: 10000          # frames between evaluations on the validation scores
   eval_episodes: 8           # validation scores played per evaluation (fixed set, see blend_rl/drum/policy.py;
                              # 4 moved by ~0.1 F1 between evaluations, and policy_best.pt is chosen on them)

@@ -8,5 +8,5 @@ defaults:
   - override /algo: trajopt
   - override /shaping: none
 
-experiment_name: drum_trajopt  # runner: blend_rl/experiments/drum_trajopt.py
+runner: drum_trajopt         # blend_rl/experiments/drum_trajopt.py
 score: null                  # the score to play: .mid / .json path (relative to the cwd) or inline [[time_s, pad, velocity], ...]

@@ -10,5 +10,4 @@ defaults:
   - override /algo: sac
   - override /shaping: none
 
-experiment_name: neural      # runner: blend_rl/experiments/neural.py
-resume: null                 # run folder to continue from its latest checkpoint (the run goes on in that folder)
+runner: neural               # blend_rl/experiments/neural.py

@@ -6,4 +6,4 @@ defaults:
   - override /algo: tabular_soft_q
   - override /shaping: all
 
-experiment_name: taxi_blend  # runner: blend_rl/experiments/taxi_blend.py
+runner: taxi_blend           # blend_rl/experiments/taxi_blend.py

@@ -8,7 +8,6 @@ defaults:
   - override /algo: soft_q
   - override /shaping: all
 
-experiment_name: neural_blend  # runner: blend_rl/experiments/neural_blend.py
-resume: null                 # this experiment's run folder: reuse finished nested runs, resume the interrupted one
+runner: neural_blend         # blend_rl/experiments/neural_blend.py
 shaping:
   modes: [none, value, value_corrected, log_policy, q_init, q_sum, max_q]  # composite learners (advantage and gpi too)

@@ -7,7 +7,7 @@ defaults:
   - override /algo: tabular_soft_q
   - override /shaping: all
 
-experiment_name: taxi_blend  # runner: blend_rl/experiments/taxi_blend.py
+runner: taxi_blend           # blend_rl/experiments/taxi_blend.py
 algo:
   steps: 2000000             # composite env steps per learner
   subpolicy_steps: 2000000   # sub-policy env steps (each)

@@ -5,8 +5,3 @@ defaults:
   - _self_
 
 backends: [tensorboard, mlflow] # scalar sinks: any of tensorboard, csv, wandb, mlflow
-flush_secs: 10               # seconds between TensorBoard flushes
-mlflow:
-  tracking_uri: null         # null = file store <run>/mlruns/; or sqlite:///mlflow.db, http://host:5000, ...
-  experiment: blend_rl       # MLflow experiment the run goes into (created when missing)
-  name: null                 # MLflow run name (null = the run folder's name)

@@ -2,6 +2,3 @@
 defaults:
   - /schema/logger@_here_: logger
   - _self_
-
-backends: [tensorboard]      # scalar sinks: any of tensorboard (event files), csv (scalars.csv), wandb, mlflow
-flush_secs: 10               # seconds between TensorBoard flushes

@@ -4,4 +4,3 @@ defaults:
   - _self_
 
 backends: [tensorboard, csv] # scalar sinks: any of tensorboard (event files), csv (scalars.csv), wandb, mlflow
-flush_secs: 10               # seconds between TensorBoard flushes

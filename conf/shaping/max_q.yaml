@@ -5,8 +5,3 @@ defaults:
   - _self_
 
 modes: [max_q]               # composition mode(s) to run; see blend_rl/shaping/potentials.py
-subpolicies: null            # tabular: run folder with subpolicies.pt (null = train here); neural: list of run folders;
-                             # neural blend experiments: another run of the experiment whose sub-policies to reuse
-zero_reward: null            # neural value_corrected: run folder of a policy trained on the zero reward (same env)
-where: env                   # neural: shape in the env (collector side) or on replay samples (replay)
-n_samples: 4                 # neural SAC: action samples per state in V(s) = E[Q - alpha log pi] (16: +32 % time)
