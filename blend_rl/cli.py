@@ -445,7 +445,7 @@ def help_text(config_name: str, overrides: list[str], *, prog: str) -> str:
             out.append(f"  {g.ljust(width)}  {opts}{note}")
         out.append("")
     sel = " ".join(f"{g}={choices[g]}" for g in groups if choices.get(g))
-    out.append(f"== Keys ==  (key=value; {sel or 'the defaults'}; comments from the schemas and conf/)")
+    out.append(f"== Keys ==  (key=value; {sel or 'the defaults'}; comments from the config dataclasses and conf/)")
     # keys a selected option file leaves to its schema: the comment on the schema's field; for a schema without
     # field comments, the comment of the same key in another option of the group
     fallback: dict[str, str] = {}

@@ -1,7 +1,7 @@
 # blend_rl root config. Every run: python train.py [experiment=NAME] [group=option] [key=value ...]
 defaults:
   - base_config              # structured schema (blend_rl/config.py): typed keys, unknown keys rejected
-  - _self_                   # values below, then the groups and the experiment override them
+  - _self_                   # the hydra settings below (every key's default: the schema), then the groups
   - env: taxi                # environment and its reward split into sub-rewards (conf/env/)
   - algo: tabular_soft_q     # learner for sub-policies and composite (conf/algo/)
   - shaping: all             # composition modes to learn/compare (conf/shaping/)

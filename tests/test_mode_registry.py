@@ -22,8 +22,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 def test_every_mode_has_one_conf_file_and_a_consistent_entry():
     for name, mode in REGISTRY.items():
-        conf = yaml.safe_load((REPO / "conf" / "shaping" / f"{name}.yaml").read_text())
-        assert conf["modes"] == [name]
+        assert (REPO / "conf" / "shaping" / f"{name}.yaml").is_file()
+        assert list(compose_config([f"shaping={name}"]).shaping.modes) == [name]  # (none: the schema's default)
         assert mode.kind in KINDS and set(mode.needs) <= set(NEEDS) and (mode.tabular or mode.neural)
         assert mode.description
     all_modes = yaml.safe_load((REPO / "conf" / "shaping" / "all.yaml").read_text())["modes"]

@@ -7,4 +7,4 @@ defaults:
   - /schema/shaping@_here_: shaping
   - _self_
 
-modes: [gpi]                 # composition mode(s) to run; see blend_rl/shaping/potentials.py
+modes: [gpi]                 # the mode (registry: blend_rl/shaping/modes.py)

@@ -3,4 +3,4 @@ defaults:
   - /schema/shaping@_here_: shaping
   - _self_
 
-modes: [log_policy]          # composition mode(s) to run; see blend_rl/shaping/potentials.py
+modes: [log_policy]          # the mode (registry: blend_rl/shaping/modes.py)

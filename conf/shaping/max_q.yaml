@@ -4,4 +4,4 @@ defaults:
   - /schema/shaping@_here_: shaping
   - _self_
 
-modes: [max_q]               # composition mode(s) to run; see blend_rl/shaping/potentials.py
+modes: [max_q]               # the mode (registry: blend_rl/shaping/modes.py)

@@ -3,4 +3,4 @@ defaults:
   - /schema/shaping@_here_: shaping
   - _self_
 
-modes: [q_sum]               # composition mode(s) to run; see blend_rl/shaping/potentials.py
+modes: [q_sum]               # the mode (registry: blend_rl/shaping/modes.py)

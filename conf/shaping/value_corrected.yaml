@@ -3,4 +3,4 @@ defaults:
   - /schema/shaping@_here_: shaping
   - _self_
 
-modes: [value_corrected]     # composition mode(s) to run; see blend_rl/shaping/potentials.py
+modes: [value_corrected]     # the mode (registry: blend_rl/shaping/modes.py)
