@@ -129,11 +129,11 @@ def test_no_line_repeats_what_the_file_starts_from(name, bare_conf):
     )
 
 
-def _schema_files() -> dict[tuple[str, str], list[str]]:
+def _schema_files(conf: Path = CONF) -> dict[tuple[str, str], list[str]]:
     """``(group, schema name) -> [option files that start from it]`` (options extending another option excluded)."""
     out: dict[tuple[str, str], list[str]] = {}
     for name in FILES:
-        defaults = (yaml.safe_load((CONF / f"{name}.yaml").read_text()) or {}).get("defaults", [])
+        defaults = (yaml.safe_load((conf / f"{name}.yaml").read_text()) or {}).get("defaults", [])
         for item in defaults:
             if isinstance(item, dict):
                 for key, value in item.items():
@@ -142,35 +142,42 @@ def _schema_files() -> dict[tuple[str, str], list[str]]:
     return out
 
 
-def test_every_schema_default_is_used_by_some_option():
+def _dead_defaults(conf: Path = CONF) -> list[str]:
     register_configs()
     cs = ConfigStore.instance()
     dead = []
-    for (group, schema), files in sorted(_schema_files().items()):
+    for (group, schema), files in sorted(_schema_files(conf).items()):
         if set(files) & OWNED_ELSEWHERE:
             continue
         fields = OmegaConf.to_container(cs.load(f"schema/{group}/{schema}.yaml").node)
         for key in fields:
-            if key not in MERGED_MAPPINGS and all(key in _own_keys(CONF / f"{f}.yaml") for f in files):
+            if key not in MERGED_MAPPINGS and all(key in _own_keys(conf / f"{f}.yaml") for f in files):
                 dead.append(f"schema/{group}/{schema}.{key} (set by {files})")
+    return dead
+
+
+def test_every_schema_default_is_used_by_some_option():
+    dead = _dead_defaults()
     assert dead == [], f"schema defaults that every option overrides (move the value into the schema): {dead}"
 
 
 def test_the_rule_catches_a_repeated_and_a_dead_default(tmp_path):
-    """The checks above on a conf/ copy with one restated default and one option that overrides a whole schema."""
+    """The checks above on a conf/ copy where soft_vi.yaml restates one default and changes another."""
     register_configs()
     conf = tmp_path / "conf"
     shutil.copytree(CONF, conf)
-    (conf / "algo" / "soft_vi.yaml").write_text(
-        (CONF / "algo" / "soft_vi.yaml").read_text() + "gamma: 0.99\niterations: 61\n"
-    )
     path = conf / "algo" / "soft_vi.yaml"
-    bare_text = _without_own_keys(path.read_text())
-    full = path.read_text()
-    path.write_text(bare_text)
+    full = path.read_text() + "gamma: 0.99                  # restated\niterations: 61               # changed\n"
+    path.write_text(_without_own_keys(full))
     before = _compose(conf, "algo/soft_vi")
     path.write_text(full)
     assert _repeats(_own_keys(path), before) == ["gamma"]  # iterations changes the default: allowed
+    # soft_vi.yaml is the only option of SoftVIConfig: a key it sets is a default no config uses
+    assert _dead_defaults(conf) == [
+        "schema/algo/soft_vi.gamma (set by ['algo/soft_vi'])",
+        "schema/algo/soft_vi.iterations (set by ['algo/soft_vi'])",
+    ]
+    assert _dead_defaults() == []
 
 
 ROOT_SLOTS = {"env", "algo", "collector", "checkpoint"}  # group slots of the root: their keys come from the groups
