@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import compose_config
 
 from blend_rl.drum.config import TrajOptConfig, drumkit_options
 from blend_rl.drum.trajopt import (
@@ -42,7 +43,8 @@ def skills_path(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def setup(skills_path):
-    s = DrumSetup(drumkit_options({"kind": "drumkit", "skills": str(skills_path)}))
+    # The env of experiment=drum_trajopt (its rate bound env.max_delta=0.5: no planned target is clipped).
+    s = DrumSetup(drumkit_options(compose_config(["experiment=drum_trajopt", f"env.skills={skills_path}"]).env))
     yield s
     s.close()
 
@@ -169,11 +171,11 @@ def test_trajectory_file_round_trip_and_corrupt_files(setup, short_run, tmp_path
         load_trajectory(tmp_path / "missing.npz")
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"not a zip file")
-    with pytest.raises(TrajectoryError, match="bad.npz is not a readable trajectory file"):
+    with pytest.raises(TrajectoryError, match="cannot read trajectory file .*bad.npz"):
         load_trajectory(bad)
     other = tmp_path / "other.npz"
     np.savez(other, targets=np.zeros((3, 7)))
-    with pytest.raises(TrajectoryError, match="has no array 'plan'"):
+    with pytest.raises(TrajectoryError, match="other.npz: not a trajectory file \\(no 'format' array"):
         load_trajectory(other)
 
 

@@ -9,7 +9,7 @@ kind: drumkit                # env builder: drumkit (blend_rl/DrumKit-v0, blend_
 dof: 7                       # arm version: 7 (full WAM) or 4 (no wrist)
 pads: null                   # kit pads [{name, pos: [x, y, z], radius, thickness}, ...]; null = snare + tom default kit
 control_hz: 100.0            # control rate [Hz]: joint targets are held for 1000 / control_hz physics steps of 1 ms
-max_delta: 0.5               # largest joint-target change per control step [rad]; large so no planned target is clipped
+max_delta: 0.05              # largest joint-target change per control step [rad] (drum_trajopt: 0.5, drum_sac: 0.2)
 count_in_s: 1.0              # lead time before the score's first beat (score time 0) to get into position [s]
 tail_s: 0.5                  # the performance goes on this long after the last onset [s]
 skills: data/drum/skills.pt  # stroke ProMPs (python -m blend_rl.drum.fit_skills); relative: cwd, else the repository
@@ -32,7 +32,7 @@ n_upcoming: 4                # K: upcoming notes in the observation (time until 
 horizon_s: 2.0               # time-until-onset features are clipped to [0, horizon_s] [s]
 obs_scaling: false           # arm features as (x - ready posture) / typical spread (0.5 rad, 5 rad/s, 0.3 m, 3 m/s)
 recent_note: false           # also observe the last passed note (time since its onset, pad, velocity): the follow-through
-reward_weights: {promp: 1.0, vaj: 1.0, hit: 10.0, wrong: 10.0}   # env reward = sum of weight * term (module docstring)
+reward_weights: {promp: 1.0, vaj: 1.0, hit: 10.0, wrong: 10.0}   # env reward = sum of weight * term (envs/drumkit/rewards.py)
 promp_floor: null            # clip each pad's ProMP log-density below at this value (null: Eq. 6.1 unclipped)
 hit_sigma_s: 0.02            # hit term exp(-(dt / hit_sigma_s)^2) of a credited hit [s]
 velocity_sigma: null         # if set, the hit term also *= exp(-((v - v_note) / velocity_sigma)^2) (MIDI units)
