@@ -509,46 +509,28 @@ def check_budget(cfg: Any) -> None:
         )
 
 
-_TABULAR_SOURCE = "outputs/taxi_blend/taxi/seed0_<date>_<time>"
-
-
 def check_subpolicies(cfg: Any) -> None:
-    """``shaping.subpolicies`` (a list of sub-policy run folders) vs ``shaping.subpolicies_from`` (one blend run
-    whose sub-policies to reuse): a value of the other kind, or the key the runner does not read, is refused with
-    the key to use instead."""
-    shaping = cfg.get("shaping")
+    """``shaping.subpolicies`` (sub-policy run folders) vs ``shaping.subpolicies_from`` (one blend run to reuse)."""
+    shaping, runner = cfg.get("shaping"), str(cfg.get("runner"))
     if not isinstance(shaping, DictConfig):
         return
-    runner = str(cfg.get("runner"))
     subs, source = _raw(shaping, "subpolicies"), _raw(shaping, "subpolicies_from")
+    one = "set shaping.subpolicies_from=<run folder>, e.g. shaping.subpolicies_from=outputs/taxi_blend/taxi/seed0_<t>"
+    tabular = f"a tabular run reuses the sub-policies of ONE run folder (its subpolicies.pt holds all of them): {one}"
+    blend = "a blend experiment trains its own sub-policies or reuses another blend run's (or a stage-1 folder's)"
     if source is not None and not isinstance(source, str):
-        raise BlendError(
-            f"shaping.subpolicies_from={_show(source)}: names ONE blend run folder whose sub-policies to reuse; "
-            + (
-                f"a tabular run reads them all from its subpolicies.pt, e.g. shaping.subpolicies_from={_TABULAR_SOURCE}"
-                if runner in TABULAR_RUNNERS
-                else f"to list sub-policy run folders use shaping.subpolicies={_show(source)}"
-            )
-        )
+        fix = tabular if runner in TABULAR_RUNNERS else f"to list sub-policy runs: shaping.subpolicies={_show(source)}"
+        raise BlendError(f"shaping.subpolicies_from={_show(source)}: names ONE blend run folder; {fix}")
     if subs is not None and not isinstance(subs, (list, ListConfig)):
         raise BlendError(
-            f"shaping.subpolicies={_show(subs)}: lists sub-policy run folders ([a, b]); to reuse the sub-policies "
-            f"of another blend run (a taxi_blend run, a neural blend run or a stage-1 sweep folder) use "
+            f"shaping.subpolicies={_show(subs)}: lists sub-policy run folders ([a, b]); to reuse the sub-policies of "
+            f"another blend run (a taxi_blend run, a neural blend run or a stage-1 sweep folder) use "
             f"shaping.subpolicies_from={_show(subs)}"
         )
-    if runner in TABULAR_RUNNERS and subs is not None:
-        raise BlendError(
-            f"shaping.subpolicies={_show(subs)}: a tabular run reuses the sub-policies of ONE run folder "
-            "(its subpolicies.pt holds all of them): set shaping.subpolicies_from=<run folder>, e.g. "
-            f"shaping.subpolicies_from={_TABULAR_SOURCE}"
-        )
-    if runner == "neural_blend" and subs is not None:
-        raise BlendError(
-            f"shaping.subpolicies={_show(subs)}: a blend experiment trains its own sub-policies or reuses those "
-            "of another blend run: set shaping.subpolicies_from=<blend run or stage-1 folder> (null = train them "
-            "here)"
-        )
-    if runner == "neural" and source is not None:
+    if subs is not None and runner in (*TABULAR_RUNNERS, "neural_blend"):
+        why = tabular if runner in TABULAR_RUNNERS else f"{blend}: set shaping.subpolicies_from=<folder> (null: train)"
+        raise BlendError(f"shaping.subpolicies={_show(subs)}: {why}")
+    if source is not None and runner == "neural":
         raise BlendError(
             f"shaping.subpolicies_from={source}: reuses another blend run's sub-policies, which only the blend "
             f"experiments do; a single neural run lists its sub-policies' run folders: "

@@ -142,7 +142,7 @@ def test_a_list_of_tabular_subpolicies_is_refused():
     assert refused(["shaping.subpolicies=[a,b]"]) == (
         "shaping.subpolicies=[a, b]: a tabular run reuses the sub-policies of ONE run folder (its subpolicies.pt "
         "holds all of them): set shaping.subpolicies_from=<run folder>, e.g. "
-        "shaping.subpolicies_from=outputs/taxi_blend/taxi/seed0_<date>_<time>"
+        "shaping.subpolicies_from=outputs/taxi_blend/taxi/seed0_<t>"
     )
 
 
@@ -163,13 +163,13 @@ def test_a_list_of_tabular_subpolicies_is_refused():
         # a list where one blend run folder goes: the key for a list
         (
             [*SAC, "shaping=value", "shaping.subpolicies_from=[a,b]"],
-            "shaping.subpolicies_from=[a, b]: names ONE blend run folder whose sub-policies to reuse; to list "
-            "sub-policy run folders use shaping.subpolicies=[a, b]",
+            "shaping.subpolicies_from=[a, b]: names ONE blend run folder; to list sub-policy runs: "
+            "shaping.subpolicies=[a, b]",
         ),
         (
             ["shaping.subpolicies_from=[a,b]"],
-            "shaping.subpolicies_from=[a, b]: names ONE blend run folder whose sub-policies to reuse; a tabular run "
-            "reads them all from its subpolicies.pt",
+            "shaping.subpolicies_from=[a, b]: names ONE blend run folder; a tabular run reuses the sub-policies of "
+            "ONE run folder (its subpolicies.pt holds all of them): set shaping.subpolicies_from=<run folder>",
         ),
         # the key the runner does not read
         (
@@ -180,8 +180,8 @@ def test_a_list_of_tabular_subpolicies_is_refused():
         ),
         (
             ["experiment=taxi_blend_neural", "shaping.subpolicies=[a,b]"],
-            "shaping.subpolicies=[a, b]: a blend experiment trains its own sub-policies or reuses those of another "
-            "blend run: set shaping.subpolicies_from=<blend run or stage-1 folder> (null = train them here)",
+            "shaping.subpolicies=[a, b]: a blend experiment trains its own sub-policies or reuses another blend run's "
+            "(or a stage-1 folder's): set shaping.subpolicies_from=<folder> (null: train)",
         ),
     ],
 )
