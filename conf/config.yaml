@@ -1,21 +1,12 @@
 # blend_rl root config. Every run: python train.py [experiment=NAME] [group=option] [key=value ...]
 defaults:
   - base_config              # structured schema (blend_rl/config.py): typed keys, unknown keys rejected
-  - _self_                   # values below, then the groups and the experiment override them
+  - _self_                   # the hydra settings below (every key's default: the schema), then the groups
   - env: taxi                # environment and its reward split into sub-rewards (conf/env/)
   - algo: tabular_soft_q     # learner for sub-policies and composite (conf/algo/)
   - shaping: all             # composition modes to learn/compare (conf/shaping/)
   - logger: tensorboard      # where scalars go (conf/logger/)
   - experiment: taxi_blend   # what to run (conf/experiment/); sets the groups above to a tested combination
-
-experiment_name: taxi_blend  # which experiment runner blend_rl.run dispatches to (set by the experiment file)
-seed: 0                      # master seed: same seed + same config = identical curves
-device: cpu                  # torch device of networks, losses, replay storage, sub-policies, shaping: auto (cuda
-                             # when present, else cpu) | cpu | cuda | cuda:N; envs step on the CPU; tabular: numpy
-threads: 1                   # torch intra-op threads; keep 1 in sweeps (OpenMP collapses when jobs share cores)
-progress: true               # show a tqdm progress bar on stderr
-resume: null                 # a run folder to continue (its own saved config; only the budget may change)
-overwrite: false             # a fresh run into a folder holding a run: true moves the old run to <folder>.old-<k>
 
 hydra:
   callbacks:

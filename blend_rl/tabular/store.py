@@ -2,7 +2,7 @@
 
 Files are plain ``torch.save`` dicts of tensors and primitive values with a versioned header, written and read
 through :class:`blend_rl.versioned.FileFormat` (atomic writes; ``weights_only=True`` reads: no code is ever
-unpickled). A later run reuses sub-policies by pointing ``shaping.subpolicies`` at the run folder.
+unpickled). A later run reuses sub-policies by pointing ``shaping.subpolicies_from`` at the run folder.
 """
 
 from __future__ import annotations
@@ -183,7 +183,7 @@ def load_subpolicies(
     run_dir = Path(run_dir)
     hint = (
         f"Produce one with `{PRODUCE_HINT} env=<same env>` (its run folder holds {SUBPOLICY_FILE}), or set "
-        f"shaping.subpolicies=null to train the sub-policies in this run."
+        f"shaping.subpolicies_from=null to train the sub-policies in this run."
     )
     if not run_dir.is_dir():
         raise SubPolicyError(f"sub-policy folder {run_dir} does not exist. {hint}")
