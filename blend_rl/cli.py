@@ -220,6 +220,33 @@ def _read_yaml(path: Path) -> dict:
         return {}
 
 
+def _env_kind(option: str, depth: int = 0) -> Any:
+    """``kind`` of the env option file ``option``: its own line, else what it starts from (the option it extends, or
+    its schema's default: conf/ files leave the defaults to the schema)."""
+    data = _read_yaml(CONF / "env" / f"{option}.yaml")
+    if "kind" in data or depth > 8:
+        return data.get("kind")
+    for item in reversed(data.get("defaults", []) or []):  # the later entries override the earlier ones
+        kind = None
+        if isinstance(item, str) and item != "_self_":
+            kind = _env_kind(item, depth + 1)
+        elif isinstance(item, dict):
+            for key, schema in item.items():
+                if str(key).startswith("/schema/env"):
+                    from hydra.core.config_store import ConfigStore
+
+                    from blend_rl.schema import register_configs
+
+                    register_configs()
+                    try:
+                        kind = ConfigStore.instance().load(f"schema/env/{schema}.yaml").node.get("kind")
+                    except Exception:  # noqa: BLE001 - no such schema: the message says nothing of the kind
+                        kind = None
+        if kind is not None:
+            return kind
+    return None
+
+
 def kind_from_overrides(overrides: list[str], config_name: str = "config") -> str:
     """``tabular`` / ``neural`` / ``drum`` for a command line whose config could not be composed (from the files)."""
     experiment = env = None
@@ -240,7 +267,7 @@ def kind_from_overrides(overrides: list[str], config_name: str = "config") -> st
     for item in exp.get("defaults", []) or []:
         if isinstance(item, dict) and "override /env" in item and env is None:
             env = item["override /env"]
-    kind = _read_yaml(CONF / "env" / f"{env}.yaml").get("kind") if env else None
+    kind = _env_kind(env) if env else None
     if name == "drum_trajopt" or kind == "drumkit":
         return "drum"
     return "tabular" if name == "taxi_blend" else "neural"
