@@ -1,12 +1,13 @@
 """Each config default is written once.
 
-The rule: a schema dataclass (``blend_rl/config.py``, ``blend_rl/neural/config.py``) holds every key's default and
-its comment (``#:`` lines above the field, which ``train.py --help`` shows); a ``conf/<group>/<option>.yaml`` file
-sets only what that option changes from what it starts from (its schema, or the option file it extends, e.g.
-``env/taxi_noisy`` from ``env/taxi``), each line with its own comment why; an experiment file sets only what it
-changes in the groups it selects. So a line that restates the value it would have without it is refused, and so is
-a schema default that every option starting from that schema overrides (a default no config ever uses: the value
-belongs in the schema, as ``SoftQConfig`` once disagreed with ``conf/algo/soft_q.yaml`` on 10 keys).
+The rule: a schema dataclass (``blend_rl/config.py``, ``blend_rl/neural/config.py``, ``blend_rl/drum/config.py``)
+holds every key's default and its comment (``#:`` lines above the field, which ``train.py --help`` shows); a
+``conf/<group>/<option>.yaml`` file sets only what that option changes from what it starts from (its schema, or the
+option file it extends, e.g. ``env/taxi_noisy`` from ``env/taxi``), each line with its own comment why; an
+experiment file sets only what it changes in the groups it selects. So a line that restates the value it would
+have without it is refused, and so is a schema default that every option starting from that schema overrides (a
+default no config ever uses: the value belongs in the schema, as ``SoftQConfig`` once disagreed with
+``conf/algo/soft_q.yaml`` on 10 keys).
 """
 
 import dataclasses
@@ -27,12 +28,6 @@ REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
 GROUPS = sorted(p.name for p in CONF.iterdir() if p.is_dir() and p.name != "hydra")
 FILES = [f"{g}/{p.stem}" for g in GROUPS for p in sorted((CONF / g).glob("*.yaml"))]
-# The drum configs (blend_rl/drum/config.py with these two files) are being reworked on their own branch; they
-# follow the rule once that lands, and then leave this list.
-OWNED_ELSEWHERE = {"env/drumkit", "algo/trajopt"}
-# (file, key): lines the rule allows. `score` documents the drum root key whose schema (blend_rl/drum/config.py,
-# owned elsewhere as above) has no comment of its own yet.
-ALLOWED = {("experiment/drum_trajopt", "score")}
 # Keys whose schema default must stay empty: YAML mappings merge into the default, so each env file spells out its
 # whole reward split (a default split would leak into every other split).
 MERGED_MAPPINGS = {"subrewards"}
@@ -108,7 +103,7 @@ def bare_conf(tmp_path_factory):
     return root
 
 
-@pytest.mark.parametrize("name", [f for f in FILES if f not in OWNED_ELSEWHERE])
+@pytest.mark.parametrize("name", FILES)
 def test_no_line_repeats_what_the_file_starts_from(name, bare_conf):
     path = CONF / f"{name}.yaml"
     bare = bare_conf / f"{name}.yaml"
@@ -122,7 +117,7 @@ def test_no_line_repeats_what_the_file_starts_from(name, bare_conf):
         own.pop("hydra", None)
     else:
         assert _compose(bare_conf, name) == {**before, **_compose(bare_conf, name)}  # the copy is whole again
-    repeated = [k for k in _repeats(own, before, _inline(path.read_text())) if (name, k) not in ALLOWED]
+    repeated = _repeats(own, before, _inline(path.read_text()))
     assert repeated == [], (
         f"conf/{name}.yaml sets {repeated} to the value it has without the line (the schema's default or the file "
         f"it extends): delete the line (a comment the key needs goes on its schema field, as `#:` lines)"
@@ -147,8 +142,6 @@ def _dead_defaults(conf: Path = CONF) -> list[str]:
     cs = ConfigStore.instance()
     dead = []
     for (group, schema), files in sorted(_schema_files(conf).items()):
-        if set(files) & OWNED_ELSEWHERE:
-            continue
         fields = OmegaConf.to_container(cs.load(f"schema/{group}/{schema}.yaml").node)
         for key in fields:
             if key not in MERGED_MAPPINGS and all(key in _own_keys(conf / f"{f}.yaml") for f in files):
@@ -188,10 +181,6 @@ def test_every_schema_key_has_its_comment(schema):
     register_configs()
     node = ConfigStore.instance().load(f"{schema}.yaml").node
     cls = OmegaConf.get_type(node)
-    while cls.__module__ == "types":  # the drum root, made by make_dataclass: check what it extends
-        cls = cls.__mro__[1]
-    if cls.__module__.startswith("blend_rl.drum"):
-        pytest.skip("drum schemas: owned by the drum config branch (OWNED_ELSEWHERE)")
     comments = schema_comments(cls)
     missing = [
         f.name

@@ -1,9 +1,11 @@
-"""The drum run schema (``schema/env/drumkit``) is generated from the env's own options: one declaration and one
-default per option, and a run that sets nothing builds the env's defaults."""
+"""The drum run schema (``schema/env/drumkit``, :class:`DrumEnvConfig`) takes each env option's default from the
+env's own options (DrumKitConfig) unless it writes a run default of its own, which then differs from the env's; its
+types are the env's (or narrow the env's ``Any``), and a run that sets nothing builds the run schema's defaults."""
 
 from __future__ import annotations
 
 import dataclasses
+from typing import Any, get_args, get_origin, get_type_hints
 
 from omegaconf import OmegaConf
 
@@ -19,21 +21,41 @@ def _defaults(cls) -> dict:
     return out
 
 
-def test_every_run_option_takes_the_env_default():
+def _as_yaml(value):
+    return list(value) if isinstance(value, tuple) else value
+
+
+def test_each_run_option_takes_the_env_default_or_one_that_differs():
     env, run = _defaults(DrumKitConfig), _defaults(DrumEnvConfig)
-    differ = {
-        k: (run[k], env[k]) for k in RUN_OPTIONS if run[k] != (list(env[k]) if isinstance(env[k], tuple) else env[k])
-    }
-    assert not differ, f"run schema defaults differ from DrumKitConfig's: {differ}"
+    own = {f.name for f in dataclasses.fields(DrumEnvConfig) if not f.metadata.get("env_default")}
+    taken = {k: (run[k], env[k]) for k in RUN_OPTIONS if k not in own and run[k] != _as_yaml(env[k])}
+    assert taken == {}, f"run options marked as the env's default that differ from DrumKitConfig's: {taken}"
+    restated = sorted(k for k in RUN_OPTIONS if k in own and run[k] == _as_yaml(env[k]))
+    assert restated == [], f"DrumEnvConfig writes DrumKitConfig's own default for {restated}: use _env(name)"
+    assert {k for k in RUN_OPTIONS if k in own} == {"skills", "render_width", "render_height", "shadow_size", "camera"}
     assert set(RUN_OPTIONS) | set(ENV_DEFAULT_ONLY) == set(env)
     assert set(run) == {"name", "kind", "pads", *RUN_OPTIONS, *NEURAL_ENV_KEYS}
 
 
-def test_a_run_that_sets_nothing_builds_the_env_defaults():
+def _yaml_type(annotation: Any) -> Any:
+    if get_origin(annotation) is tuple:
+        args = [a for a in get_args(annotation) if a is not Ellipsis]
+        return list[args[0]]
+    return annotation
+
+
+def test_each_run_option_has_the_env_type_or_narrows_its_any():
+    env, run = get_type_hints(DrumKitConfig), get_type_hints(DrumEnvConfig)
+    differ = {k: (run[k], env[k]) for k in RUN_OPTIONS if env[k] is not Any and run[k] != _yaml_type(env[k])}
+    assert differ == {}, f"DrumEnvConfig types that differ from DrumKitConfig's: {differ}"
+
+
+def test_a_run_that_sets_nothing_builds_the_run_schema_defaults():
     options = drumkit_options({"kind": "drumkit"})
-    expected = {k: v for k, v in _defaults(DrumKitConfig).items() if k in RUN_OPTIONS}
+    env, run = _defaults(DrumKitConfig), _defaults(DrumEnvConfig)
+    expected = {k: (tuple(run[k]) if isinstance(env[k], tuple) else run[k]) for k in RUN_OPTIONS}
     assert {k: options[k] for k in RUN_OPTIONS} == expected
-    assert options["kit"] is None
+    assert options["kit"] is None and options["skills"] == "data/drum/skills.pt"
     DrumKitConfig(**options)  # every key is an env option
 
 

@@ -11,4 +11,3 @@ defaults:
 runner: drum_trajopt         # blend_rl/experiments/drum_trajopt.py
 env:
   max_delta: 0.5             # the plan is played at this rate bound [rad per step]: large, no planned target clipped
-score: null                  # the score to play: .mid / .json path (relative to the cwd) or inline [[time_s, pad, velocity], ...]

@@ -53,7 +53,7 @@ FORMAT = FileFormat(
 
 @dataclass
 class TrajOptSettings(TrajOptConfig):
-    """Trajectory optimisation settings: the schema of ``conf/algo/trajopt.yaml`` (keys documented there), validated.
+    """Trajectory optimisation settings: the schema of ``conf/algo/trajopt.yaml``, validated.
 
     The fields are inherited from :class:`blend_rl.drum.config.TrajOptConfig`, so the config schema and the runtime
     settings cannot drift apart.

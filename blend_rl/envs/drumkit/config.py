@@ -2,8 +2,8 @@
 term names and default weights, and :func:`make_config` (a config, a mapping or keyword overrides -> a config).
 
 Light on purpose (no MuJoCo, numpy or torch): the run schema of ``env=drumkit``
-(:class:`blend_rl.drum.config.DrumEnvConfig`) is generated from :class:`DrumKitConfig`, and ``train.py --help``
-imports it.
+(:class:`blend_rl.drum.config.DrumEnvConfig`) takes its env options' defaults from :class:`DrumKitConfig`, and
+``train.py --help`` imports it.
 """
 
 from __future__ import annotations
