@@ -19,29 +19,22 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from blend_rl import run_folder as rf
-from blend_rl.config import upgrade_saved_config
 from blend_rl.errors import BlendError  # noqa: F401  (re-exported: `from blend_rl.run import BlendError`)
+from blend_rl.resume import (  # noqa: F401  (re-exported: the resume rule lives in blend_rl.resume)
+    BUDGET_KEYS,
+    FREE_KEYS,
+    _leaves,
+    _select,
+    config_differences,
+    free_key,
+    load_saved_config,
+    saved_config_path,
+)
 from blend_rl.validate import validate_config
 
 log = logging.getLogger(__name__)
 
 
-#: Keys a resumed run may change: the budget ...
-BUDGET_KEYS = ("algo.frames", "algo.steps", "algo.iterations", "algo.subpolicy_frames", "algo.subpolicy_steps")
-#: ... and what does not shape learning (display, hardware, logging, evaluation and checkpoint intervals).
-FREE_KEYS = (
-    "resume",
-    "overwrite",
-    "progress",
-    "threads",
-    "device",
-    "logger",
-    "checkpoint",
-    "algo.eval_every",
-    "algo.log_every",
-    "algo.eval_episodes",
-    "hydra",
-)
 #: Experiments that continue a run; the others refuse ``resume=``.
 RESUMABLE = ("taxi_blend", "neural", "neural_blend")
 #: Errors of a resumed session that refuse the resume (the run itself stays as it was, not FAILED).
@@ -78,81 +71,6 @@ def _hydra_overrides() -> tuple[list[str], dict]:
 
 
 # ------------------------------------------------------------------------------------------------------ resume
-
-
-def free_key(key: str) -> bool:
-    """Whether a resumed run may change ``key`` (dotted)."""
-    return key in BUDGET_KEYS or any(key == f or key.startswith(f + ".") for f in FREE_KEYS)
-
-
-def saved_config_path(run_dir: Path) -> Path:
-    """The newest saved config of a run: its last resumed session's, else the first session's."""
-    hydra = run_dir / rf.HYDRA_DIR
-    sessions = sorted(
-        hydra.glob("resume_*/config.yaml"),
-        key=lambda p: int(p.parent.name.split("_")[1]) if p.parent.name.split("_")[1].isdigit() else 0,
-    )
-    return sessions[-1] if sessions else hydra / "config.yaml"
-
-
-def load_saved_config(run_dir: str | Path) -> DictConfig:
-    """A run's saved config, read as data: ``${...}`` in the file stay literal strings (no resolver runs)."""
-    import yaml
-
-    path = saved_config_path(Path(run_dir))
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise BlendError(
-            f"resume={run_dir}: no {path.relative_to(run_dir)} there, so it is not a run folder of "
-            f"train.py (every run writes its config there); give the folder that train.py printed as "
-            f"`run folder:`"
-        ) from None
-    except (OSError, yaml.YAMLError) as exc:
-        raise BlendError(f"resume={run_dir}: cannot read {path} ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(data, dict):
-        raise BlendError(f"resume={run_dir}: {path} is not a config mapping")
-    data = upgrade_saved_config(data)  # keys renamed since the run saved its config (experiment_name -> runner)
-
-    def literal(x):
-        if isinstance(x, dict):
-            return {k: literal(v) for k, v in x.items()}
-        if isinstance(x, list):
-            return [literal(v) for v in x]
-        return x.replace("${", "\\${") if isinstance(x, str) else x
-
-    return OmegaConf.create(literal(data))
-
-
-def _leaves(x, prefix: str) -> dict:
-    if isinstance(x, dict):
-        out = {}
-        for k, v in x.items():
-            out.update(_leaves(v, f"{prefix}.{k}" if prefix else str(k)))
-        return out if out or not prefix else {prefix: {}}
-    return {prefix: x}
-
-
-def _select(x, path: str):
-    for part in [p for p in path.split(".") if p]:
-        if not isinstance(x, dict) or part not in x:
-            return None
-        x = x[part]
-    return x
-
-
-def config_differences(saved: dict, current: dict, paths=("",)) -> list[tuple[str, object, object]]:
-    """``(key, saved value, current value)`` for every key below ``paths`` that differs and shapes learning."""
-    out, seen = [], set()
-    for path in paths:
-        s, c = _leaves(_select(saved, path), path), _leaves(_select(current, path), path)
-        for key in list(s) + [k for k in c if k not in s]:
-            if key in seen or free_key(key):
-                continue
-            seen.add(key)
-            if s.get(key) != c.get(key):
-                out.append((key, s.get(key), c.get(key)))
-    return out
 
 
 def _touched(given: list[str], saved_choices: dict) -> list[str]:

@@ -30,7 +30,7 @@ LAYER_OF = (
     ("blend_rl.versioned", "base"),  # the versioned-file helper every file format uses
     *(
         (f"blend_rl.{m}", "base")
-        for m in ("errors", "paths", "config", "curves", "video", "logging", "run_folder", "promp", "device")
+        for m in ("errors", "paths", "config", "curves", "video", "logging", "run_folder", "promp", "device", "resume")
     ),
     *((f"blend_rl.{m}", "entry") for m in ("run", "report", "cli", "validate", "callbacks", "schema")),
     ("blend_rl", "entry"),  # the package root: `import blend_rl` registers the env and the tasks
@@ -53,13 +53,7 @@ MAY_IMPORT = {
 }
 
 #: Edges still against the layers, each with its reason; the test fails once one is gone (then delete it here).
-KNOWN_EXCEPTIONS = {
-    (
-        "blend_rl.experiments.neural_blend",
-        "blend_rl.run",
-    ): "a nested run reuses the resume rule (run.config_differences / run.load_saved_config); moves out of run.py "
-    "with the resume machinery",
-}
+KNOWN_EXCEPTIONS: dict[tuple[str, str], str] = {}
 
 #: Modules that may name a higher layer's module in a string (a registration by entry point, imported on use).
 STRING_REGISTRATIONS = {

@@ -46,7 +46,7 @@ def _child(cfg: DictConfig, folder: Path, **changes) -> dict:
 
     A finished run there is reused only when its saved config matches (``ValueError`` naming the differences
     otherwise); one finished at a smaller budget than this one's is resumed to it."""
-    from blend_rl.run import config_differences, load_saved_config
+    from blend_rl.resume import config_differences, load_saved_config
 
     sub = cfg.copy()
     with open_dict(sub):
