@@ -99,10 +99,25 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
 
     # 2. algorithm, shaping seam, replay buffer, training state
     device = torch.device(cfg.device)
-    # shaping=q_init: the critic is a residual over the sub-policies' sum_i Q_i (None for every other mode)
-    q_prior = make_q_prior(cfg, env_signature=sig, load_policy=load_policy, device=cfg.device)
+    # q_init / gpi_init: the critic is a residual over the sub-policies' sum_i Q_i / max_i Q^{pi_i}_r (else None)
+    prior_cost = None
+    if mode == "gpi_init":  # the successor critics are fitted first (or read back on resume): the mode's cost
+        from blend_rl.neural.gpi import make_gpi_prior
+
+        q_prior, prior_cost = make_gpi_prior(cfg, sig, run_dir, device=cfg.device)
+        log.info(
+            "gpi_init: prior max_i Q^{pi_i}_r from successor critics fitted on %d frames (%d updates, last TD "
+            "errors %s)",
+            prior_cost["frames"],
+            prior_cost["updates"],
+            [f"{x:.3g}" for x in prior_cost["loss"]],
+        )
+    else:
+        q_prior = make_q_prior(cfg, env_signature=sig, load_policy=load_policy, device=cfg.device)
     algo = make_algorithm(cfg.algo, sig, device, q_prior=q_prior)
     env_transforms, rb_transform = make_shaping(cfg, env_signature=sig, device=cfg.device)
+    # shaping.scale_fade: the potential's scale, moved by the loop with the frame count (one object per transform)
+    fades = [t.fade for t in [*(env_transforms or []), rb_transform] if getattr(t, "fade", None) is not None]
     state = TrainingState(algo=algo, replay_buffer=make_replay_buffer(cfg.algo, rb_transform, device))
     resumed_from = None
     if payload is not None:
@@ -183,6 +198,7 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
             evaluator=evaluator,
             on_eval=on_eval,
             pretrain_rb=demo_rb,
+            schedules=fades,
         )
     finally:
         bar.close()
@@ -224,6 +240,8 @@ def run_neural(cfg: DictConfig, run_dir: str | Path) -> dict:
         "checkpoint": result.checkpoint,
         "demos": demos_used,  # the demonstrations this run imitated (file, transitions, pre-training updates)
         "evals": state.evals,
+        # gpi_init: the frames / updates its successor critics cost (not in frames: the learner's own)
+        **({"gpi_init": prior_cost} if prior_cost is not None else {}),
         # none yet when SIGTERM came during the demonstration pre-training
         "modes": {
             mode: {"auc": auc(x, y), "final_return": y[-1], "best_return": max(y)}

@@ -7,7 +7,8 @@ One Hydra job (one seed) does what the Taxi experiment does, with the neural loo
    ``algo.demos``, or ``<algo.subpolicy_demos>_<name>.npz`` of its own for each ``env.subrewards`` sub-policy);
 2. one composite learner per mode of ``shaping.modes`` in ``<run>/modes/<mode>/``, shaped by the frozen
    sub-policies (``value``, ``value_corrected``, ``log_policy``, ``advantage``), warm-started from their summed
-   critics (``q_init``), from scratch (``none``), or zero-shot (``q_sum``, ``max_q``, ``gpi``);
+   critics (``q_init``) or their GPI task values (``gpi_init``), from scratch (``none``), or zero-shot (``q_sum``,
+   ``max_q``, ``gpi``);
 3. ``<run>/metrics.json`` gathers every mode (the report reads it like a Taxi run) plus each nested run's folder;
    ``<run>/curves.csv`` holds every mode's evaluation curve.
 
@@ -29,8 +30,9 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from blend_rl.experiments.neural import run_neural
 from blend_rl.run_folder import atomic_write, atomic_write_json, stop_requested
-from blend_rl.shaping.factory import NEURAL_MODES
-from blend_rl.shaping.modes import zero_shot_modes
+from blend_rl.shaping.factory import NEURAL_MODES, WARM_STARTS
+from blend_rl.shaping.modes import WEIGHTED, zero_shot_modes
+from blend_rl.shaping.potentials import check_scale_fade, check_weights
 
 log = logging.getLogger(__name__)
 
@@ -98,12 +100,25 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
             f"{['none', *NEURAL_MODES, *zero_shot_modes('neural')]}"
         )
     fade = cfg.shaping.get("prior_fade")
-    if fade is not None and "q_init" not in modes:
+    if fade is not None and not any(m in WARM_STARTS for m in modes):
         raise ValueError(
-            f"shaping.prior_fade={fade} fades the warm start q_init, which shaping.modes={modes} "
-            f"does not run: add q_init, or drop shaping.prior_fade (null)"
+            f"shaping.prior_fade={fade} fades the warm starts {list(WARM_STARTS)}, which shaping.modes={modes} "
+            f"does not run: add one, or drop shaping.prior_fade (null)"
         )
     names = list(cfg.env.subrewards or {})
+    # shaping.weights / scale_fade: the potentials' (value, value_corrected); the other modes run without them
+    weights, scale_fade = (
+        OmegaConf.to_container(v) if OmegaConf.is_config(v) else v
+        for v in (cfg.shaping.get("weights"), cfg.shaping.get("scale_fade"))
+    )
+    for key, value in (("weights", weights), ("scale_fade", scale_fade)):
+        if value is not None and not any(m in WEIGHTED for m in modes):
+            raise ValueError(
+                f"shaping.{key}={list(value)} applies to the potentials {list(WEIGHTED)}, which shaping.modes="
+                f"{modes} does not run: add one, or drop shaping.{key} (null)"
+            )
+    check_weights(weights, len(names))
+    check_scale_fade(scale_fade)
     needs_subs = any(m != "none" for m in modes)
     if needs_subs and not names:
         raise ValueError(f"env {cfg.env.name} defines no env.subrewards to train sub-policies on")
@@ -145,6 +160,8 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
                     "shaping.modes": ["none"],
                     "shaping.subpolicies": None,
                     "shaping.prior_fade": None,
+                    "shaping.weights": None,
+                    "shaping.scale_fade": None,
                     "algo.frames": sub_frames,
                     **demos,
                 },
@@ -159,8 +176,10 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
             "env.subreward": None,
             "shaping.modes": [mode],
             "shaping.subpolicies": sub_dirs,
-            "shaping.prior_fade": fade if mode == "q_init" else None,
-        }  # it fades the warm start only
+            "shaping.prior_fade": fade if mode in WARM_STARTS else None,  # it fades the warm starts only
+            "shaping.weights": weights if mode in WEIGHTED else None,  # and these weigh / fade the potentials
+            "shaping.scale_fade": scale_fade if mode in WEIGHTED else None,
+        }
         if mode == "value_corrected":
             changes["shaping.zero_reward"] = str(sub_root / "zero")
         results[mode] = _child(cfg, run_dir / "modes" / mode, **changes)

@@ -177,6 +177,7 @@ def blend(
                 weights=beta,
                 entropy_correction=correction,
                 scale_fade=fade,
+                evals=subs[s].evals if subs else None,
             )
             for s in seeds
         ]

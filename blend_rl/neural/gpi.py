@@ -20,7 +20,9 @@ network, Adam; deterministic given the seed, and the run's own random stream is 
 
 :func:`make_gpi_policy` is what ``shaping=gpi`` runs (:mod:`blend_rl.experiments.neural`): load the sub-policies
 (checked like every load), collect ``shaping.gpi_frames`` frames, fit ``shaping.gpi_steps`` updates, and return the
-:class:`~blend_rl.shaping.baselines.GPIPolicy` with what it cost.
+:class:`~blend_rl.shaping.baselines.GPIPolicy` with what it cost. :func:`make_gpi_prior` fits the same critics for
+the warm start ``shaping=gpi_init`` (:class:`~blend_rl.shaping.baselines.GPIPrior`: the learner's critic is
+``max_i Q^{pi_i}_r`` plus a residual, as in ``q_init``).
 """
 
 from __future__ import annotations
@@ -29,13 +31,13 @@ import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
-from torch import nn
 
 from blend_rl.neural.envs import TERMS_KEY, env_terms
-from blend_rl.neural.networks import mlp
+from blend_rl.neural.networks import SuccessorCritics
 
 __all__ = [
     "SuccessorCritics",
@@ -44,67 +46,8 @@ __all__ = [
     "cumulant_weights",
     "fit_successor_critics",
     "make_gpi_policy",
+    "make_gpi_prior",
 ]
-
-
-class SuccessorCritics(nn.Module):
-    """The successor critics of one sub-policy: ``C`` cumulant critics ``Psi_j`` and the entropy critic ``H``.
-
-    Discrete actions: each net maps ``obs -> (A,)``; continuous: ``(obs, action) -> (1,)``. ``alpha`` is the
-    sub-policy's temperature (what its entropy term was learned at), kept for reference.
-    """
-
-    def __init__(
-        self,
-        signature: dict,
-        n_cumulants: int,
-        hidden: Sequence[int] = (64, 64),
-        activation: str = "relu",
-        alpha: float = 0.0,
-    ):
-        super().__init__()
-        if n_cumulants < 1:
-            raise ValueError(f"SuccessorCritics needs at least one cumulant (sub-reward), got {n_cumulants}")
-        self.discrete = signature["action_kind"] == "discrete"
-        n_obs = int(signature["observation_dim"])
-        n_in = n_obs if self.discrete else n_obs + int(signature["action_dim"])
-        n_out = int(signature["n_actions"]) if self.discrete else 1
-        self.n_cumulants, self.alpha = int(n_cumulants), float(alpha)
-        self.nets = nn.ModuleList(mlp(n_in, n_out, hidden, activation) for _ in range(n_cumulants + 1))
-
-    def all_actions(self, obs: torch.Tensor) -> torch.Tensor:
-        """Discrete: ``(C + 1, ..., A)`` (``Psi_1 .. Psi_C``, then ``H``) for every action."""
-        if not self.discrete:
-            raise ValueError("all_actions needs discrete-action critics; use forward(obs, action)")
-        return torch.stack([net(obs) for net in self.nets])
-
-    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """``(C + 1, ...)`` at ``(obs, action)`` (discrete: ``action`` are indices of shape ``obs.shape[:-1]``)."""
-        if self.discrete:
-            q = self.all_actions(obs)
-            index = action.long().reshape(1, *action.shape, 1).expand(q.shape[0], *action.shape, 1)
-            return q.gather(-1, index).squeeze(-1)
-        obs = obs.expand(*action.shape[:-1], obs.shape[-1])
-        x = torch.cat([obs, action], dim=-1)
-        return torch.stack([net(x) for net in self.nets]).squeeze(-1)
-
-    @staticmethod
-    def combine(values: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
-        """``sum_j w_j Psi_j + H`` over the leading dimension of ``values`` (``(C + 1, ...)``; weights default 1)."""
-        psi, h = values[:-1], values[-1]
-        if weights is None:
-            return psi.sum(0) + h
-        w = weights.to(psi.dtype).reshape(-1, *([1] * (psi.dim() - 1)))
-        return (w * psi).sum(0) + h
-
-    @torch.no_grad()
-    def task_value(
-        self, obs: torch.Tensor, action: torch.Tensor | None = None, weights: torch.Tensor | None = None
-    ) -> torch.Tensor:
-        """``Q^{pi}_r``: discrete, ``action=None``: ``(..., A)``; otherwise ``(...)`` at ``action``."""
-        if action is None:
-            return self.combine(self.all_actions(obs), weights)
-        return self.combine(self(obs, action), weights)
 
 
 @dataclass
@@ -287,24 +230,24 @@ def fit_successor_critics(
     return critics, {"loss": losses}
 
 
-def make_gpi_policy(cfg, env_signature: dict, device: str = "cpu"):
-    """``shaping=gpi``: load ``shaping.subpolicies``, collect ``shaping.gpi_frames`` frames of the task env, fit
-    the successor critics (``shaping.gpi_steps`` updates each) and return ``(GPIPolicy, cost)``, ``cost`` being
-    ``{"frames", "updates", "loss", "cumulants"}``."""
-    from blend_rl.neural.checkpoint import load_policy
-    from blend_rl.shaping.baselines import GPIPolicy
-    from blend_rl.shaping.factory import load_subpolicies
-
-    sh, algo = cfg.shaping, cfg.algo
+def _checked_setup(cfg, mode: str) -> tuple[int, int]:
+    """What ``gpi`` and ``gpi_init`` refuse before any loading; returns ``(frames, steps)``."""
+    sh = cfg.shaping
     if cfg.env.get("subreward") is not None:
         raise ValueError(
-            f"shaping=gpi acts on the task reward, but env.subreward={cfg.env.subreward}: drop it (env.subreward=null)"
+            f"shaping={mode} acts on the task reward, but env.subreward={cfg.env.subreward}: drop it "
+            "(env.subreward=null)"
         )
     frames, steps = int(sh.get("gpi_frames", 2000)), int(sh.get("gpi_steps", 2000))
     if frames < 1 or steps < 1:
         raise ValueError(f"shaping.gpi_frames={frames} and shaping.gpi_steps={steps} must both be >= 1")
-    names, _ = cumulant_weights(cfg.env)  # refuses an env without a sub-reward split before any loading
-    policies = load_subpolicies(cfg, env_signature=env_signature, load_policy=load_policy, device=device)
+    cumulant_weights(cfg.env)  # refuses an env without a sub-reward split before any loading
+    return frames, steps
+
+
+def _fit(cfg, policies, frames: int, steps: int, device) -> tuple[list[SuccessorCritics], dict]:
+    """Collect ``frames`` frames with the sub-policies and fit their successor critics (``steps`` updates each)."""
+    sh, algo = cfg.shaping, cfg.algo
     check_policies(policies, float(algo.gamma))
     seed = int(cfg.seed)
     data = collect_transitions(cfg.env, policies, frames, seed=seed + 20_000)  # apart from train / eval seeds
@@ -322,5 +265,68 @@ def make_gpi_policy(cfg, env_signature: dict, device: str = "cpu"):
         seed=seed,
         device=device,
     )
-    policy = GPIPolicy(policies, critics, n_candidates=int(sh.get("n_samples", 4)))
-    return policy, {"frames": len(data), "updates": steps * len(policies), "loss": stats["loss"], "cumulants": names}
+    return critics, {
+        "frames": len(data),
+        "updates": steps * len(policies),
+        "loss": stats["loss"],
+        "cumulants": data.names,
+    }
+
+
+def make_gpi_policy(cfg, env_signature: dict, device: str = "cpu"):
+    """``shaping=gpi``: load ``shaping.subpolicies``, collect ``shaping.gpi_frames`` frames of the task env, fit
+    the successor critics (``shaping.gpi_steps`` updates each) and return ``(GPIPolicy, cost)``, ``cost`` being
+    ``{"frames", "updates", "loss", "cumulants"}``."""
+    from blend_rl.neural.checkpoint import load_policy
+    from blend_rl.shaping.baselines import GPIPolicy
+    from blend_rl.shaping.factory import load_subpolicies
+
+    frames, steps = _checked_setup(cfg, "gpi")
+    policies = load_subpolicies(cfg, env_signature=env_signature, load_policy=load_policy, device=device)
+    critics, cost = _fit(cfg, policies, frames, steps, device)
+    return GPIPolicy(policies, critics, n_candidates=int(cfg.shaping.get("n_samples", 4))), cost
+
+
+GPI_CRITICS_FILE = "gpi_critics.pt"  # a gpi_init run's fitted prior: what its resume reads instead of refitting
+GPI_CRITICS_FORMAT = "blend_rl.gpi_critics.v1"
+
+
+def make_gpi_prior(cfg, env_signature: dict, run_dir, device: str = "cpu"):
+    """``shaping=gpi_init``: the learner's critic prior ``max_i Q^{pi_i}_r``
+    (:class:`~blend_rl.shaping.baselines.GPIPrior`) and its cost ``{"frames", "updates", "loss", "cumulants"}``.
+
+    The successor critics are fitted as for ``gpi`` (:func:`make_gpi_policy`), with every random stream of the run
+    (torch, numpy, python) left as it was: the learner draws the same numbers as the unshaped learner of its
+    seed. They are written to ``<run>/gpi_critics.pt``; a resumed run (``resume=<run>``) reads them back from
+    there, so it continues on the very prior it started with. ``shaping.prior_fade`` fades it as for ``q_init``.
+    """
+    from blend_rl.neural.checkpoint import capture_rng, load_policy, restore_rng
+    from blend_rl.neural.files import atomic_save, load_file
+    from blend_rl.shaping.baselines import GPIPrior
+    from blend_rl.shaping.factory import check_neural_options, check_prior_fade, load_subpolicies
+
+    check_neural_options(cfg.shaping)
+    frames, steps = _checked_setup(cfg, "gpi_init")
+    fade = check_prior_fade(cfg)
+    runs = [str(r) for r in (cfg.shaping.get("subpolicies") or [])]
+    path = Path(run_dir) / GPI_CRITICS_FILE
+    if cfg.get("resume") and path.is_file():
+        data = load_file(path)
+        if not isinstance(data, dict) or data.get("format") != GPI_CRITICS_FORMAT or data.get("subpolicies") != runs:
+            raise ValueError(
+                f"{path} is not the {GPI_CRITICS_FORMAT} file of this run's sub-policies {runs}: resume the run "
+                "with its own shaping.subpolicies, or start a new run in another folder"
+            )
+        critics = [SuccessorCritics.from_payload(d, device) for d in data["critics"]]
+        return GPIPrior(critics, fade=fade), dict(data["cost"])
+    policies = load_subpolicies(cfg, env_signature=env_signature, load_policy=load_policy, device=device)
+    rng = capture_rng()
+    cuda = [torch.device(device).index or 0] if torch.device(device).type == "cuda" else []
+    try:
+        with torch.random.fork_rng(devices=cuda):
+            critics, cost = _fit(cfg, policies, frames, steps, device)
+    finally:
+        restore_rng(rng)  # the env rollouts drew from the global generators: the run goes on as without them
+    payload = {"format": GPI_CRITICS_FORMAT, "subpolicies": runs, "critics": [c.payload() for c in critics]}
+    atomic_save({**payload, "cost": cost}, path)
+    return GPIPrior(critics, fade=fade), cost

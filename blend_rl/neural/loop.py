@@ -356,6 +356,7 @@ def train(
     evaluator: Callable | None = None,
     on_eval: Callable[[TrainingState, dict], None] | None = None,
     pretrain_rb: TensorDictReplayBuffer | None = None,
+    schedules: list | None = None,
 ) -> TrainResult:
     """Run the loop until ``algo.frames`` frames or SIGTERM (see the module docstring).
 
@@ -376,7 +377,10 @@ def train(
         pretrain_rb: the demonstrations (:func:`blend_rl.neural.demo_replay.demo_buffer`): before the first frame, the
             loop does what is left of ``algo.pretrain_updates`` pre-training updates on them, writing a checkpoint
             every ``checkpoint.pretrain_every`` updates (a resume goes on from the last one) and stopping at SIGTERM.
+        schedules: objects with ``at_frames(frames)`` and ``scale`` moved with the frame count (the shaping
+            potentials' :class:`~blend_rl.shaping.transform.PotentialFade`, ``shaping.scale_fade``).
     """
+    schedules = list(schedules or ())
     a = cfg.algo
     algo, rb = state.algo, state.replay_buffer
     device = torch.device(cfg.device)
@@ -427,6 +431,8 @@ def train(
         logger.scalar("train/alpha", algo.alpha(), state.frames)
         if algo.q_prior is not None:
             logger.scalar("shaping/prior_weight", algo.q_prior.weight, state.frames)
+        for fade in schedules:
+            logger.scalar("shaping/potential_scale", fade.scale, state.frames)
         logger.scalar("train/buffer_size", len(rb), state.frames)
         logger.scalar("time/frames_per_s", (state.frames - interval[1]) / (now - interval[0]), state.frames)
         logger.scalar("time/updates_per_s", (state.updates - interval[2]) / (now - interval[0]), state.frames)
@@ -435,10 +441,12 @@ def train(
         state.last_log = state.frames
 
     def sync_prior() -> None:
-        """The warm start's weight at this frame count (``shaping.prior_fade``): a function of the counters, so
-        checkpoints carry nothing for it."""
+        """The warm start's weight (``shaping.prior_fade``) and the potentials' scale (``shaping.scale_fade``) at
+        this frame count: functions of the counters, so checkpoints carry nothing for them."""
         if algo.q_prior is not None:
             algo.q_prior.at_frames(state.frames)
+        for fade in schedules:
+            fade.at_frames(state.frames)
 
     def learn(n_new: int) -> None:
         """``utd_ratio`` updates per new frame, once the random frames are in and a batch can be drawn."""

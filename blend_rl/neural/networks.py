@@ -109,3 +109,94 @@ def make_qvalue(sig: dict, hidden: Sequence[int], activation: str, layer_norm: b
 def make_discrete_q(sig: dict, hidden: Sequence[int], activation: str) -> TensorDictModule:
     net = mlp(sig["observation_dim"], sig["n_actions"], hidden, activation)
     return TensorDictModule(net, in_keys=[sig["observation_key"]], out_keys=["action_value"])
+
+
+class SuccessorCritics(nn.Module):
+    """The successor critics of one sub-policy: ``C`` cumulant critics ``Psi_j`` and the entropy critic ``H``
+    (fitted by :func:`blend_rl.neural.gpi.fit_successor_critics`; ``Q^{pi}_r = sum_j Psi_j + H``).
+
+    Discrete actions: each net maps ``obs -> (A,)``; continuous: ``(obs, action) -> (1,)``. ``alpha`` is the
+    sub-policy's temperature (what its entropy term was learned at), kept for reference. :meth:`payload` /
+    :meth:`from_payload`: the plain dict ``policy.pt`` carries for a ``gpi_init`` learner (its critic prior).
+    """
+
+    def __init__(
+        self,
+        signature: dict,
+        n_cumulants: int,
+        hidden: Sequence[int] = (64, 64),
+        activation: str = "relu",
+        alpha: float = 0.0,
+    ):
+        super().__init__()
+        if n_cumulants < 1:
+            raise ValueError(f"SuccessorCritics needs at least one cumulant (sub-reward), got {n_cumulants}")
+        self.discrete = signature["action_kind"] == "discrete"
+        n_obs = int(signature["observation_dim"])
+        n_in = n_obs if self.discrete else n_obs + int(signature["action_dim"])
+        n_out = int(signature["n_actions"]) if self.discrete else 1
+        self.n_cumulants, self.alpha = int(n_cumulants), float(alpha)
+        self.signature, self.hidden, self.activation = dict(signature), [int(h) for h in hidden], str(activation)
+        self.nets = nn.ModuleList(mlp(n_in, n_out, hidden, activation) for _ in range(n_cumulants + 1))
+
+    def all_actions(self, obs: torch.Tensor) -> torch.Tensor:
+        """Discrete: ``(C + 1, ..., A)`` (``Psi_1 .. Psi_C``, then ``H``) for every action."""
+        if not self.discrete:
+            raise ValueError("all_actions needs discrete-action critics; use forward(obs, action)")
+        return torch.stack([net(obs) for net in self.nets])
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``(C + 1, ...)`` at ``(obs, action)`` (discrete: ``action`` are indices of shape ``obs.shape[:-1]``)."""
+        if self.discrete:
+            q = self.all_actions(obs)
+            index = action.long().reshape(1, *action.shape, 1).expand(q.shape[0], *action.shape, 1)
+            return q.gather(-1, index).squeeze(-1)
+        obs = obs.expand(*action.shape[:-1], obs.shape[-1])
+        x = torch.cat([obs, action], dim=-1)
+        return torch.stack([net(x) for net in self.nets]).squeeze(-1)
+
+    @staticmethod
+    def combine(values: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
+        """``sum_j w_j Psi_j + H`` over the leading dimension of ``values`` (``(C + 1, ...)``; weights default 1)."""
+        psi, h = values[:-1], values[-1]
+        if weights is None:
+            return psi.sum(0) + h
+        w = weights.to(psi.dtype).reshape(-1, *([1] * (psi.dim() - 1)))
+        return (w * psi).sum(0) + h
+
+    def task_q(self, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        """``Q^{pi}_r`` with gradients to ``obs`` and ``action`` (the weights stay as they are): what a critic
+        built on it (``shaping=gpi_init``) needs for its actor's gradient. Shapes as :meth:`task_value`."""
+        return self.combine(self.all_actions(obs) if action is None else self(obs, action))
+
+    @torch.no_grad()
+    def task_value(
+        self, obs: torch.Tensor, action: torch.Tensor | None = None, weights: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """``Q^{pi}_r``: discrete, ``action=None``: ``(..., A)``; otherwise ``(...)`` at ``action``."""
+        if action is None:
+            return self.combine(self.all_actions(obs), weights)
+        return self.combine(self(obs, action), weights)
+
+    def payload(self) -> dict:
+        """A plain dict of tensors and primitive values (``torch.load(..., weights_only=True)`` reads it)."""
+        return {
+            "signature": dict(self.signature),
+            "n_cumulants": self.n_cumulants,
+            "hidden": list(self.hidden),
+            "activation": self.activation,
+            "alpha": self.alpha,
+            "state": {k: v.detach().cpu().clone() for k, v in self.state_dict().items()},
+        }
+
+    @classmethod
+    def from_payload(cls, data: dict, device: str | torch.device = "cpu") -> SuccessorCritics:
+        """The frozen critics of a :meth:`payload` (eval mode, no gradients to the weights), on ``device``.
+
+        Builds the modules under ``fork_rng``: their initial weights (overwritten) draw no numbers of the run."""
+        with torch.random.fork_rng(devices=[]):
+            critics = cls(
+                data["signature"], int(data["n_cumulants"]), data["hidden"], data["activation"], data["alpha"]
+            )
+        critics.load_state_dict(data["state"])
+        return critics.to(device).eval().requires_grad_(False)

@@ -1,10 +1,12 @@
 """The saved policy: ``policy.pt``, its format, and :func:`load_policy`, which rebuilds it frozen as a
 :class:`LoadedPolicy` for later runs (value shaping, the warm start, evaluation, the shipped drum policy).
 
-``<run>/policy.pt`` (and ``policy_best.pt`` of runs with validation figures), format ``blend_rl.neural_policy.v1``: a
+``<run>/policy.pt`` (and ``policy_best.pt`` of runs with validation figures), format ``blend_rl.neural_policy.v2``: a
 plain ``torch.save`` dict of tensors and primitive values (read back with ``weights_only=True``), written atomically:
 what a later run needs to rebuild the trained policy frozen (actor and Q-net weights, alpha, gamma, env signature,
-network sizes, the env config and sub-reward, and a warm start's prior).
+network sizes, the env config and sub-reward, and a warm start's prior: ``q_prior`` for ``q_init``, ``gpi_prior`` for
+``gpi_init``). v2 is v1 plus the optional ``gpi_prior`` (the successor critics' payloads,
+:meth:`~blend_rl.neural.networks.SuccessorCritics.payload`); v1 files (no ``gpi_prior``) still load.
 
 :meth:`LoadedPolicy.soft_value` is a policy's soft value as a :class:`~blend_rl.shaping.transform.SoftValue` (what
 :class:`~blend_rl.shaping.transform.ValueShaping` takes); :attr:`LoadedPolicy.actor_parts` the actor's MLP, parameter
@@ -28,12 +30,21 @@ from blend_rl.neural.files import (
     load_file,
     original_overrides,
 )
-from blend_rl.neural.networks import ActorParts, StateActionMLP, actor_parts, make_actor, make_discrete_q, make_qvalue
+from blend_rl.neural.networks import (
+    ActorParts,
+    StateActionMLP,
+    SuccessorCritics,
+    actor_parts,
+    make_actor,
+    make_discrete_q,
+    make_qvalue,
+)
 from blend_rl.shaping.transform import DiscreteSoftQValue, SACSoftValue, SoftValue
 
 POLICY_FILE = "policy.pt"
 BEST_POLICY_FILE = "policy_best.pt"  # drumming runs: the policy of the best validation F1 so far
-POLICY_FORMAT = "blend_rl.neural_policy.v1"
+POLICY_FORMAT = "blend_rl.neural_policy.v2"  # what save_policy writes
+POLICY_FORMATS = ("blend_rl.neural_policy.v1", POLICY_FORMAT)  # what load_policy reads (v1: no gpi_prior)
 
 
 class PolicyError(ValueError):
@@ -69,10 +80,8 @@ def save_policy(
         "actor": actor,
         "q": q,
     }
-    if algo.q_prior is not None and algo.q_prior.weight:  # shaping=q_init: the critic is a residual over these
-        payload["q_prior"] = algo.q_prior.payloads()
-        payload["q_prior_coefs"] = [float(c) for c in algo.q_prior.coefs]  # entropy correction: - (n-1) on Q_0
-        payload["q_prior_weight"] = float(algo.q_prior.weight)  # < 1 while shaping.prior_fade fades it
+    if algo.q_prior is not None and algo.q_prior.weight:  # q_init / gpi_init: the critic is a residual over these
+        payload.update(algo.q_prior.saved_entries())  # q_prior (+ coefs) or gpi_prior, and q_prior_weight
     return atomic_save(payload, Path(run_dir) / filename)
 
 
@@ -110,8 +119,10 @@ class LoadedPolicy:
     A warm-started run (``shaping=q_init``) learned its critic as a residual over its sub-policies' summed
     Q-functions; ``prior`` holds those sub-policies (rebuilt from copies inside ``policy.pt``, so the file stands
     alone), and ``q`` / ``q_all`` include them, scaled by ``prior_weight`` (below 1 where ``shaping.prior_fade``
-    was fading it when the file was written; a prior faded to 0 is not in the file). ``source`` is the file's
-    payload the policy was rebuilt from.
+    was fading it when the file was written; a prior faded to 0 is not in the file). A ``shaping=gpi_init`` run's
+    prior is ``max_i Q^{pi_i}_r`` instead: ``gpi_prior`` holds the sub-policies' successor critics
+    (:class:`~blend_rl.neural.networks.SuccessorCritics`), scaled by ``prior_weight`` likewise. ``source`` is the
+    file's payload the policy was rebuilt from.
     """
 
     algo: str
@@ -129,6 +140,12 @@ class LoadedPolicy:
     prior_weight: float = 1.0
     prior_coefs: tuple = ()  # one per prior member (empty: all 1, files from before the entropy correction)
     source: dict | None = None
+    gpi_prior: tuple = ()  # gpi_init: one SuccessorCritics per sub-policy; the prior is max_i of their task values
+
+    @property
+    def has_prior(self) -> bool:
+        """Whether ``q`` / ``q_all`` include a warm start's prior (``q_init`` or ``gpi_init``)."""
+        return bool(self.prior or self.gpi_prior)
 
     @property
     def discrete(self) -> bool:
@@ -159,10 +176,22 @@ class LoadedPolicy:
             )
         obs = obs.to(self.device)
         own = self.q_nets[0](obs)
-        return own + self.prior_weight * sum(c * p.q_all(obs) for c, p in self._prior()) if self.prior else own
+        return own + self.prior_weight * self._prior_q(obs) if self.has_prior else own
 
     def _prior(self):
         return zip(self.prior_coefs or (1.0,) * len(self.prior), self.prior)
+
+    def _prior_q(self, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        """The unweighted prior: ``sum_i c_i Q_i`` (q_init) and / or ``max_i Q^{pi_i}_r`` (gpi_init); discrete
+        ``(..., A)`` (``action=None``), continuous ``(...)`` at ``action`` (differentiable in it)."""
+        total = 0.0
+        if self.prior:
+            total = sum(
+                c * (p.q_all(obs) if action is None else p.q_differentiable(obs, action)) for c, p in self._prior()
+            )
+        if self.gpi_prior:
+            total = total + torch.stack([c.task_q(obs, action) for c in self.gpi_prior]).max(0).values
+        return total
 
     @torch.no_grad()
     def q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -178,9 +207,9 @@ class LoadedPolicy:
         obs, action = obs.to(self.device), action.to(self.device)
         obs = obs.expand(*action.shape[:-1], obs.shape[-1])
         own = torch.stack([net(obs, action) for net in self.q_nets]).min(0).values.squeeze(-1)
-        if not self.prior:
+        if not self.has_prior:
             return own
-        return own + self.prior_weight * sum(c * p.q_differentiable(obs, action) for c, p in self._prior())
+        return own + self.prior_weight * self._prior_q(obs, action)
 
     def _dist(self, obs: torch.Tensor):
         from tensordict import TensorDict
@@ -273,8 +302,8 @@ def load_policy(
         data = load_file(path)
     except Exception as exc:
         raise PolicyError(f"cannot read {path} ({type(exc).__name__}: {exc}). {hint}") from exc
-    if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
-        raise PolicyError(f"{path} is not a {POLICY_FORMAT} file. {hint}")
+    if not isinstance(data, dict) or data.get("format") not in POLICY_FORMATS:
+        raise PolicyError(f"{path} is not a {POLICY_FORMAT} file (nor an older {POLICY_FORMATS[0]} one). {hint}")
     problems = []
     if algo is not None and data["algo"] != algo:
         problems.append(f"it is a {data['algo']} policy, {algo} is needed")
@@ -324,6 +353,7 @@ def _rebuild(data: dict, run_dir: Path, device: torch.device) -> LoadedPolicy:
     if actor is not None:
         actor = actor.to(device).eval().requires_grad_(False)
     prior = tuple(_rebuild(d, run_dir, device) for d in data.get("q_prior", ()))  # absent: no warm start
+    gpi_prior = tuple(SuccessorCritics.from_payload(d, device) for d in data.get("gpi_prior", ()))  # v2, gpi_init
     return LoadedPolicy(
         algo=data["algo"],
         alpha=float(data["alpha"]),
@@ -340,4 +370,5 @@ def _rebuild(data: dict, run_dir: Path, device: torch.device) -> LoadedPolicy:
         prior_weight=float(data.get("q_prior_weight", 1.0)),
         prior_coefs=tuple(float(c) for c in data.get("q_prior_coefs", ())),
         source=data,
+        gpi_prior=gpi_prior,
     )

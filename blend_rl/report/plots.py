@@ -27,6 +27,7 @@ _COLORS = {
     "log_policy": "tab:green",
     "advantage": "tab:olive",
     "q_init": "tab:red",
+    "gpi_init": "tab:cyan",
     "q_sum": "tab:purple",
     "max_q": "tab:pink",
     "gpi": "tab:brown",

@@ -20,6 +20,10 @@ Unlike a potential (a function of the state only), the warm start hands the lear
 ``shaping.prior_fade=[start, end]`` fades it out: the prior's weight is 1 up to ``start`` online frames and falls
 linearly to 0 at ``end``, so the learner's own network takes the critic over (and, from ``end`` on, the sub-critics
 cost nothing).
+
+``gpi_init`` (:class:`GPIPrior`) is the same warm start from ``max_i Q^{pi_i}_r``, the GPI task values of the frozen
+sub-policies (every sub-policy evaluated on the task reward: the successor critics of
+:mod:`blend_rl.neural.gpi`, ``sum_j Psi_ij + H_i``), with the same residual and the same ``prior_fade``.
 """
 
 from __future__ import annotations
@@ -139,7 +143,21 @@ class GPIPolicy(ComposedPolicy):
         return self.pick(cands, self.score(obs.unsqueeze(0).expand(cands.shape[0], *obs.shape), cands))
 
 
-class SumQPrior:
+class _FadingPrior:
+    """What the two warm starts share: :attr:`weight`, moved by :meth:`at_frames` along ``fade``."""
+
+    fade: tuple[int, int] | None = None
+    weight: float = 1.0
+
+    def at_frames(self, frames: int) -> float:
+        """Set (and return) :attr:`weight` for a run at ``frames`` online frames."""
+        if self.fade is not None:
+            start, end = self.fade
+            self.weight = 1.0 if frames <= start else 0.0 if frames >= end else (end - frames) / (end - start)
+        return self.weight
+
+
+class SumQPrior(_FadingPrior):
     """``sum_i Q_i`` of frozen sub-policies, the critic prior of the warm start ``shaping=q_init``.
 
     Added to the composite's own values by :meth:`add_to`: at ``(obs, action)`` for SAC sub-policies
@@ -174,13 +192,6 @@ class SumQPrior:
         self.fade = check_fade(fade)
         self.weight = 1.0
 
-    def at_frames(self, frames: int) -> float:
-        """Set (and return) :attr:`weight` for a run at ``frames`` online frames."""
-        if self.fade is not None:
-            start, end = self.fade
-            self.weight = 1.0 if frames <= start else 0.0 if frames >= end else (end - frames) / (end - start)
-        return self.weight
-
     def add_to(self, q: torch.Tensor, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
         """``q + weight * sum_i Q_i``: soft-Q ``(..., A)`` values of ``obs``, or SAC values ``(K, B)`` at
         ``(obs, action)``; at weight 0 (faded out) ``q`` itself, without evaluating the sub-critics."""
@@ -195,6 +206,56 @@ class SumQPrior:
     def payloads(self) -> list[dict]:
         """The sub-policies' ``policy.pt`` payloads, which the composite's ``policy.pt`` embeds (it stands alone)."""
         return [p.source for p in self.policies]
+
+    def saved_entries(self) -> dict:
+        """What the composite's ``policy.pt`` carries for this prior
+        (:func:`blend_rl.neural.saved_policy.save_policy`)."""
+        return {
+            "q_prior": self.payloads(),
+            "q_prior_coefs": [float(c) for c in self.coefs],  # entropy correction: - (n-1) on Q_0
+            "q_prior_weight": float(self.weight),  # < 1 while shaping.prior_fade fades it
+        }
+
+
+class GPIPrior(_FadingPrior):
+    """``max_i Q^{pi_i}_r`` of frozen sub-policies, the critic prior of the warm start ``shaping=gpi_init``.
+
+    ``critics[i]`` is sub-policy ``i``'s value on the task reward through ``task_q(obs)`` (discrete: ``(..., A)``)
+    or ``task_q(obs, action)`` (continuous: ``(...)``, differentiable in ``action``): the
+    :class:`~blend_rl.neural.networks.SuccessorCritics` (``sum_j Psi_ij + H_i``) that ``shaping=gpi`` fits too.
+    Used as :class:`SumQPrior` is (``add_to``, ``weight``, ``at_frames``, ``shaping.prior_fade``); ``policy.pt``
+    carries the critics (``gpi_prior``), so the file stands alone.
+
+    Args:
+        critics: one task critic per sub-policy, all discrete or all continuous.
+        fade: ``(start, end)`` online frames: weight 1 up to ``start``, linear to 0 at ``end`` (None: always 1).
+    """
+
+    def __init__(self, critics, fade=None):
+        critics = list(critics)
+        if not critics:
+            raise ValueError("shaping=gpi_init needs at least one sub-policy (shaping.subpolicies)")
+        kinds = {bool(c.discrete) for c in critics}
+        if len(kinds) != 1:
+            raise ValueError("shaping=gpi_init composes sub-policies of one kind (all SAC or all soft-Q)")
+        self.critics, self.discrete = critics, kinds.pop()
+        self.fade = check_fade(fade)
+        self.weight = 1.0
+
+    def value(self, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        """``max_i Q^{pi_i}_r``: discrete ``(..., A)`` (``action=None``), continuous ``(...)`` at ``action``."""
+        return torch.stack([c.task_q(obs, action) for c in self.critics]).max(0).values
+
+    def add_to(self, q: torch.Tensor, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        """``q + weight * max_i Q^{pi_i}_r``, shapes as :meth:`SumQPrior.add_to`; at weight 0 ``q`` itself."""
+        if not self.weight:
+            return q
+        prior = self.value(obs) if self.discrete else self.value(obs, action).reshape(-1)
+        return q + (prior if self.weight == 1.0 else self.weight * prior)
+
+    def saved_entries(self) -> dict:
+        """What the composite's ``policy.pt`` carries for this prior: the critics' payloads and the weight."""
+        return {"gpi_prior": [c.payload() for c in self.critics], "q_prior_weight": float(self.weight)}
 
 
 def check_fade(fade) -> tuple[int, int] | None:

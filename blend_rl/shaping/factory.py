@@ -5,8 +5,10 @@ Used by the neural loop's seam :func:`blend_rl.neural.envs.make_shaping`, which 
 Config (``conf/shaping/*.yaml``):
 
 * ``shaping.modes``: exactly one of ``none``, ``value``, ``value_corrected``, ``log_policy``, ``advantage`` for a
-  neural run, or ``q_init`` (no reward transform: the critic is warm-started from ``sum_i Q_i``,
-  :func:`make_q_prior`);
+  neural run, or ``q_init`` / ``gpi_init`` (no reward transform: the critic is warm-started from ``sum_i Q_i``,
+  :func:`make_q_prior`, or from ``max_i Q^{pi_i}_r``, :func:`blend_rl.neural.gpi.make_gpi_prior`);
+* ``shaping.weights`` / ``shaping.scale_fade`` (``value`` / ``value_corrected``): ``Phi = sum_i beta_i V_i`` (minus
+  ``(sum_i beta_i - 1) V_0``), its shaping term scaled from 1 to 0 over ``[start, end]`` online frames;
 * ``shaping.subpolicies``: the run folders of the sub-policies (each a finished ``experiment=sac_gym`` run,
   typically with ``env.subreward=<name>``);
 * ``shaping.zero_reward``: for ``value_corrected``, a run trained on the zero reward (all weights 0) on the same env;
@@ -19,13 +21,15 @@ Config (``conf/shaping/*.yaml``):
 
 from __future__ import annotations
 
-from omegaconf import ListConfig
+from omegaconf import ListConfig, OmegaConf
 
 from blend_rl.shaping.baselines import ComposedPolicy, SumQPrior, check_fade
-from blend_rl.shaping.modes import check_modes
+from blend_rl.shaping.modes import WEIGHTED, check_modes
+from blend_rl.shaping.potentials import check_scale_fade, check_weights
 from blend_rl.shaping.transform import (
     SHAPING_MODES,
     FusedSACPotential,
+    PotentialFade,
     ValueShaping,
     fixed_noise,
 )
@@ -46,7 +50,7 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
     Uses the same fixed noise as :func:`soft_value_of` (:func:`~blend_rl.shaping.transform.fixed_noise`, seed 0), so
     the numbers are the same.
     """
-    if not policies or any(p.discrete or p.prior for p in policies):  # a warm-started policy's Q has a prior
+    if not policies or any(p.discrete or p.has_prior for p in policies):  # a warm-started policy's Q has a prior
         return None
     first = policies[0]
 
@@ -79,8 +83,8 @@ def fused_potential(policies, coefs, n_samples: int) -> FusedSACPotential | None
     )
 
 
-NEURAL_MODES = (*SHAPING_MODES, "q_init")  # the zero-shot q_sum / max_q / gpi are run by blend_rl.experiments.neural
-TABULAR_ONLY_OPTIONS = ("entropy_correction", "weights", "scale_fade")  # neural: q_sum / q_init take entropy_correction
+NEURAL_MODES = (*SHAPING_MODES, "q_init", "gpi_init")  # the zero-shot q_sum / max_q / gpi: blend_rl.experiments.neural
+TABULAR_ONLY_OPTIONS = ("entropy_correction",)  # neural: q_sum / q_init take entropy_correction
 
 
 def learner_checks(cfg) -> dict:
@@ -96,11 +100,20 @@ def learner_checks(cfg) -> dict:
 
 
 def check_neural_options(sh) -> None:
-    """Refuse the tabular-only shaping options on a neural run (they would silently do nothing).
+    """Refuse the shaping options that the neural run's mode does not read (they would silently do nothing).
 
     ``entropy_correction`` is implemented for the neural zero-shot ``q_sum`` (:func:`make_composed_policy`) and the
-    warm start ``q_init`` (:func:`make_q_prior`)."""
+    warm start ``q_init`` (:func:`make_q_prior`); ``weights`` / ``scale_fade`` for the potentials ``value`` /
+    ``value_corrected`` (:func:`make_value_shaping`)."""
     modes = list(sh.modes) if sh.get("modes") is not None else []
+    check_scale_fade(sh.get("scale_fade"))
+    for key in ("weights", "scale_fade"):
+        value = sh.get(key)
+        if value is not None and (len(modes) != 1 or modes[0] not in WEIGHTED):
+            raise ValueError(
+                f"shaping.{key}={_plain(value)} applies to the potentials {list(WEIGHTED)}, but "
+                f"shaping.modes={modes}: use one of them, or drop shaping.{key} (null)"
+            )
     for key in TABULAR_ONLY_OPTIONS:
         value = sh.get(key)
         if key == "entropy_correction" and modes in (["q_sum"], ["q_init"]):
@@ -113,6 +126,11 @@ def check_neural_options(sh) -> None:
             raise ValueError(
                 f"shaping.{key}={value} is implemented for {where} only; drop it for this neural run ({off})"
             )
+
+
+def _plain(value):
+    """A config value as plain Python (a ListConfig prints as a list)."""
+    return OmegaConf.to_container(value) if OmegaConf.is_config(value) else value
 
 
 def make_composed_policy(cfg, mode: str, *, env_signature: dict | None, load_policy, device: str = "cpu"):
@@ -153,26 +171,22 @@ def _subpolicy_runs(sh) -> list:
     return list(runs)
 
 
-def make_q_prior(cfg, *, env_signature: dict | None, load_policy, device: str = "cpu") -> SumQPrior | None:
-    """The warm start's critic prior ``sum_i Q_i`` for ``shaping=q_init``, else None.
+WARM_STARTS = ("q_init", "gpi_init")  # the modes whose learner's critic is a residual over a frozen prior
 
-    Each sub-policy must fit the env (signature), the learner's algorithm and its discount (``Q_i`` is a sum of
-    discounted rewards: at another ``gamma`` it is on another scale). ``shaping.prior_fade`` sets its fade
-    (:class:`SumQPrior`); it is refused for every other mode, where it would do nothing. ``load_policy``: what
-    loads a sub-policy's run folder (:func:`blend_rl.neural.saved_policy.load_policy`; shaping sits below neural).
-    """
-    sh = cfg.get("shaping")
-    if sh is None:
-        return None
+
+def check_prior_fade(cfg) -> tuple[int, int] | None:
+    """``shaping.prior_fade`` of a warm start (``q_init`` / ``gpi_init``) as ``(start, end)``, or None; refused for
+    every other mode (it would do nothing) and, with ``algo=soft_q``, for a multi-process collector."""
+    sh = cfg.shaping
     modes = list(sh.modes) if sh.get("modes") is not None else ["none"]
     fade = sh.get("prior_fade")
-    if modes != ["q_init"]:
-        if fade is not None:
-            raise ValueError(
-                f"shaping.prior_fade={fade} fades the warm start, but shaping.modes={modes}: use "
-                f"shaping=q_init, or drop shaping.prior_fade (null)"
-            )
+    if fade is None:
         return None
+    if len(modes) != 1 or modes[0] not in WARM_STARTS:
+        raise ValueError(
+            f"shaping.prior_fade={fade} fades the warm start, but shaping.modes={modes}: use "
+            f"shaping=q_init or shaping=gpi_init, or drop shaping.prior_fade (null)"
+        )
     fade = check_fade(fade)
     collector = cfg.get("collector")
     if (
@@ -186,6 +200,24 @@ def make_q_prior(cfg, *, env_signature: dict | None, load_policy, device: str = 
             "shaping.prior_fade with algo=soft_q needs the single-process collector (collector=single): "
             "worker processes act with copies of the prior whose weight would not fade"
         )
+    return fade
+
+
+def make_q_prior(cfg, *, env_signature: dict | None, load_policy, device: str = "cpu") -> SumQPrior | None:
+    """The warm start's critic prior ``sum_i Q_i`` for ``shaping=q_init``, else None.
+
+    Each sub-policy must fit the env (signature), the learner's algorithm and its discount (``Q_i`` is a sum of
+    discounted rewards: at another ``gamma`` it is on another scale). ``shaping.prior_fade`` sets its fade
+    (:class:`SumQPrior`); it is refused for every other mode, where it would do nothing. ``load_policy``: what
+    loads a sub-policy's run folder (:func:`blend_rl.neural.saved_policy.load_policy`; shaping sits below neural).
+    """
+    sh = cfg.get("shaping")
+    if sh is None:
+        return None
+    modes = list(sh.modes) if sh.get("modes") is not None else ["none"]
+    fade = check_prior_fade(cfg)
+    if modes != ["q_init"]:  # gpi_init: blend_rl.neural.gpi.make_gpi_prior (it fits critics first)
+        return None
     check_neural_options(sh)
     zero = None
     if sh.get("entropy_correction", False):
@@ -228,8 +260,22 @@ def make_value_shaping(cfg, *, env_signature: dict | None, load_policy, device: 
             f"shaping mode {mode!r} is not available for neural runs yet; use one of {['none', *NEURAL_MODES]}"
         )
     runs = _subpolicy_runs(sh)
-    if mode == "q_init":  # a warm start, not a reward transform: make_q_prior builds it
+    if mode in WARM_STARTS:  # a warm start, not a reward transform: make_q_prior / make_gpi_prior build it
         return None, None
+    weights = check_weights(sh.get("weights"), len(runs))
+    beta = None if weights is None else [float(b) for b in weights]
+    fade = check_scale_fade(sh.get("scale_fade"))
+    collector = cfg.get("collector")
+    if (
+        fade is not None
+        and sh.get("where", "env") == "env"
+        and collector is not None
+        and (int(collector.num_workers) > 1 or collector.get("backend", "local") != "local")
+    ):
+        raise ValueError(
+            "shaping.scale_fade with shaping.where=env needs the single-process collector (collector=single): "
+            "worker processes shape with copies whose scale would not fade; or shape on replay (shaping.where=replay)"
+        )
     where = sh.get("where", "env")
     if where not in WHERE:
         raise ValueError(f"shaping.where={where!r}; choose one of {list(WHERE)}")
@@ -249,7 +295,16 @@ def make_value_shaping(cfg, *, env_signature: dict | None, load_policy, device: 
     fused = None
     if mode != "log_policy":  # Phi (advantage: sum_i V_i) in one batched pass (SAC sub-policies of one architecture)
         extra = [zero_policy] if zero_policy is not None else []
-        coefs = [1.0] * len(policies) + [-(len(policies) - 1.0)] * len(extra)
+        b = beta or [1.0] * len(policies)
+        coefs = b + [-(sum(b) - 1.0)] * len(extra)  # value_corrected: - (sum_i beta_i - 1) V_0
         fused = fused_potential(policies + extra, coefs, k)
-    transform = ValueShaping(values, gamma=float(cfg.algo.gamma), mode=mode, zero_value=zero, potential_fn=fused)
+    transform = ValueShaping(
+        values,
+        gamma=float(cfg.algo.gamma),
+        mode=mode,
+        zero_value=zero,
+        potential_fn=fused,
+        weights=beta,
+        fade=None if fade is None else PotentialFade(*fade),
+    )
     return ([transform], None) if where == "env" else (None, transform)

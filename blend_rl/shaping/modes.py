@@ -94,6 +94,16 @@ _ENTRIES = (
         "r, learning warm-started from Q = sum_i Q_i (entropy_correction: - (n-1) Q_0)",
     ),
     Mode(
+        "gpi_init",
+        "warm_start",
+        ("subpolicies", "evaluations"),
+        True,
+        True,
+        True,
+        "r, learning warm-started from Q = max_i Q^{pi_i}_r, the GPI task values (the successor values gpi acts "
+        "on; neural: critics fitted as for gpi, a residual over them as in q_init, shaping.prior_fade)",
+    ),
+    Mode(
         "q_sum",
         "zero_shot",
         ("subpolicies",),

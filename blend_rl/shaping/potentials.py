@@ -10,7 +10,8 @@ at temperature ``alpha``):
   ``start``, linear to 0 at ``end``, in the learner's steps or iterations);
 * ``log_policy``: ``alpha * sum_i log pi_i(a|s) = sum_i (Q_i(s, a) - V_i(s))`` *in place of* ``r`` (thesis Eq. 4.4);
 * ``q_init`` / ``q_sum``: the prior ``sum_i Q_i`` (``entropy_correction``: ``- (n - 1) Q_0``) as the learner's
-  initial table / the table acted on;
+  initial table / the table acted on; ``gpi_init``: the learner's initial table ``max_i Q^{pi_i}_r`` (what ``gpi``
+  acts on);
 * ``max_q``: act on ``max_i Q_i`` (own values, not GPI); ``gpi``: act on ``max_i Q^{pi_i}_r`` from the sub-policies'
   evaluations on every sub-reward (:mod:`blend_rl.tabular.policy_eval`).
 
@@ -250,10 +251,12 @@ def composite_specs(
     weights: Tensor | None = None,
     entropy_correction: bool = False,
     scale_fade=None,
+    evals: Tensor | None = None,
 ) -> tuple[RewardSpec, Tensor]:
     """Reward spec and initial Q-table for each *learning* mode in ``modes``.
 
-    ``weights`` (the ``beta_i``) and ``scale_fade`` apply to the potentials; ``entropy_correction`` to ``q_init``.
+    ``weights`` (the ``beta_i``) and ``scale_fade`` apply to the potentials; ``entropy_correction`` to ``q_init``;
+    ``evals`` (``(n, C + 1, S, A)``, see :func:`zero_shot_q`) is what ``gpi_init`` starts from.
 
     Returns:
         ``(spec, q0)`` with one learner per mode, in the order given; ``q0`` is ``(L, S, A)``.
@@ -274,9 +277,24 @@ def composite_specs(
             spec.bonus = (alpha * log_policy(sub_q, alpha)).sum(0)[None]
         elif mode == "q_init":
             init = q_prior(sub_q, zero_q, entropy_correction)
+        elif mode == "gpi_init":
+            init = gpi_table(evals, mode)
         specs.append(spec)
         q0.append(init)
     return stack_specs(specs), torch.stack(q0)
+
+
+def gpi_table(evals: Tensor | None, mode: str = "gpi") -> Tensor:
+    """``(S, A)`` ``max_i Q^{pi_i}_r`` from ``evals`` (``(n, C + 1, S, A)``): what ``gpi`` acts on and ``gpi_init``
+    starts from."""
+    if evals is None:
+        raise ValueError(
+            f"shaping={mode} needs every sub-policy evaluated on every sub-reward (SubPolicies.evals); "
+            "these sub-policies have none: train them again in this run (shaping.subpolicies=null) "
+            "or with the current code"
+        )
+    # Q^{pi_i}_r = sum_j Psi_ij + H_i (the task reward is the sum of the sub-rewards; entropy counted once)
+    return (evals[:, :-1].sum(1) + evals[:, -1]).max(0).values
 
 
 def zero_shot_q(
@@ -296,12 +314,5 @@ def zero_shot_q(
     if mode == "max_q":
         return sub_q.max(0).values
     if mode == "gpi":
-        if evals is None:
-            raise ValueError(
-                "shaping=gpi needs every sub-policy evaluated on every sub-reward (SubPolicies.evals); "
-                "these sub-policies have none: train them again in this run (shaping.subpolicies=null) "
-                "or with the current code"
-            )
-        # Q^{pi_i}_r = sum_j Psi_ij + H_i (the task reward is the sum of the sub-rewards; entropy counted once)
-        return (evals[:, :-1].sum(1) + evals[:, -1]).max(0).values
+        return gpi_table(evals, mode)
     raise ValueError(f"{mode!r} is not a zero-shot mode (zero-shot modes: {list(ZERO_SHOT_MODES)})")

@@ -2,9 +2,10 @@
 
 Given frozen sub-policies with soft values ``V_i`` and log-policies ``log pi_i``, the transform rewrites the reward:
 
-* ``value``:           ``r + gamma (1 - terminated) Phi(s') - Phi(s)``,  ``Phi = sum_i V_i``;
-* ``value_corrected``: the same with ``Phi = sum_i V_i - (n - 1) V_0``, ``V_0`` the soft value of the zero reward
-  (each ``V_i`` carries its own entropy bonus; ``n - 1`` copies too many are removed);
+* ``value``:           ``r + gamma (1 - terminated) Phi(s') - Phi(s)``,  ``Phi = sum_i beta_i V_i``;
+* ``value_corrected``: the same with ``Phi = sum_i beta_i V_i - (sum_i beta_i - 1) V_0``, ``V_0`` the soft value of
+  the zero reward (each ``V_i`` carries its own entropy bonus; the weighted sum counts it ``sum_i beta_i`` times,
+  the correction leaves it once);
 * ``log_policy``:      ``sum_i alpha_i log pi_i(a|s)`` in place of ``r`` (thesis Eq. 4.4);
 * ``advantage``:       ``sum_i (Q_i(s,a) - V_i(s))`` in place of ``r``: Eq. 4.4 through the sub-policies' critics
   instead of their actors. The two are equal where each sub-policy is the Boltzmann policy of its own critic
@@ -12,6 +13,9 @@ Given frozen sub-policies with soft values ``V_i`` and log-policies ``log pi_i``
   ``exp(Q_i / alpha)`` (RESULTS.md, drum blending), and this mode does not read them.
 
 ``Phi`` is 0 at terminal states and bootstrapped through time-limit truncation (only ``terminated`` masks it).
+The weights ``beta_i`` (``shaping.weights``, default 1) and a fade of the shaping term (``shaping.scale_fade=[start,
+end]``: :class:`PotentialFade`, the scale 1 up to ``start`` online frames, linearly 0 at ``end``, then the reward
+unchanged) apply to the two potentials, as the tabular learner's do (:mod:`blend_rl.shaping.potentials`).
 
 It works in two places, with the same numbers:
 
@@ -284,6 +288,26 @@ class FusedSACPotential:
         return (self.coefs.to(v) * v).sum(0).reshape(batch)
 
 
+class PotentialFade:
+    """The scale of a potential's shaping term along the run: 1 up to ``start`` online frames, linearly 0 at
+    ``end`` (``shaping.scale_fade``; the tabular :func:`~blend_rl.shaping.potentials.fade_scale` in frames).
+
+    One object shared by every copy of the transform that holds it (a TorchRL clone is shallow), moved by the loop
+    (:meth:`at_frames`, a function of the frame count: a checkpoint needs nothing for it)."""
+
+    def __init__(self, start: float, end: float):
+        start, end = float(start), float(end)
+        if not 0 <= start <= end:
+            raise ValueError(f"shaping.scale_fade={[start, end]}: need 0 <= start <= end")
+        self.start, self.end, self.scale = start, end, 1.0
+
+    def at_frames(self, frames: int) -> float:
+        """Set (and return) :attr:`scale` for a run at ``frames`` online frames."""
+        x = float(frames)
+        self.scale = 1.0 if x <= self.start else 0.0 if x >= self.end else (self.end - x) / (self.end - self.start)
+        return self.scale
+
+
 class ValueShaping(Transform):
     """Potential-based reward shaping from frozen MaxEnt sub-policies (see the module docstring).
 
@@ -294,9 +318,11 @@ class ValueShaping(Transform):
         zero_value: soft value of the zero reward (:class:`SoftValue`), required by ``value_corrected``.
         observation_key, action_key, reward_key, terminated_key: TensorDict keys.
         raw_reward_key: where the unshaped reward is kept.
-        potential_fn: optional faster computation of the same ``Phi(s)`` (:class:`FusedSACPotential`); the
-            sub-policies are still used for ``log_policy``, for the ``Q_i`` of ``advantage`` and by
-            :meth:`potential` without it.
+        potential_fn: optional faster computation of the same ``Phi(s)`` (:class:`FusedSACPotential`, built with
+            the same weights); the sub-policies are still used for ``log_policy``, for the ``Q_i`` of
+            ``advantage`` and by :meth:`potential` without it.
+        weights: ``beta_i`` per sub-policy (``value`` / ``value_corrected``; None: all 1).
+        fade: a :class:`PotentialFade` scaling the shaping term (``value`` / ``value_corrected``; None: 1).
     """
 
     def __init__(
@@ -312,6 +338,8 @@ class ValueShaping(Transform):
         terminated_key="terminated",
         raw_reward_key="reward_raw",
         potential_fn: Callable[[Tensor], Tensor] | None = None,
+        weights: Sequence[float] | None = None,
+        fade: PotentialFade | None = None,
     ):
         if mode not in SHAPING_MODES:
             raise ValueError(f"unknown ValueShaping mode {mode!r}; valid modes are {list(SHAPING_MODES)}")
@@ -322,7 +350,17 @@ class ValueShaping(Transform):
                 "mode value_corrected needs zero_value: the soft value of the zero reward (a sub-policy "
                 "trained with all reward weights 0 on the same env)"
             )
+        if (weights is not None or fade is not None) and mode not in ("value", "value_corrected"):
+            raise ValueError(
+                f"shaping.weights / shaping.scale_fade apply to the potentials value and value_corrected, not {mode}"
+            )
+        if weights is not None and len(weights) != len(subpolicies):
+            raise ValueError(
+                f"ValueShaping got {len(weights)} weights for {len(subpolicies)} sub-policies: give one per sub-policy"
+            )
         super().__init__(in_keys=[reward_key], out_keys=[reward_key])
+        self.weights = [1.0] * len(subpolicies) if weights is None else [float(w) for w in weights]
+        self.fade = fade
         # A tuple, not a ModuleList: the frozen networks must stay out of parameters() and state_dict().
         self._subpolicies = tuple(subpolicies)
         self._zero_value = zero_value
@@ -337,10 +375,15 @@ class ValueShaping(Transform):
         """``Phi(s)`` for a batch of observations (``value`` / ``value_corrected``; ``sum_i V_i`` for ``advantage``)."""
         if self._potential_fn is not None:
             return self._potential_fn(obs)
-        phi = sum(p.value(obs) for p in self._subpolicies)
+        phi = sum(b * p.value(obs) for b, p in zip(self.weights, self._subpolicies))
         if self.mode == "value_corrected":
-            phi = phi - (len(self._subpolicies) - 1) * self._zero_value.value(obs)
+            phi = phi - (sum(self.weights) - 1) * self._zero_value.value(obs)
         return phi
+
+    @property
+    def scale(self) -> float:
+        """The shaping term's scale now (1 without a fade)."""
+        return 1.0 if self.fade is None else self.fade.scale
 
     @torch.no_grad()
     def shape(self, obs, action, next_obs, reward, terminated) -> tuple[Tensor, dict]:
@@ -352,8 +395,14 @@ class ValueShaping(Transform):
                 bonus = sum(p.q(obs, action) for p in self._subpolicies) - self.potential(obs)
             bonus = bonus.reshape(reward.shape).to(reward.dtype)
             return bonus, {self.mode: bonus}
+        scale = self.scale
+        if scale == 0.0:  # faded out: the reward as it is, and the sub-policies cost nothing
+            zero = torch.zeros_like(reward)
+            return reward, {"phi": zero, "phi_next": zero.clone(), "term": zero.clone()}
         # One network pass for s and s' together: half the calls, which is what a one-env step pays for.
         both = self.potential(torch.stack([obs, next_obs]))
+        if scale != 1.0:  # the faded potential scale * Phi (its term is scale * (gamma Phi(s') - Phi(s)))
+            both = scale * both
         phi = both[0].reshape(reward.shape).to(reward.dtype)
         phi_next = both[1].reshape(reward.shape).to(reward.dtype)
         not_done = (~terminated.bool()).reshape(reward.shape).to(reward.dtype)

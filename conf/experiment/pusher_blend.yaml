@@ -12,4 +12,4 @@ defaults:
 experiment_name: neural_blend  # runner: blend_rl/experiments/neural_blend.py
 resume: null                 # this experiment's run folder: reuse finished nested runs, resume the interrupted one
 shaping:
-  modes: [none, value, value_corrected, log_policy, q_init, q_sum, max_q]  # composite learners (advantage and gpi too)
+  modes: [none, value, value_corrected, log_policy, q_init, q_sum, max_q]  # composite learners (advantage, gpi and gpi_init too)

@@ -3,7 +3,7 @@ defaults:
   - /schema/shaping@_here_: shaping
   - _self_
 
-modes: [none, value, value_corrected, log_policy, q_init, q_sum, max_q, gpi] # registry: blend_rl/shaping/modes.py
+modes: [none, value, value_corrected, log_policy, q_init, gpi_init, q_sum, max_q, gpi] # registry: blend_rl/shaping/modes.py
 subpolicies: null            # tabular: run folder with subpolicies.pt (null = train here); neural: list of run folders;
                              # neural blend experiments: another run of the experiment whose sub-policies to reuse
 zero_reward: null            # neural value_corrected: run folder of a policy trained on the zero reward (same env)
