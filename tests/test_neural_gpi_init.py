@@ -176,13 +176,13 @@ def test_gpi_init_trains_resumes_and_its_policy_file_stands_alone(subpolicies, t
     none = first_returns(tmp_path / "none")
     assert len(none) == 2 and first_returns(tmp_path / "full") == none  # fitting the critics drew nothing of the run
 
-    # interrupted at 80 frames, resumed to 160: the critics are read back, not fitted again
-    half = run(compose_config(over + ["algo.frames=80"]), run_dir=tmp_path / "half")
-    assert half["status"] == "completed" and half["frames"] == 80
+    # interrupted at 120 frames, resumed to 160: the critics are read back, not fitted again
+    half = run(compose_config(over + ["algo.frames=120"]), run_dir=tmp_path / "half")
+    assert half["status"] == "completed" and half["frames"] == 120
     saved = tmp_path / "half" / GPI_CRITICS_FILE
     stamp = saved.stat().st_mtime_ns
     again = run(compose_config(over + [f"resume={tmp_path / 'half'}"]), run_dir=tmp_path / "ignored")
-    assert again["frames"] == 160 and again["resumed_from"] == 80 and again["gpi_init"] == half["gpi_init"]
+    assert again["frames"] == 160 and again["resumed_from"] == 120 and again["gpi_init"] == half["gpi_init"]
     assert saved.stat().st_mtime_ns == stamp
     a, b = load_file(saved), load_file(tmp_path / "full" / GPI_CRITICS_FILE)
     for ca, cb in zip(a["critics"], b["critics"], strict=True):
@@ -205,7 +205,9 @@ def test_gpi_init_trains_resumes_and_its_policy_file_stands_alone(subpolicies, t
     from hydra import compose, initialize_config_dir
 
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        eval_cfg = compose(config_name="evaluate", overrides=[f"run={tmp_path / 'full'}", "episodes=2", "progress=false"])
+        eval_cfg = compose(
+            config_name="evaluate", overrides=[f"run={tmp_path / 'full'}", "episodes=2", "progress=false"]
+        )
     ev = evaluate_run(eval_cfg)
     assert ev["algo"] == "sac" and ev["episodes"] == 2 and len(ev["returns"]) == 2
     assert json.loads((tmp_path / "full" / "evaluate" / "pusher_0" / "eval.json").read_text())["episodes"] == 2
