@@ -31,6 +31,7 @@ def test_default_config_composes_with_types():
         "value_corrected",
         "log_policy",
         "q_init",
+        "gpi_init",
         "q_sum",
         "max_q",
         "gpi",

@@ -125,3 +125,33 @@ def test_learned_evaluation_tables_converge_to_the_exact_evaluation():
     assert (learned[:, seen] - exact[:, seen]).abs().max().item() < 0.05
     assert (learned[:, seen]).abs().max().item() > 0.5  # not trivially zero
     torch.testing.assert_close(learned[0] + learned[1] + learned[2], q[0], atol=0.05, rtol=0)
+
+
+def test_gpi_init_starts_the_table_at_the_gpi_values(taxi):
+    """Tabular gpi_init: the learner's initial table is max_i Q^{pi_i}_r (what gpi acts on); its reward is r."""
+    from blend_rl.shaping.potentials import composite_specs
+
+    model, w, q, evals = taxi
+    ones = torch.ones(len(model.term_names), dtype=torch.float64)
+    spec, q0 = composite_specs(["none", "gpi_init"], ones, q, None, ALPHA, GAMMA, evals=evals)
+    torch.testing.assert_close(q0[1], zero_shot_q("gpi", q, evals=evals), atol=0, rtol=0)
+    assert not q0[0].any() and torch.equal(spec.weights[0], spec.weights[1]) and not spec.phi.any()
+    with pytest.raises(ValueError, match=r"^shaping=gpi_init needs every sub-policy evaluated on every sub-reward"):
+        composite_specs(["gpi_init"], ones, q, None, ALPHA, GAMMA)
+
+
+@pytest.mark.slow
+def test_gpi_init_taxi_blend_run_is_optimal_from_its_first_evaluation(tmp_path):
+    """experiment=taxi_blend with soft VI: gpi_init's greedy policy is optimal at iteration 0 on deterministic Taxi
+    (exact sub-policies: GPI is zero-shot optimal there) and stays so."""
+    from conftest import compose_config
+
+    from blend_rl.experiments.taxi_blend import run_taxi_blend
+
+    cfg = compose_config(["experiment=taxi_blend", "algo=soft_vi", "shaping.modes=[none,gpi_init]", "progress=false"])
+    metrics = run_taxi_blend(cfg, tmp_path / "run")
+    rows = [r.split(",") for r in (tmp_path / "run" / "curves.csv").read_text().splitlines()[1:]]
+    gpi_init = [float(r[2]) for r in rows if r[0] == "gpi_init"]
+    none = [float(r[2]) for r in rows if r[0] == "none"]
+    assert gpi_init[0] == pytest.approx(metrics["optimal_return"], abs=1e-9) and none[0] < gpi_init[0]
+    assert min(gpi_init) == pytest.approx(metrics["optimal_return"], abs=1e-9)

@@ -53,8 +53,9 @@ def test_options_no_selected_mode_reads_are_refused():
     check_options(sh, ["value"])
     with pytest.raises(ValueError, match="entropy_correction=true corrects"):
         check_options(OmegaConf.create({"entropy_correction": True}), ["value"])
-    with pytest.raises(ValueError, match="implemented for the tabular learner"):
+    with pytest.raises(ValueError, match=r"shaping.weights=\[1, 1\] applies to the potentials .* shaping.modes=\[\]"):
         check_neural_options(OmegaConf.create({"weights": [1, 1]}))
+    check_neural_options(OmegaConf.create({"modes": ["value_corrected"], "weights": [1, 1], "scale_fade": [0, 9]}))
 
 
 def test_neural_gpi_keys_changed_on_a_tabular_run_are_refused():
