@@ -262,3 +262,23 @@ def test_v1_policy_files_still_load_and_other_formats_are_refused(tmp_path):
     atomic_save({**data, "format": "blend_rl.neural_policy.v0"}, tmp_path / "odd" / "policy.pt")
     with pytest.raises(PolicyError, match=r"is not a blend_rl\.neural_policy\.v2 file \(nor an older "):
         load_policy(tmp_path / "odd")
+
+
+@pytest.mark.slow
+def test_pusher_blend_runs_gpi_init_and_passes_each_option_to_its_modes(tmp_path):
+    """experiment=pusher_blend shaping.modes=[value,gpi_init]: the nested gpi_init run is warm-started (its critics'
+    cost in its metrics.json); shaping.weights reach the potential only, shaping.prior_fade the warm start only."""
+    from blend_rl.config import load_saved_config
+
+    over = ["experiment=pusher_blend", "shaping.modes=[value,gpi_init]", *TINY[2:], *GPI]
+    over += ["shaping.weights=[0.5,1.0]", "shaping.prior_fade=[0,100]"]
+    metrics = run(compose_config(over), run_dir=tmp_path)
+    assert metrics["status"] == "completed" and list(metrics["modes"]) == ["value", "gpi_init"]
+    child = json.loads((tmp_path / "modes" / "gpi_init" / "metrics.json").read_text())
+    assert child["gpi_init"]["frames"] == 60 and (tmp_path / "modes" / "gpi_init" / "gpi_critics.pt").is_file()
+    value = load_saved_config(tmp_path / "modes" / "value" / ".hydra" / "config.yaml").shaping
+    warm = load_saved_config(tmp_path / "modes" / "gpi_init" / ".hydra" / "config.yaml").shaping
+    assert list(value.weights) == [0.5, 1.0] and value.prior_fade is None
+    assert warm.weights is None and list(warm.prior_fade) == [0, 100]
+    with pytest.raises(BlendError, match=r"^shaping.weights=\[0.5\] has 1 entries for 2 sub-policies"):
+        run(compose_config([*over[:-2], "shaping.weights=[0.5]"]), run_dir=tmp_path / "bad")

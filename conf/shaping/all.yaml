@@ -9,10 +9,12 @@ subpolicies: null            # tabular: run folder with subpolicies.pt (null = t
 zero_reward: null            # neural value_corrected: run folder of a policy trained on the zero reward (same env)
 where: env                   # neural: shape in the env (collector side) or on replay samples (replay)
 n_samples: 4                 # neural SAC: action samples per state in V(s) = E[Q - alpha log pi] (16: +32 % time)
-prior_fade: null             # neural q_init: [start, end] online frames; the warm start's weight is 1 up to start, falls
-                             # linearly to 0 at end (then the learner's own critic alone); null = keep it throughout
+prior_fade: null             # neural q_init / gpi_init: [start, end] online frames; the warm start's weight is 1 up
+                             # to start, falls linearly to 0 at end (then the learner's own critic alone); null = keep
+                             # it throughout
 entropy_correction: false    # q_init / q_sum: prior sum_i Q_i - (n-1) Q_0 (each Q_i counts the entropy bonus; true = once)
 weights: null                # value / value_corrected: one beta_i per sub-policy (env.subrewards order), Phi = sum_i
                              # beta_i V_i (value_corrected: - (sum_i beta_i - 1) V_0); null = all 1
-scale_fade: null             # value / value_corrected: [start, end] steps (iterations for soft VI); Phi is scaled by 1
-                             # up to start, linearly to 0 at end (the learner ends on the unshaped task); null = never
+scale_fade: null             # value / value_corrected: [start, end] steps (soft VI: iterations, neural: online
+                             # frames); Phi is scaled by 1 up to start, linearly to 0 at end (the learner ends on the
+                             # unshaped task); null = never

@@ -11,5 +11,6 @@ where: env                   # neural: shape in the env (collector side) or on r
 n_samples: 4                 # neural SAC: action samples per state in V(s) = E[Q - alpha log pi] (16: +32 % time)
 weights: null                # value / value_corrected: one beta_i per sub-policy (env.subrewards order), Phi = sum_i
                              # beta_i V_i (value_corrected: - (sum_i beta_i - 1) V_0); null = all 1
-scale_fade: null             # value / value_corrected: [start, end] steps (iterations for soft VI); Phi is scaled by 1
-                             # up to start, linearly to 0 at end (the learner ends on the unshaped task); null = never
+scale_fade: null             # value / value_corrected: [start, end] steps (soft VI: iterations, neural: online
+                             # frames); Phi is scaled by 1 up to start, linearly to 0 at end (the learner ends on the
+                             # unshaped task); null = never
