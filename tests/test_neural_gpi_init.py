@@ -175,6 +175,7 @@ def test_gpi_init_trains_resumes_and_its_policy_file_stands_alone(subpolicies, t
     run(compose_config(TINY), run_dir=tmp_path / "none")
     none = first_returns(tmp_path / "none")
     assert len(none) == 2 and first_returns(tmp_path / "full") == none  # fitting the critics drew nothing of the run
+    assert load_file(tmp_path / "none" / "policy.pt")["format"] == "blend_rl.neural_policy.v1"  # nothing v2 adds
 
     # interrupted at 120 frames, resumed to 160: the critics are read back, not fitted again
     half = run(compose_config(over + ["algo.frames=120"]), run_dir=tmp_path / "half")
@@ -249,7 +250,8 @@ def test_gpi_init_with_discrete_subpolicies_on_taxi(tmp_path):
 
 
 def test_v1_policy_files_still_load_and_other_formats_are_refused(tmp_path):
-    """policy.pt v2 adds the optional gpi_prior; a v1 file (the shipped drum policy's format) loads as before."""
+    """policy.pt v2 adds gpi_prior; a file without one is written as v1 (the shipped drum policy's format: byte for
+    byte what it was) and loads as before."""
     from blend_rl.neural.files import atomic_save, load_file
     from blend_rl.neural.saved_policy import PolicyError, load_policy
 

@@ -155,7 +155,7 @@ def test_the_fade_reaches_zero_at_its_end_and_shaping_is_then_the_identity():
     assert shaping.clone().scale == 0.5
 
 
-def test_wrong_weight_counts_and_misplaced_options_are_refused_in_one_line():
+def test_wrong_weight_counts_and_misplaced_options_are_refused_in_one_line(tmp_path):
     cfg = compose_config(TINY + ["shaping=value", "shaping.subpolicies=[a,b]", "shaping.weights=[1.0,2.0,3.0]"])
     count = (
         "shaping.weights=[1.0, 2.0, 3.0] has 3 entries for 2 sub-policies: give one per sub-policy, in "
@@ -164,7 +164,7 @@ def test_wrong_weight_counts_and_misplaced_options_are_refused_in_one_line():
     with pytest.raises(ValueError, match=f"^{re.escape(count)}$"):  # before any sub-policy is loaded
         make_value_shaping(cfg, env_signature=None, load_policy=None)
     with pytest.raises(BlendError, match=f"^{re.escape(count)}$"):
-        run(cfg, run_dir=Path("/tmp") / "weights_refused_never_written")
+        run(cfg, run_dir=tmp_path / "run")
     q_init = (
         "shaping.scale_fade=[0, 100] applies to the potentials ['value', 'value_corrected'], but "
         "shaping.modes=['q_init']: use one of them, or drop shaping.scale_fade (null)"

@@ -16,7 +16,8 @@ never unpickles code):
     format ``blend_rl.neural_buffer.v1``, only with ``checkpoint.save_buffer=true``: the stored transitions
     (``data``, a nested dict of tensors), ``length`` and the replay writer's state.
 ``<run>/policy.pt``
-    format ``blend_rl.neural_policy.v2`` (v1 files still load): see :mod:`blend_rl.neural.saved_policy`.
+    format ``blend_rl.neural_policy.v1`` (``v2`` when it carries a gpi_init prior): see
+    :mod:`blend_rl.neural.saved_policy`.
 
 Every file is written to a temporary name in the same folder, fsynced, then ``os.replace``-d into place, so a kill
 at any moment leaves either the old set of files or the new one. A checkpoint's buffer file is written before the

@@ -1,12 +1,13 @@
 """The saved policy: ``policy.pt``, its format, and :func:`load_policy`, which rebuilds it frozen as a
 :class:`LoadedPolicy` for later runs (value shaping, the warm start, evaluation, the shipped drum policy).
 
-``<run>/policy.pt`` (and ``policy_best.pt`` of runs with validation figures), format ``blend_rl.neural_policy.v2``: a
-plain ``torch.save`` dict of tensors and primitive values (read back with ``weights_only=True``), written atomically:
-what a later run needs to rebuild the trained policy frozen (actor and Q-net weights, alpha, gamma, env signature,
-network sizes, the env config and sub-reward, and a warm start's prior: ``q_prior`` for ``q_init``, ``gpi_prior`` for
-``gpi_init``). v2 is v1 plus the optional ``gpi_prior`` (the successor critics' payloads,
-:meth:`~blend_rl.neural.networks.SuccessorCritics.payload`); v1 files (no ``gpi_prior``) still load.
+``<run>/policy.pt`` (and ``policy_best.pt`` of runs with validation figures), format ``blend_rl.neural_policy.v1`` or
+``v2``: a plain ``torch.save`` dict of tensors and primitive values (read back with ``weights_only=True``), written
+atomically: what a later run needs to rebuild the trained policy frozen (actor and Q-net weights, alpha, gamma, env
+signature, network sizes, the env config and sub-reward, and a warm start's prior: ``q_prior`` for ``q_init``,
+``gpi_prior`` for ``gpi_init``). v2 is v1 plus ``gpi_prior`` (the successor critics' payloads,
+:meth:`~blend_rl.neural.networks.SuccessorCritics.payload`): a file that carries one is written as v2, any other as
+v1 (what it was before, byte for byte, and what older code reads); both load.
 
 :meth:`LoadedPolicy.soft_value` is a policy's soft value as a :class:`~blend_rl.shaping.transform.SoftValue` (what
 :class:`~blend_rl.shaping.transform.ValueShaping` takes); :attr:`LoadedPolicy.actor_parts` the actor's MLP, parameter
@@ -43,7 +44,7 @@ from blend_rl.shaping.transform import DiscreteSoftQValue, SACSoftValue, SoftVal
 
 POLICY_FILE = "policy.pt"
 BEST_POLICY_FILE = "policy_best.pt"  # drumming runs: the policy of the best validation F1 so far
-POLICY_FORMAT = "blend_rl.neural_policy.v2"  # what save_policy writes
+POLICY_FORMAT = "blend_rl.neural_policy.v2"  # the newest format: v1 plus the optional gpi_prior
 POLICY_FORMATS = ("blend_rl.neural_policy.v1", POLICY_FORMAT)  # what load_policy reads (v1: no gpi_prior)
 
 
@@ -82,6 +83,8 @@ def save_policy(
     }
     if algo.q_prior is not None and algo.q_prior.weight:  # q_init / gpi_init: the critic is a residual over these
         payload.update(algo.q_prior.saved_entries())  # q_prior (+ coefs) or gpi_prior, and q_prior_weight
+    if "gpi_prior" not in payload:  # nothing v2 adds: written as v1, byte for byte what older code wrote and reads
+        payload["format"] = POLICY_FORMATS[0]
     return atomic_save(payload, Path(run_dir) / filename)
 
 
