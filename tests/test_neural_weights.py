@@ -209,3 +209,31 @@ def test_a_faded_weighted_run_samples_raw_rewards_once_the_fade_has_ended(tmp_pa
     shaped = {e.step: e.value for e in acc.Scalars("shaping/reward_mean")}
     assert shaped[120] == raw[120] and shaped[160] == raw[160]  # faded out: the identity
     assert shaped[80] != raw[80]  # before: shaped
+
+
+def test_the_collectors_env_side_shaping_follows_the_fade():
+    """shaping.where=env: the ValueShaping inside the collector's env is moved by the same PotentialFade the loop
+    moves (TorchRL builds the env around the transform: the fade object is shared, not copied)."""
+    from blend_rl.neural.collectors import make_collector
+    from blend_rl.neural.envs import env_signature, make_env
+
+    cfg = compose_config(TINY + ["algo.init_random_frames=0"])
+    probe = make_env(cfg.env)
+    sig = env_signature(probe)
+    probe.close()
+    pols = [sac_policy(i, sig) for i in range(2)]
+    fade = PotentialFade(0, 100)
+    shaping = ValueShaping([p.soft_value(2) for p in pols], gamma=0.99, weights=[0.5, 1.0], fade=fade)
+    actor = make_actor(sig, [8], "relu")
+    collector = make_collector(cfg, actor, transforms=[shaping], frames_done=0, seed=0)
+    try:
+        batches = iter(collector)
+        fade.at_frames(50)
+        half = next(batches)
+        fade.at_frames(100)
+        off = next(batches)
+    finally:
+        collector.shutdown()
+    assert half["next", "shaping", "term"].abs().sum() > 0
+    assert not off["next", "shaping", "term"].any()
+    assert torch.equal(off["next", "reward"], off["next", "reward_raw"])
