@@ -20,7 +20,7 @@ from blend_rl.schema import register_configs
 
 REPO = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-ALL_MODES = ("none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "max_q", "gpi")
+ALL_MODES = ("none", "value", "value_corrected", "log_policy", "q_init", "gpi_init", "q_sum", "max_q", "gpi")
 
 
 def _compose(overrides):

@@ -10,7 +10,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["algo.steps=3000", "algo.subpolicy_steps=5000", "algo.eval_every=500"]
-ALL_MODES = ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "max_q", "gpi"]
+ALL_MODES = ["none", "value", "value_corrected", "log_policy", "q_init", "gpi_init", "q_sum", "max_q", "gpi"]
 
 
 def train(*args, cwd=REPO):
