@@ -14,9 +14,11 @@ import torch
 from conftest import TINY_PUSHER, compose_config
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+from blend_rl.neural.files import load_file
 from blend_rl.neural.networks import SuccessorCritics
 from blend_rl.run import BlendError, run
 from blend_rl.shaping.baselines import GPIPrior
+from blend_rl.versioned import read_header
 
 torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
@@ -161,7 +163,6 @@ def test_gpi_init_trains_resumes_and_its_policy_file_stands_alone(subpolicies, t
     and evaluate.py plays it."""
     from blend_rl.experiments.drum_trajopt import evaluate_run
     from blend_rl.neural.checkpoint import load_policy
-    from blend_rl.neural.files import load_file
     from blend_rl.neural.gpi import GPI_CRITICS_FILE
 
     for name in ("reach", "push"):
@@ -175,7 +176,6 @@ def test_gpi_init_trains_resumes_and_its_policy_file_stands_alone(subpolicies, t
     run(compose_config(TINY), run_dir=tmp_path / "none")
     none = first_returns(tmp_path / "none")
     assert len(none) == 2 and first_returns(tmp_path / "full") == none  # fitting the critics drew nothing of the run
-    assert load_file(tmp_path / "none" / "policy.pt")["format"] == "blend_rl.neural_policy.v1"  # nothing v2 adds
 
     # interrupted at 120 frames, resumed to 160: the critics are read back, not fitted again
     half = run(compose_config(over + ["algo.frames=120"]), run_dir=tmp_path / "half")
@@ -193,7 +193,7 @@ def test_gpi_init_trains_resumes_and_its_policy_file_stands_alone(subpolicies, t
     # policy.pt stands alone: Q = residual + max_i Q^{pi_i}_r with the saved critics
     shutil.rmtree(tmp_path / "subs")
     loaded = load_policy(tmp_path / "full")
-    assert loaded.source["format"] == "blend_rl.neural_policy.v2" and len(loaded.gpi_prior) == 2
+    assert read_header(loaded.source) == ("blend_rl.neural_policy", 2) and len(loaded.gpi_prior) == 2
     assert loaded.has_prior and not loaded.prior
     critics = [SuccessorCritics.from_payload(d) for d in b["critics"]]
     torch.manual_seed(2)
@@ -218,7 +218,6 @@ def test_gpi_init_trains_resumes_and_its_policy_file_stands_alone(subpolicies, t
 def test_gpi_init_with_discrete_subpolicies_on_taxi(tmp_path):
     """Soft Q on one-hot Taxi: a gpi_init run trains; its policy.pt reloads with Q = residual + max_i Q^{pi_i}_r."""
     from blend_rl.neural.checkpoint import load_policy
-    from blend_rl.neural.files import load_file
     from blend_rl.neural.gpi import GPI_CRITICS_FILE
 
     tiny = [
@@ -249,21 +248,23 @@ def test_gpi_init_with_discrete_subpolicies_on_taxi(tmp_path):
     torch.testing.assert_close(loaded.q_all(obs), loaded.q_nets[0](obs) + by_hand(critics, obs))
 
 
-def test_v1_policy_files_still_load_and_other_formats_are_refused(tmp_path):
-    """policy.pt v2 adds gpi_prior; a file without one is written as v1 (the shipped drum policy's format: byte for
-    byte what it was) and loads as before."""
-    from blend_rl.neural.files import atomic_save, load_file
-    from blend_rl.neural.saved_policy import PolicyError, load_policy
+def test_version_1_policy_files_still_load_and_other_versions_are_refused(tmp_path):
+    """policy.pt version 2 adds gpi_prior; version 1 files (the shipped drum policy's pre-helper ``.v1`` header, and
+    the helper's ``version: 1``) load as before; another version is refused naming the versions read."""
+    from blend_rl.neural.saved_policy import POLICY_FILE, PolicyError, load_policy
 
     shipped = REPO / "data" / "drum" / "policy"
-    data = load_file(shipped / "policy.pt")
-    assert data["format"] == "blend_rl.neural_policy.v1" and "gpi_prior" not in data
+    data = load_file(shipped / POLICY_FILE)
+    assert read_header(data) == ("blend_rl.neural_policy", 1) and "gpi_prior" not in data
     loaded = load_policy(shipped)
     assert loaded.gpi_prior == () and not loaded.has_prior
-    (tmp_path / "odd").mkdir()
-    atomic_save({**data, "format": "blend_rl.neural_policy.v0"}, tmp_path / "odd" / "policy.pt")
-    with pytest.raises(PolicyError, match=r"is not a blend_rl\.neural_policy\.v2 file \(nor an older "):
-        load_policy(tmp_path / "odd")
+    body = {k: v for k, v in data.items() if k not in ("format", "version")}
+    for version, folder in ((1, "v1"), (3, "v3")):
+        (tmp_path / folder).mkdir()
+        torch.save({"format": "blend_rl.neural_policy", "version": version, **body}, tmp_path / folder / POLICY_FILE)
+    assert load_policy(tmp_path / "v1").gpi_prior == ()
+    with pytest.raises(PolicyError, match=r"of format version 3, this code reads version 1, 2 of blend_rl.neural_po"):
+        load_policy(tmp_path / "v3")
 
 
 @pytest.mark.slow

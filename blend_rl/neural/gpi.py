@@ -38,6 +38,8 @@ from tensordict import TensorDictBase
 
 from blend_rl.neural.envs import TERMS_KEY, env_terms
 from blend_rl.neural.networks import SuccessorCritics
+from blend_rl.shaping.values import log_policy
+from blend_rl.versioned import FileFormat
 
 __all__ = [
     "SuccessorCritics",
@@ -159,8 +161,7 @@ def _targets(policy, target: SuccessorCritics, batch: dict, gamma: float, n_samp
     cont = gamma * (~batch["terminated"]).to(c.dtype)  # (B,)
     alpha = float(policy.alpha)
     if target.discrete:
-        logits = policy.q_all(nxt) / alpha
-        logp = torch.log_softmax(logits, -1)  # (B, A)
+        logp = log_policy(policy.q_all(nxt), alpha)  # (B, A)
         pi = logp.exp()
         q = target.all_actions(nxt)  # (C + 1, B, A)
         v = (pi * q).sum(-1)  # (C + 1, B)
@@ -288,7 +289,12 @@ def make_gpi_policy(cfg, env_signature: dict, device: str = "cpu"):
 
 
 GPI_CRITICS_FILE = "gpi_critics.pt"  # a gpi_init run's fitted prior: what its resume reads instead of refitting
-GPI_CRITICS_FORMAT = "blend_rl.gpi_critics.v1"
+GPI_CRITICS_FORMAT = FileFormat(
+    "blend_rl.gpi_critics",
+    1,
+    what="gpi_init successor critics",
+    fix="start the run again in a new folder (its critics are fitted at the start)",
+)
 
 
 def make_gpi_prior(cfg, env_signature: dict, run_dir, device: str = "cpu"):
@@ -301,7 +307,6 @@ def make_gpi_prior(cfg, env_signature: dict, run_dir, device: str = "cpu"):
     there, so it continues on the very prior it started with. ``shaping.prior_fade`` fades it as for ``q_init``.
     """
     from blend_rl.neural.checkpoint import capture_rng, load_policy, restore_rng
-    from blend_rl.neural.files import atomic_save, load_file
     from blend_rl.shaping.baselines import GPIPrior
     from blend_rl.shaping.factory import check_neural_options, check_prior_fade, load_subpolicies
 
@@ -311,11 +316,11 @@ def make_gpi_prior(cfg, env_signature: dict, run_dir, device: str = "cpu"):
     runs = [str(r) for r in (cfg.shaping.get("subpolicies") or [])]
     path = Path(run_dir) / GPI_CRITICS_FILE
     if cfg.get("resume") and path.is_file():
-        data = load_file(path)
-        if not isinstance(data, dict) or data.get("format") != GPI_CRITICS_FORMAT or data.get("subpolicies") != runs:
+        data = GPI_CRITICS_FORMAT.load(path)
+        if data.get("subpolicies") != runs:
             raise ValueError(
-                f"{path} is not the {GPI_CRITICS_FORMAT} file of this run's sub-policies {runs}: resume the run "
-                "with its own shaping.subpolicies, or start a new run in another folder"
+                f"{path} holds the critics of the sub-policies {data.get('subpolicies')}, this run names {runs}: "
+                "resume the run with its own shaping.subpolicies, or start a new run in another folder"
             )
         critics = [SuccessorCritics.from_payload(d, device) for d in data["critics"]]
         return GPIPrior(critics, fade=fade), dict(data["cost"])
@@ -327,6 +332,5 @@ def make_gpi_prior(cfg, env_signature: dict, run_dir, device: str = "cpu"):
             critics, cost = _fit(cfg, policies, frames, steps, device)
     finally:
         restore_rng(rng)  # the env rollouts drew from the global generators: the run goes on as without them
-    payload = {"format": GPI_CRITICS_FORMAT, "subpolicies": runs, "critics": [c.payload() for c in critics]}
-    atomic_save({**payload, "cost": cost}, path)
+    GPI_CRITICS_FORMAT.save({"subpolicies": runs, "critics": [c.payload() for c in critics], "cost": cost}, path)
     return GPIPrior(critics, fade=fade), cost

@@ -1,13 +1,13 @@
 """The saved policy: ``policy.pt``, its format, and :func:`load_policy`, which rebuilds it frozen as a
 :class:`LoadedPolicy` for later runs (value shaping, the warm start, evaluation, the shipped drum policy).
 
-``<run>/policy.pt`` (and ``policy_best.pt`` of runs with validation figures), format ``blend_rl.neural_policy.v1`` or
-``v2``: a plain ``torch.save`` dict of tensors and primitive values (read back with ``weights_only=True``), written
-atomically: what a later run needs to rebuild the trained policy frozen (actor and Q-net weights, alpha, gamma, env
-signature, network sizes, the env config and sub-reward, and a warm start's prior: ``q_prior`` for ``q_init``,
-``gpi_prior`` for ``gpi_init``). v2 is v1 plus ``gpi_prior`` (the successor critics' payloads,
-:meth:`~blend_rl.neural.networks.SuccessorCritics.payload`): a file that carries one is written as v2, any other as
-v1 (what it was before, byte for byte, and what older code reads); both load.
+``<run>/policy.pt`` (and ``policy_best.pt`` of runs with validation figures), format ``blend_rl.neural_policy``
+version 2 (:data:`POLICY_FORMAT`; version 1 files, which cannot carry a ``gpi_init`` prior, still load): a plain
+``torch.save`` dict of tensors and primitive values, written and read back by :class:`blend_rl.versioned.FileFormat`
+(atomic; ``weights_only=True``): what a later run needs to rebuild the trained policy frozen (actor and Q-net
+weights, alpha, gamma, env signature, network sizes, the env config and sub-reward, and a warm start's prior:
+``q_prior`` for ``q_init``, ``gpi_prior`` for ``gpi_init``). Version 2 is version 1 plus the optional ``gpi_prior``
+(one :meth:`~blend_rl.neural.networks.SuccessorCritics.payload` per sub-policy).
 
 :meth:`LoadedPolicy.soft_value` is a policy's soft value as a :class:`~blend_rl.shaping.transform.SoftValue` (what
 :class:`~blend_rl.shaping.transform.ValueShaping` takes); :attr:`LoadedPolicy.actor_parts` the actor's MLP, parameter
@@ -23,14 +23,7 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from blend_rl.neural.files import (
-    PRODUCE_HINT,
-    atomic_save,
-    differences,
-    list_checkpoints,
-    load_file,
-    original_overrides,
-)
+from blend_rl.neural.files import PRODUCE_HINT, differences, list_checkpoints, original_overrides
 from blend_rl.neural.networks import (
     ActorParts,
     StateActionMLP,
@@ -41,15 +34,26 @@ from blend_rl.neural.networks import (
     make_qvalue,
 )
 from blend_rl.shaping.transform import DiscreteSoftQValue, SACSoftValue, SoftValue
+from blend_rl.shaping.values import log_policy, soft_value
+from blend_rl.shaping.values import policy as boltzmann
+from blend_rl.versioned import FileFormat
 
 POLICY_FILE = "policy.pt"
 BEST_POLICY_FILE = "policy_best.pt"  # drumming runs: the policy of the best validation F1 so far
-POLICY_FORMAT = "blend_rl.neural_policy.v2"  # the newest format: v1 plus the optional gpi_prior
-POLICY_FORMATS = ("blend_rl.neural_policy.v1", POLICY_FORMAT)  # what load_policy reads (v1: no gpi_prior)
 
 
 class PolicyError(ValueError):
     """A policy folder is missing, unreadable, or holds a policy that does not fit the caller."""
+
+
+POLICY_FORMAT = FileFormat(
+    "blend_rl.neural_policy",
+    2,  # 2: the optional gpi_prior (shaping=gpi_init); 1: files from before it, read as they are
+    reads=(1, 2),
+    what="saved neural policy",
+    fix=f"train it again with `{PRODUCE_HINT}` (its run folder holds {POLICY_FILE})",
+    error=PolicyError,
+)
 
 
 def save_policy(
@@ -65,7 +69,6 @@ def save_policy(
     with torch.random.fork_rng(devices=[]):
         actor, q = _policy_weights(algo, a, env_sig)
     payload = {
-        "format": POLICY_FORMAT,
         "algo": algo.name,
         "alpha": algo.alpha(),
         "gamma": float(a.gamma),
@@ -83,9 +86,7 @@ def save_policy(
     }
     if algo.q_prior is not None and algo.q_prior.weight:  # q_init / gpi_init: the critic is a residual over these
         payload.update(algo.q_prior.saved_entries())  # q_prior (+ coefs) or gpi_prior, and q_prior_weight
-    if "gpi_prior" not in payload:  # nothing v2 adds: written as v1, byte for byte what older code wrote and reads
-        payload["format"] = POLICY_FORMATS[0]
-    return atomic_save(payload, Path(run_dir) / filename)
+    return POLICY_FORMAT.save(payload, Path(run_dir) / filename)
 
 
 def _policy_weights(algo, a: DictConfig, env_sig: dict) -> tuple[dict | None, list[dict]]:
@@ -224,7 +225,7 @@ class LoadedPolicy:
     def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """``log pi(a|s)`` with shape ``obs.shape[:-1]`` (broadcast over leading sample dimensions of ``action``)."""
         if self.discrete:
-            logp = torch.log_softmax(self.q_all(obs) / self.alpha, dim=-1)
+            logp = log_policy(self.q_all(obs), self.alpha)
             return logp.gather(-1, action.to(self.device).long().unsqueeze(-1)).squeeze(-1)
         low = torch.tensor(self.signature["action_low"], device=self.device)
         high = torch.tensor(self.signature["action_high"], device=self.device)
@@ -236,7 +237,7 @@ class LoadedPolicy:
     def sample(self, obs: torch.Tensor, n: int = 1) -> torch.Tensor:
         """``n`` actions per observation: ``(n, *batch, action_dim)`` (SAC) or ``(n, *batch)`` indices (soft-Q)."""
         if self.discrete:
-            probs = torch.softmax(self.q_all(obs) / self.alpha, dim=-1)
+            probs = boltzmann(self.q_all(obs), self.alpha)
             flat = torch.multinomial(probs.reshape(-1, probs.shape[-1]), n, replacement=True)
             return flat.T.reshape(n, *probs.shape[:-1])
         return self._dist(obs).sample((n,))
@@ -245,7 +246,7 @@ class LoadedPolicy:
     def value(self, obs: torch.Tensor, n: int = 32) -> torch.Tensor:
         """Soft state value ``V(s)`` with shape ``obs.shape[:-1]`` (exact for soft-Q, ``n``-sample mean for SAC)."""
         if self.discrete:
-            return self.alpha * torch.logsumexp(self.q_all(obs) / self.alpha, dim=-1)
+            return soft_value(self.q_all(obs), self.alpha)
         actions = self.sample(obs, n)
         return (self.q(obs.to(self.device), actions) - self.alpha * self.log_prob(obs, actions)).mean(0)
 
@@ -301,12 +302,7 @@ def load_policy(
                 f"with `python train.py {original_overrides(run_dir)}resume={run_dir}`."
             )
         raise PolicyError(f"{run_dir} holds no {POLICY_FILE}, so it is not a finished neural run. {hint}")
-    try:
-        data = load_file(path)
-    except Exception as exc:
-        raise PolicyError(f"cannot read {path} ({type(exc).__name__}: {exc}). {hint}") from exc
-    if not isinstance(data, dict) or data.get("format") not in POLICY_FORMATS:
-        raise PolicyError(f"{path} is not a {POLICY_FORMAT} file (nor an older {POLICY_FORMATS[0]} one). {hint}")
+    data = POLICY_FORMAT.load(path, fix=hint)  # unreadable, another format or version: one PolicyError line
     problems = []
     if algo is not None and data["algo"] != algo:
         problems.append(f"it is a {data['algo']} policy, {algo} is needed")
