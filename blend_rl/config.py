@@ -115,8 +115,8 @@ class ShapingConfig:
     #: per sub-policy (plus its deterministic one) scored by max_i Q^{pi_i}_r, and next-state action samples in the
     #: critics' targets
     n_samples: int = 4
-    #: neural q_init: [start, end] online frames; the warm start's weight is 1 up to start, falls linearly to 0 at end
-    #: (then the learner's own critic alone); null = keep it throughout
+    #: neural q_init / gpi_init: [start, end] online frames; the warm start's weight is 1 up to start, falls linearly
+    #: to 0 at end (then the learner's own critic alone); null = keep it throughout
     prior_fade: list[int] | None = None
     #: q_init / q_sum: prior sum_i Q_i - (n-1) Q_0 (each Q_i counts the entropy bonus; true = once); neural runs take
     #: Q_0 from shaping.zero_reward
@@ -124,8 +124,8 @@ class ShapingConfig:
     #: value / value_corrected: one beta_i per sub-policy (env.subrewards order), Phi = sum_i beta_i V_i
     #: (value_corrected: - (sum_i beta_i - 1) V_0); null = all 1
     weights: list[float] | None = None
-    #: value / value_corrected: [start, end] steps (iterations for soft VI); Phi is scaled by 1 up to start, linearly to
-    #: 0 at end (the learner ends on the unshaped task); null = never
+    #: value / value_corrected: [start, end] steps (soft VI: iterations, neural: online frames); Phi is scaled by 1 up
+    #: to start, linearly to 0 at end (the learner ends on the unshaped task); null = never
     scale_fade: list[float] | None = None
     # gpi_*: neural GPI only (successor critics per sub-policy and sub-reward, blend_rl/neural/gpi.py); a tabular run
     # refuses them set away from these defaults

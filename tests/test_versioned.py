@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from blend_rl.versioned import FileFormat, FormatError, read_header
+from blend_rl.versioned import HEADER_KEYS, FileFormat, FormatError, read_header
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "data" / "drum"
@@ -24,6 +24,7 @@ def _formats() -> dict[str, tuple[FileFormat, str]]:
     from blend_rl.drum.trajopt.setup import FORMAT as TRAJECTORY
     from blend_rl.envs.drumkit.skills import FORMAT as SKILLS
     from blend_rl.neural.checkpoint import BUFFER_FORMAT, CHECKPOINT_FORMAT
+    from blend_rl.neural.gpi import GPI_CRITICS_FORMAT
     from blend_rl.neural.saved_policy import POLICY_FORMAT
     from blend_rl.promp.model import FORMAT as PROMP
     from blend_rl.tabular.store import COMPOSITE_FORMAT, SUBPOLICY_FORMAT
@@ -39,6 +40,7 @@ def _formats() -> dict[str, tuple[FileFormat, str]]:
         "stroke_demos": (STROKES, "npz"),
         "planner_demos": (PLANNER, "npz"),
         "trajectory": (TRAJECTORY, "npz"),
+        "gpi_critics": (GPI_CRITICS_FORMAT, "torch"),
     }
 
 
@@ -73,7 +75,8 @@ def test_another_version_is_refused_in_one_line(label, tmp_path):
         load(path)
     msg = str(info.value)
     assert "\n" not in msg
-    assert msg == f"{path}: {fmt.what} of format version 99, this code reads version 1 of {fmt.name}; {fmt.fix}"
+    reads = ", ".join(str(v) for v in fmt.supported)
+    assert msg == f"{path}: {fmt.what} of format version 99, this code reads version {reads} of {fmt.name}; {fmt.fix}"
     # another format entirely, and the pre-helper "<name>.v<N>" header of an unknown version
     if kind == "torch":
         torch.save({"format": "something.else", "version": 1}, path)
@@ -82,8 +85,9 @@ def test_another_version_is_refused_in_one_line(label, tmp_path):
     with pytest.raises(fmt.error, match=rf"not a {re.escape(fmt.what)} file \(format 'something.else'"):
         load(path)
     if kind == "torch":
-        torch.save({"format": f"{fmt.name}.v2"}, path)
-        with pytest.raises(fmt.error, match="format version 2, this code reads version 1"):
+        unknown = max(fmt.supported) + 1
+        torch.save({"format": f"{fmt.name}.v{unknown}"}, path)
+        with pytest.raises(fmt.error, match=f"format version {unknown}, this code reads version {reads}"):
             load(path)
 
 
@@ -131,13 +135,14 @@ def test_policy_the_shipped_one_loads_and_round_trips(tmp_path):
     policy = load_policy(shipped)
     copy = tmp_path / "run"
     copy.mkdir()
-    POLICY_FORMAT.save(policy.source, copy / POLICY_FILE)
+    # written as the current version (a version-1 payload is a version-2 one without gpi_prior)
+    POLICY_FORMAT.save({k: v for k, v in policy.source.items() if k not in HEADER_KEYS}, copy / POLICY_FILE)
     again = load_policy(copy)
     obs = torch.zeros(3, policy.signature["observation_dim"])
     action = torch.full((3, policy.signature["action_dim"]), 0.1)
     torch.testing.assert_close(again.q(obs, action), policy.q(obs, action), rtol=0, atol=0)
     torch.testing.assert_close(again.log_prob(obs, action), policy.log_prob(obs, action), rtol=0, atol=0)
-    assert torch.load(copy / POLICY_FILE, weights_only=True)["version"] == 1
+    assert torch.load(copy / POLICY_FILE, weights_only=True)["version"] == POLICY_FORMAT.version == 2
 
 
 def test_checkpoint_and_buffer_round_trip(tmp_path):

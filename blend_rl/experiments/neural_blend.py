@@ -7,7 +7,8 @@ One Hydra job (one seed) does what the Taxi experiment does, with the neural loo
    ``algo.demos``, or ``<algo.subpolicy_demos>_<name>.npz`` of its own for each ``env.subrewards`` sub-policy);
 2. one composite learner per mode of ``shaping.modes`` in ``<run>/modes/<mode>/``, shaped by the frozen
    sub-policies (``value``, ``value_corrected``, ``log_policy``, ``advantage``), warm-started from their summed
-   critics (``q_init``), from scratch (``none``), or zero-shot (``q_sum``, ``max_q``, ``gpi``);
+   critics (``q_init``) or their GPI task values (``gpi_init``), from scratch (``none``), or zero-shot (``q_sum``,
+   ``max_q``, ``gpi``);
 3. ``<run>/metrics.json`` gathers every mode (the report reads it like a Taxi run) plus each nested run's folder;
    ``<run>/curves.csv`` holds every mode's evaluation curve.
 
@@ -28,8 +29,9 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from blend_rl.experiments.neural import run_neural
 from blend_rl.run_folder import stop_requested, write_results
-from blend_rl.shaping.factory import NEURAL_MODES
-from blend_rl.shaping.modes import zero_shot_modes
+from blend_rl.shaping.factory import NEURAL_MODES, WARM_STARTS
+from blend_rl.shaping.modes import CORRECTABLE, WEIGHTED, zero_shot_modes
+from blend_rl.shaping.potentials import check_scale_fade, check_weights
 
 log = logging.getLogger(__name__)
 
@@ -98,16 +100,38 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
             f"{['none', *NEURAL_MODES, *zero_shot_modes('neural')]}"
         )
     fade = cfg.shaping.get("prior_fade")
-    if fade is not None and "q_init" not in modes:
+    if fade is not None and not any(m in WARM_STARTS for m in modes):
         raise ValueError(
-            f"shaping.prior_fade={fade} fades the warm start q_init, which shaping.modes={modes} "
-            f"does not run: add q_init, or drop shaping.prior_fade (null)"
+            f"shaping.prior_fade={fade} fades the warm starts {list(WARM_STARTS)}, which shaping.modes={modes} "
+            f"does not run: add one, or drop shaping.prior_fade (null)"
         )
     names = list(cfg.env.subrewards or {})
+    # shaping.weights / scale_fade: the potentials' (value, value_corrected); the other modes run without them
+    weights, scale_fade = (
+        OmegaConf.to_container(v) if OmegaConf.is_config(v) else v
+        for v in (cfg.shaping.get("weights"), cfg.shaping.get("scale_fade"))
+    )
+    for key, value in (("weights", weights), ("scale_fade", scale_fade)):
+        if value is not None and not any(m in WEIGHTED for m in modes):
+            raise ValueError(
+                f"shaping.{key}={list(value)} applies to the potentials {list(WEIGHTED)}, which shaping.modes="
+                f"{modes} does not run: add one, or drop shaping.{key} (null)"
+            )
+    check_weights(weights, len(names))
+    check_scale_fade(scale_fade)
     needs_subs = any(m != "none" for m in modes)
     if needs_subs and not names:
         raise ValueError(f"env {cfg.env.name} defines no env.subrewards to train sub-policies on")
-    wanted = (names + (["zero"] if "value_corrected" in modes else [])) if needs_subs else []
+    # entropy_correction: q_init / q_sum's prior sum_i Q_i - (n-1) Q_0 (the other modes run without it); Q_0 is the
+    # zero-reward sub-policy's, which value_corrected reads too
+    correct = bool(cfg.shaping.get("entropy_correction"))
+    if correct and not any(m in CORRECTABLE for m in modes):
+        raise ValueError(
+            f"shaping.entropy_correction=true corrects the priors of {list(CORRECTABLE)}, which shaping.modes="
+            f"{modes} does not run: add one, or drop shaping.entropy_correction (false)"
+        )
+    needs_zero = "value_corrected" in modes or (correct and any(m in CORRECTABLE for m in modes))
+    wanted = (names + (["zero"] if needs_zero else [])) if needs_subs else []
     sub_frames = int(cfg.algo.get("subpolicy_frames") or cfg.algo.frames)
     sub_demos = cfg.algo.get("subpolicy_demos")  # a path prefix: sub-policy <name> imitates <prefix>_<name>.npz
     source = cfg.shaping.get("subpolicies_from")
@@ -152,6 +176,9 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
                     "shaping.subpolicies": None,
                     "shaping.subpolicies_from": None,
                     "shaping.prior_fade": None,
+                    "shaping.weights": None,
+                    "shaping.scale_fade": None,
+                    "shaping.entropy_correction": False,
                     "algo.frames": sub_frames,
                     **demos,
                 },
@@ -167,9 +194,12 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
             "shaping.modes": [mode],
             "shaping.subpolicies": sub_dirs,
             "shaping.subpolicies_from": None,
-            "shaping.prior_fade": fade if mode == "q_init" else None,
-        }  # it fades the warm start only
-        if mode == "value_corrected":
+            "shaping.prior_fade": fade if mode in WARM_STARTS else None,  # it fades the warm starts only
+            "shaping.weights": weights if mode in WEIGHTED else None,  # and these weigh / fade the potentials
+            "shaping.scale_fade": scale_fade if mode in WEIGHTED else None,
+            "shaping.entropy_correction": correct and mode in CORRECTABLE,
+        }
+        if mode == "value_corrected" or (correct and mode in CORRECTABLE):
             changes["shaping.zero_reward"] = str(sub_root / "zero")
         results[mode] = _child(cfg, run_dir / "modes" / mode, **changes)
         status[f"modes/{mode}"] = results[mode].get("status", "completed")

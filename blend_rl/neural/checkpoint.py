@@ -16,7 +16,7 @@ written and read by :class:`blend_rl.versioned.FileFormat` with ``weights_only=T
     format ``blend_rl.neural_buffer`` version 1, only with ``checkpoint.save_buffer=true``: the stored transitions
     (``data``, a nested dict of tensors), ``length`` and the replay writer's state.
 ``<run>/policy.pt``
-    format ``blend_rl.neural_policy`` version 1: see :mod:`blend_rl.neural.saved_policy`.
+    format ``blend_rl.neural_policy`` version 2 (version 1 still read): see :mod:`blend_rl.neural.saved_policy`.
 
 Every file is written to a temporary name in the same folder, fsynced, then ``os.replace``-d into place, so a kill
 at any moment leaves either the old set of files or the new one. A checkpoint's buffer file is written before the

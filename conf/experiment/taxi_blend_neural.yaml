@@ -10,4 +10,4 @@ defaults:
 
 runner: neural_blend         # blend_rl/experiments/neural_blend.py
 shaping:
-  modes: [none, value, value_corrected, log_policy, q_init, q_sum, max_q]  # composite learners (advantage and gpi too)
+  modes: [none, value, value_corrected, log_policy, q_init, q_sum, max_q]  # composite learners (advantage, gpi and gpi_init too)
