@@ -53,3 +53,38 @@ def test_correction_needs_the_zero_reward_table(exact_taxi):
     _, sub_q, _ = exact_taxi
     with pytest.raises(ValueError, match="zero-reward"):
         q_prior(sub_q, None, True)
+
+
+@pytest.mark.slow
+def test_pusher_blend_corrects_only_q_init_and_trains_the_zero_reward_policy(tmp_path):
+    """experiment=pusher_blend shaping.entropy_correction=true: the zero-reward sub-policy is trained (Q_0), the
+    nested q_init run is corrected and reads it, the nested none run is not corrected (it would refuse the key)."""
+    from conftest import TINY_PUSHER, compose_config
+
+    from blend_rl.config import load_saved_config
+    from blend_rl.run import BlendError, run
+
+    over = ["experiment=pusher_blend", "shaping.modes=[none,q_init]", *TINY_PUSHER[2:]]
+    metrics = run(compose_config([*over, "shaping.entropy_correction=true"]), run_dir=tmp_path)
+    assert metrics["status"] == "completed" and list(metrics["modes"]) == ["none", "q_init"]
+    assert (tmp_path / "subpolicies" / "zero" / "policy.pt").is_file()
+    saved = {
+        m: load_saved_config(tmp_path / "modes" / m / ".hydra" / "config.yaml").shaping for m in ("none", "q_init")
+    }
+    assert saved["q_init"].entropy_correction is True
+    assert saved["q_init"].zero_reward == str(tmp_path / "subpolicies" / "zero")
+    assert saved["none"].entropy_correction is False
+    with pytest.raises(
+        BlendError, match=r"^shaping.entropy_correction=true corrects the priors of \['q_init', 'q_sum'\]"
+    ):
+        run(
+            compose_config(
+                [
+                    "experiment=pusher_blend",
+                    "shaping.modes=[none,value]",
+                    *TINY_PUSHER[2:],
+                    "shaping.entropy_correction=true",
+                ]
+            ),
+            run_dir=tmp_path / "bad",
+        )

@@ -2,10 +2,12 @@
 :class:`LoadedPolicy` for later runs (value shaping, the warm start, evaluation, the shipped drum policy).
 
 ``<run>/policy.pt`` (and ``policy_best.pt`` of runs with validation figures), format ``blend_rl.neural_policy``
-version 1 (:data:`POLICY_FORMAT`): a plain ``torch.save`` dict of tensors and primitive values, written and read back by
-:class:`blend_rl.versioned.FileFormat` (atomic; ``weights_only=True``):
-what a later run needs to rebuild the trained policy frozen (actor and Q-net weights, alpha, gamma, env signature,
-network sizes, the env config and sub-reward, and a warm start's prior).
+version 2 (:data:`POLICY_FORMAT`; version 1 files, which cannot carry a ``gpi_init`` prior, still load): a plain
+``torch.save`` dict of tensors and primitive values, written and read back by :class:`blend_rl.versioned.FileFormat`
+(atomic; ``weights_only=True``): what a later run needs to rebuild the trained policy frozen (actor and Q-net
+weights, alpha, gamma, env signature, network sizes, the env config and sub-reward, and a warm start's prior:
+``q_prior`` for ``q_init``, ``gpi_prior`` for ``gpi_init``). Version 2 is version 1 plus the optional ``gpi_prior``
+(one :meth:`~blend_rl.neural.networks.SuccessorCritics.payload` per sub-policy).
 
 :meth:`LoadedPolicy.soft_value` is a policy's soft value as a :class:`~blend_rl.shaping.transform.SoftValue` (what
 :class:`~blend_rl.shaping.transform.ValueShaping` takes); :attr:`LoadedPolicy.actor_parts` the actor's MLP, parameter
@@ -22,7 +24,15 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from blend_rl.neural.files import PRODUCE_HINT, differences, list_checkpoints, original_overrides
-from blend_rl.neural.networks import ActorParts, StateActionMLP, actor_parts, make_actor, make_discrete_q, make_qvalue
+from blend_rl.neural.networks import (
+    ActorParts,
+    StateActionMLP,
+    SuccessorCritics,
+    actor_parts,
+    make_actor,
+    make_discrete_q,
+    make_qvalue,
+)
 from blend_rl.shaping.transform import DiscreteSoftQValue, SACSoftValue, SoftValue
 from blend_rl.shaping.values import log_policy, soft_value
 from blend_rl.shaping.values import policy as boltzmann
@@ -38,7 +48,8 @@ class PolicyError(ValueError):
 
 POLICY_FORMAT = FileFormat(
     "blend_rl.neural_policy",
-    1,
+    2,  # 2: the optional gpi_prior (shaping=gpi_init); 1: files from before it, read as they are
+    reads=(1, 2),
     what="saved neural policy",
     fix=f"train it again with `{PRODUCE_HINT}` (its run folder holds {POLICY_FILE})",
     error=PolicyError,
@@ -73,10 +84,8 @@ def save_policy(
         "actor": actor,
         "q": q,
     }
-    if algo.q_prior is not None and algo.q_prior.weight:  # shaping=q_init: the critic is a residual over these
-        payload["q_prior"] = algo.q_prior.payloads()
-        payload["q_prior_coefs"] = [float(c) for c in algo.q_prior.coefs]  # entropy correction: - (n-1) on Q_0
-        payload["q_prior_weight"] = float(algo.q_prior.weight)  # < 1 while shaping.prior_fade fades it
+    if algo.q_prior is not None and algo.q_prior.weight:  # q_init / gpi_init: the critic is a residual over these
+        payload.update(algo.q_prior.saved_entries())  # q_prior (+ coefs) or gpi_prior, and q_prior_weight
     return POLICY_FORMAT.save(payload, Path(run_dir) / filename)
 
 
@@ -114,8 +123,10 @@ class LoadedPolicy:
     A warm-started run (``shaping=q_init``) learned its critic as a residual over its sub-policies' summed
     Q-functions; ``prior`` holds those sub-policies (rebuilt from copies inside ``policy.pt``, so the file stands
     alone), and ``q`` / ``q_all`` include them, scaled by ``prior_weight`` (below 1 where ``shaping.prior_fade``
-    was fading it when the file was written; a prior faded to 0 is not in the file). ``source`` is the file's
-    payload the policy was rebuilt from.
+    was fading it when the file was written; a prior faded to 0 is not in the file). A ``shaping=gpi_init`` run's
+    prior is ``max_i Q^{pi_i}_r`` instead: ``gpi_prior`` holds the sub-policies' successor critics
+    (:class:`~blend_rl.neural.networks.SuccessorCritics`), scaled by ``prior_weight`` likewise. ``source`` is the
+    file's payload the policy was rebuilt from.
     """
 
     algo: str
@@ -133,6 +144,12 @@ class LoadedPolicy:
     prior_weight: float = 1.0
     prior_coefs: tuple = ()  # one per prior member (empty: all 1, files from before the entropy correction)
     source: dict | None = None
+    gpi_prior: tuple = ()  # gpi_init: one SuccessorCritics per sub-policy; the prior is max_i of their task values
+
+    @property
+    def has_prior(self) -> bool:
+        """Whether ``q`` / ``q_all`` include a warm start's prior (``q_init`` or ``gpi_init``)."""
+        return bool(self.prior or self.gpi_prior)
 
     @property
     def discrete(self) -> bool:
@@ -163,10 +180,22 @@ class LoadedPolicy:
             )
         obs = obs.to(self.device)
         own = self.q_nets[0](obs)
-        return own + self.prior_weight * sum(c * p.q_all(obs) for c, p in self._prior()) if self.prior else own
+        return own + self.prior_weight * self._prior_q(obs) if self.has_prior else own
 
     def _prior(self):
         return zip(self.prior_coefs or (1.0,) * len(self.prior), self.prior)
+
+    def _prior_q(self, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
+        """The unweighted prior: ``sum_i c_i Q_i`` (q_init) and / or ``max_i Q^{pi_i}_r`` (gpi_init); discrete
+        ``(..., A)`` (``action=None``), continuous ``(...)`` at ``action`` (differentiable in it)."""
+        total = 0.0
+        if self.prior:
+            total = sum(
+                c * (p.q_all(obs) if action is None else p.q_differentiable(obs, action)) for c, p in self._prior()
+            )
+        if self.gpi_prior:
+            total = total + torch.stack([c.task_q(obs, action) for c in self.gpi_prior]).max(0).values
+        return total
 
     @torch.no_grad()
     def q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -182,9 +211,9 @@ class LoadedPolicy:
         obs, action = obs.to(self.device), action.to(self.device)
         obs = obs.expand(*action.shape[:-1], obs.shape[-1])
         own = torch.stack([net(obs, action) for net in self.q_nets]).min(0).values.squeeze(-1)
-        if not self.prior:
+        if not self.has_prior:
             return own
-        return own + self.prior_weight * sum(c * p.q_differentiable(obs, action) for c, p in self._prior())
+        return own + self.prior_weight * self._prior_q(obs, action)
 
     def _dist(self, obs: torch.Tensor):
         from tensordict import TensorDict
@@ -323,6 +352,7 @@ def _rebuild(data: dict, run_dir: Path, device: torch.device) -> LoadedPolicy:
     if actor is not None:
         actor = actor.to(device).eval().requires_grad_(False)
     prior = tuple(_rebuild(d, run_dir, device) for d in data.get("q_prior", ()))  # absent: no warm start
+    gpi_prior = tuple(SuccessorCritics.from_payload(d, device) for d in data.get("gpi_prior", ()))  # v2, gpi_init
     return LoadedPolicy(
         algo=data["algo"],
         alpha=float(data["alpha"]),
@@ -339,4 +369,5 @@ def _rebuild(data: dict, run_dir: Path, device: torch.device) -> LoadedPolicy:
         prior_weight=float(data.get("q_prior_weight", 1.0)),
         prior_coefs=tuple(float(c) for c in data.get("q_prior_coefs", ())),
         source=data,
+        gpi_prior=gpi_prior,
     )
