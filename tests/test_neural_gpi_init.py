@@ -125,7 +125,7 @@ def test_gpi_init_is_in_the_registry_and_has_its_conf_file():
     conf = yaml.safe_load((REPO / "conf" / "shaping" / "gpi_init.yaml").read_text())
     assert conf["modes"] == ["gpi_init"]
     cfg = compose_config(["experiment=pusher_blend", "shaping.modes=[gpi_init]"])
-    assert list(cfg.shaping.modes) == ["gpi_init"] and cfg.experiment_name == "neural_blend"
+    assert list(cfg.shaping.modes) == ["gpi_init"] and cfg.runner == "neural_blend"
 
 
 def test_gpi_init_without_subpolicies_is_refused_in_one_line(tmp_path):
