@@ -31,6 +31,12 @@ from blend_rl.neural.envs import check_finite_bounds
 from blend_rl.neural.networks import action_box, actor_parts, make_actor, make_discrete_q, make_qvalue
 
 LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
+# TorchRL's distance_loss of each algo.loss_function, reduced to the batch mean in the same op
+LOSS_REDUCED = {
+    "l2": torch.nn.functional.mse_loss,
+    "l1": torch.nn.functional.l1_loss,
+    "smooth_l1": torch.nn.functional.smooth_l1_loss,
+}
 # Adam options of every optimiser. ``fused=True`` (CPU fused Adam, torch >= 2.4) does each parameter's whole Adam
 # step in one kernel instead of ~8 elementwise passes (mul_, lerp_, addcmul_, sqrt, div, addcdiv_, ...). Measured
 # with bench/sac_throughput.py (SAC, HalfCheetah, 2x256, batch 256, 1 thread, 3 alternated pairs): +7 % loop frames
@@ -42,26 +48,6 @@ ADAM_KWARGS: dict = {"fused": True}
 # fused Adam on both sides). The parameters stay stacked, so checkpoints and SoftUpdate are unchanged.
 SAC_DEACTIVATE_VMAP = True
 LOG_2, LOG_SQRT_2PI = math.log(2.0), math.log(math.sqrt(2 * math.pi))
-
-
-class _SafeTanh(torch.autograd.Function):
-    """TorchRL's ``safetanh_noeps`` (``tanh`` clamped to ``+-(1 - resolution)``; gradient ``1 - out^2`` of the
-    clamped output) in the old ``forward(ctx, ...)`` form: ``Function.apply`` then skips binding the arguments to
-    the signature of ``forward`` (``inspect.signature``, ~0.1 ms a call on the CPU), the same numbers."""
-
-    @staticmethod
-    def forward(ctx, x):
-        lim = 1.0 - torch.finfo(x.dtype).resolution
-        out = x.tanh().clamp(-lim, lim)
-        ctx.save_for_backward(out)
-        return out
-
-    @staticmethod
-    def backward(ctx, grad):
-        (out,) = ctx.saved_tensors
-        return grad * (1 - out.pow(2))
-
-
 DETERMINISTIC_TYPES = (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN)
 
 
@@ -279,9 +265,9 @@ class LeanSACLoss(SACLoss):
             for layer in hit[3]
         ]
 
-    def _q_all(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """``(K, B)``: every Q-net's value at ``(observation, action)``; ``params``: a stacked parameter set, or its
-        :meth:`_q_slices`."""
+    def _q_nets(self, params, observation: torch.Tensor, action: torch.Tensor) -> list[torch.Tensor]:
+        """Every Q-net's ``(B,)`` value at ``(observation, action)``, without the prior; ``params``: a stacked
+        parameter set, or its :meth:`_q_slices`."""
         x0 = torch.cat([observation, action], dim=-1)
         layers = params if isinstance(params, list) else self._q_slices(params)
         out = []
@@ -297,21 +283,48 @@ class LeanSACLoss(SACLoss):
                         x, layer[3].normalized_shape, layer[1][k], layer[2][k], layer[3].eps
                     )
             out.append(x.squeeze(-1))
-        q = torch.stack(out)
-        if self._q_prior:  # the same frozen prior under every net: min_k (prior + delta_k) = prior + min_k delta_k
+        return out
+
+    def _q_all(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``(K, B)``: every Q-net's value at ``(observation, action)`` (the prior included); ``params``: a stacked
+        parameter set, or its :meth:`_q_slices`."""
+        q = torch.stack(self._q_nets(params, observation, action))
+        if self._q_prior:  # the same frozen prior under every net
+            q = self._q_prior[0].add_to(q, observation, action)
+        return q
+
+    def _q_min(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``(B,)``: ``min_k Q_k`` at ``(observation, action)``, the prior included.
+
+        The same numbers as ``_q_all(...).min(0)[0]``: an elementwise ``torch.minimum`` of the nets (its backward is
+        one masked copy per net, where ``stack(...).min(0)`` stacks the nets, gathers the indices and scatters the
+        gradient back), and the prior added once after the minimum (``min_k (prior + delta_k) = prior + min_k
+        delta_k`` exactly: rounding is monotone)."""
+        qs = self._q_nets(params, observation, action)
+        q = qs[0]
+        for other in qs[1:]:
+            q = torch.minimum(q, other)
+        if self._q_prior:
             q = self._q_prior[0].add_to(q, observation, action)
         return q
 
     def _sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """A reparameterised action of the TanhNormal policy and its log-probability (as ``SACLoss`` draws it)."""
         loc, scale = self._actor_net[0](observation)
-        # TanhNormal.rsample_and_log_prob written out (the same draws and operations, no distribution objects):
+        # TanhNormal.rsample_and_log_prob written out (the same draws, no distribution objects):
         # u = loc + scale * eps, a = mid + half * safe_tanh(u),
         # log pi = sum_d [log N(u; loc, scale) - log|d tanh/du| - log|half|]
         eps = torch.empty_like(loc).normal_()  # torch.distributions' _standard_normal
         u = loc + eps * scale
-        action = _SafeTanh.apply(u)
-        log_normal = -((u - loc) ** 2) / (2 * scale**2) - scale.log() - LOG_SQRT_2PI
+        # TorchRL's safetanh (tanh clamped to +-(1 - resolution)) in two built-in ops, whose backward runs in C++
+        # (a Python autograd.Function's runs in Python, ~50 us an update): the same forward; the same gradient
+        # (1 - tanh(u)^2) except where the clamp bites, where it is 0 instead of ~2e-7.
+        lim = 1.0 - torch.finfo(u.dtype).resolution
+        action = torch.nn.functional.hardtanh(u.tanh(), -lim, lim)
+        # log N(u; loc, scale) with (u - loc) / scale = eps: Normal.log_prob's -(u - loc)^2 / (2 scale^2) is eps^2 / 2
+        # up to rounding, and its gradient (in loc and scale) is 0 in exact arithmetic; eps carries no gradient, so
+        # this drops five differentiable ops (and their backward) per sample. Same value to ~1e-7 relative.
+        log_normal = -0.5 * eps * eps - scale.log() - LOG_SQRT_2PI
         log_det = 2.0 * (LOG_2 - u - torch.nn.functional.softplus(-2.0 * u))  # D.TanhTransform's
         if self._affine:
             action = self._act_mid + self._act_half * action
@@ -326,8 +339,8 @@ class LeanSACLoss(SACLoss):
         loc, scale = self._actor_net[0](observation)
         return TanhNormal(loc, scale, **self._dist_kwargs).log_prob(action)
 
-    def _critic_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(loss_qvalue, pred, target)``; draws ``a' ~ pi(.|s')`` first, as ``SACLoss`` does."""
+    def _critic_loss(self, tensordict: TensorDictBase, alpha: torch.Tensor) -> torch.Tensor:
+        """``loss_qvalue``; draws ``a' ~ pi(.|s')`` first, as ``SACLoss`` does."""
         keys = self.tensor_keys
         obs = tensordict.get("observation")
         action = tensordict.get(keys.action)
@@ -335,16 +348,23 @@ class LeanSACLoss(SACLoss):
         next_obs = nxt.get("observation")
         reward = nxt.get(keys.reward).reshape(-1)
         not_terminated = (~nxt.get(keys.terminated).reshape(-1)).to(reward.dtype)
-        alpha = self._alpha
         gamma = self.value_estimator.gamma
 
         with torch.no_grad():  # soft TD(0) target: current actor at s', target Q-nets
             next_action, next_log_prob = self._sample(next_obs)
-            next_q = self._q_all(self.target_qvalue_network_params, next_obs, next_action).min(0)[0]
+            next_q = self._q_min(self.target_qvalue_network_params, next_obs, next_action)
             target = reward + gamma * not_terminated * (next_q - alpha * next_log_prob.reshape(-1))
-        pred = self._q_all(self.qvalue_network_params, obs, action)
-        loss_qvalue = distance_loss(pred, target.expand_as(pred), loss_function=self.loss_function).sum(0).mean()
-        return loss_qvalue, pred, target
+        # sum_k mean_batch distance(Q_k, y): SACLoss's mean_batch sum_k (the same number up to rounding), as one
+        # reduced loss op per net instead of a stack, an expand, an unreduced loss and two reductions
+        distance = LOSS_REDUCED[self.loss_function]
+        if self._q_prior:
+            preds = self._q_all(self.qvalue_network_params, obs, action).unbind(0)
+        else:
+            preds = self._q_nets(self.qvalue_network_params, obs, action)
+        loss_qvalue = distance(preds[0], target)
+        for pred in preds[1:]:
+            loss_qvalue = loss_qvalue + distance(pred, target)
+        return loss_qvalue
 
     def critic_loss(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Only ``loss_qvalue`` (the same number as :meth:`forward`'s for the same seed).
@@ -353,19 +373,18 @@ class LeanSACLoss(SACLoss):
         cloning): :meth:`forward` would also run the actor loss's actor sample and twin Q-net forward, ~a third of
         the forward work, only for the sum to drop it.
         """
-        loss_qvalue, _, _ = self._critic_loss(tensordict)
-        return TensorDict({"loss_qvalue": loss_qvalue}, [])
+        return TensorDict({"loss_qvalue": self._critic_loss(tensordict, self._alpha)}, [])
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        loss_qvalue, pred, target = self._critic_loss(tensordict)
-        alpha = self._alpha
+        alpha = self._alpha  # one exp (and clamp) per update, shared by the target and the actor loss
+        loss_qvalue = self._critic_loss(tensordict, alpha)
         obs = tensordict.get("observation")
         new_action, log_prob = self._sample(obs)
-        log_prob = log_prob.reshape(-1)
         # the critic's parameters detached (SACLoss: _cached_detached_qvalue_params): no gradient to the critic
-        min_q = self._q_all(self._q_slices(self.qvalue_network_params, detach=True), obs, new_action).min(0)[0]
+        min_q = self._q_min(self._q_slices(self.qvalue_network_params, detach=True), obs, new_action)
         loss_actor = (alpha * log_prob - min_q).mean()
-        loss_alpha = self._alpha_loss(log_prob.detach()).mean()
+        log_prob = log_prob.detach()
+        loss_alpha = self._alpha_loss(log_prob).mean()
         # No TD error written back into the batch (SACLoss's td_error): it only feeds prioritized replay, which the
         # loop refuses (algo.prioritized=true), and the batch is the LeanSampler's preallocated one.
         return TensorDict(
@@ -374,7 +393,7 @@ class LeanSACLoss(SACLoss):
                 "loss_qvalue": loss_qvalue,
                 "loss_alpha": loss_alpha,
                 "alpha": alpha,
-                "entropy": -log_prob.detach().mean(),
+                "entropy": -log_prob.mean(),
             },
             [],
         )
