@@ -211,3 +211,31 @@ def test_compiled_loss_gives_the_eager_parameters(monkeypatch):
     _run_updates(make_update_step(compiled, algo), rb)
     for (key, want), got in zip(ref.loss.state_dict().items(), algo.loss.state_dict().values(), strict=True):
         torch.testing.assert_close(got, want, rtol=1e-4, atol=1e-5, msg=key)
+
+
+def test_loss_stats_means_are_summed_as_the_outputs_come():
+    """LossStats: each key's mean over the outputs that carried it (scalars only), read at pop(); an output's values
+    are taken when it is added (a CUDA graph's static outputs are overwritten by the next replay), and a value that
+    carries a graph leaves none behind."""
+    from blend_rl.neural.updates import LossStats
+
+    stats = LossStats()
+    g = torch.Generator().manual_seed(0)
+    rows = [torch.randn(3, generator=g) for _ in range(7)]
+    for i, (a, b, c) in enumerate(rows):
+        out = TensorDict({"loss_a": a.clone(), "loss_b": b.reshape(1).clone(), "vector": torch.ones(4)}, [])
+        stats.add(out)
+        out.get("loss_a").add_(1e3)  # written after add(): not counted
+        if i % 2:
+            stats.add(TensorDict({"shaping_c": c.clone()}, []))
+    leaf = torch.tensor(2.0, requires_grad=True)
+    stats.add(TensorDict({"loss_a": leaf * 3.0}, []))
+    means = stats.pop()
+    assert set(means) == {"loss_a", "loss_b", "shaping_c"}  # "vector" is no scalar
+    want_a = torch.stack([r[0] for r in rows] + [torch.tensor(6.0)]).double().mean()
+    assert means["loss_a"] == pytest.approx(float(want_a), rel=1e-12)
+    assert means["loss_b"] == pytest.approx(float(torch.stack([r[1] for r in rows]).double().mean()), rel=1e-12)
+    assert means["shaping_c"] == pytest.approx(float(torch.stack([r[2] for r in rows[1::2]]).double().mean()))
+    assert leaf.grad is None and stats.pop() == {}  # popped: the next interval starts empty
+    stats.add(TensorDict({"loss_a": torch.tensor(5.0)}, []))
+    assert stats.pop() == {"loss_a": 5.0}

@@ -136,3 +136,23 @@ def test_log_prob_is_the_actors_distribution_log_prob():
     with set_exploration_type(ExplorationType.RANDOM):
         dist = lean.actor_network.get_dist(batch.select("observation").clone(False))
     torch.testing.assert_close(lean.log_prob(batch["observation"], action), dist.log_prob(action), rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_q_min_is_the_minimum_of_q_all_with_its_action_gradient(layer_norm):
+    """The lean loss's min over the Q-nets (torch.minimum): the numbers and action gradient of stack-then-min."""
+    _, lean = _losses(True, "l2", layer_norm)
+    with torch.no_grad():  # two different nets (they start as copies of one)
+        for value in lean.qvalue_network_params.values(True, True):
+            value[1].add_(0.3 * torch.randn(value[1].shape, generator=torch.Generator().manual_seed(2)))
+    batch = _batch()
+    obs = batch["observation"]
+    for params in (lean.qvalue_network_params, lean._q_slices(lean.qvalue_network_params, detach=True)):
+        a1 = batch["action"].clone().requires_grad_(True)
+        a2 = batch["action"].clone().requires_grad_(True)
+        q1 = lean._q_min(params, obs, a1)
+        q2 = lean._q_all(params, obs, a2).min(0)[0]
+        torch.testing.assert_close(q1, q2, rtol=0, atol=0)
+        q1.sum().backward()
+        q2.sum().backward()
+        torch.testing.assert_close(a1.grad, a2.grad, rtol=0, atol=0)

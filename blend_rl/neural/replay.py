@@ -39,8 +39,8 @@ def make_replay_buffer(
 class LeanSampler:
     """``rb.sample()`` for the keys the loss reads, into preallocated batch tensors.
 
-    The same indices as ``rb.sample()`` (``storage._rand_given_ndim``: ``torch.randint`` on the storage's generator
-    and device), gathered by one ``index_select(out=...)`` per key (the loss keys, and the raw reward of env-side
+    The same indices as ``rb.sample()`` (``storage._rand_given_ndim``'s ``torch.randint`` on the storage's generator
+    and device, called directly: the method sits behind two ``torch.compile``-disable wrappers), gathered by one ``index_select(out=...)`` per key (the loss keys, and the raw reward of env-side
     shaping when the storage holds it) into a batch tensordict built once; no tensordict indexing of every stored
     key, no sampler / transform machinery per update. Only for a plain uniform buffer: a replay-buffer transform
     (``shaping.where=replay``) or demonstrations take ``rb.sample()``. The batch is overwritten by the next call
@@ -75,7 +75,10 @@ class LeanSampler:
         storage = self.rb.storage
         if storage._storage is not self._storage:
             self._build(storage._storage)
-        idx = storage._rand_given_ndim(self.n)
+        if storage.ndim == 1:  # Storage._rand_given_ndim's draw, without its two torch.compile-disable wrappers
+            idx = torch.randint(0, len(storage), (self.n,), generator=storage._rng, device=storage.device)
+        else:
+            idx = storage._rand_given_ndim(self.n)
         for src, dst in self._pairs:
             torch.index_select(src, 0, idx, out=dst)
         return self.batch
