@@ -40,9 +40,10 @@ class LeanSampler:
     """``rb.sample()`` for the keys the loss reads, into preallocated batch tensors.
 
     The same indices as ``rb.sample()`` (``storage._rand_given_ndim``'s ``torch.randint`` on the storage's generator
-    and device, called directly: the method sits behind two ``torch.compile``-disable wrappers), gathered by one ``index_select(out=...)`` per key (the loss keys, and the raw reward of env-side
-    shaping when the storage holds it) into a batch tensordict built once; no tensordict indexing of every stored
-    key, no sampler / transform machinery per update. Only for a plain uniform buffer: a replay-buffer transform
+    and device, called directly: the method sits behind two ``torch.compile``-disable wrappers), gathered by one
+    ``index_select(out=...)`` per key (the loss keys, and the raw reward of env-side shaping when the storage holds
+    it) into a batch tensordict built once; no tensordict indexing of every stored key, no sampler / transform
+    machinery per update. Only for a plain uniform buffer: a replay-buffer transform
     (``shaping.where=replay``) or demonstrations take ``rb.sample()``. The batch is overwritten by the next call
     (the loop is done with it by then: its update has run backward).
     """
