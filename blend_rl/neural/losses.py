@@ -316,11 +316,11 @@ class LeanSACLoss(SACLoss):
         # log pi = sum_d [log N(u; loc, scale) - log|d tanh/du| - log|half|]
         eps = torch.empty_like(loc).normal_()  # torch.distributions' _standard_normal
         u = loc + eps * scale
-        # TorchRL's safetanh (tanh clamped to +-(1 - resolution)) in two built-in ops, whose backward runs in C++
-        # (a Python autograd.Function's runs in Python, ~50 us an update): the same forward; the same gradient
-        # (1 - tanh(u)^2) except where the clamp bites, where it is 0 instead of ~2e-7.
-        lim = 1.0 - torch.finfo(u.dtype).resolution
-        action = torch.nn.functional.hardtanh(u.tanh(), -lim, lim)
+        # A plain tanh (its backward in C++). TorchRL's safetanh also clamps to +-(1 - resolution), through a Python
+        # autograd.Function (its backward runs in Python): that keeps a stored action's atanh finite, but these
+        # actions only enter the Q-nets (the log-probability comes from u), where the clamp moves a saturated
+        # component (|u| > ~8) by at most 1.2e-7 and costs an op forward and backward per sample.
+        action = u.tanh()
         # log N(u; loc, scale) with (u - loc) / scale = eps: Normal.log_prob's -(u - loc)^2 / (2 scale^2) is eps^2 / 2
         # up to rounding, and its gradient (in loc and scale) is 0 in exact arithmetic; eps carries no gradient, so
         # this drops five differentiable ops (and their backward) per sample. Same value to ~1e-7 relative.
@@ -347,13 +347,13 @@ class LeanSACLoss(SACLoss):
         nxt = tensordict.get("next")
         next_obs = nxt.get("observation")
         reward = nxt.get(keys.reward).reshape(-1)
-        not_terminated = (~nxt.get(keys.terminated).reshape(-1)).to(reward.dtype)
-        gamma = self.value_estimator.gamma
+        # gamma (1 - terminated) in one op: gamma * 1 and gamma * 0 exactly, as SACLoss's product
+        discount = torch.where(nxt.get(keys.terminated).reshape(-1), 0.0, self.value_estimator.gamma)
 
         with torch.no_grad():  # soft TD(0) target: current actor at s', target Q-nets
             next_action, next_log_prob = self._sample(next_obs)
             next_q = self._q_min(self.target_qvalue_network_params, next_obs, next_action)
-            target = reward + gamma * not_terminated * (next_q - alpha * next_log_prob.reshape(-1))
+            target = reward + discount * (next_q - alpha * next_log_prob)
         # sum_k mean_batch distance(Q_k, y): SACLoss's mean_batch sum_k (the same number up to rounding), as one
         # reduced loss op per net instead of a stack, an expand, an unreduced loss and two reductions
         distance = LOSS_REDUCED[self.loss_function]
@@ -383,8 +383,10 @@ class LeanSACLoss(SACLoss):
         # the critic's parameters detached (SACLoss: _cached_detached_qvalue_params): no gradient to the critic
         min_q = self._q_min(self._q_slices(self.qvalue_network_params, detach=True), obs, new_action)
         loss_actor = (alpha * log_prob - min_q).mean()
-        log_prob = log_prob.detach()
-        loss_alpha = self._alpha_loss(log_prob).mean()
+        # SACLoss's mean_batch(-log_alpha (log pi + target_entropy)) and -mean_batch(log pi) from one batch mean (the
+        # alpha loss is linear in log pi: the same number up to rounding)
+        mean_log_prob = log_prob.detach().mean()
+        loss_alpha = self._alpha_loss(mean_log_prob)
         # No TD error written back into the batch (SACLoss's td_error): it only feeds prioritized replay, which the
         # loop refuses (algo.prioritized=true), and the batch is the LeanSampler's preallocated one.
         return TensorDict(
@@ -393,7 +395,7 @@ class LeanSACLoss(SACLoss):
                 "loss_qvalue": loss_qvalue,
                 "loss_alpha": loss_alpha,
                 "alpha": alpha,
-                "entropy": -log_prob.mean(),
+                "entropy": -mean_log_prob,
             },
             [],
         )

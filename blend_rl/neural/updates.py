@@ -43,7 +43,9 @@ def update(
     for name, fn in (extra or {}).items():
         out.set(name, fn(batch))
     terms = [k for k in out.keys() if k.startswith("loss_")] if terms is None else list(terms)
-    total = sum(out.get(k) for k in terms)
+    total = out.get(terms[0])  # not sum(): its 0 + first term is one more op per update
+    for k in terms[1:]:
+        total = total + out.get(k)
     if not bool(torch.isfinite(total)):
         bad = [f"{k}={out.get(k).item():g}" for k in terms if not bool(torch.isfinite(out.get(k)))]
         raise NonFiniteLossError(
