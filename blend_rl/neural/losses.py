@@ -181,7 +181,9 @@ class LeanSACLoss(SACLoss):
     (batch 256, 2x256 MLPs, 1 CPU thread: 16.4 -> 11.8 ms; ``bench/sac_throughput.py`` measures the whole loop).
 
     The maths (identical to ``SACLoss`` v2 with a TD(0) target, drawing its random numbers in the same order, so the
-    same seed gives the same losses, which ``tests/test_sac_loss.py`` checks against the parent):
+    same seed gives the same losses and gradients to rounding, ~1e-7 relative, which ``tests/test_sac_loss.py``
+    checks against the parent; the hot path is written for few ops per update, each tiny op between the matmuls
+    costing ~10 us on a CPU):
 
     * ``y = r + gamma (1 - terminated) (min_k Q'_k(s', a') - alpha log pi(a'|s'))``, ``a' ~ pi(.|s')`` (current
       actor, target Q-nets; truncation bootstraps);
@@ -312,7 +314,7 @@ class LeanSACLoss(SACLoss):
         """A reparameterised action of the TanhNormal policy and its log-probability (as ``SACLoss`` draws it)."""
         loc, scale = self._actor_net[0](observation)
         # TanhNormal.rsample_and_log_prob written out (the same draws, no distribution objects):
-        # u = loc + scale * eps, a = mid + half * safe_tanh(u),
+        # u = loc + scale * eps, a = mid + half * tanh(u),
         # log pi = sum_d [log N(u; loc, scale) - log|d tanh/du| - log|half|]
         eps = torch.empty_like(loc).normal_()  # torch.distributions' _standard_normal
         u = loc + eps * scale
