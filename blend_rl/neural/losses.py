@@ -32,6 +32,12 @@ from blend_rl.neural.networks import action_box, actor_parts, make_actor, make_d
 from blend_rl.shaping.values import log_policy, soft_value  # (soft_value is also imported from here)
 
 LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
+# TorchRL's distance_loss of each algo.loss_function, reduced to the batch mean in the same op
+LOSS_REDUCED = {
+    "l2": torch.nn.functional.mse_loss,
+    "l1": torch.nn.functional.l1_loss,
+    "smooth_l1": torch.nn.functional.smooth_l1_loss,
+}
 # Adam options of every optimiser. ``fused=True`` (CPU fused Adam, torch >= 2.4) does each parameter's whole Adam
 # step in one kernel instead of ~8 elementwise passes (mul_, lerp_, addcmul_, sqrt, div, addcdiv_, ...). Measured
 # with bench/sac_throughput.py (SAC, HalfCheetah, 2x256, batch 256, 1 thread, 3 alternated pairs): +7 % loop frames
@@ -43,26 +49,6 @@ ADAM_KWARGS: dict = {"fused": True}
 # fused Adam on both sides). The parameters stay stacked, so checkpoints and SoftUpdate are unchanged.
 SAC_DEACTIVATE_VMAP = True
 LOG_2, LOG_SQRT_2PI = math.log(2.0), math.log(math.sqrt(2 * math.pi))
-
-
-class _SafeTanh(torch.autograd.Function):
-    """TorchRL's ``safetanh_noeps`` (``tanh`` clamped to ``+-(1 - resolution)``; gradient ``1 - out^2`` of the
-    clamped output) in the old ``forward(ctx, ...)`` form: ``Function.apply`` then skips binding the arguments to
-    the signature of ``forward`` (``inspect.signature``, ~0.1 ms a call on the CPU), the same numbers."""
-
-    @staticmethod
-    def forward(ctx, x):
-        lim = 1.0 - torch.finfo(x.dtype).resolution
-        out = x.tanh().clamp(-lim, lim)
-        ctx.save_for_backward(out)
-        return out
-
-    @staticmethod
-    def backward(ctx, grad):
-        (out,) = ctx.saved_tensors
-        return grad * (1 - out.pow(2))
-
-
 DETERMINISTIC_TYPES = (ExplorationType.DETERMINISTIC, ExplorationType.MODE, ExplorationType.MEAN)
 
 
@@ -191,7 +177,9 @@ class LeanSACLoss(SACLoss):
     (batch 256, 2x256 MLPs, 1 CPU thread: 16.4 -> 11.8 ms; ``bench/sac_throughput.py`` measures the whole loop).
 
     The maths (identical to ``SACLoss`` v2 with a TD(0) target, drawing its random numbers in the same order, so the
-    same seed gives the same losses, which ``tests/test_sac_loss.py`` checks against the parent):
+    same seed gives the same losses and gradients to rounding, ~1e-7 relative, which ``tests/test_sac_loss.py``
+    checks against the parent; the hot path is written for few ops per update, each tiny op between the matmuls
+    costing ~10 us on a CPU):
 
     * ``y = r + gamma (1 - terminated) (min_k Q'_k(s', a') - alpha log pi(a'|s'))``, ``a' ~ pi(.|s')`` (current
       actor, target Q-nets; truncation bootstraps);
@@ -275,9 +263,9 @@ class LeanSACLoss(SACLoss):
             for layer in hit[3]
         ]
 
-    def _q_all(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """``(K, B)``: every Q-net's value at ``(observation, action)``; ``params``: a stacked parameter set, or its
-        :meth:`_q_slices`."""
+    def _q_nets(self, params, observation: torch.Tensor, action: torch.Tensor) -> list[torch.Tensor]:
+        """Every Q-net's ``(B,)`` value at ``(observation, action)``, without the prior; ``params``: a stacked
+        parameter set, or its :meth:`_q_slices`."""
         x0 = torch.cat([observation, action], dim=-1)
         layers = params if isinstance(params, list) else self._q_slices(params)
         out = []
@@ -293,21 +281,48 @@ class LeanSACLoss(SACLoss):
                         x, layer[3].normalized_shape, layer[1][k], layer[2][k], layer[3].eps
                     )
             out.append(x.squeeze(-1))
-        q = torch.stack(out)
-        if self._q_prior:  # the same frozen prior under every net: min_k (prior + delta_k) = prior + min_k delta_k
+        return out
+
+    def _q_all(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``(K, B)``: every Q-net's value at ``(observation, action)`` (the prior included); ``params``: a stacked
+        parameter set, or its :meth:`_q_slices`."""
+        q = torch.stack(self._q_nets(params, observation, action))
+        if self._q_prior:  # the same frozen prior under every net
+            q = self._q_prior[0].add_to(q, observation, action)
+        return q
+
+    def _q_min(self, params, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``(B,)``: ``min_k Q_k`` at ``(observation, action)``, the prior included.
+
+        The same numbers as ``_q_all(...).min(0)[0]``: an elementwise ``torch.minimum`` of the nets (its backward is
+        one masked copy per net, where ``stack(...).min(0)`` stacks the nets, gathers the indices and scatters the
+        gradient back), and the prior added once after the minimum (``min_k (prior + delta_k) = prior + min_k
+        delta_k`` exactly: rounding is monotone)."""
+        qs = self._q_nets(params, observation, action)
+        q = qs[0]
+        for other in qs[1:]:
+            q = torch.minimum(q, other)
+        if self._q_prior:
             q = self._q_prior[0].add_to(q, observation, action)
         return q
 
     def _sample(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """A reparameterised action of the TanhNormal policy and its log-probability (as ``SACLoss`` draws it)."""
         loc, scale = self._actor_net[0](observation)
-        # TanhNormal.rsample_and_log_prob written out (the same draws and operations, no distribution objects):
-        # u = loc + scale * eps, a = mid + half * safe_tanh(u),
+        # TanhNormal.rsample_and_log_prob written out (the same draws, no distribution objects):
+        # u = loc + scale * eps, a = mid + half * tanh(u),
         # log pi = sum_d [log N(u; loc, scale) - log|d tanh/du| - log|half|]
         eps = torch.empty_like(loc).normal_()  # torch.distributions' _standard_normal
         u = loc + eps * scale
-        action = _SafeTanh.apply(u)
-        log_normal = -((u - loc) ** 2) / (2 * scale**2) - scale.log() - LOG_SQRT_2PI
+        # A plain tanh (its backward in C++). TorchRL's safetanh also clamps to +-(1 - resolution), through a Python
+        # autograd.Function (its backward runs in Python): that keeps a stored action's atanh finite, but these
+        # actions only enter the Q-nets (the log-probability comes from u), where the clamp moves a saturated
+        # component (|u| > ~8) by at most 1.2e-7 and costs an op forward and backward per sample.
+        action = u.tanh()
+        # log N(u; loc, scale) with (u - loc) / scale = eps: Normal.log_prob's -(u - loc)^2 / (2 scale^2) is eps^2 / 2
+        # up to rounding, and its gradient (in loc and scale) is 0 in exact arithmetic; eps carries no gradient, so
+        # this drops five differentiable ops (and their backward) per sample. Same value to ~1e-7 relative.
+        log_normal = -0.5 * eps * eps - scale.log() - LOG_SQRT_2PI
         log_det = 2.0 * (LOG_2 - u - torch.nn.functional.softplus(-2.0 * u))  # D.TanhTransform's
         if self._affine:
             action = self._act_mid + self._act_half * action
@@ -322,25 +337,32 @@ class LeanSACLoss(SACLoss):
         loc, scale = self._actor_net[0](observation)
         return TanhNormal(loc, scale, **self._dist_kwargs).log_prob(action)
 
-    def _critic_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(loss_qvalue, pred, target)``; draws ``a' ~ pi(.|s')`` first, as ``SACLoss`` does."""
+    def _critic_loss(self, tensordict: TensorDictBase, alpha: torch.Tensor) -> torch.Tensor:
+        """``loss_qvalue``; draws ``a' ~ pi(.|s')`` first, as ``SACLoss`` does."""
         keys = self.tensor_keys
         obs = tensordict.get("observation")
         action = tensordict.get(keys.action)
         nxt = tensordict.get("next")
         next_obs = nxt.get("observation")
         reward = nxt.get(keys.reward).reshape(-1)
-        not_terminated = (~nxt.get(keys.terminated).reshape(-1)).to(reward.dtype)
-        alpha = self._alpha
-        gamma = self.value_estimator.gamma
+        # gamma (1 - terminated) in one op: gamma * 1 and gamma * 0 exactly, as SACLoss's product
+        discount = torch.where(nxt.get(keys.terminated).reshape(-1), 0.0, self.value_estimator.gamma)
 
         with torch.no_grad():  # soft TD(0) target: current actor at s', target Q-nets
             next_action, next_log_prob = self._sample(next_obs)
-            next_q = self._q_all(self.target_qvalue_network_params, next_obs, next_action).min(0)[0]
-            target = reward + gamma * not_terminated * (next_q - alpha * next_log_prob.reshape(-1))
-        pred = self._q_all(self.qvalue_network_params, obs, action)
-        loss_qvalue = distance_loss(pred, target.expand_as(pred), loss_function=self.loss_function).sum(0).mean()
-        return loss_qvalue, pred, target
+            next_q = self._q_min(self.target_qvalue_network_params, next_obs, next_action)
+            target = reward + discount * (next_q - alpha * next_log_prob)
+        # sum_k mean_batch distance(Q_k, y): SACLoss's mean_batch sum_k (the same number up to rounding), as one
+        # reduced loss op per net instead of a stack, an expand, an unreduced loss and two reductions
+        distance = LOSS_REDUCED[self.loss_function]
+        if self._q_prior:
+            preds = self._q_all(self.qvalue_network_params, obs, action).unbind(0)
+        else:
+            preds = self._q_nets(self.qvalue_network_params, obs, action)
+        loss_qvalue = distance(preds[0], target)
+        for pred in preds[1:]:
+            loss_qvalue = loss_qvalue + distance(pred, target)
+        return loss_qvalue
 
     def critic_loss(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Only ``loss_qvalue`` (the same number as :meth:`forward`'s for the same seed).
@@ -349,19 +371,20 @@ class LeanSACLoss(SACLoss):
         cloning): :meth:`forward` would also run the actor loss's actor sample and twin Q-net forward, ~a third of
         the forward work, only for the sum to drop it.
         """
-        loss_qvalue, _, _ = self._critic_loss(tensordict)
-        return TensorDict({"loss_qvalue": loss_qvalue}, [])
+        return TensorDict({"loss_qvalue": self._critic_loss(tensordict, self._alpha)}, [])
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        loss_qvalue, pred, target = self._critic_loss(tensordict)
-        alpha = self._alpha
+        alpha = self._alpha  # one exp (and clamp) per update, shared by the target and the actor loss
+        loss_qvalue = self._critic_loss(tensordict, alpha)
         obs = tensordict.get("observation")
         new_action, log_prob = self._sample(obs)
-        log_prob = log_prob.reshape(-1)
         # the critic's parameters detached (SACLoss: _cached_detached_qvalue_params): no gradient to the critic
-        min_q = self._q_all(self._q_slices(self.qvalue_network_params, detach=True), obs, new_action).min(0)[0]
+        min_q = self._q_min(self._q_slices(self.qvalue_network_params, detach=True), obs, new_action)
         loss_actor = (alpha * log_prob - min_q).mean()
-        loss_alpha = self._alpha_loss(log_prob.detach()).mean()
+        # SACLoss's mean_batch(-log_alpha (log pi + target_entropy)) and -mean_batch(log pi) from one batch mean (the
+        # alpha loss is linear in log pi: the same number up to rounding)
+        mean_log_prob = log_prob.detach().mean()
+        loss_alpha = self._alpha_loss(mean_log_prob)
         # No TD error written back into the batch (SACLoss's td_error): it only feeds prioritized replay, which the
         # loop refuses (algo.prioritized=true), and the batch is the LeanSampler's preallocated one.
         return TensorDict(
@@ -370,7 +393,7 @@ class LeanSACLoss(SACLoss):
                 "loss_qvalue": loss_qvalue,
                 "loss_alpha": loss_alpha,
                 "alpha": alpha,
-                "entropy": -log_prob.detach().mean(),
+                "entropy": -mean_log_prob,
             },
             [],
         )
