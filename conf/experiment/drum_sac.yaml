@@ -17,24 +17,24 @@ env:
   action_mode: absolute      # the action is a posture (ready +- action_range), reached at <= max_delta per step
   action_range: 0.5          # the demonstrated strokes stay within 0.4 rad of the ready posture on every joint
   max_delta: 0.2             # largest target change per 20 ms step [rad] (10 rad/s; loud strokes reach ~8 rad/s)
-  obs_scaling: true          # O(1) arm features: behaviour cloning on the planner demos reached validation F1 0.60
-                             # after 10k updates with them, 0.27 without (measured)
+  obs_scaling: true          # O(1) arm features (behaviour cloning learns far faster with them: RESULTS.md,
+                             # "How the recipe was found")
   recent_note: true          # also see the note just played (its follow-through is then Markov)
   reward_weights: {promp: 1.0e-3, vaj: 1.0e-3, hit: 10.0, wrong: 10.0}  # log-densities span -1e4..+20 per step:
                              # scaled so that rest costs ~-0.3 per step and a clean stroke earns 10 per credited note
   random_sustain_prob: 0.3   # 30 % of training (and validation) scores hold one dense pattern end to end: phrases
-                             # alone left long alternations rare (held-out alternating triplets F1 0.70 -> 0.96)
+                             # alone left long alternations rare (RESULTS.md: alternating triplets)
 algo:
   alpha: 0.01                # fixed temperature: on this reward scale (rest ~-0.3 per step) entropy must not
-                             # dominate; a learned one chasing -dim(A) nats drove the arm into noise (measured)
+                             # dominate (a learned one drove the arm into noise: RESULTS.md)
   init_random_frames: 0      # no uniform random actions: the pre-trained actor explores from the start
   demos: data/drum/planner_demos.npz  # trajectory-optimiser performances of 192 random scores, 64 of them
                              # sustained patterns (python -m blend_rl.drum.planner_demonstrations; data/drum/README.md);
                              # null = learn from scratch (RESULTS.md: far slower)
   pretrain_updates: 80000    # critic loss + behaviour cloning on the demonstrations before the first frame
-                             # (128 demos: validation F1 0.72 / 0.83 / 0.90 after 20k / 30k / 80k; ~15 min)
+                             # (~15 min; validation F1 by update count: RESULTS.md)
   bc_weight: 1.0             # keep behaviour cloning on the demonstration rows online (loss_bc)
   critic_layer_norm: true    # without it the critic, pre-trained on demonstrations only, over-estimated the actor's
-                             # first moves and online learning collapsed (F1 0.9 -> 0.2 after 10k frames; measured)
+                             # first moves and online learning collapsed (RESULTS.md)
   eval_episodes: 8           # validation scores played per evaluation (fixed set, see blend_rl/drum/policy.py;
-                             # 4 moved by ~0.1 F1 between evaluations, and policy_best.pt is chosen on them)
+                             # policy_best.pt is chosen on them, so fewer make that choice noisy: RESULTS.md)
