@@ -206,7 +206,7 @@ def _type_name(t: Any) -> str:
 
 
 def _yaml(value: Any) -> str:
-    from blend_rl.validate import _show
+    from blend_rl.config_values import show as _show
 
     return _show(value)
 
@@ -431,8 +431,8 @@ def help_text(config_name: str, overrides: list[str], *, prog: str) -> str:
     from hydra.core.global_hydra import GlobalHydra
     from omegaconf import OmegaConf
 
+    from blend_rl.config_values import show as _show
     from blend_rl.schema import register_configs
-    from blend_rl.validate import _show
 
     register_configs()
     GlobalHydra.instance().clear()

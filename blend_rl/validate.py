@@ -32,14 +32,16 @@ from typing import Any
 
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
+from blend_rl.config_values import raw as _raw
+from blend_rl.config_values import show as _show
 from blend_rl.errors import BlendError
 from blend_rl.paths import REPO, resolve_path  # noqa: F401  (REPO: kept importable here)
+from blend_rl.subpolicy_checks import NEURAL_RUNNERS, TABULAR_RUNNERS, check_subpolicies, check_subpolicy_counts
 
 __all__ = ["RULES", "Range", "check_keys", "schema_label", "validate_config"]
 
-#: Runner names of ``runner`` (blend_rl.run dispatches on them) and what kind of run each is.
-TABULAR_RUNNERS = ("taxi_blend",)
-NEURAL_RUNNERS = ("neural", "neural_blend")
+#: Runner names of ``runner`` (blend_rl.run dispatches on them) and what kind of run each is: TABULAR_RUNNERS and
+#: NEURAL_RUNNERS live in blend_rl.subpolicy_checks (imported above).
 DEVICES = "cpu, cuda, cuda:N or auto"  # what blend_rl.device.resolve_device accepts
 
 
@@ -211,20 +213,6 @@ def _num(x: float) -> str:
     return str(int(x)) if float(x).is_integer() else repr(float(x))
 
 
-def _show(value: Any) -> str:
-    if OmegaConf.is_config(value):
-        value = OmegaConf.to_container(value, resolve=False)
-    if isinstance(value, str):
-        return value
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, list):
-        return "[" + ", ".join(_show(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{k}: {_show(v)}" for k, v in value.items()) + "}"
-    return "null" if value is None else str(value)
-
-
 def _schema(node: Any) -> type | None:
     """The dataclass schema of a config node, or None (a plain dict, a list, a value)."""
     if not isinstance(node, DictConfig):
@@ -251,14 +239,6 @@ def _default(schema: type, key: str) -> Any:
             if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
                 return f.default_factory()  # type: ignore[misc]
     return None
-
-
-def _raw(node: DictConfig, key: str) -> Any:
-    """``node[key]`` without resolving interpolations that cannot resolve yet (``${hydra:...}`` off Hydra)."""
-    try:
-        return node[key]
-    except Exception:  # noqa: BLE001
-        return None
 
 
 def _is_number(v: Any) -> bool:
@@ -509,35 +489,6 @@ def check_budget(cfg: Any) -> None:
         )
 
 
-def check_subpolicies(cfg: Any) -> None:
-    """``shaping.subpolicies`` (sub-policy run folders) vs ``shaping.subpolicies_from`` (one blend run to reuse)."""
-    shaping, runner = cfg.get("shaping"), str(cfg.get("runner"))
-    if not isinstance(shaping, DictConfig):
-        return
-    subs, source = _raw(shaping, "subpolicies"), _raw(shaping, "subpolicies_from")
-    one = "set shaping.subpolicies_from=<run folder>, e.g. shaping.subpolicies_from=outputs/taxi_blend/taxi/seed0_<t>"
-    tabular = f"a tabular run reuses the sub-policies of ONE run folder (its subpolicies.pt holds all of them): {one}"
-    blend = "a blend experiment trains its own sub-policies or reuses another blend run's (or a stage-1 folder's)"
-    if source is not None and not isinstance(source, str):
-        fix = tabular if runner in TABULAR_RUNNERS else f"to list sub-policy runs: shaping.subpolicies={_show(source)}"
-        raise BlendError(f"shaping.subpolicies_from={_show(source)}: names ONE blend run folder; {fix}")
-    if subs is not None and not isinstance(subs, (list, ListConfig)):
-        raise BlendError(
-            f"shaping.subpolicies={_show(subs)}: lists sub-policy run folders ([a, b]); to reuse the sub-policies of "
-            f"another blend run (a taxi_blend run, a neural blend run or a stage-1 sweep folder) use "
-            f"shaping.subpolicies_from={_show(subs)}"
-        )
-    if subs is not None and runner in (*TABULAR_RUNNERS, "neural_blend"):
-        why = tabular if runner in TABULAR_RUNNERS else f"{blend}: set shaping.subpolicies_from=<folder> (null: train)"
-        raise BlendError(f"shaping.subpolicies={_show(subs)}: {why}")
-    if source is not None and runner == "neural":
-        raise BlendError(
-            f"shaping.subpolicies_from={source}: reuses another blend run's sub-policies, which only the blend "
-            f"experiments do; a single neural run lists its sub-policies' run folders: "
-            f"shaping.subpolicies=[{source}/subpolicies/<name>,...]"
-        )
-
-
 def is_torch_file(path: Path) -> bool:
     """Whether ``path`` is a ``torch.save`` archive (a zip holding ``<name>/data.pkl``); no torch needed."""
     try:
@@ -585,6 +536,7 @@ def validate_config(cfg: Any) -> None:
     if "device" in cfg:
         check_device(_raw(cfg, "device"))
     check_subpolicies(cfg)
+    check_subpolicy_counts(cfg)
     if str(cfg.get("runner")) in NEURAL_RUNNERS:
         check_budget(cfg)
     check_skills(cfg)

@@ -195,6 +195,35 @@ def test_subpolicies_of_the_right_kind_pass():
     validate_config(compose_config(["experiment=pusher_blend", "shaping.subpolicies_from=outputs/stage1"]))
 
 
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        (
+            [*SAC, "env=pusher", "shaping=gpi_init"],
+            "shaping.subpolicies must list the sub-policies' run folders for a neural run, e.g. "
+            "shaping.subpolicies=[outputs/reach_run,outputs/push_run]",
+        ),
+        (
+            [*SAC, "env=pusher", "shaping=value", "shaping.subpolicies=[a,b]", "shaping.weights=[1.0,2.0,3.0]"],
+            "shaping.weights=[1.0, 2.0, 3.0] has 3 entries for 2 sub-policies: give one per sub-policy, in "
+            "env.subrewards order",
+        ),
+        (
+            ["experiment=pusher_blend", "shaping.modes=[value]", "shaping.weights=[0.5]"],
+            "shaping.weights=[0.5] has 1 entries for 2 sub-policies: give one per sub-policy",
+        ),
+    ],
+)
+def test_subpolicy_counts_are_checked_before_any_work(overrides, message):
+    """A mode without the sub-policies it needs, and weights that do not match them: refused by validate_config."""
+    assert refused(overrides).startswith(message)
+
+
+def test_matching_weights_pass():
+    validate_config(compose_config([*SAC, "shaping=value", "shaping.subpolicies=[a,b]", "shaping.weights=[0.5,1]"]))
+    validate_config(compose_config(["experiment=pusher_blend", "shaping.modes=[value]", "shaping.weights=[0.5,1]"]))
+
+
 def test_drum_skills_must_be_a_torch_file(tmp_path):
     missing = tmp_path / "none.pt"
     assert refused(DRUM + [f"env.skills={missing}"]) == (

@@ -24,7 +24,7 @@ from __future__ import annotations
 from omegaconf import ListConfig, OmegaConf
 
 from blend_rl.shaping.baselines import ComposedPolicy, SumQPrior, check_fade
-from blend_rl.shaping.modes import WEIGHTED, check_modes
+from blend_rl.shaping.modes import SUBPOLICIES_NEEDED, WEIGHTED, check_modes
 from blend_rl.shaping.potentials import check_scale_fade, check_weights
 from blend_rl.shaping.transform import (
     SHAPING_MODES,
@@ -163,11 +163,7 @@ def load_subpolicies(cfg, *, env_signature: dict | None, load_policy, device: st
 def _subpolicy_runs(sh) -> list:
     runs = sh.get("subpolicies")
     if runs is None or isinstance(runs, str) or not isinstance(runs, (list, tuple, ListConfig)) or not runs:
-        raise ValueError(
-            "shaping.subpolicies must list the sub-policies' run folders for a neural run, e.g. "
-            "shaping.subpolicies=[outputs/reach_run,outputs/push_run] (produce each with "
-            "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)"
-        )
+        raise ValueError(SUBPOLICIES_NEEDED)
     return list(runs)
 
 

@@ -166,6 +166,25 @@ def needs(mode: str, what: str) -> bool:
     return what in REGISTRY[mode].needs
 
 
+#: The refusal of a neural run whose mode needs sub-policies but names none (validate.py, before any work; the
+#: shaping factory, for in-process callers).
+SUBPOLICIES_NEEDED = (
+    "shaping.subpolicies must list the sub-policies' run folders for a neural run, e.g. "
+    "shaping.subpolicies=[outputs/reach_run,outputs/push_run] (produce each with "
+    "`python train.py experiment=sac_gym env=<env> env.subreward=<name>`)"
+)
+
+
+def weights_count_message(weights: Sequence, n: int) -> str | None:
+    """The refusal of ``shaping.weights`` with the wrong number of entries for ``n`` sub-policies (None: it fits)."""
+    if len(weights) == n:
+        return None
+    return (
+        f"shaping.weights={list(weights)} has {len(weights)} entries for {n} sub-policies: give one per "
+        f"sub-policy, in env.subrewards order"
+    )
+
+
 def check_modes(modes: Sequence[str], where: str = "tabular") -> list[str]:
     """Validate mode names for the ``tabular`` or ``neural`` learner; a ValueError says what is valid."""
     modes = list(modes)

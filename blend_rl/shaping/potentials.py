@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from blend_rl.shaping.modes import TABULAR_MODES, learning_modes, zero_shot_modes
+from blend_rl.shaping.modes import TABULAR_MODES, learning_modes, weights_count_message, zero_shot_modes
 from blend_rl.shaping.modes import check_modes as _check_modes
 from blend_rl.shaping.values import log_policy, soft_value
 
@@ -167,11 +167,9 @@ def check_weights(weights, n: int) -> Tensor | None:
             f"shaping.weights={weights!r}: give one number per sub-policy (beta_i in "
             f"Phi = sum_i beta_i V_i), e.g. shaping.weights=[0.5,1.0], or null for all 1"
         ) from None
-    if w.shape != (n,):
-        raise ValueError(
-            f"shaping.weights={list(weights)} has {len(w)} entries for {n} sub-policies: give one per "
-            f"sub-policy, in env.subrewards order"
-        )
+    wrong = weights_count_message(list(weights), n)
+    if wrong:
+        raise ValueError(wrong)
     return w
 
 
