@@ -26,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from blend_rl.envs.subrewards import check_split
 from blend_rl.envs.tabular import TabularModel
 
 TAXI_TERMS = ("move", "dropoff", "illegal", "wall")
@@ -157,25 +158,9 @@ class SubRewards:
                 "{walls: {wall: 1.0}, task: {move: 1.0, dropoff: 1.0, illegal: 1.0}}"
             )
         self.names = list(spec)
-        self.weights: dict[str, dict[str, float]] = {n: {t: float(w) for t, w in spec[n].items()} for n in spec}
-        for name, group in self.weights.items():
-            unknown = sorted(set(group) - set(model.term_names))
-            if unknown:
-                raise ValueError(
-                    f"env.subrewards.{name} uses unknown reward term(s) {unknown}; "
-                    f"the env's terms are {model.term_names}"
-                )
-        total = sum(self.reward(model, n) for n in self.names)
-        full = model.reward()
-        gap = ((total - full).abs() * (model.prob > 0)).max().item()
-        if gap > 1e-9:
-            per_term = {t: sum(g.get(t, 0.0) for g in self.weights.values()) for t in model.term_names}
-            wrong = {t: w for t, w in per_term.items() if abs(w - 1.0) > 1e-12 and model.terms[t].abs().max() > 0}
-            raise ValueError(
-                f"env.subrewards do not sum to the env reward (largest gap {gap:g} on some transition). "
-                f"Each reward term's weights must add up to 1 across the sub-rewards; these do not: {wrong} "
-                f"(term -> total weight). Fix the weights in env.subrewards."
-            )
+        # the one split check (blend_rl/envs/subrewards.py); a term that is 0 on every transition may be left out
+        silent = [t for t in model.term_names if not bool(model.terms[t].abs().max() > 0)]
+        self.weights: dict[str, dict[str, float]] = check_split(spec, model.term_names, never_reward=silent)
 
     def reward(self, model: TabularModel, name: str):
         """``(S, A, K)`` reward of sub-reward ``name`` on the model."""

@@ -32,6 +32,7 @@ from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, GymEnv, StepCounter, Transform, TransformedEnv
 from torchrl.envs.gym_like import BaseInfoDictReader
 
+from blend_rl.envs.subrewards import check_split
 from blend_rl.neural.task import get_task, registered_tasks
 
 TERMS_KEY = "reward_terms"
@@ -146,20 +147,7 @@ def subreward_weights(env_cfg: DictConfig) -> dict[str, float] | None:
     """
     terms = list(env_terms(env_cfg))
     split = OmegaConf.to_container(env_cfg.subrewards) if env_cfg.subrewards is not None else {}
-    for name, group in split.items():
-        unknown = sorted(set(group) - set(terms))
-        if unknown:
-            raise ValueError(
-                f"env.subrewards.{name} uses unknown reward term(s) {unknown}; the env's terms are {terms}"
-            )
-    if split:
-        totals = {t: sum(float(g.get(t, 0.0)) for g in split.values()) for t in terms}
-        wrong = {t: w for t, w in totals.items() if abs(w - 1.0) > 1e-9}
-        if wrong:
-            raise ValueError(
-                f"env.subrewards do not sum to the env reward: each reward term's weights must add up "
-                f"to 1 across the sub-rewards; these do not: {wrong} (term -> total weight)"
-            )
+    split = check_split(split, terms)  # the one split check (blend_rl/envs/subrewards.py)
     if env_cfg.subreward is None:
         return None
     if env_cfg.subreward == "zero":  # the entropy bonus alone: V_0 for shaping=value_corrected
