@@ -57,11 +57,14 @@ def check_subpolicy_counts(cfg: Any) -> None:
     shaping, runner = cfg.get("shaping"), str(cfg.get("runner"))
     if not isinstance(shaping, DictConfig) or runner not in NEURAL_RUNNERS:
         return
+    if _raw(cfg, "resume"):
+        return  # a resumed run continues with its saved config; what differs from it is refused by the resume rule
     modes = _raw(shaping, "modes")
     modes = [str(m) for m in modes] if isinstance(modes, (list, ListConfig)) else []
     subs = _raw(shaping, "subpolicies")
     listed = list(subs) if isinstance(subs, (list, ListConfig)) else None
-    if runner == "neural" and not listed and any(m in REGISTRY and needs(m, "subpolicies") for m in modes):
+    one = len(modes) == 1  # a neural run trains one learner: several modes are refused by the shaping factory
+    if runner == "neural" and one and not listed and modes[0] in REGISTRY and needs(modes[0], "subpolicies"):
         raise BlendError(SUBPOLICIES_NEEDED)
     weights = _raw(shaping, "weights")
     if not isinstance(weights, (list, ListConfig)):
