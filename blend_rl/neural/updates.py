@@ -43,9 +43,7 @@ def update(
     for name, fn in (extra or {}).items():
         out.set(name, fn(batch))
     terms = [k for k in out.keys() if k.startswith("loss_")] if terms is None else list(terms)
-    total = out.get(terms[0])  # not sum(): its 0 + first term is one more op per update
-    for k in terms[1:]:
-        total = total + out.get(k)
+    total = _total(out, terms)
     if not bool(torch.isfinite(total)):
         bad = [f"{k}={out.get(k).item():g}" for k in terms if not bool(torch.isfinite(out.get(k)))]
         raise NonFiniteLossError(
@@ -53,6 +51,20 @@ def update(
             f"applying this update; the last good checkpoint in <run>/checkpoints/ is kept. Lower the learning "
             f"rates, set algo.grad_clip, or check the env's rewards."
         )
+    _step(algo, total, grad_clip)
+    return out.detach()
+
+
+def _total(out: TensorDictBase, terms: list[str]):
+    """The sum of the ``terms`` of ``out`` (not ``sum()``: its ``0 +`` is one more op per update)."""
+    total = out.get(terms[0])
+    for k in terms[1:]:
+        total = total + out.get(k)
+    return total
+
+
+def _step(algo: Algorithm, total, grad_clip: float | None) -> None:
+    """One backward of ``total``, every optimiser (gradients clipped if asked), then the target update."""
     for opt in algo.optimizers.values():
         opt.zero_grad(set_to_none=True)
     total.backward()
@@ -61,7 +73,6 @@ def update(
             torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], float(grad_clip))
         opt.step()
     algo.target_updater.step()
-    return out.detach()
 
 
 def graph_update(algo: Algorithm, *, grad_clip: float | None, loss=None) -> Callable[[TensorDictBase], TensorDictBase]:
@@ -71,15 +82,7 @@ def graph_update(algo: Algorithm, *, grad_clip: float | None, loss=None) -> Call
 
     def step(batch: TensorDictBase) -> TensorDictBase:
         out = (algo.loss if loss is None else loss)(batch)
-        total = sum(out.get(k) for k in out.keys() if k.startswith("loss_"))
-        for opt in algo.optimizers.values():
-            opt.zero_grad(set_to_none=True)
-        total.backward()
-        for opt in algo.optimizers.values():
-            if grad_clip is not None:
-                torch.nn.utils.clip_grad_norm_([p for g in opt.param_groups for p in g["params"]], float(grad_clip))
-            opt.step()
-        algo.target_updater.step()
+        _step(algo, _total(out, [k for k in out.keys() if k.startswith("loss_")]), grad_clip)
         return out.detach()
 
     return step
