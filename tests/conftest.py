@@ -98,6 +98,21 @@ TINY_DRUM = [
     "progress=false",
 ]
 DRUM_DEMOS = REPO / "data" / "drum" / "planner_demos.npz"
+# Tiny one-hot Taxi budget of the neural blend / GPI tests (120 frames, an evaluation every 60); prepend the
+# experiment (and algo / env) it runs.
+TINY_TAXI_BUDGET = [
+    "algo.hidden=[16]",
+    "algo.batch_size=16",
+    "algo.frames=120",
+    "algo.init_random_frames=40",
+    "algo.eval_every=60",
+    "algo.eval_episodes=1",
+    "algo.log_every=40",
+    "env.time_limit=30",
+    "checkpoint.every=60",
+    "collector.frames_per_batch=20",
+    "progress=false",
+]
 # Tiny Pusher SAC runs of the shaping tests (sub-policies and blends): 160 frames, an evaluation every 80.
 TINY_PUSHER = [
     "experiment=sac_gym",

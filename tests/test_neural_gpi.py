@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import TINY_PUSHER, compose_config
+from conftest import TINY_PUSHER, TINY_TAXI_BUDGET, compose_config
 
 from blend_rl.neural.checkpoint import LoadedPolicy
 from blend_rl.neural.gpi import SuccessorCritics, Transitions, check_policies, fit_successor_critics
@@ -254,22 +254,7 @@ def test_gpi_end_to_end_on_pusher(tmp_path):
 def test_gpi_end_to_end_on_taxi_soft_q(tmp_path):
     """The discrete path: two tiny soft-Q sub-policies on one-hot Taxi (walls, task), then shaping=gpi (exact
     expectation over next actions, argmax over all actions)."""
-    tiny = [
-        "experiment=sac_gym",
-        "algo=soft_q",
-        "env=taxi_onehot",
-        "algo.hidden=[16]",
-        "algo.batch_size=16",
-        "algo.frames=120",
-        "algo.init_random_frames=40",
-        "algo.eval_every=60",
-        "algo.eval_episodes=1",
-        "algo.log_every=40",
-        "env.time_limit=30",
-        "checkpoint.every=60",
-        "collector.frames_per_batch=20",
-        "progress=false",
-    ]
+    tiny = ["experiment=sac_gym", "algo=soft_q", "env=taxi_onehot", *TINY_TAXI_BUDGET]
     for name in ("walls", "task"):
         run(compose_config(tiny + [f"env.subreward={name}"]), run_dir=tmp_path / name)
     metrics = run(

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import TINY_PUSHER, compose_config
+from conftest import TINY_PUSHER, TINY_TAXI_BUDGET, compose_config
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from blend_rl.neural.files import load_file
@@ -220,22 +220,7 @@ def test_gpi_init_with_discrete_subpolicies_on_taxi(tmp_path):
     from blend_rl.neural.checkpoint import load_policy
     from blend_rl.neural.gpi import GPI_CRITICS_FILE
 
-    tiny = [
-        "experiment=sac_gym",
-        "algo=soft_q",
-        "env=taxi_onehot",
-        "algo.hidden=[16]",
-        "algo.batch_size=16",
-        "algo.frames=120",
-        "algo.init_random_frames=40",
-        "algo.eval_every=60",
-        "algo.eval_episodes=1",
-        "algo.log_every=40",
-        "env.time_limit=30",
-        "checkpoint.every=60",
-        "collector.frames_per_batch=20",
-        "progress=false",
-    ]
+    tiny = ["experiment=sac_gym", "algo=soft_q", "env=taxi_onehot", *TINY_TAXI_BUDGET]
     for name in ("walls", "task"):
         run(compose_config(tiny + [f"env.subreward={name}"]), run_dir=tmp_path / name)
     subs = f"[{tmp_path / 'walls'},{tmp_path / 'task'}]"

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import TINY_PUSHER, compose_config
+from conftest import TINY_PUSHER, TINY_TAXI_BUDGET, compose_config
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from blend_rl.run import BlendError, run
@@ -266,20 +266,7 @@ def test_bad_subpolicy_folders_are_refused(subpolicies, tmp_path):
 
 @pytest.mark.slow
 def test_taxi_blend_neural_runs_every_mode_and_resumes(tmp_path):
-    tiny = [
-        "experiment=taxi_blend_neural",
-        "algo.hidden=[16]",
-        "algo.batch_size=16",
-        "algo.frames=120",
-        "algo.init_random_frames=40",
-        "algo.eval_every=60",
-        "algo.eval_episodes=1",
-        "algo.log_every=40",
-        "env.time_limit=30",
-        "checkpoint.every=60",
-        "collector.frames_per_batch=20",
-        "progress=false",
-    ]
+    tiny = ["experiment=taxi_blend_neural", *TINY_TAXI_BUDGET]
     metrics = run(make_cfg(tiny), run_dir=tmp_path)
     assert list(metrics["modes"]) == ["none", "value", "value_corrected", "log_policy", "q_init", "q_sum", "max_q"]
     assert sorted(p.name for p in (tmp_path / "subpolicies").iterdir()) == ["task", "walls", "zero"]
