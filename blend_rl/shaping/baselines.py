@@ -32,6 +32,8 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from blend_rl.shaping.potentials import linear_fade
+
 RULES = {"q_sum": "sum", "max_q": "max"}
 
 
@@ -152,8 +154,7 @@ class _FadingPrior:
     def at_frames(self, frames: int) -> float:
         """Set (and return) :attr:`weight` for a run at ``frames`` online frames."""
         if self.fade is not None:
-            start, end = self.fade
-            self.weight = 1.0 if frames <= start else 0.0 if frames >= end else (end - frames) / (end - start)
+            self.weight = linear_fade(frames, *self.fade)
         return self.weight
 
 

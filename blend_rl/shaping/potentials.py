@@ -99,6 +99,12 @@ class RewardSpec:
         )
 
 
+def linear_fade(x: float, start: float, end: float) -> float:
+    """The weight of a fade at step ``x``: 1 up to ``start``, linearly 0 at ``end`` (``shaping.scale_fade`` of the
+    neural potentials, ``shaping.prior_fade`` of the warm starts; :func:`fade_scale` is its per-learner array form)."""
+    return 1.0 if x <= start else 0.0 if x >= end else (end - x) / (end - start)
+
+
 def fade_scale(fade: np.ndarray, x: int) -> np.ndarray:
     """``(L,)`` potential scale at step ``x`` for fades ``(L, 2)`` ``[start, end]`` (``inf``: never fades)."""
     start, end = fade[:, 0], fade[:, 1]

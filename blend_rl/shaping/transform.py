@@ -45,6 +45,7 @@ from torch import Tensor
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
+from blend_rl.shaping.potentials import check_scale_fade, linear_fade
 from blend_rl.shaping.values import log_policy, soft_value
 
 SHAPING_MODES = ("value", "value_corrected", "log_policy", "advantage")
@@ -297,15 +298,12 @@ class PotentialFade:
     (:meth:`at_frames`, a function of the frame count: a checkpoint needs nothing for it)."""
 
     def __init__(self, start: float, end: float):
-        start, end = float(start), float(end)
-        if not 0 <= start <= end:
-            raise ValueError(f"shaping.scale_fade={[start, end]}: need 0 <= start <= end")
-        self.start, self.end, self.scale = start, end, 1.0
+        self.start, self.end = check_scale_fade([start, end])
+        self.scale = 1.0
 
     def at_frames(self, frames: int) -> float:
         """Set (and return) :attr:`scale` for a run at ``frames`` online frames."""
-        x = float(frames)
-        self.scale = 1.0 if x <= self.start else 0.0 if x >= self.end else (self.end - x) / (self.end - self.start)
+        self.scale = linear_fade(float(frames), self.start, self.end)
         return self.scale
 
 
