@@ -536,7 +536,8 @@ def test_faded_warm_start_weight_follows_the_schedule(subpolicies):
     prior, and a prior faded to 0 is not evaluated at all (it then costs nothing)."""
     from blend_rl.neural.checkpoint import load_policy
     from blend_rl.neural.losses import make_algorithm
-    from blend_rl.shaping.baselines import SumQPrior, check_fade
+    from blend_rl.shaping.baselines import SumQPrior
+    from blend_rl.shaping.potentials import check_fade
 
     pols = [load_policy(subpolicies / n) for n in ("reach", "push")]
     prior = SumQPrior(pols, fade=[10, 30])
@@ -546,7 +547,7 @@ def test_faded_warm_start_weight_follows_the_schedule(subpolicies):
     assert SumQPrior(pols).at_frames(10**9) == 1.0  # no fade: the warm start stays
     for bad in ([10, 5], [1], "soon", [-1, 3]):
         with pytest.raises(ValueError, match="prior_fade"):
-            check_fade(bad)
+            check_fade(bad, "shaping.prior_fade")
     sig = pols[0].signature
     algo = make_algorithm(make_cfg(TINY).algo, sig, q_prior=prior)
     torch.manual_seed(3)

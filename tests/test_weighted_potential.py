@@ -7,7 +7,7 @@ from omegaconf import OmegaConf
 
 from blend_rl.envs.taxi import SubRewards, build_taxi_model
 from blend_rl.shaping.potentials import (
-    check_scale_fade,
+    check_fade,
     check_weights,
     composite_specs,
     fade_scale,
@@ -79,5 +79,5 @@ def test_bad_weights_and_fades_are_refused():
     with pytest.raises(ValueError, match="one number per sub-policy"):
         check_weights(["a", 1], 2)
     with pytest.raises(ValueError, match="start <= end"):
-        check_scale_fade([30, 10])
-    assert check_weights(None, 2) is None and check_scale_fade(None) is None
+        check_fade([30, 10])
+    assert check_weights(None, 2) is None and check_fade(None) is None

@@ -31,7 +31,7 @@ from blend_rl.experiments.neural import run_neural
 from blend_rl.run_folder import stop_requested, write_results
 from blend_rl.shaping.factory import NEURAL_MODES, WARM_STARTS
 from blend_rl.shaping.modes import CORRECTABLE, WEIGHTED, zero_shot_modes
-from blend_rl.shaping.potentials import check_scale_fade, check_weights
+from blend_rl.shaping.potentials import check_fade, check_weights
 
 log = logging.getLogger(__name__)
 
@@ -118,7 +118,7 @@ def run_neural_blend(cfg: DictConfig, run_dir: str | Path) -> dict:
                 f"{modes} does not run: add one, or drop shaping.{key} (null)"
             )
     check_weights(weights, len(names))
-    check_scale_fade(scale_fade)
+    check_fade(scale_fade)
     needs_subs = any(m != "none" for m in modes)
     if needs_subs and not names:
         raise ValueError(f"env {cfg.env.name} defines no env.subrewards to train sub-policies on")

@@ -34,8 +34,8 @@ from blend_rl.shaping.modes import CORRECTABLE, WEIGHTED, needs
 from blend_rl.shaping.potentials import (
     LEARNING_MODES,
     ZERO_SHOT_MODES,
+    check_fade,
     check_modes,
-    check_scale_fade,
     check_weights,
     composite_specs,
     plain_spec,
@@ -108,7 +108,7 @@ def blend(
     seeds = [int(s) for s in seeds]
     sh = cfg.shaping
     correction = bool(sh.get("entropy_correction", False))
-    fade = check_scale_fade(sh.get("scale_fade"))
+    fade = check_fade(sh.get("scale_fade"))
     full = model.reward()
     learning = [m for m in modes if m in LEARNING_MODES]
     S, A, T = model.n_states, model.n_actions, len(model.term_names)
@@ -236,7 +236,7 @@ def check_options(sh, modes) -> None:
             "sub-policies exactly (soft VI) or by tables learned beside them (soft Q), so they would do nothing: "
             "drop them on a tabular run"
         )
-    check_scale_fade(sh.get("scale_fade"))
+    check_fade(sh.get("scale_fade"))
     for key, claim in (("weights", WEIGHTED), ("scale_fade", WEIGHTED)):
         if sh.get(key) is not None and not any(m in claim for m in modes):
             raise ValueError(

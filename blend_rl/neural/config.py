@@ -136,10 +136,12 @@ class OffPolicyConfig:
 
 @dataclass
 class SACConfig(OffPolicyConfig):
-    """Soft actor-critic: :class:`OffPolicyConfig` plus the temperature, twin Q-nets and the three learning rates."""
+    """Soft actor-critic: :class:`OffPolicyConfig` plus the temperature, twin Q-nets and the three learning rates.
 
-    #: algorithm label in metrics.json (and the loss module the loop builds)
-    name: str = "sac"
+    A field declared again without a ``#:`` comment only changes its default; its comment is
+    :class:`OffPolicyConfig`'s (:func:`blend_rl.config.schema_comments` reads the bases).
+    """
+
     #: false = fixed temperature (keeps sub-policy soft values MaxEnt-consistent)
     learn_alpha: bool = False
     #: entropy target of the learned temperature; null = -(action dimensions)
@@ -161,21 +163,19 @@ class SACConfig(OffPolicyConfig):
 
 @dataclass
 class SoftQConfig(OffPolicyConfig):
-    """Neural soft Q-learning: the keys whose value or meaning differs from :class:`OffPolicyConfig`'s, and its own."""
+    """Neural soft Q-learning: the keys whose value or meaning differs from :class:`OffPolicyConfig`'s, and its own.
 
-    #: algorithm label in metrics.json (and the loss module the loop builds)
+    A field declared again without a ``#:`` comment only changes its default (its comment is the base's); one with a
+    comment also means something else here.
+    """
+
     name: str = "soft_q"
     #: entropy temperature of the soft Bellman target alpha * logsumexp(Q / alpha)
     alpha: float = 0.1
-    #: first frames drawn uniformly from the action space (no updates before them)
     init_random_frames: int = 2_000
-    #: transitions per gradient update
     batch_size: int = 128
-    #: replay capacity in transitions (allocated up to min(buffer_size, frames))
     buffer_size: int = 100_000
-    #: update-to-data ratio: gradient updates per collected frame
     utd_ratio: float = 0.25
-    #: target-network Polyak rate: target <- (1 - tau) target + tau online
     tau: float = 0.01
     #: hidden layer widths of the Q-net
     hidden: list[int] = field(default_factory=lambda: [256, 256])
@@ -185,7 +185,6 @@ class SoftQConfig(OffPolicyConfig):
     grad_clip: float | None = 10.0
     #: frames between deterministic (greedy) evaluations on the separate eval env
     eval_every: int = 5_000
-    #: episodes per evaluation (mean return is logged)
     eval_episodes: int = 10
     #: Adam learning rate of the Q-net
     lr: float = 1e-3

@@ -32,7 +32,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from blend_rl.shaping.potentials import linear_fade
+from blend_rl.shaping.potentials import check_fade, linear_fade
 
 RULES = {"q_sum": "sum", "max_q": "max"}
 
@@ -148,7 +148,7 @@ class GPIPolicy(ComposedPolicy):
 class _FadingPrior:
     """What the two warm starts share: :attr:`weight`, moved by :meth:`at_frames` along ``fade``."""
 
-    fade: tuple[int, int] | None = None
+    fade: tuple[float, float] | None = None
     weight: float = 1.0
 
     def at_frames(self, frames: int) -> float:
@@ -190,7 +190,7 @@ class SumQPrior(_FadingPrior):
         self.policies = policies + ([zero_policy] if zero_policy is not None and n > 1 else [])
         self.coefs = [1.0] * n + [-(n - 1.0)] * (len(self.policies) - n)
         self.discrete = kinds.pop()
-        self.fade = check_fade(fade)
+        self.fade = check_fade(fade, "shaping.prior_fade")
         self.weight = 1.0
 
     def add_to(self, q: torch.Tensor, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
@@ -240,7 +240,7 @@ class GPIPrior(_FadingPrior):
         if len(kinds) != 1:
             raise ValueError("shaping=gpi_init composes sub-policies of one kind (all SAC or all soft-Q)")
         self.critics, self.discrete = critics, kinds.pop()
-        self.fade = check_fade(fade)
+        self.fade = check_fade(fade, "shaping.prior_fade")
         self.weight = 1.0
 
     def value(self, obs: torch.Tensor, action: torch.Tensor | None = None) -> torch.Tensor:
@@ -257,20 +257,3 @@ class GPIPrior(_FadingPrior):
     def saved_entries(self) -> dict:
         """What the composite's ``policy.pt`` carries for this prior: the critics' payloads and the weight."""
         return {"gpi_prior": [c.payload() for c in self.critics], "q_prior_weight": float(self.weight)}
-
-
-def check_fade(fade) -> tuple[int, int] | None:
-    """``shaping.prior_fade`` as ``(start, end)`` frames, or None; a clear error for anything else."""
-    if fade is None:
-        return None
-    try:
-        start, end = (int(x) for x in fade)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"shaping.prior_fade={fade!r}: give two frame counts [start, end] (the warm start's weight "
-            "is 1 up to start and falls linearly to 0 at end), e.g. shaping.prior_fade=[2000,10000], "
-            "or null to keep it"
-        ) from None
-    if not 0 <= start <= end:
-        raise ValueError(f"shaping.prior_fade={[start, end]}: need 0 <= start <= end frames")
-    return start, end

@@ -23,9 +23,9 @@ from __future__ import annotations
 
 from omegaconf import ListConfig, OmegaConf
 
-from blend_rl.shaping.baselines import ComposedPolicy, SumQPrior, check_fade
+from blend_rl.shaping.baselines import ComposedPolicy, SumQPrior
 from blend_rl.shaping.modes import SUBPOLICIES_NEEDED, WEIGHTED, check_modes
-from blend_rl.shaping.potentials import check_scale_fade, check_weights
+from blend_rl.shaping.potentials import check_fade, check_weights
 from blend_rl.shaping.transform import (
     SHAPING_MODES,
     FusedSACPotential,
@@ -106,7 +106,7 @@ def check_neural_options(sh) -> None:
     warm start ``q_init`` (:func:`make_q_prior`); ``weights`` / ``scale_fade`` for the potentials ``value`` /
     ``value_corrected`` (:func:`make_value_shaping`)."""
     modes = list(sh.modes) if sh.get("modes") is not None else []
-    check_scale_fade(sh.get("scale_fade"))
+    check_fade(sh.get("scale_fade"))
     for key in ("weights", "scale_fade"):
         value = sh.get(key)
         if value is not None and (len(modes) != 1 or modes[0] not in WEIGHTED):
@@ -183,7 +183,7 @@ def check_prior_fade(cfg) -> tuple[int, int] | None:
             f"shaping.prior_fade={fade} fades the warm start, but shaping.modes={modes}: use "
             f"shaping=q_init or shaping=gpi_init, or drop shaping.prior_fade (null)"
         )
-    fade = check_fade(fade)
+    fade = check_fade(fade, "shaping.prior_fade")
     collector = cfg.get("collector")
     if (
         fade is not None
@@ -260,7 +260,7 @@ def make_value_shaping(cfg, *, env_signature: dict | None, load_policy, device: 
         return None, None
     weights = check_weights(sh.get("weights"), len(runs))
     beta = None if weights is None else [float(b) for b in weights]
-    fade = check_scale_fade(sh.get("scale_fade"))
+    fade = check_fade(sh.get("scale_fade"))
     collector = cfg.get("collector")
     if (
         fade is not None

@@ -179,20 +179,28 @@ def check_weights(weights, n: int) -> Tensor | None:
     return w
 
 
-def check_scale_fade(fade) -> tuple[float, float] | None:
-    """``shaping.scale_fade`` as ``(start, end)``, or None; a clear error for anything else."""
+#: what each fade key fades, and an example value, for :func:`check_fade`'s messages
+FADES = {
+    "shaping.scale_fade": ("the potential's scale", "in the learner's steps or iterations", "[20000,60000]"),
+    "shaping.prior_fade": ("the warm start's weight", "in online frames", "[2000,10000]"),
+}
+
+
+def check_fade(fade, key: str = "shaping.scale_fade") -> tuple[float, float] | None:
+    """``key``'s ``[start, end]`` (a :func:`linear_fade`) as ``(start, end)``, or None; one clear line for anything
+    else. ``key``: ``shaping.scale_fade`` (the potentials) or ``shaping.prior_fade`` (the warm starts)."""
     if fade is None:
         return None
+    what, unit, example = FADES[key]
     try:
         start, end = (float(x) for x in fade)
     except (TypeError, ValueError):
         raise ValueError(
-            f"shaping.scale_fade={fade!r}: give [start, end] (the potential's scale is 1 up to start and "
-            "falls linearly to 0 at end, in the learner's steps or iterations), e.g. "
-            "shaping.scale_fade=[20000,60000], or null to keep it"
+            f"{key}={fade!r}: give [start, end] ({what} is 1 up to start and falls linearly to 0 at end, {unit}), "
+            f"e.g. {key}={example}, or null to keep it"
         ) from None
     if not 0 <= start <= end:
-        raise ValueError(f"shaping.scale_fade={[start, end]}: need 0 <= start <= end")
+        raise ValueError(f"{key}={[start, end]}: need 0 <= start <= end")
     return start, end
 
 

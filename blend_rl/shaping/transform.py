@@ -45,7 +45,7 @@ from torch import Tensor
 from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
-from blend_rl.shaping.potentials import check_scale_fade, linear_fade
+from blend_rl.shaping.potentials import check_fade, linear_fade
 from blend_rl.shaping.values import log_policy, soft_value
 
 SHAPING_MODES = ("value", "value_corrected", "log_policy", "advantage")
@@ -298,7 +298,7 @@ class PotentialFade:
     (:meth:`at_frames`, a function of the frame count: a checkpoint needs nothing for it)."""
 
     def __init__(self, start: float, end: float):
-        self.start, self.end = check_scale_fade([start, end])
+        self.start, self.end = check_fade([start, end])
         self.scale = 1.0
 
     def at_frames(self, frames: int) -> float:
