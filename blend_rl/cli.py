@@ -262,11 +262,18 @@ def kind_from_overrides(overrides: list[str], config_name: str = "config") -> st
     for item in root.get("defaults", []) or []:
         if isinstance(item, dict) and "experiment" in item and experiment is None:
             experiment = item["experiment"]
-    exp = _read_yaml(CONF / "experiment" / f"{experiment}.yaml") if experiment else {}
-    name = exp.get("runner", root.get("runner"))
-    for item in exp.get("defaults", []) or []:
-        if isinstance(item, dict) and "override /env" in item and env is None:
-            env = item["override /env"]
+    name, seen = None, set()
+    while experiment and experiment not in seen:  # an experiment and the experiments it extends (drum_blend: drum_sac)
+        seen.add(experiment)
+        exp = _read_yaml(CONF / "experiment" / f"{experiment}.yaml")
+        name = name or exp.get("runner")
+        experiment = None
+        for item in exp.get("defaults", []) or []:
+            if isinstance(item, dict) and "override /env" in item and env is None:
+                env = item["override /env"]
+            elif isinstance(item, str) and item != "_self_" and not item.startswith("/"):
+                experiment = experiment or item
+    name = name or root.get("runner")
     kind = _env_kind(env) if env else None
     if name == "drum_trajopt" or kind == "drumkit":
         return "drum"

@@ -280,6 +280,10 @@ def test_typos_rejected_by_hydra_get_the_same_wording():
         "sed=1 is not a key of the top-level schema of a tabular run (Config, blend_rl/config.py): did you mean seed?"
     )
     assert message(DRUM + ["sed=1"]).startswith("sed=1 is not a key of the top-level schema of a drum run")
+    # an experiment that extends another (drum_blend: drum_sac, whose env is the drum kit) is a drum run too
+    assert message(["experiment=drum_blend", "sed=1"]).startswith(
+        "sed=1 is not a key of the top-level schema of a drum run (DrumRootConfig"
+    )
     assert message(["algo.alpha=abc"]) == (
         "algo.alpha=abc: Value 'abc' of type 'str' could not be converted to Float; give a number (key of the algo "
         "schema TabularSoftQConfig (blend_rl/config.py)), e.g. algo.alpha=0.1"
