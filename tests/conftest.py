@@ -98,6 +98,30 @@ TINY_DRUM = [
     "progress=false",
 ]
 DRUM_DEMOS = REPO / "data" / "drum" / "planner_demos.npz"
+
+
+def frozen_policy(algo, sig, q_nets, actor=None, alpha=0.2, gamma=0.99):
+    """A :class:`~blend_rl.neural.checkpoint.LoadedPolicy` from networks made in a test (frozen, on the CPU), as
+    ``load_policy`` rebuilds one from a ``policy.pt``; ``algo`` ``sac`` (``actor`` set) or ``soft_q``."""
+    import torch
+
+    from blend_rl.neural.checkpoint import LoadedPolicy
+
+    return LoadedPolicy(
+        algo=algo,
+        alpha=alpha,
+        gamma=gamma,
+        signature=sig,
+        env={},
+        subreward=None,
+        frames=0,
+        path=Path("."),
+        device=torch.device("cpu"),
+        actor=actor,
+        q_nets=torch.nn.ModuleList(q_nets).eval().requires_grad_(False),
+    )
+
+
 # Tiny one-hot Taxi budget of the neural blend / GPI tests (120 frames, an evaluation every 60); prepend the
 # experiment (and algo / env) it runs.
 TINY_TAXI_BUDGET = [

@@ -6,9 +6,8 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import TINY_PUSHER, TINY_TAXI_BUDGET, compose_config
+from conftest import TINY_PUSHER, TINY_TAXI_BUDGET, compose_config, frozen_policy
 
-from blend_rl.neural.checkpoint import LoadedPolicy
 from blend_rl.neural.gpi import SuccessorCritics, Transitions, check_policies, fit_successor_critics
 from blend_rl.neural.networks import make_actor
 from blend_rl.run import BlendError, run
@@ -29,19 +28,7 @@ def sac_policy(seed=0, alpha=0.2, gamma=0.5, sig=SIG):
     """A frozen SAC policy (a real TanhNormal actor of random weights), as load_policy would rebuild it."""
     torch.manual_seed(seed)
     actor = make_actor(sig, [8], "tanh").eval().requires_grad_(False)
-    return LoadedPolicy(
-        algo="sac",
-        alpha=alpha,
-        gamma=gamma,
-        signature=sig,
-        env={},
-        subreward=None,
-        frames=0,
-        path=Path("."),
-        device=torch.device("cpu"),
-        actor=actor,
-        q_nets=torch.nn.ModuleList(),
-    )
+    return frozen_policy("sac", sig, [], actor=actor, alpha=alpha, gamma=gamma)
 
 
 def soft_q_policy(q_table, alpha=0.5, gamma=0.8):
@@ -51,19 +38,7 @@ def soft_q_policy(q_table, alpha=0.5, gamma=0.8):
     with torch.no_grad():
         net.weight.copy_(q_table.T)
     sig = {"observation_key": "observation", "observation_dim": S, "action_kind": "discrete", "n_actions": A}
-    return LoadedPolicy(
-        algo="soft_q",
-        alpha=alpha,
-        gamma=gamma,
-        signature=sig,
-        env={},
-        subreward=None,
-        frames=0,
-        path=Path("."),
-        device=torch.device("cpu"),
-        actor=None,
-        q_nets=torch.nn.ModuleList([net.requires_grad_(False)]),
-    )
+    return frozen_policy("soft_q", sig, [net], alpha=alpha, gamma=gamma)
 
 
 def test_sac_successor_critics_converge_to_the_closed_form():

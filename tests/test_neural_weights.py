@@ -4,16 +4,14 @@ the same weights, the fade to the identity at its end (env and replay side), a r
 ones once faded, and the refusals."""
 
 import re
-from pathlib import Path
 
 import pytest
 import torch
-from conftest import TINY_PUSHER, compose_config
+from conftest import TINY_PUSHER, compose_config, frozen_policy
 from omegaconf import OmegaConf
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from tensordict import TensorDict
 
-from blend_rl.neural.checkpoint import LoadedPolicy
 from blend_rl.neural.networks import StateActionMLP, make_actor
 from blend_rl.run import BlendError, run
 from blend_rl.shaping import potentials
@@ -78,24 +76,8 @@ def test_constant_weights_scale_each_subpolicys_term_as_the_tabular_potential(mo
 def sac_policy(seed, sig):
     torch.manual_seed(seed)
     actor = make_actor(sig, [8], "relu").eval().requires_grad_(False)
-    q_nets = (
-        torch.nn.ModuleList(StateActionMLP(sig["observation_dim"], sig["action_dim"], [8], "relu") for _ in range(2))
-        .eval()
-        .requires_grad_(False)
-    )
-    return LoadedPolicy(
-        algo="sac",
-        alpha=0.2,
-        gamma=0.99,
-        signature=sig,
-        env={},
-        subreward=None,
-        frames=0,
-        path=Path("."),
-        device=torch.device("cpu"),
-        actor=actor,
-        q_nets=q_nets,
-    )
+    q_nets = [StateActionMLP(sig["observation_dim"], sig["action_dim"], [8], "relu") for _ in range(2)]
+    return frozen_policy("sac", sig, q_nets, actor=actor)
 
 
 def test_fused_sac_potential_with_weights_equals_the_per_network_sum():
