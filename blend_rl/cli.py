@@ -80,6 +80,9 @@ def entry_point(
     try:
         return _entry_point(main, config_name=config_name, prog=prog, argv=argv)
     except KeyboardInterrupt:
+        from blend_rl.run_folder import discard_own_staging
+
+        discard_own_staging()  # interrupted before the run settled Hydra's files: no empty staging folder stays
         ctrl_c(ctrl_c_message)
 
 

@@ -16,7 +16,8 @@ The contract (ARCHITECTURE.md, "Run folders"):
   successful session of the run removes it.
 * Hydra writes its config copy into a per-process staging folder ``.hydra-pending-*`` (conf/config.yaml
   ``hydra.output_subdir``); :func:`settle_hydra_files` moves it to ``.hydra/`` (fresh run) or ``.hydra/resume_<k>/``
-  (a resumed session), so a refused second run never overwrites the config of the run that owns the folder.
+  (a resumed session), so a refused second run never overwrites the config of the run that owns the folder; a
+  Ctrl-C before that removes it (:func:`discard_own_staging`).
 * SIGTERM and SIGINT (Ctrl-C) are stop requests (:func:`stop_signals`): the running stage saves what it has and the
   job ends; a second Ctrl-C ends the process at once (a second SIGTERM does not: Slurm repeats it).
 
@@ -276,6 +277,25 @@ def remove_if_only_hydra(folder: Path) -> None:
                     parent = parent.parent
     except OSError:
         pass
+
+
+def discard_own_staging() -> list[Path]:
+    """Remove this process's ``.hydra-pending-*`` folder (the one its log file handler points into) and the run
+    folder Hydra made for it if nothing else is there; returns the staging folders removed.
+
+    For a Ctrl-C after Hydra's start-up and before :func:`settle_hydra_files` ran; once it has, the handler points
+    at ``train.log`` and nothing is removed."""
+    root, removed = logging.getLogger(), []
+    for h in list(root.handlers):
+        name = getattr(h, "baseFilename", None)
+        if name and Path(name).parent.name.startswith(STAGING_PREFIX):
+            staged = Path(name).parent
+            root.removeHandler(h)
+            h.close()
+            shutil.rmtree(staged, ignore_errors=True)
+            remove_if_only_hydra(staged.parent)
+            removed.append(staged)
+    return removed
 
 
 # ---------------------------------------------------------------------------------------------- atomic writes

@@ -210,6 +210,31 @@ def test_ctrl_c_at_any_moment_of_start_up_ends_without_a_traceback(tmp_path):
         assert rc == 130, err[-3000:]
         assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-3000:]
         assert err.strip().splitlines()[-1].startswith("Ctrl-C: stopped")
+        assert not list(run_dir.glob(".hydra-pending-*")), sorted(p.name for p in run_dir.iterdir())
+
+
+def test_a_ctrl_c_before_the_run_settles_leaves_no_staging_folder(tmp_path):
+    """Hydra made the run folder and its staging folder (its log handler points there), then Ctrl-C: both go."""
+    import logging
+
+    from blend_rl.cli import entry_point
+
+    staged = tmp_path / "run" / ".hydra-pending-20261225-000000-000000"
+    staged.mkdir(parents=True)
+    (staged / "config.yaml").write_text("seed: 0\n")
+    handler = logging.FileHandler(staged / "train.log")
+    logging.getLogger().addHandler(handler)
+    kept = tmp_path / "kept" / ".hydra-pending-other"  # another process's: untouched
+    kept.mkdir(parents=True)
+
+    def main():
+        raise KeyboardInterrupt
+
+    with pytest.raises(SystemExit) as exit_:
+        entry_point(main, config_name="config", prog="train.py", argv=[])
+    assert exit_.value.code == 130
+    assert not (tmp_path / "run").exists() and kept.is_dir()
+    assert handler not in logging.getLogger().handlers
 
 
 def test_a_repeated_sigterm_does_not_cut_the_save_short(capsys):
