@@ -577,3 +577,26 @@ def test_run_record_is_typed():
         "curves",
         "config",
     }
+
+
+def test_gpi_critic_frames_are_reported_apart(neural_multirun, tmp_path):
+    """gpi / gpi_init fit successor critics on task-env frames that the x axis of a learner does not hold."""
+    root = tmp_path / "with_gpi"
+    shutil.copytree(neural_multirun, root)
+    subs = [str(root / "subs" / n) for n in ("reach", "push")]
+    for cfg in root.glob("sweep/*/.hydra/config.yaml"):
+        cfg.write_text(cfg.read_text().replace(str(neural_multirun), str(root)))
+    for seed in range(3):
+        for mode, key in (("gpi_init", "gpi_init"), ("gpi", "zero_shot")):
+            run_dir = root / "sweep" / f"{mode}_{seed}"
+            _write_neural_run(run_dir, seed=seed, mode=mode, returns=NEURAL_CURVES[seed, "value"], subpolicies=subs)
+            m = json.loads((run_dir / "metrics.json").read_text())
+            cost = {"frames": 1_500, "updates": 300}
+            m[key] = {"gpi": cost, "subpolicies": subs} if key == "zero_shot" else cost
+            (run_dir / "metrics.json").write_text(json.dumps(m))
+    g, _ = _neural_group(root)
+    assert g["gpi_critic_frames"] == {"gpi_init": [1_500], "gpi": [1_500]}
+    md = _group_section(report.write_report(root, tmp_path / "out").read_text(), "sac", "pusher")
+    assert "successor critics of GPI (`gpi_init` 1,500, `gpi` 1,500 task-env frames per run" in md
+    g0, _ = _neural_group(neural_multirun)
+    assert g0["gpi_critic_frames"] == {}

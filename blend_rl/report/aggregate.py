@@ -180,18 +180,39 @@ def _f1_evals(run: Run, mode: str, root: Path | None = None) -> list[tuple[int, 
     A one-mode neural run stores its own; a blend experiment's folder names its nested run per mode
     (``metrics.json`` ``runs``), whose evaluations are read.
     """
+    evals = _mode_metrics(run, mode, root).get("evals")
+    return [(int(e["frames"]), float(e["f1"])) for e in evals or [] if e.get("f1") is not None]
+
+
+def _mode_metrics(run: Run, mode: str, root: Path | None = None) -> dict:
+    """The ``metrics.json`` of ``mode``'s learner in ``run``: the run's own (one-mode neural run), or its nested
+    run's (a blend experiment's folder names one per mode, ``metrics.json`` ``runs``); ``{}`` if unreadable."""
     metrics = run.metrics
-    evals = metrics.get("evals") if len(run.modes) == 1 else None
+    if len(run.modes) == 1 and "evals" in metrics:
+        return metrics
     name = base_mode(mode)  # nested runs are named by the registry mode, not the report's label
     nested = (metrics.get("runs") or {}).get(name)
-    if evals is None and nested is not None:
-        folder = _resolve_run_folder(nested, run, root) or _resolve_run_folder(Path("modes") / name, run, None)
-        if folder is not None:
-            try:
-                evals = json.loads((folder / "metrics.json").read_text()).get("evals")
-            except (OSError, ValueError):
-                evals = None
-    return [(int(e["frames"]), float(e["f1"])) for e in evals or [] if e.get("f1") is not None]
+    if nested is None:
+        return {}
+    folder = _resolve_run_folder(nested, run, root) or _resolve_run_folder(Path("modes") / name, run, None)
+    try:
+        return json.loads((folder / "metrics.json").read_text()) if folder is not None else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _gpi_critic_frames(runs: list[Run], root: Path | None = None) -> dict:
+    """``{mode: sorted frame counts}``: the task-env frames on which ``gpi`` / ``gpi_init`` fitted their successor
+    critics (``shaping.gpi_frames``, collected by the sub-policies), per mode over the group's runs."""
+    out: dict[str, set[int]] = {}
+    for r in runs:
+        for mode in r.modes:
+            m = _mode_metrics(r, mode, root) if base_mode(mode) in ("gpi", "gpi_init") else {}
+            cost = (m.get("zero_shot") or {}).get("gpi") or m.get("gpi_init")
+            if cost and cost.get("frames") is not None:
+                out.setdefault(mode, set()).add(int(cost["frames"]))
+    order = {m: i for i, m in enumerate(MODE_ORDER)}
+    return {m: sorted(out[m]) for m in sorted(out, key=lambda m: (order.get(base_mode(m), len(order)), m))}
 
 
 def _frames_to_f1(run: Run, mode: str, level: float, scored: list[tuple[int, float]]):
@@ -447,6 +468,7 @@ def _group(runs: list[Run], root: Path | None = None, f1_levels=F1_LEVELS) -> di
         "subpolicies": next((r.subpolicies for r in runs if r.subpolicies), None),
         "taxi": not neural,
         "subpolicy_cost": _neural_subpolicies(runs, root) if neural else None,
+        "gpi_critic_frames": _gpi_critic_frames(runs, root) if neural else {},
     }
 
 

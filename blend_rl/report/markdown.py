@@ -90,6 +90,16 @@ def _subpolicy_line(g: dict) -> str:
     )
 
 
+def _gpi_critics_line(frames: dict, unit: str) -> str:
+    """What GPI's successor critics cost beside the sub-policies' training (``shaping.gpi_frames``)."""
+    parts = ", ".join(f"`{m}` {' / '.join(f'{f:,}' for f in v)}" for m, v in frames.items())
+    return (
+        f"- successor critics of GPI ({parts} task-env {unit} per run, collected by the sub-policies, "
+        f"`shaping.gpi_frames`): the zero-shot `gpi`'s flat curve starts at them; a learner's x axis (`gpi_init`) "
+        f"does not include them"
+    )
+
+
 def _drum_markdown(g: dict) -> list[str]:
     """Drumming groups: frames to reach validation F1 levels per mode, and the paired ratio to ``none``."""
     if not g.get("drum"):
@@ -214,6 +224,8 @@ def _group_markdown(g: dict, curve_png: str | None, map_png: str | None, map_not
         )
     if g.get("subpolicy_cost") is not None:
         lines.append(_subpolicy_line(g))
+    if g.get("gpi_critic_frames"):
+        lines.append(_gpi_critics_line(g["gpi_critic_frames"], unit))
     st = g["stats"]
     if g["best_blend"]:
         b = g["best_blend"]
