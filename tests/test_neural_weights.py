@@ -137,6 +137,49 @@ def test_the_fade_reaches_zero_at_its_end_and_shaping_is_then_the_identity():
     assert shaping.clone().scale == 0.5
 
 
+def test_an_env_side_fade_rescales_every_sample_to_the_scale_of_now():
+    """Transitions shaped in the env at scales 1, 0.5 and 0 (their terms and scales stored): FadeOnSample gives each
+    the scale of now, through rb.sample() and through LeanSampler alike; at 0 every reward is the raw one."""
+    from blend_rl.neural.replay import LeanSampler, make_replay_buffer
+    from blend_rl.shaping.transform import FadeOnSample
+
+    sub_q, zero_q = tables(3)
+    vals, zero = soft_values(sub_q, zero_q)
+    fade = PotentialFade(10, 30)
+    shaping = ValueShaping(vals, gamma=GAMMA, mode="value_corrected", zero_value=zero, fade=fade)
+    s, s2, obs, obs2, act, reward, terminated = transitions()
+    full = shaping.shape(obs, act, obs2, reward, terminated)[0] - reward  # the term at scale 1
+    rows = []
+    for frames in (0, 20, 40):  # collected at scales 1, 0.5, 0
+        fade.at_frames(frames)
+        shaped, extras = shaping.shape(obs, act, obs2, reward, terminated)
+        assert torch.equal(extras["scale"], torch.full_like(reward, fade.scale))
+        nxt = {"observation": obs2, "reward": shaped, "reward_raw": reward, "terminated": terminated}
+        nxt.update(done=terminated, shaping=extras)
+        rows.append(TensorDict({"observation": obs, "action": act, "next": nxt}, [len(reward)]))
+    data = torch.cat(rows)
+    # the rows themselves: scale_now * the scale-1 term where collected at scale > 0, the raw reward where at 0
+    fade.at_frames(25)
+    rescaled = FadeOnSample(fade)(data.clone())["next", "reward"]
+    torch.testing.assert_close(rescaled[:32], (reward + 0.25 * full).repeat(2, 1))
+    assert torch.equal(rescaled[32:], reward)
+    # sampled batches, from the buffer's sample() and from the lean sampler, are rescaled the same way
+    rb = make_replay_buffer(OmegaConf.create({"buffer_size": 48, "batch_size": 24, "frames": 48}))
+    rb.append_transform(FadeOnSample(fade))
+    rb.extend(data)
+    assert LeanSampler.applies(rb)
+    lean = LeanSampler(rb)
+    for frames in (15, 30):
+        scale = fade.at_frames(frames)
+        for batch in (rb.sample(), lean()):
+            nxt = batch["next"]
+            then, raw = nxt["shaping", "scale"], nxt["reward_raw"]
+            want = torch.where(then > 0, raw + scale / then.clamp_min(1e-12) * nxt["shaping", "term"], raw)
+            torch.testing.assert_close(nxt["reward"], want)
+            if scale == 0.0:
+                assert torch.equal(nxt["reward"], raw)
+
+
 def test_wrong_weight_counts_and_misplaced_options_are_refused_in_one_line(tmp_path):
     cfg = compose_config(TINY + ["shaping=value", "shaping.subpolicies=[a,b]", "shaping.weights=[1.0,2.0,3.0]"])
     count = (
@@ -169,15 +212,17 @@ def test_wrong_weight_counts_and_misplaced_options_are_refused_in_one_line(tmp_p
 
 
 @pytest.mark.slow
-def test_a_faded_weighted_run_samples_raw_rewards_once_the_fade_has_ended(tmp_path):
-    """shaping=value with weights [0.5, 1] faded over [0, 100] frames, shaped on replay: the logged scale falls to 0
-    and, after the end, every sampled batch's reward is the raw reward (the shaping is the identity)."""
+@pytest.mark.parametrize("where", ["replay", "env"])
+def test_a_faded_weighted_run_samples_raw_rewards_once_the_fade_has_ended(tmp_path, where):
+    """shaping=value with weights [0.5, 1] faded over [0, 100] frames, shaped on replay or in the env: the logged
+    scale falls to 0 and, after the end, every sampled batch's reward is the raw reward (the shaping is the identity;
+    in the env too, where the buffer still holds transitions shaped before the end: FadeOnSample)."""
     for name in ("reach", "push"):
         run(compose_config(TINY + [f"env.subreward={name}"]), run_dir=tmp_path / name)
     over = TINY + [
         "shaping=value",
         f"shaping.subpolicies=[{tmp_path / 'reach'},{tmp_path / 'push'}]",
-        "shaping.where=replay",
+        f"shaping.where={where}",
         "shaping.weights=[0.5,1.0]",
         "shaping.scale_fade=[0,100]",
     ]

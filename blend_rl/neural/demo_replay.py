@@ -28,7 +28,7 @@ from tensordict import TensorDictBase
 from torchrl.data import LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
 
 from blend_rl.neural.envs import RAW_REWARD_KEY
-from blend_rl.shaping.transform import ValueShaping
+from blend_rl.shaping.transform import SCALE_KEY, TERM_KEY, FadeOnSample, ValueShaping
 
 #: What the losses (and the shaping statistics) read from a transition.
 LOSS_KEYS = (
@@ -58,11 +58,18 @@ def online_batch_size(algo_cfg: DictConfig) -> int:
     return batch - demo
 
 
+def shaping_keys(nxt: TensorDictBase) -> list:
+    """The ``("next", ...)`` keys of env-side shaping that a stored transition keeps beside :data:`LOSS_KEYS`: the
+    raw reward (logged), and with a fade the potential term and its scale (:class:`FadeOnSample` rescales them)."""
+    keys = nxt.keys(include_nested=True)
+    found = [RAW_REWARD_KEY] if RAW_REWARD_KEY in keys else []
+    if SCALE_KEY in keys:
+        found += [TERM_KEY, SCALE_KEY]
+    return [("next", k) for k in found]
+
+
 def select_loss_keys(batch: TensorDictBase) -> TensorDictBase:
-    keys = list(LOSS_KEYS)
-    if RAW_REWARD_KEY in batch.get("next").keys():
-        keys.append(("next", RAW_REWARD_KEY))
-    return batch.select(*keys)
+    return batch.select(*LOSS_KEYS, *shaping_keys(batch.get("next")))
 
 
 class _Replay:
@@ -90,7 +97,7 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
             f"algo.demos is available for env={' or env='.join(kinds)} (planner demonstrations); "
             f"env.kind is {cfg.env.kind!r}: set algo.demos=null"
         )
-    if rb_transform is not None:
+    if rb_transform is not None and not isinstance(rb_transform, FadeOnSample):
         raise ValueError(
             "algo.demos with shaping.where=replay is not supported (the demonstration buffer would need "
             "its own copy of the shaping transform); use shaping.where=env or algo.demos=null"
@@ -126,7 +133,10 @@ def demo_buffer(cfg: DictConfig, *, transforms=None, rb_transform=None) -> Tenso
         data = torch.cat([select_loss_keys(shaping(chunk)) for chunk in data.split(SHAPING_CHUNK)])
     share = int(cfg.algo.batch_size) - online_batch_size(cfg.algo)
     rb = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(data.shape[0]), sampler=RandomSampler(), batch_size=max(1, share)
+        storage=LazyTensorStorage(data.shape[0]),
+        sampler=RandomSampler(),
+        batch_size=max(1, share),
+        transform=rb_transform,  # an env-side fade: the demonstrations' terms are rescaled like the online ones
     )
     rb.extend(data)
     return rb

@@ -9,8 +9,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
 from torchrl.envs import Transform
 
-from blend_rl.neural.demo_replay import LOSS_KEYS, online_batch_size
-from blend_rl.neural.envs import RAW_REWARD_KEY
+from blend_rl.neural.demo_replay import LOSS_KEYS, online_batch_size, shaping_keys
+from blend_rl.shaping.transform import FadeOnSample
 
 __all__ = ["LeanSampler", "make_replay_buffer"]
 
@@ -42,27 +42,36 @@ class LeanSampler:
     The same indices as ``rb.sample()`` (``storage._rand_given_ndim``'s ``torch.randint`` on the storage's generator
     and device, called directly: the method sits behind two ``torch.compile``-disable wrappers), gathered by one
     ``index_select(out=...)`` per key (the loss keys, and the raw reward of env-side shaping when the storage holds
-    it) into a batch tensordict built once; no tensordict indexing of every stored key, no sampler / transform
-    machinery per update. Only for a plain uniform buffer: a replay-buffer transform
-    (``shaping.where=replay``) or demonstrations take ``rb.sample()``. The batch is overwritten by the next call
+    it, with a fade its terms and their scales) into a batch tensordict built once; no tensordict indexing of every
+    stored key, no sampler / transform machinery per update. Only for a uniform buffer without a transform or with
+    :class:`FadeOnSample` alone (applied to the batch here): shaping on replay (``shaping.where=replay``) or
+    demonstrations take ``rb.sample()``. The batch is overwritten by the next call
     (the loop is done with it by then: its update has run backward).
     """
 
     def __init__(self, rb: TensorDictReplayBuffer):
         self.rb, self.n = rb, int(rb._batch_size)
         self._storage = None  # the storage's tensordict the gathers read from (a restored buffer may replace it)
+        self._rescale = None  # the buffer's FadeOnSample, set with the gathers
 
     @staticmethod
     def applies(rb: TensorDictReplayBuffer) -> bool:
         return (
             isinstance(rb.storage, LazyTensorStorage)
             and isinstance(rb.sampler, RandomSampler)
-            and len(rb._transform) == 0
+            and (len(rb._transform) == 0 or LeanSampler._fade(rb) is not None)
             and rb._batch_size is not None
         )
 
+    @staticmethod
+    def _fade(rb: TensorDictReplayBuffer) -> FadeOnSample | None:
+        """The buffer's only transform if it is a :class:`FadeOnSample` (an env-side faded potential), else None."""
+        ts = list(rb._transform)
+        return ts[0] if len(ts) == 1 and isinstance(ts[0], FadeOnSample) else None
+
     def _build(self, stored: TensorDictBase) -> None:
-        keys = list(LOSS_KEYS) + ([("next", RAW_REWARD_KEY)] if RAW_REWARD_KEY in stored.get("next").keys() else [])
+        self._rescale = LeanSampler._fade(self.rb)  # applied to each gathered batch, as rb.sample() would
+        keys = list(LOSS_KEYS) + shaping_keys(stored.get("next"))
         self._pairs = [(stored.get(k), k) for k in keys]
         self.batch = TensorDict(
             {k: torch.empty((self.n, *src.shape[1:]), dtype=src.dtype, device=src.device) for src, k in self._pairs},
@@ -82,4 +91,4 @@ class LeanSampler:
             idx = storage._rand_given_ndim(self.n)
         for src, dst in self._pairs:
             torch.index_select(src, 0, idx, out=dst)
-        return self.batch
+        return self.batch if self._rescale is None else self._rescale(self.batch)

@@ -28,6 +28,7 @@ from blend_rl.shaping.modes import SUBPOLICIES_NEEDED, WEIGHTED, check_modes
 from blend_rl.shaping.potentials import check_fade, check_weights
 from blend_rl.shaping.transform import (
     SHAPING_MODES,
+    FadeOnSample,
     FusedSACPotential,
     PotentialFade,
     ValueShaping,
@@ -237,6 +238,10 @@ def make_q_prior(cfg, *, env_signature: dict | None, load_policy, device: str = 
 def make_value_shaping(cfg, *, env_signature: dict | None, load_policy, device: str = "cpu"):
     """``(train-env transforms, replay-buffer transform)`` for ``cfg.shaping``; ``(None, None)`` for ``none``.
 
+    ``shaping.where=env``: the :class:`ValueShaping` in the env, and with ``shaping.scale_fade`` a
+    :class:`FadeOnSample` for the buffer (stored terms rescaled to the scale of now); ``replay``: the
+    :class:`ValueShaping` on the buffer only.
+
     ``load_policy``: what loads a sub-policy's run folder (:func:`blend_rl.neural.saved_policy.load_policy`)."""
     sh = cfg.get("shaping")
     modes = list(sh.modes) if sh is not None and sh.get("modes") is not None else ["none"]
@@ -303,4 +308,7 @@ def make_value_shaping(cfg, *, env_signature: dict | None, load_policy, device: 
         weights=beta,
         fade=None if fade is None else PotentialFade(*fade),
     )
-    return ([transform], None) if where == "env" else (None, transform)
+    if where == "replay":
+        return None, transform
+    # in the env with a fade: the buffer rescales every sample to the scale of now (the run ends on the unshaped task)
+    return [transform], (None if transform.fade is None else FadeOnSample(transform.fade))

@@ -23,6 +23,11 @@ It works in two places, with the same numbers:
 * on replay-buffer samples (``buffer.append_transform(ValueShaping(...))``): the raw reward is stored and shaped
   on sample, so the potential can change without refilling the buffer.
 
+A fade in the env keeps each transition's shaping term with the scale it was collected at (``("shaping", "term")``,
+``("shaping", "scale")``), and :class:`FadeOnSample` on the replay buffer gives every sampled batch the scale of
+*now*: the replay never mixes scales, and once the scale is 0 every stored transition carries its unshaped reward
+(a faded potential ends on the original task, as a fade on replay does).
+
 The raw reward is kept under ``raw_reward_key`` and the potential terms under ``("shaping", ...)`` so that they can
 be logged separately. Sub-policy networks are held outside the module tree: they are never trainable parameters
 and never end up in the composite's ``state_dict`` or checkpoints.
@@ -49,6 +54,8 @@ from blend_rl.shaping.potentials import check_fade, linear_fade
 from blend_rl.shaping.values import log_policy, soft_value
 
 SHAPING_MODES = ("value", "value_corrected", "log_policy", "advantage")
+#: Where a transition keeps its potential term and (with a fade) the scale that term was made at.
+TERM_KEY, SCALE_KEY = ("shaping", "term"), ("shaping", "scale")
 #: The modes whose state-action reward replaces ``r`` (the others add a potential term to it).
 REPLACING_MODES = ("log_policy", "advantage")
 
@@ -307,6 +314,32 @@ class PotentialFade:
         return self.scale
 
 
+class FadeOnSample(Transform):
+    """The replay-buffer half of a faded potential shaped in the env (``shaping.where=env`` with
+    ``shaping.scale_fade``): each sampled transition gets the scale of now instead of the one it was collected at,
+
+        reward = reward_raw + term * scale_now / scale_then     (0 where scale_then = 0: its term is 0 too),
+
+    ``term`` and ``scale_then`` being what :meth:`ValueShaping.shape` stored (``("shaping", "term" / "scale")``).
+    Transitions stored without their scale (none of a faded run) keep their reward. Applied by the buffer's
+    ``sample()`` and by :class:`~blend_rl.neural.replay.LeanSampler` to its preallocated batch.
+    """
+
+    def __init__(self, fade: PotentialFade, reward_key="reward", raw_reward_key="reward_raw"):
+        super().__init__(in_keys=[reward_key], out_keys=[reward_key])
+        self.fade, self.reward_key, self.raw_reward_key = fade, reward_key, raw_reward_key
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        nxt = tensordict.get("next")
+        then = nxt.get(SCALE_KEY, None)
+        if then is None:
+            return tensordict
+        ratio = torch.where(then > 0, self.fade.scale / then.clamp_min(1e-12), torch.zeros_like(then))
+        nxt.set(self.reward_key, nxt.get(self.raw_reward_key) + nxt.get(TERM_KEY) * ratio)
+        return tensordict
+
+
 class ValueShaping(Transform):
     """Potential-based reward shaping from frozen MaxEnt sub-policies (see the module docstring).
 
@@ -397,7 +430,7 @@ class ValueShaping(Transform):
         scale = self.scale
         if scale == 0.0:  # faded out: the reward as it is, and the sub-policies cost nothing
             zero = torch.zeros_like(reward)
-            return reward, {"phi": zero, "phi_next": zero.clone(), "term": zero.clone()}
+            return reward, {"phi": zero, "phi_next": zero.clone(), "term": zero.clone(), **self._scale_entry(zero)}
         # One network pass for s and s' together: half the calls, which is what a one-env step pays for.
         both = self.potential(torch.stack([obs, next_obs]))
         if scale != 1.0:  # the faded potential scale * Phi (its term is scale * (gamma Phi(s') - Phi(s)))
@@ -406,7 +439,11 @@ class ValueShaping(Transform):
         phi_next = both[1].reshape(reward.shape).to(reward.dtype)
         not_done = (~terminated.bool()).reshape(reward.shape).to(reward.dtype)
         term = self.gamma * not_done * phi_next - phi
-        return reward + term, {"phi": phi, "phi_next": phi_next, "term": term}
+        return reward + term, {"phi": phi, "phi_next": phi_next, "term": term, **self._scale_entry(term)}
+
+    def _scale_entry(self, like: Tensor) -> dict:
+        """``{"scale": the scale of this term}`` with a fade (what :class:`FadeOnSample` rescales by), else ``{}``."""
+        return {} if self.fade is None else {"scale": torch.full_like(like, self.scale)}
 
     # ---------------------------------------------------------------- in the env (collector side)
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
@@ -438,7 +475,9 @@ class ValueShaping(Transform):
         return tensordict_reset
 
     def _extra_names(self) -> tuple[str, ...]:
-        return (self.mode,) if self.mode in REPLACING_MODES else ("phi", "phi_next", "term")
+        if self.mode in REPLACING_MODES:
+            return (self.mode,)
+        return ("phi", "phi_next", "term") + (() if self.fade is None else ("scale",))
 
     # ---------------------------------------------------------------- on replay-buffer samples
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
