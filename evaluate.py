@@ -17,10 +17,13 @@ if not os.environ.get("MUJOCO_GL") and not os.environ.get("DISPLAY") and not os.
     os.environ["MUJOCO_GL"] = "egl"
 
 try:  # a Ctrl-C while the imports load: one line, exit 130
+    from blend_rl.cli import hold_ctrl_c
+
+    hold_ctrl_c()  # from here a Ctrl-C waits for a safe point of the start-up (blend_rl.cli.hold_ctrl_c)
     import hydra
     from omegaconf import DictConfig
 
-    from blend_rl.cli import entry_point, task
+    from blend_rl.cli import entry_point, release_ctrl_c, task
     from blend_rl.schema import register_configs
     from blend_rl.validate import validate_evaluate_config
 
@@ -36,6 +39,7 @@ def main(cfg: DictConfig) -> None:
     validate_evaluate_config(cfg)  # unknown keys (+foo=1) and ranges, before anything is loaded
     from blend_rl.experiments.drum_trajopt import evaluate_run
 
+    release_ctrl_c()  # the start-up's imports are loaded: a Ctrl-C held during them stops here
     evaluate_run(cfg)
 
 

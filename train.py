@@ -9,6 +9,9 @@ rejected override answer without loading torch.
 import sys
 
 try:  # a Ctrl-C while the imports load: one line, exit 130
+    from blend_rl.cli import hold_ctrl_c
+
+    hold_ctrl_c()  # from here a Ctrl-C waits for a safe point of the start-up (blend_rl.cli.hold_ctrl_c)
     import hydra
     from omegaconf import DictConfig
 

@@ -61,6 +61,40 @@ def task(fn: Callable) -> Callable:
     return wrapper
 
 
+_HELD: list[int] = []  # the Ctrl-Cs that came while held (hold_ctrl_c)
+_HOLDING: list[bool] = []  # [True] while a hold is on
+
+
+def hold_ctrl_c() -> None:
+    """From here until :func:`release_ctrl_c`, a Ctrl-C (SIGINT) is only recorded.
+
+    The entry points hold it over their start-up: torch's and MuJoCo's C++ modules abort the whole process
+    (``terminate called after throwing ... KeyboardInterrupt``, exit -6) when a Ctrl-C lands while they load, and
+    Hydra's composition is not written to be interrupted (one landed there once and came out as a misspelt-key
+    error). A no-op outside the main thread (signal handlers can only be set there)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or _HOLDING:
+        return
+    signal.signal(signal.SIGINT, lambda signum, frame: _HELD.append(signum))
+    _HOLDING.append(True)
+
+
+def release_ctrl_c() -> None:
+    """End the hold of :func:`hold_ctrl_c` (Python's own Ctrl-C again); a Ctrl-C that came during it is raised here,
+    as KeyboardInterrupt, at this safe point. A no-op when no hold is on."""
+    import signal
+
+    if not _HOLDING:
+        return
+    _HOLDING.clear()
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    if _HELD:
+        _HELD.clear()
+        raise KeyboardInterrupt
+
+
 def ctrl_c(message: str) -> None:
     """A Ctrl-C outside the training loop (which saves and exits 130 itself): ``message`` and exit 130, no traceback."""
     print(f"\nCtrl-C: stopped; {message}", file=sys.stderr)
@@ -153,7 +187,8 @@ def composition_message(exc: BaseException, overrides: list[str], config_name: s
         schema = cause.object_type
         if isinstance(schema, type) and dataclasses.is_dataclass(schema):
             return unknown_key_message(path, key, schema, kind, _override_value(overrides, full))
-        return f"{full} is not a key here: check its spelling against `python {config_name}.py --help`"
+        script = "evaluate.py" if config_name == "evaluate" else "train.py"
+        return f"{full} is not a key here: check its spelling against `python {script} --help`"
     if isinstance(cause, ValidationError) and getattr(cause, "full_key", None):
         full = str(cause.full_key)
         path, _, key = full.rpartition(".")

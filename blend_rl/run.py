@@ -19,6 +19,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from blend_rl import run_folder as rf
+from blend_rl.cli import release_ctrl_c
 from blend_rl.errors import BlendError  # noqa: F401  (re-exported: `from blend_rl.run import BlendError`)
 from blend_rl.resume import (  # noqa: F401  (re-exported: the resume rule lives in blend_rl.resume)
     BUDGET_KEYS,
@@ -196,6 +197,7 @@ def run(cfg: DictConfig, run_dir: str | Path | None = None) -> dict:
     try:
         validate_config(cfg)  # every range / key / file check that needs no work (train.py ran it already)
         experiments = _experiments()
+        release_ctrl_c()  # the heavy imports are loaded: a Ctrl-C that train.py held during its start-up stops here
         if cfg.runner not in experiments:
             raise BlendError(f"unknown runner {cfg.runner!r}; valid: {sorted(experiments)}")
         if cfg.threads < 1:

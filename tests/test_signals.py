@@ -198,8 +198,30 @@ def test_kill_9_leaves_a_stale_lock_that_the_resume_takes_over(tmp_path):
     assert json.loads((run_dir / "metrics.json").read_text())["resumed_from"] == latest
 
 
+def test_a_ctrl_c_held_over_the_start_up_is_raised_where_the_hold_ends():
+    from blend_rl.cli import hold_ctrl_c, release_ctrl_c
+
+    before = signal.getsignal(signal.SIGINT)
+    hold_ctrl_c()
+    try:
+        os.kill(os.getpid(), signal.SIGINT)  # lands while "loading": only recorded
+        time.sleep(0.05)
+    except KeyboardInterrupt:
+        signal.signal(signal.SIGINT, before)
+        raise AssertionError("a Ctrl-C during the hold was raised at once, not held") from None
+    with pytest.raises(KeyboardInterrupt):
+        release_ctrl_c()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    release_ctrl_c()  # no hold on: nothing happens
+    hold_ctrl_c()
+    release_ctrl_c()  # a hold with no Ctrl-C ends quietly
+    signal.signal(signal.SIGINT, before)
+
+
 def test_ctrl_c_at_any_moment_of_start_up_ends_without_a_traceback(tmp_path):
-    for delay in (0.5, 1.5, 3.0):  # imports, Hydra's composition, the runner's start (or its first stage)
+    # imports, Hydra's composition, torch's import inside the task (a Ctrl-C there once aborted the process with
+    # "terminate called ... KeyboardInterrupt", exit -6), the runner's start (or its first stage)
+    for delay in (0.5, 1.0, 1.5, 2.0, 3.0):
         run_dir = tmp_path / f"taxi_{delay}"
         proc = start(run_dir, *TAXI)
         time.sleep(delay)
