@@ -61,8 +61,7 @@ def task(fn: Callable) -> Callable:
     return wrapper
 
 
-_HELD: list[int] = []  # the Ctrl-Cs that came while held (hold_ctrl_c)
-_HOLDING: list[bool] = []  # [True] while a hold is on
+_HELD: list[int] | None = None  # while a hold is on (hold_ctrl_c): the Ctrl-Cs that came during it; else None
 
 
 def hold_ctrl_c() -> None:
@@ -75,10 +74,12 @@ def hold_ctrl_c() -> None:
     import signal
     import threading
 
-    if threading.current_thread() is not threading.main_thread() or _HOLDING:
+    global _HELD
+    if threading.current_thread() is not threading.main_thread() or _HELD is not None:
         return
-    signal.signal(signal.SIGINT, lambda signum, frame: _HELD.append(signum))
-    _HOLDING.append(True)
+    held: list[int] = []
+    signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    _HELD = held
 
 
 def release_ctrl_c() -> None:
@@ -86,12 +87,12 @@ def release_ctrl_c() -> None:
     as KeyboardInterrupt, at this safe point. A no-op when no hold is on."""
     import signal
 
-    if not _HOLDING:
+    global _HELD
+    if _HELD is None:
         return
-    _HOLDING.clear()
+    held, _HELD = _HELD, None
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    if _HELD:
-        _HELD.clear()
+    if held:
         raise KeyboardInterrupt
 
 
