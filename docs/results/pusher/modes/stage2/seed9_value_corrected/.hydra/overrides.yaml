@@ -1,0 +1,11 @@
+- experiment=pusher_blend
+- algo.frames=20000
+- algo.subpolicy_frames=30000
+- algo.init_random_frames=2000
+- algo.eval_every=1000
+- algo.eval_episodes=5
+- progress=false
+- threads=1
+- seed=9
+- shaping.modes=[value_corrected]
+- shaping.subpolicies_from=docs/results/pusher/modes/stage1
