@@ -19,7 +19,9 @@ a 95 % bootstrap CI (``<=`` / ``>=``: a bound, from censoring). Zero-shot rows a
 of the optimum. Sub-policy steps are never counted in a composite's steps (they are printed in the title).
 The last lines check the issue's targets. ``--dropoff-nonterminal`` adds the soft VI table on a variant where the
 drop-off does not end the episode (it leads to an absorbing zero-reward state instead). ``--value-errors`` only
-compares the learned sub-policies' soft values (Taxi starts and uniform starts) with the exact ones.
+compares the learned sub-policies' soft values (Taxi starts and uniform starts) with the exact ones; ``--gpi-errors``
+only compares zero-shot ``gpi`` on the learned evaluation tables with ``gpi`` on the exact evaluation of the same
+learned sub-policies (which part of its gap to the optimum is the tables', which the sub-policies').
 
 ``--out DIR`` also writes one run folder per (setting, source, pass, seed), as ``train.py`` writes it (ARCHITECTURE.md,
 "metrics.json"), for ``python -m blend_rl.report DIR``: ``DIR/tabular_soft_q_<env>/<source>/<pass>/seed<k>`` and
@@ -52,9 +54,10 @@ from blend_rl.experiments.taxi_blend import blend, make_model, write_run  # noqa
 from blend_rl.report import iqm, paired_ratio  # noqa: E402
 from blend_rl.schema import register_configs  # noqa: E402
 from blend_rl.shaping.modes import REGISTRY, base_mode, variant_label  # noqa: E402
-from blend_rl.shaping.potentials import MODES, soft_value  # noqa: E402
+from blend_rl.shaping.potentials import MODES, gpi_table, soft_value  # noqa: E402
 from blend_rl.tabular.algos import make_tabular_algo, uniform_start  # noqa: E402
-from blend_rl.tabular.evaluation import optimal_return  # noqa: E402
+from blend_rl.tabular.evaluation import greedy, optimal_return, policy_return  # noqa: E402
+from blend_rl.tabular.policy_eval import evaluate_subpolicies, task_values  # noqa: E402
 
 EXACT_SOURCE = "exact (soft value iteration, in the bench; counted in iterations)"
 DROPOFF_ENV = "taxi_dropoff_nonterminal"  # the bench-only env variant's name in its run folders
@@ -200,6 +203,87 @@ def value_errors(seeds):
     return out
 
 
+def greedy_occupancy(model, actions):
+    """``(S,)`` bool: the states a deterministic policy ``actions`` (``(S,)``) reaches from Taxi's starts within the
+    time limit (forward propagation of the start distribution; terminating outcomes leave it)."""
+    s_idx = torch.arange(model.n_states)
+    p = model.prob[s_idx, actions] * (~model.terminated[s_idx, actions]).to(model.prob.dtype)  # (S, K)
+    ns = model.next_state[s_idx, actions]  # (S, K)
+    d, seen = model.start.clone(), model.start > 0
+    for _ in range(model.time_limit - 1):
+        d = torch.zeros_like(d).index_add_(0, ns.reshape(-1), (d[:, None] * p).reshape(-1))
+        seen |= d > 1e-12
+    return seen
+
+
+def gpi_errors_of(model, split, subs):
+    """Why zero-shot ``gpi`` over learned sub-policies fails or not: their learned evaluation tables against the exact
+    evaluation of the same (learned) sub-policies.
+
+    Returns a dict: ``learned`` / ``exact_eval``: the greedy return of GPI on the learned tables / on the exact
+    evaluation of the same Boltzmann sub-policies (the difference is the tables' fault; what is left below the
+    optimum is the sub-policies'); ``v_err_live``: mean |learned - exact| of the GPI state value
+    ``max_a max_i Q^{pi_i}_r(s, a)`` over every non-terminal state; over the ``path_states`` states learned GPI's
+    greedy policy visits from Taxi's starts: ``wrong_path``, how many of its actions are worse than the best under
+    the exact evaluation (ties, which are many on Taxi, are not wrong), and ``over_path``, the largest overestimate
+    ``learned - exact`` of the value of the action it picks (what makes a max pick a wrong action), and
+    ``untouched_wrong``, how many of the wrong picks come from a table entry the learner never updated (every
+    component still at its initial 0, above the true value of an action that is wrong)."""
+    split_w = torch.tensor(split.weight_matrix(model.term_names), dtype=torch.float64)
+    exact = evaluate_subpolicies(model, subs.q, split_w, subs.alpha, subs.gamma)
+    g_learned, g_exact = gpi_table(subs.evals), gpi_table(exact)
+    a_learned, a_exact = greedy(g_learned), greedy(g_exact)
+    full = model.reward()
+    path, live = greedy_occupancy(model, a_learned), uniform_start(model) > 0
+    v_err = (g_learned.max(-1).values - g_exact.max(-1).values).abs()
+    picked = g_exact.gather(-1, a_learned[:, None])[:, 0]
+    wrong = picked < g_exact.max(-1).values - 1e-6 * g_exact.abs().max()
+    over = g_learned.gather(-1, a_learned[:, None])[:, 0] - picked
+    s_idx = torch.arange(model.n_states)
+    chooser = task_values(subs.evals)[:, s_idx, a_learned].argmax(0)  # the sub-policy whose value GPI picked
+    untouched = (subs.evals[chooser, :, s_idx, a_learned] == 0).all(-1)
+    return {
+        "learned": policy_return(model, full, a_learned[None]).item(),
+        "exact_eval": policy_return(model, full, a_exact[None]).item(),
+        "v_err_live": float(v_err[live].mean()),
+        "wrong_path": int((wrong & path).sum()),
+        "over_path": float(over[path].max()),
+        "untouched_wrong": int((untouched & wrong & path).sum()),
+        "path_states": int(path.sum()),
+    }
+
+
+def gpi_errors(seeds, envs=("taxi", "taxi_noisy")):
+    """:func:`gpi_errors_of` per env, sub-policy start (Taxi's, uniform) and seed, each sub-policy trained as the
+    Taxi experiments train it (tabular soft Q, its own budget); returns {env: {start: {seed: dict}}}."""
+    out = {}
+    for env in envs:
+        exp = {"taxi": "taxi_blend", "taxi_noisy": "taxi_blend_noisy"}[env]
+        out[env] = {}
+        for start in ("env", "uniform"):
+            cfg = config(
+                [f"experiment={exp}", "progress=false", f"algo.subpolicy_start={start}", "shaping.modes=[gpi]"]
+            )
+            model = make_model(cfg.env)
+            split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
+            subs = blend(cfg, model, split, make_tabular_algo(cfg.algo, model), seeds, ["gpi"]).subpolicies
+            opt = optimal_return(model, model.reward())
+            out[env][start] = {}
+            for seed in seeds:
+                row = out[env][start][seed] = gpi_errors_of(model, split, subs[seed])
+                print(
+                    f"gpi errors, {env}, sub-policies from {start} starts, seed {seed}: greedy return on the learned "
+                    f"tables {row['learned']:.2f}, on the exact evaluation of the same sub-policies "
+                    f"{row['exact_eval']:.2f} (optimal {opt:.2f}); mean |error| of the GPI state value "
+                    f"{row['v_err_live']:.1f} over non-terminal states; of the {row['path_states']} states learned "
+                    f"GPI visits, {row['wrong_path']} where its action is wrong under the exact evaluation, the "
+                    f"largest overestimate of its action's value {row['over_path']:.1f}; "
+                    f"{row['untouched_wrong']} of the wrong picks from a table entry never updated (still 0)",
+                    flush=True,
+                )
+    return out
+
+
 def fmt(v):
     return "never" if v is None else f"{v:.0f}"
 
@@ -273,8 +357,19 @@ def main(argv=None):
         action="store_true",
         help="only compare the learned sub-policies' values with the exact ones (deterministic Taxi)",
     )
+    ap.add_argument(
+        "--gpi-errors",
+        action="store_true",
+        help="only compare zero-shot gpi on the learned evaluation tables with gpi on the exact evaluation of the "
+        "same learned sub-policies (the envs of --envs, both start distributions)",
+    )
     args = ap.parse_args(argv)
     seeds = list(range(args.seeds))
+    if args.gpi_errors:
+        out = gpi_errors(seeds, args.envs.split(","))
+        if args.json is not None:
+            args.json.write_text(json.dumps(out, indent=1) + "\n")
+        return
     if args.value_errors:
         out = value_errors(seeds)
         if args.json is not None:
