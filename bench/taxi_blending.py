@@ -364,6 +364,13 @@ def main(argv=None):
         "same learned sub-policies (the envs of --envs, both start distributions)",
     )
     args = ap.parse_args(argv)
+    for flag, given, known in (
+        ("--envs", args.envs, ("taxi", "taxi_noisy")),
+        ("--sources", args.sources, ("exact", "learned", "uniform")),
+    ):
+        bad = [v for v in given.split(",") if v not in known]
+        if bad:
+            ap.error(f"{flag}: unknown {', '.join(bad)}; choose from {','.join(known)}")
     seeds = list(range(args.seeds))
     if args.gpi_errors:
         out = gpi_errors(seeds, args.envs.split(","))

@@ -1,5 +1,6 @@
 """bench/taxi_blending.py --gpi-errors: zero-shot GPI on learned evaluation tables against GPI on the exact
-evaluation of the same sub-policies (which part of its gap to the optimum is the tables', which the policies')."""
+evaluation of the same sub-policies (which part of its gap to the optimum is the tables', which the policies'), and
+the bench's one-line refusal of an unknown ``--envs`` / ``--sources`` entry."""
 
 import sys
 from dataclasses import replace
@@ -75,3 +76,12 @@ def test_greedy_occupancy_holds_the_starts_and_is_closed_under_the_policy(taxi):
         for k in range(p.shape[1]):
             if p[st, k] > 0 and not term[st, k]:
                 assert seen[ns[st, k]], (int(st), k)
+
+
+@pytest.mark.parametrize("args", [["--gpi-errors", "--envs", "taxi,noisy"], ["--sources", "exact,lerned"]])
+def test_unknown_env_or_source_is_refused_in_one_line_before_work(args, capsys):
+    with pytest.raises(SystemExit) as e:
+        bench.main(args)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "unknown" in err and ("taxi,taxi_noisy" in err or "exact,learned,uniform" in err)
