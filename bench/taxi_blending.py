@@ -62,6 +62,8 @@ from blend_rl.tabular.policy_eval import evaluate_subpolicies, task_values  # no
 EXACT_SOURCE = "exact (soft value iteration, in the bench; counted in iterations)"
 DROPOFF_ENV = "taxi_dropoff_nonterminal"  # the bench-only env variant's name in its run folders
 POTENTIAL_ROWS = ("value", "value_corrected", "value[0,1]", "value_corrected~fade")  # keep the optimum
+ENVS = {"taxi": ("taxi_blend", 0.99), "taxi_noisy": ("taxi_blend_noisy", 0.95)}  # env: (experiment, threshold)
+SOURCES = ("exact", "learned", "uniform")  # where the sub-policies come from (the module docstring)
 
 
 def variants(budget):
@@ -235,11 +237,12 @@ def gpi_errors_of(model, split, subs):
     a_learned, a_exact = greedy(g_learned), greedy(g_exact)
     full = model.reward()
     path, live = greedy_occupancy(model, a_learned), uniform_start(model) > 0
-    v_err = (g_learned.max(-1).values - g_exact.max(-1).values).abs()
-    picked = g_exact.gather(-1, a_learned[:, None])[:, 0]
-    wrong = picked < g_exact.max(-1).values - 1e-6 * g_exact.abs().max()
-    over = g_learned.gather(-1, a_learned[:, None])[:, 0] - picked
     s_idx = torch.arange(model.n_states)
+    best = g_exact.max(-1).values
+    v_err = (g_learned.max(-1).values - best).abs()
+    picked = g_exact[s_idx, a_learned]
+    wrong = picked < best - 1e-6 * g_exact.abs().max()
+    over = g_learned[s_idx, a_learned] - picked
     chooser = task_values(subs.evals)[:, s_idx, a_learned].argmax(0)  # the sub-policy whose value GPI picked
     untouched = (subs.evals[chooser, :, s_idx, a_learned] == 0).all(-1)
     return {
@@ -253,16 +256,15 @@ def gpi_errors_of(model, split, subs):
     }
 
 
-def gpi_errors(seeds, envs=("taxi", "taxi_noisy")):
+def gpi_errors(seeds, envs=tuple(ENVS)):
     """:func:`gpi_errors_of` per env, sub-policy start (Taxi's, uniform) and seed, each sub-policy trained as the
     Taxi experiments train it (tabular soft Q, its own budget); returns {env: {start: {seed: dict}}}."""
     out = {}
     for env in envs:
-        exp = {"taxi": "taxi_blend", "taxi_noisy": "taxi_blend_noisy"}[env]
         out[env] = {}
         for start in ("env", "uniform"):
             cfg = config(
-                [f"experiment={exp}", "progress=false", f"algo.subpolicy_start={start}", "shaping.modes=[gpi]"]
+                [f"experiment={ENVS[env][0]}", "progress=false", f"algo.subpolicy_start={start}", "shaping.modes=[gpi]"]
             )
             model = make_model(cfg.env)
             split = SubRewards(OmegaConf.to_container(cfg.env.subrewards), model)
@@ -337,8 +339,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--quick", action="store_true", help="small budgets, to check the script runs")
-    ap.add_argument("--envs", default="taxi,taxi_noisy")
-    ap.add_argument("--sources", default="exact,learned,uniform")
+    ap.add_argument("--envs", default=",".join(ENVS))
+    ap.add_argument("--sources", default=",".join(SOURCES))
     ap.add_argument("--dropoff-nonterminal", action="store_true")
     ap.add_argument(
         "--zero-shot-only",
@@ -365,27 +367,22 @@ def main(argv=None):
     )
     args = ap.parse_args(argv)
     for flag, given, known in (
-        ("--envs", args.envs, ("taxi", "taxi_noisy")),
-        ("--sources", args.sources, ("exact", "learned", "uniform")),
+        ("--envs", args.envs, tuple(ENVS)),
+        ("--sources", args.sources, SOURCES),
     ):
         bad = [v for v in given.split(",") if v not in known]
         if bad:
             ap.error(f"{flag}: unknown {', '.join(bad)}; choose from {','.join(known)}")
     seeds = list(range(args.seeds))
-    if args.gpi_errors:
-        out = gpi_errors(seeds, args.envs.split(","))
-        if args.json is not None:
-            args.json.write_text(json.dumps(out, indent=1) + "\n")
-        return
-    if args.value_errors:
-        out = value_errors(seeds)
+    if args.gpi_errors or args.value_errors:  # a diagnostic only, no tables
+        out = gpi_errors(seeds, args.envs.split(",")) if args.gpi_errors else value_errors(seeds)
         if args.json is not None:
             args.json.write_text(json.dumps(out, indent=1) + "\n")
         return
     print("command: python bench/taxi_blending.py " + " ".join(argv if argv is not None else sys.argv[1:]))
     results, claims = {}, []
     for env in args.envs.split(","):
-        exp, fraction = {"taxi": ("taxi_blend", 0.99), "taxi_noisy": ("taxi_blend_noisy", 0.95)}[env]
+        exp, fraction = ENVS[env]
         quick = ["algo.steps=20000", "algo.subpolicy_steps=50000"] if args.quick else []
         for source in args.sources.split(","):
             base = [f"experiment={exp}", "progress=false"] + quick
@@ -461,7 +458,7 @@ def main(argv=None):
         sys.stdout.flush()
 
     print("\n## Targets")
-    for env, need in (("taxi", 0.99), ("taxi_noisy", 0.95)):
+    for env, (_, need) in ENVS.items():
         r = results.get(f"tabular_soft_q/{env}/exact")
         if r is None:
             continue
